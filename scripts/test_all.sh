@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# The one test command: installs what the tests need (idempotent), then runs every test.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/install_deps.sh
+# One release build serves the CLI and the tests, so neither rebuilds the other.
+cargo build --release --locked
+cargo test --release --locked
+if compgen -G "tests/python/test_*.py" >/dev/null; then
+  .venv/bin/python -m pytest -q tests/python
+fi

@@ -1,0 +1,126 @@
+//! Periodic cell `H = F·h0` and its control, per component of `F`: either the imposed path
+//! `F(α) = F_start + α·G0` (strain control), or a stress servo on `σ_iJ` (stress control).
+
+use crate::math::{singular_values, Mat2};
+use serde::{Deserialize, Serialize};
+
+/// The cell: reference matrix `h0` (columns are the lattice vectors at F = I), the
+/// deformation gradient `F` and its rate `Ḟ`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Cell {
+    pub h0: Mat2,
+    pub f: Mat2,
+    pub fdot: Mat2,
+}
+
+impl Cell {
+    pub fn new(h0: Mat2) -> Self {
+        Cell { h0, f: Mat2::identity(), fdot: Mat2::zeros() }
+    }
+    /// Current cell matrix `H = F·h0`.
+    #[inline]
+    pub fn h(&self) -> Mat2 {
+        self.f * self.h0
+    }
+    /// Its rate `Ḣ = Ḟ·h0`.
+    #[inline]
+    pub fn hdot(&self) -> Mat2 {
+        self.fdot * self.h0
+    }
+    /// Current area `S = |det H|`.
+    pub fn area(&self) -> f64 {
+        self.h().determinant().abs()
+    }
+    /// Make the current configuration the reference: `h0 ← H`, `F ← I`, `Ḟ ← 0`.
+    pub fn rebase(&mut self) {
+        self.h0 = self.h();
+        self.f = Mat2::identity();
+        self.fdot = Mat2::zeros();
+    }
+    /// Smallest perpendicular width of the current cell, `min(|det H|/|a1|, |det H|/|a2|)`.
+    pub fn min_width(&self) -> f64 {
+        let h = self.h();
+        let det = h.determinant().abs();
+        let (a1, a2) = (h.column(0).norm(), h.column(1).norm());
+        (det / a1).min(det / a2)
+    }
+}
+
+/// How one component of `F` is driven.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Comp {
+    /// `F_iJ = F_start,iJ + α·G0_iJ`.
+    Strain,
+    /// `Ḟ_iJ = clamp(g·(σ*_iJ − σ_iJ)/kn, ±ε̇_max)`.
+    Stress(f64),
+}
+
+/// Cell control along a path; `comps` in the flattening `[11, 12, 21, 22]`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Control {
+    pub f_start: Mat2,
+    pub g0: Mat2,
+    pub comps: [Comp; 4],
+    /// Path parameter α and its rate α̇.
+    pub alpha: f64,
+    pub alpha_rate: f64,
+    /// Servo gain g (1/time): `Ḟ = g·(σ* − σ)/kn`.
+    pub gain: f64,
+    /// Servo rate cap ε̇_max (1/time).
+    pub max_rate: f64,
+    /// kn, the servo's stress scale.
+    pub kn: f64,
+}
+
+impl Control {
+    /// A control that holds the cell fixed.
+    pub fn hold(f: Mat2) -> Self {
+        Control {
+            f_start: f,
+            g0: Mat2::zeros(),
+            comps: [Comp::Strain; 4],
+            alpha: 0.0,
+            alpha_rate: 0.0,
+            gain: 0.0,
+            max_rate: 0.0,
+            kn: 1.0,
+        }
+    }
+    pub fn has_stress_control(&self) -> bool {
+        self.comps.iter().any(|c| matches!(c, Comp::Stress(_)))
+    }
+    /// Sets `Ḟ` for the coming step from the last measured stress `sigma`.
+    pub fn rates(&self, cell: &mut Cell, sigma: &Mat2) {
+        for (c, comp) in self.comps.iter().enumerate() {
+            let (i, j) = (c / 2, c % 2);
+            cell.fdot[(i, j)] = match *comp {
+                Comp::Strain => self.alpha_rate * self.g0[(i, j)],
+                Comp::Stress(target) => {
+                    let r = self.gain * (target - sigma[(i, j)]) / self.kn;
+                    r.clamp(-self.max_rate, self.max_rate)
+                }
+            };
+        }
+    }
+    /// Advances `α` and `F` by one step of `dt`. Strain components are set exactly from α
+    /// (no drift), stress components are integrated with the rate from [`Control::rates`].
+    /// `alpha_new` is passed in so that a path ends exactly at its last α.
+    pub fn advance(&mut self, cell: &mut Cell, dt: f64, alpha_new: f64) {
+        self.alpha = alpha_new;
+        for (c, comp) in self.comps.iter().enumerate() {
+            let (i, j) = (c / 2, c % 2);
+            cell.f[(i, j)] = match comp {
+                Comp::Strain => self.f_start[(i, j)] + self.alpha * self.g0[(i, j)],
+                Comp::Stress(_) => cell.f[(i, j)] + cell.fdot[(i, j)] * dt,
+            };
+        }
+    }
+}
+
+/// Spectral norm ‖A‖₂.
+pub fn norm2(a: &Mat2) -> f64 {
+    singular_values(a).0
+}

@@ -1,0 +1,99 @@
+//! Contact-force stage: loops over the persistent pairs, applies the pair law, and
+//! accumulates disc forces, torques and the Love stress sum `Σ f⊗l`.
+
+use super::contact::{pair_force, ContactLaw};
+use super::neighbours::Pair;
+use super::particles::Particles;
+use crate::math::{perp, Mat2, Vec2};
+
+/// Per-step scratch: lab kinematics and force sums. Holds no persistent state.
+#[derive(Clone, Debug, Default)]
+pub struct Workspace {
+    /// Lab positions `x = H s` and velocities `v = Ḣ s + H ṡ` at the predicted state.
+    pub x: Vec<Vec2>,
+    pub v: Vec<Vec2>,
+    pub force: Vec<Vec2>,
+    pub torque: Vec<f64>,
+    /// Reduced and angular accelerations handed to the corrector.
+    pub acc_s: Vec<Vec2>,
+    pub acc_th: Vec<f64>,
+    pub bins: super::neighbours::BinScratch,
+}
+
+impl Workspace {
+    pub fn resize(&mut self, n: usize) {
+        self.x.resize(n, Vec2::zeros());
+        self.v.resize(n, Vec2::zeros());
+        self.force.resize(n, Vec2::zeros());
+        self.torque.resize(n, 0.0);
+        self.acc_s.resize(n, Vec2::zeros());
+        self.acc_th.resize(n, 0.0);
+    }
+}
+
+/// Lab kinematics from the reduced state.
+pub fn lab_kinematics(p: &Particles, h: &Mat2, hdot: &Mat2, ws: &mut Workspace) {
+    for i in 0..p.len() {
+        ws.x[i] = h * p.s[i];
+        ws.v[i] = hdot * p.s[i] + h * p.s1[i];
+    }
+}
+
+/// Contact forces for all pairs; returns `Σ f_i ⊗ l_ij` (force on i, branch i→j).
+/// The branch vector through image `k` is `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`.
+pub fn contact_forces<const CLIP: bool>(
+    law: &ContactLaw,
+    pairs: &mut [Pair],
+    p: &Particles,
+    h: &Mat2,
+    hdot: &Mat2,
+    dt: f64,
+    ws: &mut Workspace,
+) -> Mat2 {
+    ws.force.iter_mut().for_each(|f| *f = Vec2::zeros());
+    ws.torque.iter_mut().for_each(|t| *t = 0.0);
+    let (a1, a2) = (h.column(0).into_owned(), h.column(1).into_owned());
+    let (b1, b2) = (hdot.column(0).into_owned(), hdot.column(1).into_owned());
+    let (mut sxx, mut sxy, mut syx, mut syy) = (0.0, 0.0, 0.0, 0.0);
+    for pr in pairs.iter_mut() {
+        let (i, j) = (pr.i as usize, pr.j as usize);
+        let (k0, k1) = (pr.image[0] as f64, pr.image[1] as f64);
+        let d = ws.x[j] + a1 * k0 + a2 * k1 - ws.x[i];
+        let (ri, rj) = (p.radius[i], p.radius[j]);
+        let rs = ri + rj;
+        let dist2 = d.norm_squared();
+        if dist2 >= rs * rs {
+            pr.ft = 0.0;
+            pr.fnorm = 0.0;
+            continue;
+        }
+        let dist = dist2.sqrt();
+        let n = d / dist;
+        let t = perp(n);
+        let vrel = ws.v[j] + b1 * k0 + b2 * k1 - ws.v[i];
+        let vn = vrel.dot(&n);
+        let vt = vrel.dot(&t) - (p.th1[i] * ri + p.th1[j] * rj);
+        let pf = pair_force::<CLIP>(law, rs - dist, vn, vt, pr.cn, pr.ft, dt);
+        pr.fnorm = pf.fnorm;
+        pr.ft = pf.ft;
+        let fj = n * pf.fnorm + t * pf.ft;
+        ws.force[j] += fj;
+        ws.force[i] -= fj;
+        ws.torque[i] -= ri * pf.ft;
+        ws.torque[j] -= rj * pf.ft;
+        // Love sum with the force on i (−fj) and branch d: tension-positive.
+        sxx -= fj.x * d.x;
+        sxy -= fj.x * d.y;
+        syx -= fj.y * d.x;
+        syy -= fj.y * d.y;
+    }
+    Mat2::new(sxx, sxy, syx, syy)
+}
+
+/// Accelerations for the corrector: `s̈ = H⁻¹ f/m`, `θ̈ = τ/I`.
+pub fn accelerations(p: &Particles, hinv: &Mat2, ws: &mut Workspace) {
+    for i in 0..p.len() {
+        ws.acc_s[i] = hinv * ws.force[i] / p.mass[i];
+        ws.acc_th[i] = ws.torque[i] / p.inertia[i];
+    }
+}

@@ -1,0 +1,123 @@
+//! Third-order Gear predictor–corrector for second-order equations (Allen & Tildesley,
+//! four values r, ṙ, r̈, r⃛), corrector coefficients (1/6, 5/6, 1, 1/3).
+//!
+//! Predictor: the Taylor series to third order. Corrector, with `Δa = a(r_p) − r̈_p`:
+//! `r += c0·Δa·dt²/2`, `ṙ += c1·Δa·dt/2`, `r̈ += c2·Δa`, `r⃛ += 3c3·Δa/dt`.
+
+use super::particles::Particles;
+use crate::math::Vec2;
+
+pub const C0: f64 = 1.0 / 6.0;
+pub const C1: f64 = 5.0 / 6.0;
+pub const C2: f64 = 1.0;
+pub const C3: f64 = 1.0 / 3.0;
+
+#[inline(always)]
+fn predict1<T>(r: &mut T, r1: &mut T, r2: &mut T, r3: T, dt: f64)
+where
+    T: Copy + std::ops::Add<Output = T> + std::ops::Mul<f64, Output = T>,
+{
+    let (h2, h3) = (dt * dt * 0.5, dt * dt * dt / 6.0);
+    *r = *r + *r1 * dt + *r2 * h2 + r3 * h3;
+    *r1 = *r1 + *r2 * dt + r3 * h2;
+    *r2 = *r2 + r3 * dt;
+}
+
+/// Predictor stage for all discs.
+pub fn predict(p: &mut Particles, dt: f64) {
+    for i in 0..p.len() {
+        predict1(&mut p.s[i], &mut p.s1[i], &mut p.s2[i], p.s3[i], dt);
+        predict1(&mut p.th[i], &mut p.th1[i], &mut p.th2[i], p.th3[i], dt);
+    }
+}
+
+/// Corrector stage. `acc_s[i]` is the reduced acceleration `H⁻¹f/m` and `acc_th[i] = τ/I`
+/// evaluated at the predicted state. Returns the largest squared reduced displacement from
+/// `s_ref` (for the Verlet-skin test), NaN if the state is not finite.
+pub fn correct(p: &mut Particles, acc_s: &[Vec2], acc_th: &[f64], dt: f64, s_ref: &[Vec2]) -> f64 {
+    let (k0, k1, k3) = (C0 * dt * dt * 0.5, C1 * dt * 0.5, 3.0 * C3 / dt);
+    let mut max_d2 = 0.0f64;
+    let mut finite = true;
+    for i in 0..p.len() {
+        let da = acc_s[i] - p.s2[i];
+        p.s[i] += da * k0;
+        p.s1[i] += da * k1;
+        p.s2[i] += da * C2;
+        p.s3[i] += da * k3;
+        let dw = acc_th[i] - p.th2[i];
+        p.th[i] += dw * k0;
+        p.th1[i] += dw * k1;
+        p.th2[i] += dw * C2;
+        p.th3[i] += dw * k3;
+        let d2 = (p.s[i] - s_ref[i]).norm_squared();
+        finite &= d2.is_finite() && p.th1[i].is_finite();
+        max_d2 = max_d2.max(d2);
+    }
+    if finite {
+        max_d2
+    } else {
+        f64::NAN
+    }
+}
+
+/// Spectral radius of the Gear amplification matrix for `ẍ = −ω²x − 2ζωẋ` at `h = ω·dt`,
+/// forces taken at the predicted state as in [`predict`]/[`correct`].
+pub fn amplification_radius(h: f64, zeta: f64) -> f64 {
+    // Scaled variables r_k = hᵏ/k! x⁽ᵏ⁾ (ω = 1); Δ = A·r_p with a(r_p) scaled by h²/2.
+    let p = [[1.0, 1.0, 1.0, 1.0], [0.0, 1.0, 2.0, 3.0], [0.0, 0.0, 1.0, 3.0], [0.0, 0.0, 0.0, 1.0]];
+    let c = [C0, C1, C2, C3];
+    let a = [-h * h * 0.5, -zeta * h, -1.0, 0.0];
+    let mut m = [[0.0; 4]; 4];
+    for i in 0..4 {
+        for j in 0..4 {
+            let mut v = 0.0;
+            for k in 0..4 {
+                let e = if i == k { 1.0 } else { 0.0 } + c[i] * a[k];
+                v += e * p[k][j];
+            }
+            m[i][j] = v;
+        }
+    }
+    nalgebra::Matrix4::from_fn(|i, j| m[i][j])
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| z.norm())
+        .fold(0.0, f64::max)
+}
+
+/// Largest `h = ω·dt` for which the Gear scheme is stable on a damped oscillator of ratio ζ
+/// (bisection on [`amplification_radius`] ≤ 1). ζ = 0 gives √2.
+pub fn stability_limit(zeta: f64) -> f64 {
+    let stable = |h: f64| amplification_radius(h, zeta) <= 1.0 + 1e-9;
+    // The stable set is [0, h*]: scan up for the first unstable h, then bisect.
+    let mut lo = 0.0;
+    let mut hi = 0.01;
+    while stable(hi) && hi < 4.0 {
+        lo = hi;
+        hi += 0.01;
+    }
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if stable(mid) {
+            lo = mid
+        } else {
+            hi = mid
+        }
+    }
+    lo
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn undamped_limit_is_sqrt2() {
+        assert!((stability_limit(0.0) - 2f64.sqrt()).abs() < 2e-3, "{}", stability_limit(0.0));
+    }
+    #[test]
+    fn damping_shrinks_the_stable_step() {
+        let a = stability_limit(0.1);
+        let b = stability_limit(0.7);
+        assert!(b < a && b > 0.3 && b < 0.4, "{a} {b}");
+    }
+}

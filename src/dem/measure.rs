@@ -1,0 +1,167 @@
+//! Measurements of an REV state: stresses, coordination, solid fraction, balance, energy.
+
+use super::sim::Simulation;
+use crate::math::{deviator, piola, pressure, Mat2, Vec2};
+use serde::Serialize;
+
+/// What is reported at each output.
+#[derive(Clone, Debug, Serialize)]
+pub struct Measure {
+    pub f: Mat2,
+    /// Love stress from contacts `σ = (1/S)Σ f⊗l`, viscous part included (tension > 0).
+    pub sigma: Mat2,
+    /// Kinetic stress `−(1/S)Σ m v'⊗v'` of the fluctuating velocities, reported apart.
+    pub sigma_kin: Mat2,
+    /// First Piola–Kirchhoff `P = J σ F⁻ᵀ`.
+    pub piola: Mat2,
+    pub p: f64,
+    pub q: f64,
+    pub q_over_p: f64,
+    /// Coordination without rattlers, and over all discs.
+    pub z: f64,
+    pub z_all: f64,
+    /// Fraction of discs that are rattlers.
+    pub rattlers: f64,
+    pub phi: f64,
+    /// Mean |net force| on a disc over mean |contact force| (YADE's unbalancedForce).
+    pub unbalanced: f64,
+    /// Kinetic energy of the fluctuating motion, translation + rotation.
+    pub kinetic: f64,
+    pub n_contacts: usize,
+    /// Fraction of contacts at the Coulomb limit.
+    pub sliding: f64,
+}
+
+/// Elastic energy stored in the springs, `Σ kn δ²/2 + ft²/(2kt)`.
+pub fn elastic_energy(sim: &Simulation) -> f64 {
+    let h = sim.cell.h();
+    let p = &sim.particles;
+    let mut e = 0.0;
+    for pr in &sim.nlist.pairs {
+        let (i, j) = (pr.i as usize, pr.j as usize);
+        let d = h * (p.s[j] + Vec2::new(pr.image[0] as f64, pr.image[1] as f64) - p.s[i]);
+        let delta = p.radius[i] + p.radius[j] - d.norm();
+        if delta > 0.0 {
+            e += 0.5 * sim.law.kn * delta * delta;
+            if sim.law.kt > 0.0 {
+                e += 0.5 * pr.ft * pr.ft / sim.law.kt;
+            }
+        }
+    }
+    e
+}
+
+/// Kinetic energy `Σ ½m|H ṡ|² + ½Iω²` (fluctuating velocities).
+pub fn kinetic_energy(sim: &Simulation) -> f64 {
+    let h = sim.cell.h();
+    let p = &sim.particles;
+    (0..p.len()).map(|i| 0.5 * p.mass[i] * (h * p.s1[i]).norm_squared() + 0.5 * p.inertia[i] * p.th1[i] * p.th1[i]).sum()
+}
+
+/// Per-disc count of force-carrying contacts.
+pub fn contact_counts(sim: &Simulation) -> Vec<u32> {
+    let mut c = vec![0u32; sim.n()];
+    for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
+        c[pr.i as usize] += 1;
+        c[pr.j as usize] += 1;
+    }
+    c
+}
+
+/// Rattlers: discs left with fewer than `min_contacts` force-carrying contacts after
+/// iteratively removing rattlers (3 for frictionless discs, 2 for frictional ones in 2D).
+/// O(N + Nc): adjacency in CSR form, then a work-list peel.
+pub fn rattlers(sim: &Simulation, min_contacts: u32) -> Vec<bool> {
+    let n = sim.n();
+    let mut count = contact_counts(sim);
+    let mut start = vec![0usize; n + 1];
+    for i in 0..n {
+        start[i + 1] = start[i] + count[i] as usize;
+    }
+    let mut adj = vec![0u32; start[n]];
+    let mut fill = start.clone();
+    for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
+        let (a, b) = (pr.i as usize, pr.j as usize);
+        adj[fill[a]] = pr.j;
+        fill[a] += 1;
+        adj[fill[b]] = pr.i;
+        fill[b] += 1;
+    }
+    let mut rattler = vec![false; n];
+    let mut work: Vec<usize> = (0..n).filter(|&i| count[i] < min_contacts).collect();
+    for &i in &work {
+        rattler[i] = true;
+    }
+    while let Some(i) = work.pop() {
+        for &b in &adj[start[i]..start[i + 1]] {
+            let b = b as usize;
+            if !rattler[b] {
+                count[b] -= 1;
+                if count[b] < min_contacts {
+                    rattler[b] = true;
+                    work.push(b);
+                }
+            }
+        }
+    }
+    rattler
+}
+
+/// All measurements of the current state.
+pub fn measure(sim: &Simulation) -> Measure {
+    let h = sim.cell.h();
+    let area = h.determinant().abs();
+    let p = &sim.particles;
+    let n = sim.n();
+    let sigma = sim.stress;
+    let mut kin = Mat2::zeros();
+    for i in 0..n {
+        let v = h * p.s1[i];
+        kin -= v * v.transpose() * p.mass[i];
+    }
+    let sigma_kin = kin / area;
+    let counts = contact_counts(sim);
+    let nc: usize = counts.iter().map(|&c| c as usize).sum::<usize>() / 2;
+    let min_c = if sim.law.mu > 0.0 { 2 } else { 3 };
+    let ratt = rattlers(sim, min_c);
+    let n_ratt = ratt.iter().filter(|&&r| r).count();
+    let nc_nr = sim
+        .nlist
+        .pairs
+        .iter()
+        .filter(|pr| pr.fnorm > 0.0 && !ratt[pr.i as usize] && !ratt[pr.j as usize])
+        .count();
+    let z = if n > n_ratt { 2.0 * nc_nr as f64 / (n - n_ratt) as f64 } else { 0.0 };
+    let z_all = 2.0 * nc as f64 / n.max(1) as f64;
+    let (mut fsum, mut fc) = (0.0, 0.0);
+    for i in 0..n {
+        fsum += sim.ws.force.get(i).map_or(0.0, |f| f.norm());
+    }
+    let mut sliding = 0usize;
+    for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
+        fc += (pr.fnorm * pr.fnorm + pr.ft * pr.ft).sqrt();
+        if sim.law.mu > 0.0 && pr.ft.abs() >= sim.law.mu * pr.fnorm * (1.0 - 1e-12) {
+            sliding += 1;
+        }
+    }
+    let unbalanced = if fc > 0.0 { (fsum / n.max(1) as f64) / (fc / nc.max(1) as f64) } else { f64::INFINITY };
+    let pp = pressure(&sigma);
+    let q = deviator(&sigma);
+    Measure {
+        f: sim.cell.f,
+        sigma,
+        sigma_kin,
+        piola: piola(&sigma, &sim.cell.f),
+        p: pp,
+        q,
+        q_over_p: if pp != 0.0 { q / pp } else { 0.0 },
+        z,
+        z_all,
+        rattlers: n_ratt as f64 / n.max(1) as f64,
+        phi: p.solid_area() / area,
+        unbalanced,
+        kinetic: kinetic_energy(sim),
+        n_contacts: nc,
+        sliding: if nc > 0 { sliding as f64 / nc as f64 } else { 0.0 },
+    }
+}

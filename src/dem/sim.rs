@@ -1,0 +1,157 @@
+//! One REV: discs in a periodic cell, advanced by [`Simulation::step`].
+
+use super::cell::{Cell, Control};
+use super::contact::ContactLaw;
+use super::forces::{accelerations, contact_forces, lab_kinematics, Workspace};
+use super::gear;
+use super::neighbours::NeighbourList;
+use super::particles::Particles;
+use crate::error::{Error, Result};
+use crate::math::Mat2;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Wall-clock time spent in each stage of [`Simulation::step`], in seconds.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct StageTimers {
+    pub predict: f64,
+    pub neighbours: f64,
+    pub forces: f64,
+    pub correct: f64,
+    pub control: f64,
+}
+
+/// The complete state of one REV. `Clone` is a full snapshot (particles with their Gear
+/// derivatives, cell, pairs with their tangential springs, control state).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Simulation {
+    pub particles: Particles,
+    pub cell: Cell,
+    pub law: ContactLaw,
+    pub control: Control,
+    pub nlist: NeighbourList,
+    pub dt: f64,
+    pub time: f64,
+    pub step: u64,
+    /// Love stress from contacts `(1/S)Σ f⊗l` at the last step (viscous part included).
+    pub stress: Mat2,
+    /// Largest squared reduced displacement since the last neighbour build.
+    pub max_ds2: f64,
+    #[serde(skip)]
+    pub ws: Workspace,
+    #[serde(skip)]
+    pub timers: StageTimers,
+}
+
+impl Simulation {
+    /// A simulation of discs `particles` in cell `cell` with time step `dt`, held fixed.
+    pub fn new(particles: Particles, cell: Cell, law: ContactLaw, dt: f64, skin: f64) -> Self {
+        let n = particles.len();
+        let mut ws = Workspace::default();
+        ws.resize(n);
+        let control = Control::hold(cell.f);
+        Simulation {
+            particles,
+            cell,
+            law,
+            control,
+            nlist: NeighbourList::new(skin),
+            dt,
+            time: 0.0,
+            step: 0,
+            stress: Mat2::zeros(),
+            max_ds2: f64::INFINITY,
+            ws,
+            timers: StageTimers::default(),
+        }
+    }
+
+    /// Re-creates the scratch after deserialisation.
+    pub fn restore_workspace(&mut self) {
+        self.ws.resize(self.particles.len());
+    }
+
+    pub fn n(&self) -> usize {
+        self.particles.len()
+    }
+
+    /// Recomputes every pair's dashpot coefficient (after the law or the masses change).
+    pub fn refresh_dashpots(&mut self) {
+        let (law, m) = (self.law, &self.particles.mass);
+        for pr in &mut self.nlist.pairs {
+            pr.cn = law.cn(m[pr.i as usize], m[pr.j as usize]);
+        }
+    }
+
+    fn rebuild(&mut self) -> Result<()> {
+        let h = self.cell.h();
+        self.nlist.rebuild(&mut self.particles, &h, &self.law, &mut self.ws.bins)?;
+        self.max_ds2 = 0.0;
+        Ok(())
+    }
+
+    /// Forces the neighbour list to be rebuilt at the next step.
+    pub fn invalidate_neighbours(&mut self) {
+        self.max_ds2 = f64::INFINITY;
+    }
+
+    /// One time step: predict → neighbours (only past the skin) → contact forces → correct
+    /// → cell control. `alpha_new` is the path parameter at the end of the step.
+    pub fn step_to(&mut self, alpha_new: f64) -> Result<()> {
+        let dt = self.dt;
+        let t0 = Instant::now();
+        // Predict: Gear for the discs, the control law for the cell.
+        gear::predict(&mut self.particles, dt);
+        self.control.advance(&mut self.cell, dt, alpha_new);
+        let t1 = Instant::now();
+        let h = self.cell.h();
+        if self.nlist.needs_rebuild(&h, self.max_ds2, self.particles.max_radius()) {
+            self.rebuild()?;
+        }
+        let t2 = Instant::now();
+        let hdot = self.cell.hdot();
+        lab_kinematics(&self.particles, &h, &hdot, &mut self.ws);
+        let sum = if self.law.clip_tension {
+            contact_forces::<true>(&self.law, &mut self.nlist.pairs, &self.particles, &h, &hdot, dt, &mut self.ws)
+        } else {
+            contact_forces::<false>(&self.law, &mut self.nlist.pairs, &self.particles, &h, &hdot, dt, &mut self.ws)
+        };
+        let area = h.determinant().abs();
+        self.stress = sum / area;
+        let t3 = Instant::now();
+        let hinv = h.try_inverse().ok_or_else(|| Error::Runtime(format!("singular cell at step {}", self.step)))?;
+        accelerations(&self.particles, &hinv, &mut self.ws);
+        self.max_ds2 = gear::correct(&mut self.particles, &self.ws.acc_s, &self.ws.acc_th, dt, &self.nlist.s_ref);
+        if !self.max_ds2.is_finite() {
+            let bad = self.particles.s.iter().position(|s| !(s.x.is_finite() && s.y.is_finite())).unwrap_or(0);
+            return Err(Error::Runtime(format!(
+                "non-finite state at step {} (disc {bad}); the time step may be too large for the damping",
+                self.step
+            )));
+        }
+        let t4 = Instant::now();
+        self.control.rates(&mut self.cell, &self.stress);
+        self.time += dt;
+        self.step += 1;
+        let t5 = Instant::now();
+        let tm = &mut self.timers;
+        tm.predict += (t1 - t0).as_secs_f64();
+        tm.neighbours += (t2 - t1).as_secs_f64();
+        tm.forces += (t3 - t2).as_secs_f64();
+        tm.correct += (t4 - t3).as_secs_f64();
+        tm.control += (t5 - t4).as_secs_f64();
+        Ok(())
+    }
+
+    /// One time step along the current control, α advanced by `α̇·dt`.
+    pub fn step(&mut self) -> Result<()> {
+        let a = self.control.alpha + self.control.alpha_rate * self.dt;
+        self.step_to(a)
+    }
+
+    /// Number of pairs currently touching.
+    pub fn n_contacts(&self) -> usize {
+        self.nlist.pairs.iter().filter(|p| p.fnorm > 0.0).count()
+    }
+}

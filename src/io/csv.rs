@@ -1,0 +1,48 @@
+//! `path.csv`: one row per output, flushed as it is written so that nothing is lost.
+
+use crate::dem::{Measure, Simulation};
+use crate::error::{Error, Result};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// Column names of `path.csv` (index 1 = x, 2 = y). The first 22 are the contract.
+pub const COLUMNS: &[&str] = &[
+    "step", "time", "alpha", "F11", "F12", "F21", "F22", "sxx", "sxy", "syx", "syy", "P11", "P12", "P21", "P22", "p", "q",
+    "q_over_p", "z", "phi", "unbalanced", "kinetic", "z_all", "rattlers", "n_contacts", "sliding", "kxx", "kxy", "kyx",
+    "kyy",
+];
+
+pub struct PathWriter {
+    out: std::io::BufWriter<std::fs::File>,
+    path: PathBuf,
+}
+
+impl PathWriter {
+    pub fn create(path: &Path) -> Result<Self> {
+        let f = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+        let mut w = PathWriter { out: std::io::BufWriter::new(f), path: path.to_path_buf() };
+        w.line(&COLUMNS.join(","))?;
+        Ok(w)
+    }
+    fn line(&mut self, s: &str) -> Result<()> {
+        writeln!(self.out, "{s}").and_then(|_| self.out.flush()).map_err(|e| Error::io(&self.path, e))
+    }
+    pub fn row(&mut self, sim: &Simulation, m: &Measure) -> Result<()> {
+        let mut v: Vec<String> = vec![sim.step.to_string(), fmt(sim.time), fmt(sim.control.alpha)];
+        for t in [&m.f, &m.sigma, &m.piola] {
+            v.extend(crate::math::flat(t).iter().map(|x| fmt(*x)));
+        }
+        for x in [m.p, m.q, m.q_over_p, m.z, m.phi, m.unbalanced, m.kinetic, m.z_all, m.rattlers] {
+            v.push(fmt(x));
+        }
+        v.push(m.n_contacts.to_string());
+        v.push(fmt(m.sliding));
+        v.extend(crate::math::flat(&m.sigma_kin).iter().map(|x| fmt(*x)));
+        self.line(&v.join(","))
+    }
+}
+
+/// Shortest representation that round-trips exactly.
+pub fn fmt(x: f64) -> String {
+    format!("{x:?}")
+}

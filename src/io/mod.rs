@@ -1,0 +1,5 @@
+//! Input and output: scenes (JSON), packings (JSON), result tables (CSV).
+
+pub mod csv;
+pub mod packing;
+pub mod scene;

@@ -1,0 +1,203 @@
+//! Packing files: a complete REV state (`state`, reloadable bit for bit) plus a lab-frame
+//! view (`lab`) and a summary, for external readers such as the YADE scripts.
+
+use crate::dem::{measure, Simulation};
+use crate::error::{Error, Result};
+use crate::math::{flat, Vec2};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+pub const FORMAT: &str = "femxdem-packing-1";
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Summary {
+    pub n: usize,
+    pub phi: f64,
+    pub z: f64,
+    pub z_all: f64,
+    pub p: f64,
+    pub q: f64,
+    pub unbalanced: f64,
+    pub n_contacts: usize,
+    pub sigma0: f64,
+    pub kn: f64,
+    pub kt: f64,
+    pub damping_ratio: f64,
+    pub mu: f64,
+    pub clip_tension: bool,
+    pub dt: f64,
+    pub note: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabContact {
+    pub i: u32,
+    pub j: u32,
+    pub image: [i32; 2],
+    pub fn_: f64,
+    pub ft: f64,
+}
+
+/// Lab-frame view: cell matrix H = [H11, H12, H21, H22] (columns are the lattice vectors),
+/// wrapped positions, fluctuating velocities `H ṡ`, spins, and touching contacts.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabView {
+    pub cell: [f64; 4],
+    pub radius: Vec<f64>,
+    pub mass: Vec<f64>,
+    pub x: Vec<[f64; 2]>,
+    pub v: Vec<[f64; 2]>,
+    pub omega: Vec<f64>,
+    pub contacts: Vec<LabContact>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PackingFile {
+    pub format: String,
+    pub summary: Summary,
+    pub lab: LabView,
+    pub state: Simulation,
+}
+
+/// Builds the file contents for a state; `sigma0` is the stress scale it was prepared at.
+pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
+    let m = measure(sim);
+    let h = sim.cell.h();
+    let p = &sim.particles;
+    let wrap = |s: Vec2| Vec2::new(s.x - s.x.floor(), s.y - s.y.floor());
+    let lab = LabView {
+        cell: flat(&h),
+        radius: p.radius.clone(),
+        mass: p.mass.clone(),
+        x: p.s.iter().map(|s| h * wrap(*s)).map(|x| [x.x, x.y]).collect(),
+        v: p.s1.iter().map(|s1| h * s1).map(|v| [v.x, v.y]).collect(),
+        omega: p.th1.clone(),
+        contacts: sim
+            .nlist
+            .pairs
+            .iter()
+            .filter(|c| c.fnorm > 0.0)
+            .map(|c| {
+                // Images relative to the wrapped positions written above.
+                let (si, sj) = (p.s[c.i as usize], p.s[c.j as usize]);
+                let sh = |s: Vec2| [s.x.floor() as i32, s.y.floor() as i32];
+                let (a, b) = (sh(si), sh(sj));
+                LabContact { i: c.i, j: c.j, image: [c.image[0] + b[0] - a[0], c.image[1] + b[1] - a[1]], fn_: c.fnorm, ft: c.ft }
+            })
+            .collect(),
+    };
+    let summary = Summary {
+        n: sim.n(),
+        phi: m.phi,
+        z: m.z,
+        z_all: m.z_all,
+        p: m.p,
+        q: m.q,
+        unbalanced: m.unbalanced,
+        n_contacts: m.n_contacts,
+        sigma0,
+        kn: sim.law.kn,
+        kt: sim.law.kt,
+        damping_ratio: sim.law.zeta,
+        mu: sim.law.mu,
+        clip_tension: sim.law.clip_tension,
+        dt: sim.dt,
+        note: note.into(),
+    };
+    PackingFile { format: FORMAT.into(), summary, lab, state: sim.clone() }
+}
+
+pub fn write(path: &Path, file: &PackingFile) -> Result<()> {
+    let s = serde_json::to_string(file).map_err(|e| Error::Runtime(format!("serialising {}: {e}", path.display())))?;
+    std::fs::write(path, s).map_err(|e| Error::io(path, e))
+}
+
+/// Reads a packing and checks it, returning the state with its cell rebased (F = I).
+pub fn read(path: &Path) -> Result<(Simulation, Summary)> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|e| Error::input(&name, "packing", "(unreadable)", &e.to_string()))?;
+    let de = &mut serde_json::Deserializer::from_str(&text);
+    let file: PackingFile = serde_path_to_error::deserialize(de).map_err(|e| {
+        let field = e.path().to_string();
+        Error::input(&name, &field, "(see reason)", &e.into_inner().to_string())
+    })?;
+    if file.format != FORMAT {
+        return Err(Error::input(&name, "format", &file.format, &format!("expected \"{FORMAT}\"")));
+    }
+    let mut sim = file.state;
+    validate_state(&sim, &name)?;
+    sim.restore_workspace();
+    sim.cell.rebase();
+    sim.control = crate::dem::Control::hold(sim.cell.f);
+    sim.invalidate_neighbours();
+    Ok((sim, file.summary))
+}
+
+fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
+    let p = &sim.particles;
+    let n = p.len();
+    let cols: [(&str, usize); 10] = [
+        ("state.particles.mass", p.mass.len()),
+        ("state.particles.inertia", p.inertia.len()),
+        ("state.particles.s", p.s.len()),
+        ("state.particles.s1", p.s1.len()),
+        ("state.particles.s2", p.s2.len()),
+        ("state.particles.s3", p.s3.len()),
+        ("state.particles.th", p.th.len()),
+        ("state.particles.th1", p.th1.len()),
+        ("state.particles.th2", p.th2.len()),
+        ("state.particles.th3", p.th3.len()),
+    ];
+    if n < 2 {
+        return Err(Error::input(file, "state.particles.radius", n, "needs at least 2 discs"));
+    }
+    for (field, len) in cols {
+        if len != n {
+            return Err(Error::input(file, field, format!("length {len}"), &format!("must have {n} entries like radius")));
+        }
+    }
+    for i in 0..n {
+        for (field, v) in [("radius", p.radius[i]), ("mass", p.mass[i]), ("inertia", p.inertia[i])] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::input(file, &format!("state.particles.{field}[{i}]"), v, "must be finite and > 0"));
+            }
+        }
+        for (field, v) in [("s", p.s[i]), ("s1", p.s1[i]), ("s2", p.s2[i]), ("s3", p.s3[i])] {
+            if !(v.x.is_finite() && v.y.is_finite()) {
+                return Err(Error::input(file, &format!("state.particles.{field}[{i}]"), format!("{:?}", [v.x, v.y]), "must be finite"));
+            }
+        }
+        for (field, v) in [("th", p.th[i]), ("th1", p.th1[i]), ("th2", p.th2[i]), ("th3", p.th3[i])] {
+            if !v.is_finite() {
+                return Err(Error::input(file, &format!("state.particles.{field}[{i}]"), v, "must be finite"));
+            }
+        }
+    }
+    let h = sim.cell.h();
+    if !(h.iter().all(|v| v.is_finite()) && h.determinant().abs() > 0.0) {
+        return Err(Error::input(file, "state.cell", format!("{:?}", flat(&h)), "cell matrix must be finite and non-singular"));
+    }
+    let law = &sim.law;
+    for (field, v, ok) in [
+        ("state.law.kn", law.kn, law.kn > 0.0),
+        ("state.law.kt", law.kt, law.kt >= 0.0),
+        ("state.law.zeta", law.zeta, law.zeta >= 0.0),
+        ("state.law.mu", law.mu, law.mu >= 0.0),
+        ("state.dt", sim.dt, sim.dt > 0.0),
+        ("state.nlist.skin", sim.nlist.skin, sim.nlist.skin > 0.0),
+    ] {
+        if !(v.is_finite() && ok) {
+            return Err(Error::input(file, field, v, "out of range"));
+        }
+    }
+    for (k, pr) in sim.nlist.pairs.iter().enumerate() {
+        if pr.i as usize >= n || pr.j as usize >= n || !pr.ft.is_finite() || !pr.fnorm.is_finite() || !pr.cn.is_finite() {
+            return Err(Error::input(file, &format!("state.nlist.pairs[{k}]"), format!("{pr:?}"), "index out of range or non-finite"));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,181 @@
+//! `femxdem` CLI: parse, run, report. All physics lives in the library.
+
+use clap::{Parser, Subcommand};
+use femxdem::dem::prepare::{prepare, LawSpec, Numerics, PrepSpec, SampleSpec};
+use femxdem::io::packing;
+use femxdem::io::scene::Scene;
+use femxdem::rev::run::run_scene;
+use femxdem::Result;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+
+/// The default scene of `femxdem demo`, embedded so the demo needs no files.
+const DEMO_SCENE: &str = include_str!("../examples/biaxial_isochoric_400.json");
+
+#[derive(Parser)]
+#[command(name = "femxdem", version, about = "FEM×DEM (FE²) solver for granular solids: 2D DEM REV (Nitka et al.)")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Prepare a dense periodic packing: random gas, isotropic compaction to σ0 with friction
+    /// μ_prep until equilibrium, then friction μ. Writes cell, radii, positions, velocities,
+    /// contacts with their tangential springs, parameters, φ and z.
+    Prepare {
+        /// Number of discs.
+        #[arg(long, default_value_t = 400)]
+        n: u32,
+        /// Seed of the random gas.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Stiffness number κ = kn/σ0.
+        #[arg(long, default_value_t = 1000.0)]
+        kappa: f64,
+        /// Friction during compaction (0 gives dense samples).
+        #[arg(long = "mu-prep", default_value_t = 0.0)]
+        mu_prep: f64,
+        /// Friction set after preparation.
+        #[arg(long, default_value_t = 0.5)]
+        mu: f64,
+        /// Damping ratio ζ of the normal dashpot.
+        #[arg(long, default_value_t = 0.7)]
+        damping: f64,
+        /// Time-step factor c in dt = c·sqrt(m_min/kn).
+        #[arg(long = "dt-factor", default_value_t = 0.08)]
+        dt_factor: f64,
+        /// Output packing file (JSON).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Run a scene: prepare (or load the scene's packing), apply the loading path, and write
+    /// DIR/path.csv (one row per output) and DIR/final.json (a reloadable packing).
+    Rev {
+        /// Scene file (JSON).
+        scene: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// The main job on embedded defaults: a 400-disc periodic sample, the paper's isochoric
+    /// biaxial path F = I + α·diag(0.2, −0.2) to α = 1 at I = 1e-3, into DIR/path.csv.
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "out/demo")]
+        out: PathBuf,
+    },
+    /// Cost of the biaxial stage, one thread: ns per particle-step and per contact-step.
+    Bench {
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+        /// Sample sizes.
+        #[arg(long, value_delimiter = ',', default_value = "400,1024,3025")]
+        sizes: Vec<u32>,
+        /// Steps timed per size.
+        #[arg(long, default_value_t = 4000)]
+        steps: u64,
+    },
+}
+
+fn bar(len: u64) -> ProgressBar {
+    let b = ProgressBar::new(len);
+    b.set_style(ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}").unwrap_or(ProgressStyle::default_bar()));
+    b
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Prepare { n, seed, kappa, mu_prep, mu, damping, dt_factor, out } => {
+            let mut scene = Scene::default();
+            scene.sample = SampleSpec { n, seed, ..SampleSpec::default() };
+            scene.contact = LawSpec { kappa, mu, damping_ratio: damping, ..LawSpec::default() };
+            scene.preparation = PrepSpec { mu_prep, ..PrepSpec::default() };
+            scene.numerics = Numerics { dt_factor, ..Numerics::default() };
+            scene.validate("(command line)")?;
+            let b = bar(0);
+            let (sim, rep) = prepare(&scene.sample, &scene.contact, &scene.preparation, &scene.numerics, Some(&b))?;
+            b.finish_and_clear();
+            packing::write(&out, &packing::to_file(&sim, scene.preparation.sigma0, &format!("prepared: n={n} seed={seed}")))?;
+            println!(
+                "prepared {n} discs: phi = {:.4}, z = {:.3} (rattler-free; {:.1}% rattlers), z_all = {:.3}, p = {:.5}, unbalanced = {:.2e}, {} steps, {:.1} s -> {}",
+                rep.phi,
+                rep.z,
+                100.0 * rep.rattlers,
+                rep.z_all,
+                rep.p,
+                rep.unbalanced,
+                rep.steps,
+                rep.wall_seconds,
+                out.display()
+            );
+            Ok(())
+        }
+        Cmd::Rev { scene, out } => {
+            let sc = Scene::read(&scene)?;
+            let b = bar(0);
+            let s = run_scene(&sc, &out, Some(&b))?;
+            b.finish_and_clear();
+            report(&s, &out);
+            Ok(())
+        }
+        Cmd::Demo { out } => {
+            let t0 = std::time::Instant::now();
+            let sc = Scene::parse(DEMO_SCENE, "(embedded demo scene)")?;
+            let b = bar(0);
+            let s = run_scene(&sc, &out, Some(&b))?;
+            b.finish_and_clear();
+            report(&s, &out);
+            println!("demo wall time: {:.1} s", t0.elapsed().as_secs_f64());
+            Ok(())
+        }
+        Cmd::Bench { json, sizes, steps } => femxdem::rev::bench::run(&sizes, steps, json),
+    }
+}
+
+fn report(s: &femxdem::rev::run::RunSummary, out: &std::path::Path) {
+    if let Some(p) = &s.prep {
+        println!(
+            "prepared: phi = {:.4}, z = {:.3}, z_all = {:.3}, p = {:.5} ({} steps, {:.1} s)",
+            p.phi, p.z, p.z_all, p.p, p.steps, p.wall_seconds
+        );
+    }
+    println!(
+        "path: {} discs, {} steps in {:.1} s ({:.0} ns per particle-step)\npeak q/p = {:.4}, final q/p = {:.4}, final p/sigma0 = {:.4}\nwrote {}/path.csv and {}/final.json",
+        s.n,
+        s.steps,
+        s.path_seconds,
+        s.ns_per_particle_step,
+        s.peak_q_over_p,
+        s.final_q_over_p,
+        s.final_p,
+        out.display(),
+        out.display()
+    );
+}
+
+fn main() {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            let code = if e.use_stderr() { 2 } else { 0 };
+            let _ = e.print();
+            std::process::exit(code);
+        }
+    };
+    // A panic is a bug: report it as a runtime failure, never as a crash.
+    std::panic::set_hook(Box::new(|info| {
+        eprintln!("femxdem: internal error (please report): {info}");
+    }));
+    let res = std::panic::catch_unwind(|| run(cli));
+    match res {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => {
+            eprintln!("femxdem: {e}");
+            std::process::exit(e.exit_code());
+        }
+        Err(_) => std::process::exit(1),
+    }
+}

@@ -1,0 +1,115 @@
+//! Loading paths `F(α) = F_start + α·G0` at a controlled inertial number, with any mix of
+//! strain- and stress-controlled components of F.
+
+use crate::dem::cell::{Comp, Control};
+use crate::dem::measure::{measure, Measure};
+use crate::dem::prepare::{equilibrate, Equilibrium};
+use crate::dem::Simulation;
+use crate::error::{Error, Result};
+use crate::math::Mat2;
+use indicatif::ProgressBar;
+
+/// A loading path.
+#[derive(Clone, Debug)]
+pub struct PathSpec {
+    /// Direction G0 of the strain-controlled components.
+    pub g0: Mat2,
+    /// Control of each component of F, flattening `[11, 12, 21, 22]`.
+    pub comps: [Comp; 4],
+    /// Inertial number `I = ε̇·sqrt(⟨m⟩/σ0)`, with ε̇ = α̇·max|eig(sym G0)|.
+    pub inertial: f64,
+    pub alpha_end: f64,
+    /// Output interval in α.
+    pub output_every: f64,
+    /// Relax to equilibrium (F held) before each output.
+    pub relax_at_output: bool,
+    /// Stress servo on stress-controlled components: gain in units of sqrt(σ0/⟨m⟩), cap as a
+    /// multiple of ε̇.
+    pub servo_gain: f64,
+    pub servo_cap: f64,
+    pub sigma0: f64,
+    pub equilibrium: Equilibrium,
+}
+
+/// The strain rate that α̇ = 1 produces: the largest |eigenvalue| of sym(G0) over the
+/// strain-controlled components.
+pub fn strain_rate_per_alpha(g0: &Mat2, comps: &[Comp; 4]) -> f64 {
+    let mut g = *g0;
+    for (c, comp) in comps.iter().enumerate() {
+        if matches!(comp, Comp::Stress(_)) {
+            g[(c / 2, c % 2)] = 0.0;
+        }
+    }
+    let s = (g + g.transpose()) * 0.5;
+    let (a, b, d) = (s[(0, 0)], s[(0, 1)], s[(1, 1)]);
+    let mean = 0.5 * (a + d);
+    let r = (0.25 * (a - d) * (a - d) + b * b).sqrt();
+    (mean + r).abs().max((mean - r).abs())
+}
+
+/// Step counts of a path: total steps and steps between outputs.
+pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> {
+    let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
+    if !(per_alpha > 0.0) {
+        return Err(Error::Runtime("the path has no strain-controlled rate: G0 vanishes on its strain components".into()));
+    }
+    let t_ref = (sim.particles.mean_mass() / spec.sigma0).sqrt();
+    let alpha_rate = spec.inertial / t_ref / per_alpha;
+    let steps = (spec.alpha_end / (alpha_rate * sim.dt)).ceil();
+    if !(steps.is_finite() && steps <= 1e12) {
+        return Err(Error::Runtime(format!("the path needs {steps:e} steps")));
+    }
+    let steps = (steps as u64).max(1);
+    let every = ((spec.output_every / (alpha_rate * sim.dt)).round() as u64).clamp(1, steps);
+    // α̇ adjusted so that the last step lands exactly on α_end.
+    Ok((steps, every, spec.alpha_end / (steps as f64 * sim.dt)))
+}
+
+/// Runs the path from the current state; `on_row(step_index, alpha, measure)` receives the
+/// initial state and every output, the last one at α = α_end exactly.
+pub fn run_path(
+    sim: &mut Simulation,
+    spec: &PathSpec,
+    on_row: &mut dyn FnMut(&Simulation, &Measure) -> Result<()>,
+    bar: Option<&ProgressBar>,
+) -> Result<()> {
+    let (steps, every, alpha_rate) = path_steps(sim, spec)?;
+    let t_ref = (sim.particles.mean_mass() / spec.sigma0).sqrt();
+    let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
+    let mut c = Control::hold(sim.cell.f);
+    c.g0 = spec.g0;
+    c.comps = spec.comps;
+    c.alpha_rate = alpha_rate;
+    c.gain = spec.servo_gain / t_ref;
+    c.max_rate = spec.servo_cap * alpha_rate * per_alpha;
+    c.kn = sim.law.kn;
+    sim.control = c;
+    let sigma = sim.stress;
+    sim.control.rates(&mut sim.cell, &sigma);
+    on_row(sim, &measure(sim))?;
+    if let Some(b) = bar {
+        b.set_length(steps);
+    }
+    let alpha_end = spec.alpha_end;
+    for k in 1..=steps {
+        let alpha = if k == steps { alpha_end } else { alpha_end * (k as f64 / steps as f64) };
+        sim.step_to(alpha)?;
+        if k % every == 0 || k == steps {
+            if spec.relax_at_output {
+                let rate = sim.control.alpha_rate;
+                sim.control.alpha_rate = 0.0;
+                let s = sim.stress;
+                sim.control.rates(&mut sim.cell, &s);
+                equilibrate(sim, &spec.equilibrium, spec.sigma0, None)?;
+                sim.control.alpha_rate = rate;
+                let s = sim.stress;
+                sim.control.rates(&mut sim.cell, &s);
+            }
+            on_row(sim, &measure(sim))?;
+            if let Some(b) = bar {
+                b.set_position(k);
+            }
+        }
+    }
+    Ok(())
+}
