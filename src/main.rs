@@ -82,7 +82,10 @@ enum Cmd {
 
 fn bar(len: u64) -> ProgressBar {
     let b = ProgressBar::new(len);
-    b.set_style(ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}").unwrap_or(ProgressStyle::default_bar()));
+    b.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or(ProgressStyle::default_bar()),
+    );
     b
 }
 
@@ -98,7 +101,10 @@ fn run(cli: Cli) -> Result<()> {
             let b = bar(0);
             let (sim, rep) = prepare(&scene.sample, &scene.contact, &scene.preparation, &scene.numerics, Some(&b))?;
             b.finish_and_clear();
-            packing::write(&out, &packing::to_file(&sim, scene.preparation.sigma0, &format!("prepared: n={n} seed={seed}")))?;
+            packing::write(
+                &out,
+                &packing::to_file(&sim, scene.preparation.sigma0, &format!("prepared: n={n} seed={seed}")),
+            )?;
             println!(
                 "prepared {n} discs: phi = {:.4}, z = {:.3} (rattler-free; {:.1}% rattlers), z_all = {:.3}, p = {:.5}, unbalanced = {:.2e}, {} steps, {:.1} s -> {}",
                 rep.phi,

@@ -40,7 +40,15 @@ pub struct PairForce {
 /// rate `vt` at the contact point:
 /// `fn = kn·δ − cn·vn` (clipped at 0 if `CLIP`), `ft = clamp(ft_old − kt·vt·dt, ±μ·fn)`.
 #[inline(always)]
-pub fn pair_force<const CLIP: bool>(law: &ContactLaw, delta: f64, vn: f64, vt: f64, cn: f64, ft_old: f64, dt: f64) -> PairForce {
+pub fn pair_force<const CLIP: bool>(
+    law: &ContactLaw,
+    delta: f64,
+    vn: f64,
+    vt: f64,
+    cn: f64,
+    ft_old: f64,
+    dt: f64,
+) -> PairForce {
     let mut fnorm = law.kn * delta - cn * vn;
     if CLIP && fnorm < 0.0 {
         fnorm = 0.0;

@@ -78,11 +78,7 @@ pub fn amplification_radius(h: f64, zeta: f64) -> f64 {
             m[i][j] = v;
         }
     }
-    nalgebra::Matrix4::from_fn(|i, j| m[i][j])
-        .complex_eigenvalues()
-        .iter()
-        .map(|z| z.norm())
-        .fold(0.0, f64::max)
+    nalgebra::Matrix4::from_fn(|i, j| m[i][j]).complex_eigenvalues().iter().map(|z| z.norm()).fold(0.0, f64::max)
 }
 
 /// Largest `h = ω·dt` for which the Gear scheme is stable on a damped oscillator of ratio ζ

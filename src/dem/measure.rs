@@ -55,7 +55,9 @@ pub fn elastic_energy(sim: &Simulation) -> f64 {
 pub fn kinetic_energy(sim: &Simulation) -> f64 {
     let h = sim.cell.h();
     let p = &sim.particles;
-    (0..p.len()).map(|i| 0.5 * p.mass[i] * (h * p.s1[i]).norm_squared() + 0.5 * p.inertia[i] * p.th1[i] * p.th1[i]).sum()
+    (0..p.len())
+        .map(|i| 0.5 * p.mass[i] * (h * p.s1[i]).norm_squared() + 0.5 * p.inertia[i] * p.th1[i] * p.th1[i])
+        .sum()
 }
 
 /// Per-disc count of force-carrying contacts.
@@ -125,12 +127,8 @@ pub fn measure(sim: &Simulation) -> Measure {
     let min_c = if sim.law.mu > 0.0 { 2 } else { 3 };
     let ratt = rattlers(sim, min_c);
     let n_ratt = ratt.iter().filter(|&&r| r).count();
-    let nc_nr = sim
-        .nlist
-        .pairs
-        .iter()
-        .filter(|pr| pr.fnorm > 0.0 && !ratt[pr.i as usize] && !ratt[pr.j as usize])
-        .count();
+    let nc_nr =
+        sim.nlist.pairs.iter().filter(|pr| pr.fnorm > 0.0 && !ratt[pr.i as usize] && !ratt[pr.j as usize]).count();
     let z = if n > n_ratt { 2.0 * nc_nr as f64 / (n - n_ratt) as f64 } else { 0.0 };
     let z_all = 2.0 * nc as f64 / n.max(1) as f64;
     let (mut fsum, mut fc) = (0.0, 0.0);

@@ -87,7 +87,9 @@ impl NeighbourList {
             let fy = s.y.floor();
             if fx != 0.0 || fy != 0.0 {
                 if fx.abs() > 1e6 || fy.abs() > 1e6 {
-                    return Err(Error::Runtime(format!("disc {k} left the cell by {fx},{fy} periods in one rebuild interval")));
+                    return Err(Error::Runtime(format!(
+                        "disc {k} left the cell by {fx},{fy} periods in one rebuild interval"
+                    )));
                 }
                 s.x -= fx;
                 s.y -= fy;
@@ -190,7 +192,14 @@ impl NeighbourList {
                                 let d = h * ds;
                                 let reach = p.radius[i] + p.radius[j] + skin;
                                 if d.norm_squared() < reach * reach {
-                                    let mut pr = Pair { i: iu, j: ju, image: [kx, ky], cn: law.cn(p.mass[i], p.mass[j]), ft: 0.0, fnorm: 0.0 };
+                                    let mut pr = Pair {
+                                        i: iu,
+                                        j: ju,
+                                        image: [kx, ky],
+                                        cn: law.cn(p.mass[i], p.mass[j]),
+                                        ft: 0.0,
+                                        fnorm: 0.0,
+                                    };
                                     if let Ok(pos) = ws.carried.binary_search_by_key(&pr.key(), |q| q.key()) {
                                         pr.ft = ws.carried[pos].ft;
                                         pr.fnorm = ws.carried[pos].fnorm;

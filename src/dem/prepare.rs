@@ -72,7 +72,14 @@ pub struct PrepSpec {
 
 impl Default for PrepSpec {
     fn default() -> Self {
-        PrepSpec { sigma0: 1.0, mu_prep: 0.0, inertial: 1e-2, servo_gain: 1.0, switch_fraction: 0.1, equilibrium: Equilibrium::default() }
+        PrepSpec {
+            sigma0: 1.0,
+            mu_prep: 0.0,
+            inertial: 1e-2,
+            servo_gain: 1.0,
+            switch_fraction: 0.1,
+            equilibrium: Equilibrium::default(),
+        }
     }
 }
 
@@ -233,7 +240,13 @@ pub fn equilibrate(sim: &mut Simulation, eq: &Equilibrium, sigma0: f64, bar: Opt
 /// Prepares a dense packing: gas → compaction at inertial number `prep.inertial` until
 /// p ≥ `switch_fraction`·σ0 → isotropic servo to σ0 until equilibrium. The cell is then
 /// rebased (F = I) and the friction set to `law.mu`.
-pub fn prepare(sample: &SampleSpec, law: &LawSpec, prep: &PrepSpec, num: &Numerics, bar: Option<&ProgressBar>) -> Result<(Simulation, PrepReport)> {
+pub fn prepare(
+    sample: &SampleSpec,
+    law: &LawSpec,
+    prep: &PrepSpec,
+    num: &Numerics,
+    bar: Option<&ProgressBar>,
+) -> Result<(Simulation, PrepReport)> {
     let t0 = std::time::Instant::now();
     let (particles, cell) = random_gas(sample)?;
     let claw = law.law(prep.sigma0, prep.mu_prep);

@@ -86,7 +86,13 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
                 let (si, sj) = (p.s[c.i as usize], p.s[c.j as usize]);
                 let sh = |s: Vec2| [s.x.floor() as i32, s.y.floor() as i32];
                 let (a, b) = (sh(si), sh(sj));
-                LabContact { i: c.i, j: c.j, image: [c.image[0] + b[0] - a[0], c.image[1] + b[1] - a[1]], fn_: c.fnorm, ft: c.ft }
+                LabContact {
+                    i: c.i,
+                    j: c.j,
+                    image: [c.image[0] + b[0] - a[0], c.image[1] + b[1] - a[1]],
+                    fn_: c.fnorm,
+                    ft: c.ft,
+                }
             })
             .collect(),
     };
@@ -119,7 +125,8 @@ pub fn write(path: &Path, file: &PackingFile) -> Result<()> {
 /// Reads a packing and checks it, returning the state with its cell rebased (F = I).
 pub fn read(path: &Path) -> Result<(Simulation, Summary)> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|e| Error::input(&name, "packing", "(unreadable)", &e.to_string()))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| Error::input(&name, "packing", "(unreadable)", &e.to_string()))?;
     let de = &mut serde_json::Deserializer::from_str(&text);
     let file: PackingFile = serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
@@ -157,7 +164,12 @@ fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
     }
     for (field, len) in cols {
         if len != n {
-            return Err(Error::input(file, field, format!("length {len}"), &format!("must have {n} entries like radius")));
+            return Err(Error::input(
+                file,
+                field,
+                format!("length {len}"),
+                &format!("must have {n} entries like radius"),
+            ));
         }
     }
     for i in 0..n {
@@ -168,7 +180,12 @@ fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
         }
         for (field, v) in [("s", p.s[i]), ("s1", p.s1[i]), ("s2", p.s2[i]), ("s3", p.s3[i])] {
             if !(v.x.is_finite() && v.y.is_finite()) {
-                return Err(Error::input(file, &format!("state.particles.{field}[{i}]"), format!("{:?}", [v.x, v.y]), "must be finite"));
+                return Err(Error::input(
+                    file,
+                    &format!("state.particles.{field}[{i}]"),
+                    format!("{:?}", [v.x, v.y]),
+                    "must be finite",
+                ));
             }
         }
         for (field, v) in [("th", p.th[i]), ("th1", p.th1[i]), ("th2", p.th2[i]), ("th3", p.th3[i])] {
@@ -179,7 +196,12 @@ fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
     }
     let h = sim.cell.h();
     if !(h.iter().all(|v| v.is_finite()) && h.determinant().abs() > 0.0) {
-        return Err(Error::input(file, "state.cell", format!("{:?}", flat(&h)), "cell matrix must be finite and non-singular"));
+        return Err(Error::input(
+            file,
+            "state.cell",
+            format!("{:?}", flat(&h)),
+            "cell matrix must be finite and non-singular",
+        ));
     }
     let law = &sim.law;
     for (field, v, ok) in [
@@ -195,8 +217,14 @@ fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
         }
     }
     for (k, pr) in sim.nlist.pairs.iter().enumerate() {
-        if pr.i as usize >= n || pr.j as usize >= n || !pr.ft.is_finite() || !pr.fnorm.is_finite() || !pr.cn.is_finite() {
-            return Err(Error::input(file, &format!("state.nlist.pairs[{k}]"), format!("{pr:?}"), "index out of range or non-finite"));
+        if pr.i as usize >= n || pr.j as usize >= n || !pr.ft.is_finite() || !pr.fnorm.is_finite() || !pr.cn.is_finite()
+        {
+            return Err(Error::input(
+                file,
+                &format!("state.nlist.pairs[{k}]"),
+                format!("{pr:?}"),
+                "index out of range or non-finite",
+            ));
         }
     }
     Ok(())

@@ -72,7 +72,8 @@ impl Scene {
     /// Reads and validates a scene file.
     pub fn read(path: &Path) -> Result<Scene> {
         let name = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::input(&name, "(file)", "(unreadable)", &e.to_string()))?;
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::input(&name, "(file)", "(unreadable)", &e.to_string()))?;
         let mut scene = Self::parse(&text, &name)?;
         if let Some(p) = &scene.packing {
             if p.is_relative() {
@@ -88,7 +89,11 @@ impl Scene {
         let scene: Scene = serde_path_to_error::deserialize(de).map_err(|e| {
             let field = e.path().to_string();
             let inner = e.into_inner();
-            let value = if inner.is_eof() || inner.is_syntax() { "(malformed JSON)".to_string() } else { "(see reason)".to_string() };
+            let value = if inner.is_eof() || inner.is_syntax() {
+                "(malformed JSON)".to_string()
+            } else {
+                "(see reason)".to_string()
+            };
             Error::input(name, if field == "." { "(document)" } else { &field }, value, &inner.to_string())
         })?;
         scene.validate(name)?;
@@ -133,7 +138,10 @@ impl Scene {
                 file,
                 "numerics.dt_factor",
                 n.dt_factor,
-                &format!("must be in (0, {limit:.4}]: beyond it Gear PC3 is unstable for two discs at damping ratio {}", c.damping_ratio),
+                &format!(
+                    "must be in (0, {limit:.4}]: beyond it Gear PC3 is unstable for two discs at damping ratio {}",
+                    c.damping_ratio
+                ),
             ));
         }
         chk("numerics.skin", n.skin, 0.0, 10.0, true)?;
@@ -152,7 +160,12 @@ impl Scene {
         check_equilibrium(&l.equilibrium, "loading.equilibrium", file)?;
         let spec = self.path_spec();
         if !(crate::rev::path::strain_rate_per_alpha(&spec.g0, &spec.comps) > 0.0) {
-            return Err(Error::input(file, "loading.g0", format!("{:?}", l.g0), "no strain-controlled component has a rate"));
+            return Err(Error::input(
+                file,
+                "loading.g0",
+                format!("{:?}", l.g0),
+                "no strain-controlled component has a rate",
+            ));
         }
         Ok(())
     }

@@ -26,7 +26,10 @@ pub fn measure(sizes: &[u32], steps: u64) -> Result<Vec<BenchRow>> {
     let mut rows = Vec::new();
     for &n in sizes {
         let sample = SampleSpec { n, ..SampleSpec::default() };
-        let prep = PrepSpec { equilibrium: Equilibrium { unbalanced: 1e-2, stress: 1e-2, ..Equilibrium::default() }, ..PrepSpec::default() };
+        let prep = PrepSpec {
+            equilibrium: Equilibrium { unbalanced: 1e-2, stress: 1e-2, ..Equilibrium::default() },
+            ..PrepSpec::default()
+        };
         let (mut sim, _) = prepare(&sample, &LawSpec::default(), &prep, &Numerics::default(), None)?;
         let scene_default = LoadingSpec::default();
         let spec = crate::io::scene::Scene { loading: scene_default, ..Default::default() }.path_spec();
@@ -74,7 +77,10 @@ pub fn run(sizes: &[u32], steps: u64, json: bool) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
     } else {
         println!("biaxial stage, one thread ({} steps each):", steps);
-        println!("{:>6} {:>10} {:>12} {:>12} {:>8}  predict/neigh/forces/correct/control", "N", "contacts", "ns/p-step", "ns/c-step", "builds");
+        println!(
+            "{:>6} {:>10} {:>12} {:>12} {:>8}  predict/neigh/forces/correct/control",
+            "N", "contacts", "ns/p-step", "ns/c-step", "builds"
+        );
         for r in &rows {
             let sh: Vec<String> = r.stage_share.iter().map(|x| format!("{:.0}%", 100.0 * x)).collect();
             println!(

@@ -1,6 +1,6 @@
 //! The REV as a material point: loading paths and scene runs; the tangent, the acoustic
 //! tensor and the `Material` interface build on these.
 
-pub mod path;
 pub mod bench;
+pub mod path;
 pub mod run;

@@ -51,7 +51,9 @@ pub fn strain_rate_per_alpha(g0: &Mat2, comps: &[Comp; 4]) -> f64 {
 pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> {
     let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
     if !(per_alpha > 0.0) {
-        return Err(Error::Runtime("the path has no strain-controlled rate: G0 vanishes on its strain components".into()));
+        return Err(Error::Runtime(
+            "the path has no strain-controlled rate: G0 vanishes on its strain components".into(),
+        ));
     }
     let t_ref = (sim.particles.mean_mass() / spec.sigma0).sqrt();
     let alpha_rate = spec.inertial / t_ref / per_alpha;

@@ -75,7 +75,10 @@ pub fn run_scene(scene: &Scene, out: &Path, bar: Option<&ProgressBar>) -> Result
     )?;
     let secs = t0.elapsed().as_secs_f64();
     let steps = sim.step - step0;
-    packing::write(&out.join("final.json"), &packing::to_file(&sim, scene.preparation.sigma0, "final state of the path"))?;
+    packing::write(
+        &out.join("final.json"),
+        &packing::to_file(&sim, scene.preparation.sigma0, "final state of the path"),
+    )?;
     Ok(RunSummary {
         n: sim.n(),
         prep,

@@ -1,0 +1,54 @@
+//! Shared builders for the physics tests.
+#![allow(dead_code)]
+
+use femxdem::dem::{Cell, ContactLaw, Particles, Simulation};
+use femxdem::math::{Mat2, Vec2};
+
+pub fn law(kn: f64, zeta: f64, mu: f64, clip: bool) -> ContactLaw {
+    ContactLaw { kn, kt: kn, zeta, mu, clip_tension: clip }
+}
+
+/// Discs at lab positions `x` with lab velocities `v` in a square periodic cell of side `side`.
+pub fn discs(radius: Vec<f64>, x: &[Vec2], v: &[Vec2], side: f64, law: ContactLaw, dt: f64) -> Simulation {
+    let s = x.iter().map(|p| p / side).collect();
+    let mut p = Particles::new(radius, s, 1.0);
+    for (i, vi) in v.iter().enumerate() {
+        p.s1[i] = vi / side;
+    }
+    Simulation::new(p, Cell::new(Mat2::identity() * side), law, dt, 0.1)
+}
+
+/// Lab position and velocity of disc `i`.
+pub fn lab(sim: &Simulation, i: usize) -> (Vec2, Vec2) {
+    let h = sim.cell.h();
+    (h * sim.particles.s[i], sim.cell.hdot() * sim.particles.s[i] + h * sim.particles.s1[i])
+}
+
+/// A prepared dense 2D packing of `n` discs (default scene parameters, fixed seed).
+pub fn dense(n: u32, seed: u64) -> Simulation {
+    use femxdem::dem::prepare::*;
+    let sample = SampleSpec { n, seed, ..SampleSpec::default() };
+    let prep = PrepSpec {
+        equilibrium: Equilibrium { unbalanced: 1e-3, stress: 1e-2, ..Equilibrium::default() },
+        ..PrepSpec::default()
+    };
+    prepare(&sample, &LawSpec::default(), &prep, &Numerics::default(), None).expect("preparation").0
+}
+
+/// Equal discs of radius `r` on a triangular lattice of spacing `a` (bonds at 0°, 60°, 120°),
+/// `nx` × `ny` sites (`ny` even) in a rectangular periodic cell, at rest.
+pub fn triangular(nx: usize, ny: usize, a: f64, r: f64, law: ContactLaw, c: f64) -> Simulation {
+    let (lx, ly) = (nx as f64 * a, ny as f64 * a * 3f64.sqrt() / 2.0);
+    let mut s = Vec::new();
+    for row in 0..ny {
+        for col in 0..nx {
+            let x = (col as f64 + 0.5 * (row % 2) as f64 + 0.25) * a;
+            let y = (row as f64 + 0.5) * a * 3f64.sqrt() / 2.0;
+            s.push(Vec2::new(x / lx, y / ly));
+        }
+    }
+    let n = s.len();
+    let p = Particles::new(vec![r; n], s, 1.0);
+    let dt = c * (p.min_mass() / law.kn).sqrt();
+    Simulation::new(p, Cell::new(Mat2::new(lx, 0.0, 0.0, ly)), law, dt, 0.1 * a)
+}

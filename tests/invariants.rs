@@ -1,0 +1,256 @@
+//! Invariants of the assembly: energy conservation, objectivity under rigid rotation,
+//! periodic-image invariance, and the neighbour search against brute force.
+
+mod common;
+use common::*;
+use femxdem::dem::measure::{elastic_energy, kinetic_energy};
+use femxdem::dem::prepare::time_step;
+use femxdem::dem::Simulation;
+use femxdem::math::{rotation, Mat2, Vec2};
+use rand::{Rng, SeedableRng};
+
+/// The dense packing with ζ = 0, μ = 0, given random fluctuating velocities, at fixed cell.
+fn conservative(base: &Simulation, c: f64) -> Simulation {
+    let mut sim = base.clone();
+    sim.law.zeta = 0.0;
+    sim.law.mu = 0.0;
+    sim.dt = time_step(&sim.particles, &sim.law, c);
+    sim.refresh_dashpots();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let hinv = sim.cell.h().try_inverse().unwrap();
+    for i in 0..sim.n() {
+        let v = Vec2::new(rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5) * 0.01;
+        sim.particles.s1[i] = hinv * v;
+        sim.particles.s2[i] = Vec2::zeros();
+        sim.particles.s3[i] = Vec2::zeros();
+        sim.particles.th1[i] = 0.0;
+    }
+    sim.invalidate_neighbours();
+    sim
+}
+
+/// Largest relative deviation of E = kinetic + elastic over a run of duration `t_end`.
+fn energy_drift(base: &Simulation, c: f64, t_end: f64) -> f64 {
+    let mut sim = conservative(base, c);
+    sim.step().unwrap();
+    let e0 = kinetic_energy(&sim) + elastic_energy(&sim);
+    let mut worst = 0.0f64;
+    let steps = (t_end / sim.dt).ceil() as u64;
+    for _ in 0..steps {
+        sim.step().unwrap();
+        let e = kinetic_energy(&sim) + elastic_energy(&sim);
+        worst = worst.max((e - e0).abs() / e0);
+    }
+    worst
+}
+
+/// Smooth case (a pre-compressed triangular lattice, no contact opens or closes): Gear PC3
+/// conserves energy to O(dt⁵) here, so halving dt must cut the drift by more than 16
+/// (32 in theory); over 20 time units at c = 0.08 the bound is |ΔE|/E < 1e-6.
+#[test]
+fn energy_drift_of_a_smooth_lattice_is_fifth_order() {
+    let base = triangular(8, 8, 0.99, 0.5, law(1000.0, 0.0, 0.0, true), 0.08);
+    let d: Vec<f64> = [0.16, 0.08, 0.04].iter().map(|&c| energy_drift(&base, c, 20.0)).collect();
+    eprintln!(
+        "lattice: max |dE|/E0 = {:.3e} (c=0.16), {:.3e} (c=0.08), {:.3e} (c=0.04); ratios {:.1}, {:.1}",
+        d[0],
+        d[1],
+        d[2],
+        d[0] / d[1],
+        d[1] / d[2]
+    );
+    assert!(d[1] < 1e-6, "drift {}", d[1]);
+    assert!(d[0] / d[1] > 16.0 && d[1] / d[2] > 16.0, "{d:?}");
+}
+
+/// Dense disordered assembly (ζ = 0, μ = 0): contacts open and close, and each event's kink in
+/// the force costs the scheme orders; the drift is then O(dt³). Bound at the default c = 0.08:
+/// |ΔE|/E < 1e-5 over 20 time units; halving dt must cut it by more than 4 (8 in theory).
+#[test]
+fn energy_drift_of_a_dense_assembly_is_bounded_and_falls_with_dt() {
+    let base = dense(256, 3);
+    let d1 = energy_drift(&base, 0.08, 20.0);
+    let d2 = energy_drift(&base, 0.04, 20.0);
+    eprintln!("dense assembly: max |dE|/E0 = {d1:.3e} (c=0.08), {d2:.3e} (c=0.04); ratio {:.1}", d1 / d2);
+    assert!(d1 < 1e-5, "drift {d1}");
+    assert!(d1 / d2 > 4.0, "drift does not fall with dt: {d1} {d2}");
+}
+
+/// A dense sample part-way along the biaxial path (so springs, spins and dashpots are active).
+fn loaded(n: u32) -> Simulation {
+    let mut sim = dense(n, 5);
+    let mut c = femxdem::dem::Control::hold(sim.cell.f);
+    c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
+    c.alpha_rate = 0.02;
+    sim.control = c;
+    let s = sim.stress;
+    sim.control.rates(&mut sim.cell, &s);
+    for _ in 0..3000 {
+        sim.step().unwrap();
+    }
+    sim
+}
+
+fn rel(a: &Mat2, b: &Mat2) -> f64 {
+    (a - b).norm() / b.norm()
+}
+
+/// Rotating the whole cell rigidly, H' = R·H (F' = R F Rᵀ, h0' = R h0, G0' = R G0 Rᵀ), gives
+/// σ' = R σ Rᵀ along the continued path.
+#[test]
+fn objectivity_under_rigid_rotation() {
+    let a = loaded(200);
+    let r = rotation(0.7);
+    let mut b = a.clone();
+    b.cell.h0 = r * a.cell.h0;
+    b.cell.f = r * a.cell.f * r.transpose();
+    b.cell.fdot = r * a.cell.fdot * r.transpose();
+    b.control.f_start = r * a.control.f_start * r.transpose();
+    b.control.g0 = r * a.control.g0 * r.transpose();
+    b.nlist.h_ref = r * a.nlist.h_ref;
+    let (mut a, mut b) = (a, b);
+    for _ in 0..2000 {
+        a.step().unwrap();
+        b.step().unwrap();
+    }
+    let expect = r * a.stress * r.transpose();
+    let e = rel(&b.stress, &expect);
+    eprintln!("objectivity: |sigma' - R sigma R^T|/|sigma| = {e:.2e}");
+    assert!(e < 1e-9, "{e}");
+    assert!(a.nlist.builds == b.nlist.builds);
+}
+
+/// Moving every grain by its own lattice vector (s_i → s_i + k_i, pair images re-keyed)
+/// changes nothing; a common arbitrary translation changes nothing either.
+#[test]
+fn periodic_image_invariance() {
+    let a = loaded(200);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut b = a.clone();
+    let shifts: Vec<[i32; 2]> = (0..a.n()).map(|_| [rng.gen_range(-2..=2), rng.gen_range(-2..=2)]).collect();
+    for (s, k) in b.particles.s.iter_mut().zip(&shifts) {
+        *s += Vec2::new(k[0] as f64, k[1] as f64);
+    }
+    for p in &mut b.nlist.pairs {
+        let (ki, kj) = (shifts[p.i as usize], shifts[p.j as usize]);
+        p.image = [p.image[0] + ki[0] - kj[0], p.image[1] + ki[1] - kj[1]];
+    }
+    let mut c = a.clone();
+    let t = Vec2::new(0.3141, -0.2718);
+    for s in c.particles.s.iter_mut() {
+        *s += t;
+    }
+    let (mut a, mut b, mut c) = (a, b, c);
+    for sim in [&mut a, &mut b, &mut c] {
+        sim.invalidate_neighbours();
+    }
+    for _ in 0..2000 {
+        a.step().unwrap();
+        b.step().unwrap();
+        c.step().unwrap();
+    }
+    let (eb, ec) = (rel(&b.stress, &a.stress), rel(&c.stress, &a.stress));
+    eprintln!("periodicity: lattice shifts {eb:.2e}, common translation {ec:.2e}");
+    assert!(eb < 1e-9 && ec < 1e-9, "{eb} {ec}");
+}
+
+/// Touching pairs by brute force over all pairs and images |k| ≤ 3.
+fn brute_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
+    let h = sim.cell.h();
+    let p = &sim.particles;
+    let mut out = Vec::new();
+    for i in 0..p.len() {
+        for j in i..p.len() {
+            for kx in -3..=3 {
+                for ky in -3..=3 {
+                    if i == j && (ky, kx) <= (0, 0) {
+                        continue;
+                    }
+                    let d = h * (p.s[j] + Vec2::new(kx as f64, ky as f64) - p.s[i]);
+                    if d.norm() < p.radius[i] + p.radius[j] {
+                        out.push((i as u32, j as u32, [kx, ky]));
+                    }
+                }
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn listed_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
+    let h = sim.cell.h();
+    let p = &sim.particles;
+    let mut out: Vec<_> = sim
+        .nlist
+        .pairs
+        .iter()
+        .filter(|q| {
+            let d = h * (p.s[q.j as usize] + Vec2::new(q.image[0] as f64, q.image[1] as f64) - p.s[q.i as usize]);
+            d.norm() < p.radius[q.i as usize] + p.radius[q.j as usize]
+        })
+        .map(|q| (q.i, q.j, q.image))
+        .collect();
+    out.sort();
+    out
+}
+
+/// The cell-list search finds exactly the touching pairs of a brute-force O(N²) search, for
+/// shear up to γ = 1.5, stretch, and radius ratios up to 10 (the largest a scene allows); and
+/// between rebuilds the Verlet criterion never lets a touching pair be missed.
+#[test]
+fn neighbour_search_matches_brute_force_under_shear_and_polydispersity() {
+    use femxdem::dem::neighbours::{BinScratch, NeighbourList};
+    use femxdem::dem::{Cell, Particles};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    for &ratio in &[1.0, 2.5, 10.0] {
+        for &gamma in &[0.0, 0.5, 1.0, 1.5] {
+            let n = 150;
+            let rmin = 1.0 / (1.0 + ratio);
+            let radius: Vec<f64> = (0..n).map(|_| rmin + rmin * (ratio - 1.0) * rng.gen::<f64>()).collect();
+            let s: Vec<Vec2> = (0..n).map(|_| Vec2::new(rng.gen(), rng.gen())).collect();
+            let side =
+                (radius.iter().map(|r| std::f64::consts::PI * r * r).sum::<f64>() / 0.8).sqrt().max(6.0 * rmin * ratio);
+            let mut sim = Simulation::new(
+                Particles::new(radius, s, 1.0),
+                Cell::new(Mat2::identity() * side),
+                law(1000.0, 0.0, 0.5, true),
+                1e-3,
+                0.1,
+            );
+            sim.cell.f = Mat2::new(1.1, gamma, 0.0, 0.95);
+            let law = sim.law;
+            let mut nl = NeighbourList::new(0.2);
+            let mut ws = BinScratch::default();
+            let h = sim.cell.h();
+            nl.rebuild(&mut sim.particles, &h, &law, &mut ws).unwrap();
+            sim.nlist = nl;
+            assert_eq!(listed_touching(&sim), brute_touching(&sim), "ratio {ratio} gamma {gamma}");
+            // Drift the configuration while the criterion says the list is valid.
+            let mut moved = 0;
+            for _ in 0..400 {
+                sim.cell.f[(0, 1)] += 2e-4;
+                sim.cell.f[(1, 1)] -= 1e-4;
+                for s in sim.particles.s.iter_mut() {
+                    *s += Vec2::new(rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5) * 2e-4;
+                }
+                let max_ds2 = sim
+                    .particles
+                    .s
+                    .iter()
+                    .zip(&sim.nlist.s_ref)
+                    .map(|(a, b)| (a - b).norm_squared())
+                    .fold(0.0, f64::max);
+                let h = sim.cell.h();
+                if sim.nlist.needs_rebuild(&h, max_ds2, sim.particles.max_radius()) {
+                    let law = sim.law;
+                    sim.nlist.rebuild(&mut sim.particles, &h, &law, &mut ws).unwrap();
+                } else {
+                    moved += 1;
+                }
+                assert_eq!(listed_touching(&sim), brute_touching(&sim), "ratio {ratio} gamma {gamma} after drift");
+            }
+            assert!(moved > 10, "the drift must be tested between rebuilds");
+        }
+    }
+}
