@@ -6,7 +6,7 @@ use thiserror::Error;
 #[derive(Debug, Error)]
 pub enum Error {
     /// Invalid input: a field has a value outside its allowed range, or the file is not valid.
-    #[error("invalid input: {file}: field `{field}` = {value}: {reason}")]
+    #[error("invalid input: {file}: field `{field}`{}: {reason}", if value.is_empty() { String::new() } else { format!(" = {value}") })]
     Input { file: String, field: String, value: String, reason: String },
     /// A runtime failure, e.g. equilibrium not reached or a non-finite state.
     #[error("runtime failure: {0}")]

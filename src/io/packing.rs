@@ -130,7 +130,7 @@ pub fn read(path: &Path) -> Result<(Simulation, Summary)> {
     let de = &mut serde_json::Deserializer::from_str(&text);
     let file: PackingFile = serde_path_to_error::deserialize(de).map_err(|e| {
         let field = e.path().to_string();
-        Error::input(&name, &field, "(see reason)", &e.into_inner().to_string())
+        Error::input(&name, &field, "", &e.into_inner().to_string())
     })?;
     if file.format != FORMAT {
         return Err(Error::input(&name, "format", &file.format, &format!("expected \"{FORMAT}\"")));

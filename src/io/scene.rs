@@ -76,9 +76,11 @@ impl Scene {
             std::fs::read_to_string(path).map_err(|e| Error::input(&name, "(file)", "(unreadable)", &e.to_string()))?;
         let mut scene = Self::parse(&text, &name)?;
         if let Some(p) = &scene.packing {
-            if p.is_relative() {
-                scene.packing = Some(path.parent().unwrap_or(Path::new(".")).join(p));
+            let full = if p.is_relative() { path.parent().unwrap_or(Path::new(".")).join(p) } else { p.clone() };
+            if !full.is_file() {
+                return Err(Error::input(&name, "packing", full.display(), "no such packing file"));
             }
+            scene.packing = Some(full);
         }
         Ok(scene)
     }
@@ -89,12 +91,12 @@ impl Scene {
         let scene: Scene = serde_path_to_error::deserialize(de).map_err(|e| {
             let field = e.path().to_string();
             let inner = e.into_inner();
-            let value = if inner.is_eof() || inner.is_syntax() {
-                "(malformed JSON)".to_string()
+            let reason = if inner.is_eof() || inner.is_syntax() {
+                format!("malformed JSON: {inner}")
             } else {
-                "(see reason)".to_string()
+                inner.to_string()
             };
-            Error::input(name, if field == "." { "(document)" } else { &field }, value, &inner.to_string())
+            Error::input(name, if field == "." { "(document)" } else { &field }, "", &reason)
         })?;
         scene.validate(name)?;
         Ok(scene)

@@ -47,7 +47,7 @@ pub fn strain_rate_per_alpha(g0: &Mat2, comps: &[Comp; 4]) -> f64 {
     (mean + r).abs().max((mean - r).abs())
 }
 
-/// Step counts of a path: total steps and steps between outputs.
+/// Step counts of a path: total steps, steps between outputs, and the adjusted α̇.
 pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> {
     let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
     if !(per_alpha > 0.0) {
@@ -61,8 +61,10 @@ pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> 
     if !(steps.is_finite() && steps <= 1e12) {
         return Err(Error::Runtime(format!("the path needs {steps:e} steps")));
     }
-    let steps = (steps as u64).max(1);
-    let every = ((spec.output_every / (alpha_rate * sim.dt)).round() as u64).clamp(1, steps);
+    // Outputs every α_end/n_out exactly: the step count is a multiple of n_out.
+    let n_out = ((spec.alpha_end / spec.output_every).round() as u64).max(1);
+    let every = ((steps / n_out as f64).ceil() as u64).max(1);
+    let steps = every * n_out;
     // α̇ adjusted so that the last step lands exactly on α_end.
     Ok((steps, every, spec.alpha_end / (steps as f64 * sim.dt)))
 }

@@ -1,0 +1,180 @@
+//! The CLI contract: bad input exits 2 naming the field, path.csv columns and its last row,
+//! reloadable final state, determinism, preparation targets.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_femxdem"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("femxdem-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Each file in examples/bad and the field its error must name.
+const BAD: &[(&str, &str)] = &[
+    ("dense_gas.json", "sample.initial_solid_fraction"),
+    ("fast_loading.json", "loading.inertial_number"),
+    ("missing_packing.json", "packing"),
+    ("misspelt_control.json", "loading.control[0][0]"),
+    ("negative_friction.json", "contact.mu"),
+    ("negative_kappa.json", "contact.kappa"),
+    ("negative_seed.json", "sample.seed"),
+    ("no_strain_rate.json", "loading.g0"),
+    ("number_out_of_range.json", "contact.kappa"),
+    ("output_beyond_end.json", "loading.output_every"),
+    ("string_for_number.json", "sample.n"),
+    ("too_few_discs.json", "sample.n"),
+    ("truncated.json", "malformed JSON"),
+    ("unknown_field.json", "sampel"),
+    ("unknown_nested_field.json", "loading.equilibrium.tolerance"),
+    ("unstable_dt_factor.json", "numerics.dt_factor"),
+    ("zero_sigma0.json", "preparation.sigma0"),
+];
+
+#[test]
+fn every_bad_scene_exits_2_naming_the_field() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/bad");
+    let mut files: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|f| f.ends_with(".json"))
+        .collect();
+    files.sort();
+    let listed: Vec<String> = BAD.iter().map(|(f, _)| f.to_string()).collect();
+    assert_eq!(files, listed, "every file in examples/bad must be in the table, and only those");
+    let out = tmp("bad");
+    for (file, field) in BAD {
+        let o = bin().arg("rev").arg(dir.join(file)).arg("--out").arg(&out).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{file}: {err}");
+        assert!(err.contains(field), "{file}: message does not name `{field}`: {err}");
+        assert!(err.contains(file), "{file}: message does not name the file: {err}");
+        assert!(!err.contains("panicked"), "{file}: {err}");
+    }
+}
+
+#[test]
+fn bad_command_line_values_exit_2() {
+    let out = tmp("badargs");
+    for args in [
+        vec!["prepare", "--n", "0", "--out"],
+        vec!["prepare", "--n", "100", "--kappa", "-5", "--out"],
+        vec!["prepare", "--n", "100", "--dt-factor", "3", "--out"],
+        vec!["prepare", "--n", "many", "--out"],
+    ] {
+        let o = bin().args(&args).arg(out.join("p.json")).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    }
+}
+
+#[test]
+fn help_documents_every_option_with_defaults() {
+    for sub in ["prepare", "rev", "demo", "bench"] {
+        let o = bin().args([sub, "--help"]).output().unwrap();
+        assert!(o.status.success());
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert!(text.contains("Usage"), "{sub}");
+        if sub != "rev" {
+            assert!(text.contains("[default:"), "{sub} --help shows no defaults: {text}");
+        }
+    }
+}
+
+fn small_scene(dir: &Path, seed: u64, packing: Option<&Path>) -> PathBuf {
+    let mut v: serde_json::Value = serde_json::from_str(include_str!("../examples/biaxial_isochoric_400.json")).unwrap();
+    v["sample"]["n"] = 100.into();
+    v["sample"]["seed"] = seed.into();
+    v["loading"]["alpha_end"] = 0.05.into();
+    v["loading"]["output_every"] = 0.01.into();
+    v["loading"]["inertial_number"] = 5e-3.into();
+    if let Some(p) = packing {
+        v["packing"] = p.to_string_lossy().into_owned().into();
+    }
+    let f = dir.join(format!("scene{seed}{}.json", if packing.is_some() { "p" } else { "" }));
+    std::fs::write(&f, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    f
+}
+
+fn read_csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
+    let text = std::fs::read_to_string(p).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    let rows = lines.map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap()).collect()).collect();
+    (head, rows)
+}
+
+#[test]
+fn rev_writes_the_contract_columns_ends_at_alpha_end_and_reloads() {
+    let dir = tmp("rev");
+    let scene = small_scene(&dir, 4, None);
+    let out = dir.join("a");
+    let o = bin().arg("rev").arg(&scene).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (head, rows) = read_csv(&out.join("path.csv"));
+    let need = "step,time,alpha,F11,F12,F21,F22,sxx,sxy,syx,syy,P11,P12,P21,P22,p,q,q_over_p,z,phi,unbalanced,kinetic";
+    for c in need.split(',') {
+        assert!(head.iter().any(|h| h == c), "missing column {c}");
+    }
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let last = rows.last().unwrap();
+    assert_eq!(last[col("alpha")], 0.05);
+    assert_eq!(last[col("F11")], 1.0 + 0.05 * 0.2);
+    assert_eq!(last[col("F22")], 1.0 - 0.05 * 0.2);
+    assert_eq!(rows.len(), 6, "outputs at alpha = 0, 0.01, ..., 0.05");
+    // P = J σ F⁻ᵀ on the last row.
+    let (f11, f22) = (last[col("F11")], last[col("F22")]);
+    assert!((last[col("P11")] - last[col("sxx")] * f22).abs() < 1e-12 * last[col("sxx")].abs());
+    assert!((last[col("P22")] - last[col("syy")] * f11).abs() < 1e-12 * last[col("syy")].abs());
+    let pp = -(last[col("sxx")] + last[col("syy")]) / 2.0;
+    assert!((last[col("p")] - pp).abs() < 1e-12);
+    // The final state loads again as a packing and continues from it.
+    let again = small_scene(&dir, 4, Some(&out.join("final.json")));
+    let o = bin().arg("rev").arg(&again).arg("--out").arg(dir.join("b")).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (_, rows_b) = read_csv(&dir.join("b/path.csv"));
+    let first_b = &rows_b[0];
+    // Same stress at the start of the continuation as at the end of the first run.
+    for c in ["sxx", "syy", "sxy"] {
+        let (x, y) = (first_b[col(c)], last[col(c)]);
+        assert!((x - y).abs() <= 1e-12 * y.abs().max(1e-12), "{c}: {x} vs {y}");
+    }
+    assert_eq!(first_b[col("F11")], 1.0, "the loaded packing is the new reference");
+}
+
+#[test]
+fn same_seed_same_numbers_other_seed_other_numbers() {
+    let dir = tmp("det");
+    let run = |seed: u64, name: &str| {
+        let scene = small_scene(&dir, seed, None);
+        let o = bin().arg("rev").arg(&scene).arg("--out").arg(dir.join(name)).output().unwrap();
+        assert!(o.status.success());
+        std::fs::read(dir.join(name).join("path.csv")).unwrap()
+    };
+    let a = run(8, "a");
+    let b = run(8, "b");
+    let c = run(9, "c");
+    assert_eq!(a, b, "same seed must give identical output");
+    assert_ne!(a, c);
+}
+
+/// Dense preparation targets of the issue: φ ≥ 0.82 and rattler-free z ≥ 3.8 with μ_prep = 0, κ = 1000.
+#[test]
+fn prepare_reaches_dense_targets() {
+    let dir = tmp("prep");
+    let f = dir.join("p400.json");
+    let o = bin().args(["prepare", "--n", "400", "--seed", "2", "--out"]).arg(&f).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&f).unwrap()).unwrap();
+    let (phi, z) = (v["summary"]["phi"].as_f64().unwrap(), v["summary"]["z"].as_f64().unwrap());
+    let p = v["summary"]["p"].as_f64().unwrap();
+    eprintln!("prepared 400: phi {phi:.4} z {z:.3} p {p:.5}");
+    assert!(phi >= 0.82 && z >= 3.8, "phi {phi} z {z}");
+    assert!((p - 1.0).abs() < 1e-3, "p {p}");
+    assert_eq!(v["lab"]["x"].as_array().unwrap().len(), 400);
+    assert!(!v["lab"]["contacts"].as_array().unwrap().is_empty());
+}
