@@ -11,16 +11,19 @@ pub enum Error {
     /// A runtime failure, e.g. equilibrium not reached or a non-finite state.
     #[error("runtime failure: {0}")]
     Runtime(String),
+    /// A run stopped on request (a chunk limit) after writing its checkpoint.
+    #[error("{0}")]
+    Stopped(String),
     #[error("i/o error on {path}: {source}")]
     Io { path: String, source: std::io::Error },
 }
 
 impl Error {
-    /// Process exit code: 2 for invalid input, 1 for runtime failures.
+    /// Process exit code: 2 for invalid input, 1 for runtime failures (and a requested stop).
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input { .. } => 2,
-            Error::Runtime(_) | Error::Io { .. } => 1,
+            Error::Runtime(_) | Error::Io { .. } | Error::Stopped(_) => 1,
         }
     }
     pub fn input(file: &str, field: &str, value: impl std::fmt::Display, reason: &str) -> Self {

@@ -4,7 +4,7 @@ use clap::{Parser, Subcommand};
 use femxdem::dem::prepare::{prepare, LawSpec, Numerics, PrepSpec, SampleSpec};
 use femxdem::io::packing;
 use femxdem::io::scene::Scene;
-use femxdem::rev::run::run_scene;
+use femxdem::rev::run::{run_scene, RunOptions};
 use femxdem::Result;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
@@ -58,6 +58,17 @@ enum Cmd {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
+        /// Continue an interrupted run from DIR/checkpoint.json (bit for bit); without a
+        /// checkpoint the run starts afresh.
+        #[arg(long)]
+        resume: bool,
+        /// Wall-clock seconds between checkpoints (0: after every output row).
+        #[arg(long = "checkpoint-seconds", default_value_t = 30.0)]
+        checkpoint_seconds: f64,
+        /// Stop with a checkpoint once path.csv holds this many rows (exit code 1), to run
+        /// in chunks; continue with --resume.
+        #[arg(long = "max-rows")]
+        max_rows: Option<usize>,
     },
     /// The main job on embedded defaults: a 400-disc periodic sample, the paper's isochoric
     /// biaxial path F = I + α·diag(0.2, −0.2) to α = 1 at I = 1e-3, into DIR/path.csv.
@@ -119,10 +130,18 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
-        Cmd::Rev { scene, out } => {
+        Cmd::Rev { scene, out, resume, checkpoint_seconds, max_rows } => {
             let sc = Scene::read(&scene)?;
+            if !(checkpoint_seconds.is_finite() && checkpoint_seconds >= 0.0) {
+                return Err(femxdem::Error::input(
+                    "(command line)",
+                    "--checkpoint-seconds",
+                    checkpoint_seconds,
+                    "must be >= 0",
+                ));
+            }
             let b = bar(0);
-            let s = run_scene(&sc, &out, Some(&b))?;
+            let s = run_scene(&sc, &out, RunOptions { resume, checkpoint_seconds, max_rows }, Some(&b))?;
             b.finish_and_clear();
             report(&s, &out);
             Ok(())
@@ -131,7 +150,7 @@ fn run(cli: Cli) -> Result<()> {
             let t0 = std::time::Instant::now();
             let sc = Scene::parse(DEMO_SCENE, "(embedded demo scene)")?;
             let b = bar(0);
-            let s = run_scene(&sc, &out, Some(&b))?;
+            let s = run_scene(&sc, &out, RunOptions::default(), Some(&b))?;
             b.finish_and_clear();
             report(&s, &out);
             println!("demo wall time: {:.1} s", t0.elapsed().as_secs_f64());
@@ -142,6 +161,9 @@ fn run(cli: Cli) -> Result<()> {
 }
 
 fn report(s: &femxdem::rev::run::RunSummary, out: &std::path::Path) {
+    if let Some(k) = s.resumed_at_step {
+        println!("resumed from the checkpoint at step {k}");
+    }
     if let Some(p) = &s.prep {
         println!(
             "prepared: phi = {:.4}, z = {:.3}, z_all = {:.3}, p = {:.5} ({} steps, {:.1} s)",

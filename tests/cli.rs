@@ -86,7 +86,8 @@ fn help_documents_every_option_with_defaults() {
 }
 
 fn small_scene(dir: &Path, seed: u64, packing: Option<&Path>) -> PathBuf {
-    let mut v: serde_json::Value = serde_json::from_str(include_str!("../examples/biaxial_isochoric_400.json")).unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(include_str!("../examples/biaxial_isochoric_400.json")).unwrap();
     v["sample"]["n"] = 100.into();
     v["sample"]["seed"] = seed.into();
     v["loading"]["alpha_end"] = 0.05.into();
@@ -177,4 +178,33 @@ fn prepare_reaches_dense_targets() {
     assert!((p - 1.0).abs() < 1e-3, "p {p}");
     assert_eq!(v["lab"]["x"].as_array().unwrap().len(), 400);
     assert!(!v["lab"]["contacts"].as_array().unwrap().is_empty());
+}
+
+/// A run stopped part-way (with its checkpoint) and resumed gives the same path.csv, byte for
+/// byte, as an uninterrupted run.
+#[test]
+fn stopped_and_resumed_run_equals_uninterrupted_run() {
+    let dir = tmp("resume");
+    let scene = small_scene(&dir, 6, None);
+    let full = dir.join("full");
+    let o = bin().arg("rev").arg(&scene).arg("--out").arg(&full).output().unwrap();
+    assert!(o.status.success());
+    let part = dir.join("part");
+    let o = bin().arg("rev").arg(&scene).arg("--out").arg(&part).args(["--max-rows", "3"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(part.join("checkpoint.json").is_file());
+    let o =
+        bin().arg("rev").arg(&scene).arg("--out").arg(&part).args(["--resume", "--max-rows", "5"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "second chunk: {}", String::from_utf8_lossy(&o.stderr));
+    let o = bin().arg("rev").arg(&scene).arg("--out").arg(&part).arg("--resume").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("resumed from the checkpoint"));
+    assert_eq!(std::fs::read(full.join("path.csv")).unwrap(), std::fs::read(part.join("path.csv")).unwrap());
+    assert!(!part.join("checkpoint.json").exists(), "a finished run removes its checkpoint");
+    // A checkpoint of another scene is refused.
+    let o = bin().arg("rev").arg(&scene).arg("--out").arg(&part).args(["--max-rows", "2"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let other = small_scene(&dir, 7, None);
+    let o = bin().arg("rev").arg(&other).arg("--out").arg(&part).arg("--resume").output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -44,6 +44,8 @@ pub struct NeighbourList {
     pub s_ref: Vec<Vec2>,
     pub h_ref: Mat2,
     pub builds: u64,
+    /// Set when the list must be rebuilt at the next step whatever the displacements.
+    pub stale: bool,
 }
 
 /// Scratch for the rebuild (no persistent meaning).
@@ -64,7 +66,7 @@ impl NeighbourList {
     /// touch: `‖H − H_b‖/σ_min(H_b)·(2R_max + skin) + 2‖H‖·max|δs| ≥ skin`.
     #[inline]
     pub fn needs_rebuild(&self, h: &Mat2, max_ds2: f64, rmax: f64) -> bool {
-        if self.s_ref.is_empty() {
+        if self.stale || self.s_ref.is_empty() {
             return true;
         }
         let (_, smin_b) = singular_values(&self.h_ref);
@@ -216,6 +218,7 @@ impl NeighbourList {
         self.s_ref.extend_from_slice(&p.s);
         self.h_ref = *h;
         self.builds += 1;
+        self.stale = false;
         Ok(())
     }
 }

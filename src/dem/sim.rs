@@ -61,7 +61,7 @@ impl Simulation {
             time: 0.0,
             step: 0,
             stress: Mat2::zeros(),
-            max_ds2: f64::INFINITY,
+            max_ds2: 0.0,
             ws,
             timers: StageTimers::default(),
         }
@@ -93,7 +93,7 @@ impl Simulation {
 
     /// Forces the neighbour list to be rebuilt at the next step.
     pub fn invalidate_neighbours(&mut self) {
-        self.max_ds2 = f64::INFINITY;
+        self.nlist.stale = true;
     }
 
     /// One time step: predict → neighbours (only past the skin) → contact forces → correct

@@ -45,6 +45,32 @@ pub struct PathWriter {
 }
 
 impl PathWriter {
+    /// Re-opens a table for a resumed run, keeping the header and the first `keep` rows;
+    /// returns the writer and the kept rows' `q_over_p` values.
+    pub fn resume(path: &Path, keep: usize) -> Result<(Self, Vec<f64>)> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let mut lines = text.lines();
+        let header = lines.next().unwrap_or_default();
+        if header != COLUMNS.join(",") {
+            return Err(Error::Runtime(format!("{}: header differs from this version's columns", path.display())));
+        }
+        let rows: Vec<&str> = lines.take(keep).collect();
+        if rows.len() < keep {
+            return Err(Error::Runtime(format!(
+                "{}: has {} rows, the checkpoint needs {keep}",
+                path.display(),
+                rows.len()
+            )));
+        }
+        let qp_col = COLUMNS.iter().position(|c| *c == "q_over_p").unwrap_or(0);
+        let qp = rows.iter().filter_map(|r| r.split(',').nth(qp_col)?.parse().ok()).collect();
+        let mut w = Self::create(path)?;
+        for r in rows {
+            w.line(r)?;
+        }
+        Ok((w, qp))
+    }
+
     pub fn create(path: &Path) -> Result<Self> {
         let f = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
         let mut w = PathWriter { out: std::io::BufWriter::new(f), path: path.to_path_buf() };

@@ -18,7 +18,8 @@ pub struct Summary {
     pub z_all: f64,
     pub p: f64,
     pub q: f64,
-    pub unbalanced: f64,
+    /// None when no contact carries force.
+    pub unbalanced: Option<f64>,
     pub n_contacts: usize,
     pub sigma0: f64,
     pub kn: f64,
@@ -103,7 +104,7 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
         z_all: m.z_all,
         p: m.p,
         q: m.q,
-        unbalanced: m.unbalanced,
+        unbalanced: m.unbalanced.is_finite().then_some(m.unbalanced),
         n_contacts: m.n_contacts,
         sigma0,
         kn: sim.law.kn,

@@ -8,6 +8,7 @@ use crate::dem::Simulation;
 use crate::error::{Error, Result};
 use crate::math::Mat2;
 use indicatif::ProgressBar;
+use serde::{Deserialize, Serialize};
 
 /// A loading path.
 #[derive(Clone, Debug)]
@@ -69,14 +70,18 @@ pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> 
     Ok((steps, every, spec.alpha_end / (steps as f64 * sim.dt)))
 }
 
-/// Runs the path from the current state; `on_row(step_index, alpha, measure)` receives the
-/// initial state and every output, the last one at α = α_end exactly.
-pub fn run_path(
-    sim: &mut Simulation,
-    spec: &PathSpec,
-    on_row: &mut dyn FnMut(&Simulation, &Measure) -> Result<()>,
-    bar: Option<&ProgressBar>,
-) -> Result<()> {
+/// Where a path run stands: step `k` of `steps`, an output every `every` steps.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PathCursor {
+    pub k: u64,
+    pub steps: u64,
+    pub every: u64,
+    pub alpha_end: f64,
+}
+
+/// Sets the cell control for the path from the current state (F_start = current F).
+pub fn start_path(sim: &mut Simulation, spec: &PathSpec) -> Result<PathCursor> {
     let (steps, every, alpha_rate) = path_steps(sim, spec)?;
     let t_ref = (sim.particles.mean_mass() / spec.sigma0).sqrt();
     let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
@@ -90,30 +95,59 @@ pub fn run_path(
     sim.control = c;
     let sigma = sim.stress;
     sim.control.rates(&mut sim.cell, &sigma);
-    on_row(sim, &measure(sim))?;
+    Ok(PathCursor { k: 0, steps, every, alpha_end: spec.alpha_end })
+}
+
+/// Brings the REV to equilibrium with the strain-controlled components of F held (the stress
+/// servo keeps acting on the others). Returns the steps taken.
+pub fn relax(sim: &mut Simulation, eq: &Equilibrium, sigma0: f64) -> Result<u64> {
+    let rate = sim.control.alpha_rate;
+    sim.control.alpha_rate = 0.0;
+    let s = sim.stress;
+    sim.control.rates(&mut sim.cell, &s);
+    let n = equilibrate(sim, eq, sigma0, None);
+    sim.control.alpha_rate = rate;
+    let s = sim.stress;
+    sim.control.rates(&mut sim.cell, &s);
+    n
+}
+
+/// Output callback: the state, its measurements and the cursor just after the output.
+pub type OnRow<'a> = dyn FnMut(&Simulation, &Measure, &PathCursor) -> Result<()> + 'a;
+
+/// Advances a started path to its end; `on_row` receives every output, the last one at
+/// α = α_end exactly. A cursor restored with its state continues bit for bit.
+pub fn advance_path(
+    sim: &mut Simulation,
+    spec: &PathSpec,
+    cur: &mut PathCursor,
+    on_row: &mut OnRow,
+    bar: Option<&ProgressBar>,
+) -> Result<()> {
     if let Some(b) = bar {
-        b.set_length(steps);
+        b.set_length(cur.steps);
     }
-    let alpha_end = spec.alpha_end;
-    for k in 1..=steps {
-        let alpha = if k == steps { alpha_end } else { alpha_end * (k as f64 / steps as f64) };
+    while cur.k < cur.steps {
+        cur.k += 1;
+        let k = cur.k;
+        let alpha = if k == cur.steps { cur.alpha_end } else { cur.alpha_end * (k as f64 / cur.steps as f64) };
         sim.step_to(alpha)?;
-        if k % every == 0 || k == steps {
+        if k % cur.every == 0 || k == cur.steps {
             if spec.relax_at_output {
-                let rate = sim.control.alpha_rate;
-                sim.control.alpha_rate = 0.0;
-                let s = sim.stress;
-                sim.control.rates(&mut sim.cell, &s);
-                equilibrate(sim, &spec.equilibrium, spec.sigma0, None)?;
-                sim.control.alpha_rate = rate;
-                let s = sim.stress;
-                sim.control.rates(&mut sim.cell, &s);
+                relax(sim, &spec.equilibrium, spec.sigma0)?;
             }
-            on_row(sim, &measure(sim))?;
+            on_row(sim, &measure(sim), cur)?;
             if let Some(b) = bar {
                 b.set_position(k);
             }
         }
     }
     Ok(())
+}
+
+/// Runs the whole path from the current state, the initial state included as the first row.
+pub fn run_path(sim: &mut Simulation, spec: &PathSpec, on_row: &mut OnRow, bar: Option<&ProgressBar>) -> Result<()> {
+    let mut cur = start_path(sim, spec)?;
+    on_row(sim, &measure(sim), &cur)?;
+    advance_path(sim, spec, &mut cur, on_row, bar)
 }

@@ -1,14 +1,15 @@
 //! Running a scene end to end: packing (prepared or loaded) → path → `path.csv`, `final.json`.
+//! Rows are flushed as they are written, and a checkpoint lets an interrupted run resume.
 
 use crate::dem::prepare::{prepare, time_step, PrepReport};
 use crate::dem::Simulation;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::io::csv::PathWriter;
 use crate::io::packing;
 use crate::io::scene::Scene;
-use crate::rev::path::run_path;
+use crate::rev::path::{advance_path, start_path, PathCursor};
 use indicatif::ProgressBar;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
 
@@ -23,6 +24,38 @@ pub struct RunSummary {
     pub steps: u64,
     pub path_seconds: f64,
     pub ns_per_particle_step: f64,
+    pub resumed_at_step: Option<u64>,
+}
+
+/// How often a run writes `checkpoint.json`.
+#[derive(Clone, Copy, Debug)]
+pub struct RunOptions {
+    pub resume: bool,
+    /// Wall-clock seconds between checkpoints (0: after every output row).
+    pub checkpoint_seconds: f64,
+    /// Stop (with a checkpoint) once `path.csv` holds this many rows: runs in chunks.
+    pub max_rows: Option<usize>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions { resume: false, checkpoint_seconds: 30.0, max_rows: None }
+    }
+}
+
+const CHECKPOINT_FORMAT: &str = "femxdem-checkpoint-1";
+
+/// A resumable point of a run: the scene it belongs to, the path cursor, the rows already in
+/// `path.csv`, and the complete state.
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Checkpoint {
+    format: String,
+    scene: Scene,
+    cursor: PathCursor,
+    rows: usize,
+    prep: Option<PrepReport>,
+    state: Simulation,
 }
 
 /// Prepares the scene's packing, or loads the one it names, with the scene's contact law
@@ -43,33 +76,102 @@ pub fn initial_state(scene: &Scene, bar: Option<&ProgressBar>) -> Result<(Simula
     Ok((sim, rep))
 }
 
-/// Runs a scene into `out`: writes `path.csv` (flushed per row) and `final.json`.
-pub fn run_scene(scene: &Scene, out: &Path, bar: Option<&ProgressBar>) -> Result<RunSummary> {
-    std::fs::create_dir_all(out).map_err(|e| crate::Error::io(out, e))?;
-    let (mut sim, prep) = initial_state(scene, bar)?;
-    if let Some(r) = &prep {
-        packing::write(&out.join("prepared.json"), &packing::to_file(&sim, scene.preparation.sigma0, "prepared"))?;
-        let _ = r;
+fn write_checkpoint(out: &Path, ck: &Checkpoint) -> Result<()> {
+    let tmp = out.join("checkpoint.json.tmp");
+    let s = serde_json::to_string(ck).map_err(|e| Error::Runtime(format!("serialising checkpoint: {e}")))?;
+    std::fs::write(&tmp, s).map_err(|e| Error::io(&tmp, e))?;
+    let dst = out.join("checkpoint.json");
+    std::fs::rename(&tmp, &dst).map_err(|e| Error::io(&dst, e))
+}
+
+fn read_checkpoint(out: &Path, scene: &Scene) -> Result<Option<Checkpoint>> {
+    let f = out.join("checkpoint.json");
+    if !f.is_file() {
+        return Ok(None);
     }
-    let mut w = PathWriter::create(&out.join("path.csv"))?;
+    let name = f.display().to_string();
+    let text = std::fs::read_to_string(&f).map_err(|e| Error::io(&f, e))?;
+    let de = &mut serde_json::Deserializer::from_str(&text);
+    let mut ck: Checkpoint = serde_path_to_error::deserialize(de).map_err(|e| {
+        let field = e.path().to_string();
+        Error::input(&name, &field, "", &e.into_inner().to_string())
+    })?;
+    if ck.format != CHECKPOINT_FORMAT {
+        return Err(Error::input(&name, "format", &ck.format, &format!("expected \"{CHECKPOINT_FORMAT}\"")));
+    }
+    if &ck.scene != scene {
+        return Err(Error::input(&name, "scene", "", "the checkpoint was written for a different scene"));
+    }
+    ck.state.restore_workspace();
+    Ok(Some(ck))
+}
+
+/// Runs a scene into `out`: writes `path.csv` (flushed per row), `final.json`, and
+/// `prepared.json` when it prepared the packing; with `opts.resume`, continues from
+/// `out/checkpoint.json` bit for bit.
+pub fn run_scene(scene: &Scene, out: &Path, opts: RunOptions, bar: Option<&ProgressBar>) -> Result<RunSummary> {
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let spec = scene.path_spec();
-    let (mut peak, mut last_qp, mut last_p) = (f64::NEG_INFINITY, 0.0, 0.0);
+    let resumed = if opts.resume { read_checkpoint(out, scene)? } else { None };
+    let resumed_at = resumed.as_ref().map(|c| c.state.step);
+    let (mut sim, prep, mut cur, mut w, mut rows, mut peak) = match resumed {
+        Some(ck) => {
+            let (w, qp) = PathWriter::resume(&out.join("path.csv"), ck.rows)?;
+            let peak = qp.iter().skip(1).cloned().fold(f64::NEG_INFINITY, f64::max);
+            (ck.state, ck.prep, ck.cursor, w, ck.rows, peak)
+        }
+        None => {
+            let (mut sim, prep) = initial_state(scene, bar)?;
+            if prep.is_some() {
+                packing::write(
+                    &out.join("prepared.json"),
+                    &packing::to_file(&sim, scene.preparation.sigma0, "prepared"),
+                )?;
+            }
+            let cur = start_path(&mut sim, &spec)?;
+            let mut w = PathWriter::create(&out.join("path.csv"))?;
+            w.row(&sim, &crate::dem::measure(&sim))?;
+            (sim, prep, cur, w, 1usize, f64::NEG_INFINITY)
+        }
+    };
+    let (mut last_qp, mut last_p) = (0.0, 0.0);
     let step0 = sim.step;
     let t0 = Instant::now();
+    let mut last_ck = Instant::now();
     if let Some(b) = bar {
-        b.set_position(0);
+        b.set_position(cur.k);
         b.set_message("loading path");
     }
-    run_path(
+    advance_path(
         &mut sim,
         &spec,
-        &mut |s, m| {
-            if s.control.alpha > 0.0 {
-                peak = peak.max(m.q_over_p);
-            }
+        &mut cur,
+        &mut |s, m, c| {
+            peak = peak.max(m.q_over_p);
             last_qp = m.q_over_p;
             last_p = m.p;
-            w.row(s, m)
+            w.row(s, m)?;
+            rows += 1;
+            let stop = opts.max_rows.is_some_and(|m| rows >= m);
+            if c.k < c.steps && (stop || last_ck.elapsed().as_secs_f64() >= opts.checkpoint_seconds) {
+                let ck = Checkpoint {
+                    format: CHECKPOINT_FORMAT.into(),
+                    scene: scene.clone(),
+                    cursor: *c,
+                    rows,
+                    prep: prep.clone(),
+                    state: s.clone(),
+                };
+                write_checkpoint(out, &ck)?;
+                last_ck = Instant::now();
+                if stop {
+                    return Err(Error::Stopped(format!(
+                        "stopped after {rows} rows at step {}; continue with --resume",
+                        s.step
+                    )));
+                }
+            }
+            Ok(())
         },
         bar,
     )?;
@@ -79,6 +181,7 @@ pub fn run_scene(scene: &Scene, out: &Path, bar: Option<&ProgressBar>) -> Result
         &out.join("final.json"),
         &packing::to_file(&sim, scene.preparation.sigma0, "final state of the path"),
     )?;
+    let _ = std::fs::remove_file(out.join("checkpoint.json"));
     Ok(RunSummary {
         n: sim.n(),
         prep,
@@ -88,5 +191,6 @@ pub fn run_scene(scene: &Scene, out: &Path, bar: Option<&ProgressBar>) -> Result
         steps,
         path_seconds: secs,
         ns_per_particle_step: secs * 1e9 / (steps.max(1) as f64 * sim.n() as f64),
+        resumed_at_step: resumed_at,
     })
 }
