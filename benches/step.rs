@@ -1,1 +1,50 @@
-fn main() {}
+//! Criterion benchmark of one DEM step on the biaxial stage (400 and 1024 discs, one thread).
+//! Figures for reports come from `femxdem bench`; this guards the hot loop against regressions.
+
+use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
+use femxdem::dem::prepare::{prepare, Equilibrium, LawSpec, Numerics, PrepSpec, SampleSpec};
+use femxdem::dem::Control;
+use femxdem::math::Mat2;
+
+fn loaded(n: u32) -> femxdem::dem::Simulation {
+    let sample = SampleSpec { n, ..SampleSpec::default() };
+    let prep = PrepSpec {
+        equilibrium: Equilibrium { unbalanced: 1e-2, stress: 1e-2, ..Equilibrium::default() },
+        ..PrepSpec::default()
+    };
+    let (mut sim, _) = prepare(&sample, &LawSpec::default(), &prep, &Numerics::default(), None).expect("prepare");
+    let mut c = Control::hold(sim.cell.f);
+    c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
+    c.alpha_rate = 5.5e-3;
+    sim.control = c;
+    let s = sim.stress;
+    sim.control.rates(&mut sim.cell, &s);
+    for _ in 0..200 {
+        sim.step().expect("step");
+    }
+    sim
+}
+
+fn bench_step(c: &mut Criterion) {
+    for n in [400u32, 1024] {
+        let base = loaded(n);
+        c.bench_function(&format!("step_biaxial_{n}"), |b| {
+            b.iter_batched_ref(
+                || base.clone(),
+                |sim| {
+                    for _ in 0..10 {
+                        sim.step().expect("step");
+                    }
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20);
+    targets = bench_step
+}
+criterion_main!(benches);

@@ -4,6 +4,7 @@
 pub mod dem;
 pub mod error;
 pub mod io;
+pub mod material;
 pub mod math;
 pub mod rev;
 

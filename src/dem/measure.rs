@@ -25,6 +25,8 @@ pub struct Measure {
     pub phi: f64,
     /// Mean |net force| on a disc over mean |contact force| (YADE's unbalancedForce).
     pub unbalanced: f64,
+    /// The same ratio for moments: mean |net torque|/R over mean |contact force|.
+    pub unbalanced_torque: f64,
     /// Kinetic energy of the fluctuating motion, translation + rotation.
     pub kinetic: f64,
     pub n_contacts: usize,
@@ -132,8 +134,10 @@ pub fn measure(sim: &Simulation) -> Measure {
     let z = if n > n_ratt { 2.0 * nc_nr as f64 / (n - n_ratt) as f64 } else { 0.0 };
     let z_all = 2.0 * nc as f64 / n.max(1) as f64;
     let (mut fsum, mut fc) = (0.0, 0.0);
+    let mut tsum = 0.0;
     for i in 0..n {
         fsum += sim.ws.force.get(i).map_or(0.0, |f| f.norm());
+        tsum += sim.ws.torque.get(i).map_or(0.0, |t| t.abs()) / p.radius[i];
     }
     let mut sliding = 0usize;
     for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
@@ -142,7 +146,9 @@ pub fn measure(sim: &Simulation) -> Measure {
             sliding += 1;
         }
     }
-    let unbalanced = if fc > 0.0 { (fsum / n.max(1) as f64) / (fc / nc.max(1) as f64) } else { f64::INFINITY };
+    let fmean = fc / nc.max(1) as f64;
+    let ratio = |sum: f64| if fc > 0.0 { (sum / n.max(1) as f64) / fmean } else { f64::INFINITY };
+    let (unbalanced, unbalanced_torque) = (ratio(fsum), ratio(tsum));
     let pp = pressure(&sigma);
     let q = deviator(&sigma);
     Measure {
@@ -158,6 +164,7 @@ pub fn measure(sim: &Simulation) -> Measure {
         rattlers: n_ratt as f64 / n.max(1) as f64,
         phi: p.solid_area() / area,
         unbalanced,
+        unbalanced_torque,
         kinetic: kinetic_energy(sim),
         n_contacts: nc,
         sliding: if nc > 0 { sliding as f64 / nc as f64 } else { 0.0 },

@@ -35,7 +35,7 @@ impl Default for SampleSpec {
     }
 }
 
-/// When an REV counts as in equilibrium: unbalanced-force ratio ≤ `unbalanced` and, for
+/// When an REV counts as in equilibrium: unbalanced-force and -torque ratios ≤ `unbalanced` and, for
 /// stress-controlled components, `|σ − σ*| ≤ stress·σ0`; tested every `check_every` steps,
 /// for at most `max_steps` steps.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -225,13 +225,13 @@ pub fn equilibrate(sim: &mut Simulation, eq: &Equilibrium, sigma0: f64, bar: Opt
             b.set_message(format!("p={:.4} unbalanced={:.2e} stress err={:.2e}", m.p, m.unbalanced, err));
             b.set_position(sim.step - start);
         }
-        if m.unbalanced <= eq.unbalanced && err <= eq.stress {
+        if m.unbalanced.max(m.unbalanced_torque) <= eq.unbalanced && err <= eq.stress {
             return Ok(sim.step - start);
         }
         if sim.step - start >= eq.max_steps {
             return Err(Error::Runtime(format!(
-                "equilibrium not reached in {} steps (unbalanced {:.3e} > {:.1e} or stress error {:.3e} > {:.1e})",
-                eq.max_steps, m.unbalanced, eq.unbalanced, err, eq.stress
+                "equilibrium not reached in {} steps (unbalanced force {:.3e}, torque {:.3e}, limit {:.1e}; stress error {:.3e}, limit {:.1e})",
+                eq.max_steps, m.unbalanced, m.unbalanced_torque, eq.unbalanced, err, eq.stress
             )));
         }
     }

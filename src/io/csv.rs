@@ -37,6 +37,7 @@ pub const COLUMNS: &[&str] = &[
     "kxy",
     "kyx",
     "kyy",
+    "unbalanced_torque",
 ];
 
 pub struct PathWriter {
@@ -91,6 +92,7 @@ impl PathWriter {
         v.push(m.n_contacts.to_string());
         v.push(fmt(m.sliding));
         v.extend(crate::math::flat(&m.sigma_kin).iter().map(|x| fmt(*x)));
+        v.push(fmt(m.unbalanced_torque));
         self.line(&v.join(","))
     }
 }

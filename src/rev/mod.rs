@@ -2,5 +2,6 @@
 //! tensor and the `Material` interface build on these.
 
 pub mod bench;
+pub mod material;
 pub mod path;
 pub mod run;

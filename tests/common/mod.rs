@@ -52,3 +52,25 @@ pub fn triangular(nx: usize, ny: usize, a: f64, r: f64, law: ContactLaw, c: f64)
     let dt = c * (p.min_mass() / law.kn).sqrt();
     Simulation::new(p, Cell::new(Mat2::new(lx, 0.0, 0.0, ly)), law, dt, 0.1 * a)
 }
+
+/// Bond directions (n, t) of the triangular lattice.
+pub fn bonds() -> [(Vec2, Vec2); 3] {
+    let b = |deg: f64| {
+        let n = Vec2::new(deg.to_radians().cos(), deg.to_radians().sin());
+        (n, Vec2::new(-n.y, n.x))
+    };
+    [b(0.0), b(60.0), b(120.0)]
+}
+
+/// First-order stress increment of the lattice under symmetric strain `e` (formula above).
+pub fn exact_increment(e: &Mat2, kn: f64, kt: f64, a: f64, f0: f64) -> Mat2 {
+    let s0 = 3f64.sqrt() / 2.0 * a * a;
+    let mut d = Mat2::identity() * (1.5 * a * f0 / s0 * e.trace());
+    for (n, t) in bonds() {
+        let en = e * n;
+        let (nn, tn) = (n.dot(&en), t.dot(&en));
+        d -= (n * en.transpose() + t * n.transpose() * tn) * (a * f0 / s0);
+        d += (n * n.transpose() * (kn * nn) + t * n.transpose() * (kt * tn)) * (a * a / s0);
+    }
+    d
+}
