@@ -86,7 +86,10 @@ impl Simulation {
 
     fn rebuild(&mut self) -> Result<()> {
         let h = self.cell.h();
-        self.nlist.rebuild(&mut self.particles, &h, &self.law, &mut self.ws.bins)?;
+        let step = self.step;
+        self.nlist
+            .rebuild(&mut self.particles, &h, &self.law, &mut self.ws.bins)
+            .map_err(|e| Error::Runtime(format!("at step {step}: {e}")))?;
         self.max_ds2 = 0.0;
         Ok(())
     }

@@ -47,7 +47,7 @@ impl Default for LoadingSpec {
             alpha_end: 1.0,
             output_every: 0.01,
             relax_at_output: false,
-            servo_gain: 1.0,
+            servo_gain: 500.0,
             servo_cap: 10.0,
             equilibrium: Equilibrium { unbalanced: 1e-3, stress: 1e-3, check_every: 100, max_steps: 1_000_000 },
         }

@@ -1,0 +1,99 @@
+//! Cell control (stress servo, mixed control) and numerical stability on hard cases.
+
+mod common;
+use common::*;
+use femxdem::dem::measure::measure;
+use femxdem::dem::prepare::{equilibrate, time_step, Equilibrium};
+use femxdem::dem::{Comp, Control};
+use femxdem::math::Mat2;
+
+/// The isotropic servo takes a dense sample from σ0 to 2σ0 and holds it there to the
+/// equilibrium criterion.
+#[test]
+fn stress_servo_reaches_a_new_isotropic_target() {
+    let mut sim = dense(200, 4);
+    let t_ref = (sim.particles.mean_mass() / 1.0f64).sqrt();
+    let mut c = Control::hold(sim.cell.f);
+    c.comps = [Comp::Stress(-2.0), Comp::Strain, Comp::Strain, Comp::Stress(-2.0)];
+    c.gain = 1.0 / t_ref;
+    c.max_rate = 1e-2 / t_ref;
+    c.kn = sim.law.kn;
+    sim.control = c;
+    let s = sim.stress;
+    sim.control.rates(&mut sim.cell, &s);
+    let eq = Equilibrium { unbalanced: 1e-4, stress: 1e-3, check_every: 200, max_steps: 2_000_000 };
+    equilibrate(&mut sim, &eq, 1.0, None).unwrap();
+    let m = measure(&sim);
+    assert!((m.sigma[(0, 0)] + 2.0).abs() <= 1e-3 && (m.sigma[(1, 1)] + 2.0).abs() <= 1e-3, "{}", m.sigma);
+    assert!(m.unbalanced <= 1e-4);
+}
+
+/// Mixed control: F22 compressed at I = 1e-3 while the servo (the loading default gain 500)
+/// holds σxx = −σ0 (drained biaxial): after the start-up, σxx stays within 5% of −σ0 (2% on
+/// average) while σyy doubles and the sample dilates.
+#[test]
+fn mixed_control_holds_the_lateral_stress() {
+    let mut sim = dense(400, 4);
+    let t_ref = (sim.particles.mean_mass() / 1.0f64).sqrt();
+    let mut c = Control::hold(sim.cell.f);
+    c.comps = [Comp::Stress(-1.0), Comp::Strain, Comp::Strain, Comp::Strain];
+    c.g0 = Mat2::new(0.0, 0.0, 0.0, -0.1);
+    let rate = 1e-3 / t_ref;
+    c.alpha_rate = rate / 0.1;
+    c.gain = femxdem::io::scene::LoadingSpec::default().servo_gain / t_ref;
+    c.max_rate = 10.0 * rate;
+    c.kn = sim.law.kn;
+    sim.control = c;
+    let s = sim.stress;
+    sim.control.rates(&mut sim.cell, &s);
+    let (mut worst, mut sum, mut count) = (0.0f64, 0.0, 0.0);
+    for k in 0..60_000 {
+        sim.step().unwrap();
+        if k > 5000 && k % 50 == 0 {
+            let e = (sim.stress[(0, 0)] + 1.0).abs();
+            worst = worst.max(e);
+            sum += e;
+            count += 1.0;
+        }
+    }
+    let m = measure(&sim);
+    eprintln!(
+        "drained: |sxx + 1| worst {worst:.4}, mean {:.4}; final syy = {:.3}, F11 = {:.4}",
+        sum / count,
+        m.sigma[(1, 1)],
+        m.f[(0, 0)]
+    );
+    assert!(worst < 0.05 && sum / count < 0.02, "worst {worst} mean {}", sum / count);
+    assert!(m.sigma[(1, 1)] < -1.5, "the axial stress must grow: {}", m.sigma);
+    assert!(m.f[(0, 0)] > 1.0, "dense samples dilate");
+}
+
+/// The default time-step factor keeps a dense, damped, frictional assembly stable under
+/// loading (the two-disc bound that scenes are checked against is conservative for dense
+/// assemblies: c = 0.5 is still stable here at ζ = 0.7); c = 0.7 blows up, and that surfaces as a runtime error naming the step, not a panic.
+#[test]
+fn default_step_is_stable_and_an_unstable_one_is_reported() {
+    let base = dense(200, 6);
+    let mut ok = base.clone();
+    let mut c = Control::hold(ok.cell.f);
+    c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
+    c.alpha_rate = 0.02;
+    ok.control = c;
+    let s = ok.stress;
+    ok.control.rates(&mut ok.cell, &s);
+    for _ in 0..50_000 {
+        ok.step().unwrap();
+    }
+    assert!(measure(&ok).kinetic < 1.0);
+    let mut bad = base.clone();
+    bad.dt = time_step(&bad.particles, &bad.law, 0.7);
+    let mut err = None;
+    for _ in 0..100_000 {
+        if let Err(e) = bad.step() {
+            err = Some(e.to_string());
+            break;
+        }
+    }
+    let e = err.expect("c = 0.7 at zeta = 0.7 must blow up");
+    assert!(e.starts_with("runtime failure") && e.contains("step"), "{e}");
+}
