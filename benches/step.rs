@@ -2,7 +2,7 @@
 //! Figures for reports come from `femxdem bench`; this guards the hot loop against regressions.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use femxdem::dem::prepare::{prepare, Equilibrium, LawSpec, Numerics, PrepSpec, SampleSpec};
+use femxdem::dem::prepare::{prepare, Equilibrium, PrepSpec, Recipe, SampleSpec};
 use femxdem::dem::Control;
 use femxdem::math::Mat2;
 
@@ -12,7 +12,7 @@ fn loaded(n: u32) -> femxdem::dem::Simulation {
         equilibrium: Equilibrium { unbalanced: 1e-2, stress: 1e-2, ..Equilibrium::default() },
         ..PrepSpec::default()
     };
-    let (mut sim, _) = prepare(&sample, &LawSpec::default(), &prep, &Numerics::default(), None).expect("prepare");
+    let (mut sim, _) = prepare(&Recipe { sample, preparation: prep, ..Recipe::default() }, None).expect("prepare");
     let mut c = Control::hold(sim.cell.f);
     c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
     c.alpha_rate = 5.5e-3;

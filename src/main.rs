@@ -19,6 +19,21 @@ struct Cli {
     cmd: Cmd,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum BoundaryArg {
+    Periodic,
+    Walls,
+}
+
+impl BoundaryArg {
+    fn boundary(self) -> femxdem::dem::Boundary {
+        match self {
+            BoundaryArg::Periodic => femxdem::dem::Boundary::Periodic,
+            BoundaryArg::Walls => femxdem::dem::Boundary::Walls { mu: 0.0 },
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Prepare a dense periodic packing: random gas, isotropic compaction to σ0 with friction
@@ -46,6 +61,9 @@ enum Cmd {
         /// Time-step factor c in dt = c·sqrt(m_min/kn).
         #[arg(long = "dt-factor", default_value_t = 0.08)]
         dt_factor: f64,
+        /// Boundary: a periodic cell, or four rigid frictionless walls.
+        #[arg(long, value_enum, default_value_t = BoundaryArg::Periodic)]
+        boundary: BoundaryArg,
         /// Output packing file (JSON).
         #[arg(long)]
         out: PathBuf,
@@ -102,15 +120,16 @@ fn bar(len: u64) -> ProgressBar {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
-        Cmd::Prepare { n, seed, kappa, mu_prep, mu, damping, dt_factor, out } => {
+        Cmd::Prepare { n, seed, kappa, mu_prep, mu, damping, dt_factor, boundary, out } => {
             let mut scene = Scene::default();
             scene.sample = SampleSpec { n, seed, ..SampleSpec::default() };
             scene.contact = LawSpec { kappa, mu, damping_ratio: damping, ..LawSpec::default() };
             scene.preparation = PrepSpec { mu_prep, ..PrepSpec::default() };
             scene.numerics = Numerics { dt_factor, ..Numerics::default() };
+            scene.boundary = boundary.boundary();
             scene.validate("(command line)")?;
             let b = bar(0);
-            let (sim, rep) = prepare(&scene.sample, &scene.contact, &scene.preparation, &scene.numerics, Some(&b))?;
+            let (sim, rep) = prepare(&scene.recipe(), Some(&b))?;
             b.finish_and_clear();
             packing::write(
                 &out,

@@ -223,7 +223,7 @@ fn neighbour_search_matches_brute_force_under_shear_and_polydispersity() {
             let mut nl = NeighbourList::new(0.2);
             let mut ws = BinScratch::default();
             let h = sim.cell.h();
-            nl.rebuild(&mut sim.particles, &h, &law, &mut ws).unwrap();
+            nl.rebuild::<true>(&mut sim.particles, &h, &law, &mut ws).unwrap();
             sim.nlist = nl;
             assert_eq!(listed_touching(&sim), brute_touching(&sim), "ratio {ratio} gamma {gamma}");
             // Drift the configuration while the criterion says the list is valid.
@@ -244,7 +244,7 @@ fn neighbour_search_matches_brute_force_under_shear_and_polydispersity() {
                 let h = sim.cell.h();
                 if sim.nlist.needs_rebuild(&h, max_ds2, sim.particles.max_radius()) {
                     let law = sim.law;
-                    sim.nlist.rebuild(&mut sim.particles, &h, &law, &mut ws).unwrap();
+                    sim.nlist.rebuild::<true>(&mut sim.particles, &h, &law, &mut ws).unwrap();
                 } else {
                     moved += 1;
                 }

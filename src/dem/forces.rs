@@ -40,8 +40,9 @@ pub fn lab_kinematics(p: &Particles, h: &Mat2, hdot: &Mat2, ws: &mut Workspace) 
 }
 
 /// Contact forces for all pairs; returns `Σ f_i ⊗ l_ij` (force on i, branch i→j).
-/// The branch vector through image `k` is `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`.
-pub fn contact_forces<const CLIP: bool>(
+/// The branch vector through image `k` is `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`;
+/// wall boxes (`PERIODIC = false`) have no images and skip that arithmetic.
+pub fn contact_forces<const CLIP: bool, const PERIODIC: bool>(
     law: &ContactLaw,
     pairs: &mut [Pair],
     p: &Particles,
@@ -58,7 +59,7 @@ pub fn contact_forces<const CLIP: bool>(
     for pr in pairs.iter_mut() {
         let (i, j) = (pr.i as usize, pr.j as usize);
         let (k0, k1) = (pr.image[0] as f64, pr.image[1] as f64);
-        let d = ws.x[j] + a1 * k0 + a2 * k1 - ws.x[i];
+        let d = if PERIODIC { ws.x[j] + a1 * k0 + a2 * k1 - ws.x[i] } else { ws.x[j] - ws.x[i] };
         let (ri, rj) = (p.radius[i], p.radius[j]);
         let rs = ri + rj;
         let dist2 = d.norm_squared();
@@ -70,7 +71,7 @@ pub fn contact_forces<const CLIP: bool>(
         let dist = dist2.sqrt();
         let n = d / dist;
         let t = perp(n);
-        let vrel = ws.v[j] + b1 * k0 + b2 * k1 - ws.v[i];
+        let vrel = if PERIODIC { ws.v[j] + b1 * k0 + b2 * k1 - ws.v[i] } else { ws.v[j] - ws.v[i] };
         let vn = vrel.dot(&n);
         let vt = vrel.dot(&t) - (p.th1[i] * ri + p.th1[j] * rj);
         let pf = pair_force::<CLIP>(law, rs - dist, vn, vt, pr.cn, pr.ft, dt);

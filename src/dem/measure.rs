@@ -12,6 +12,8 @@ pub struct Measure {
     pub sigma: Mat2,
     /// Kinetic stress `−(1/S)Σ m v'⊗v'` of the fluctuating velocities, reported apart.
     pub sigma_kin: Mat2,
+    /// Wall stress `(1/S)Σ f⊗x_c` (wall boxes only): equals σ at equilibrium.
+    pub wall_stress: Option<Mat2>,
     /// First Piola–Kirchhoff `P = J σ F⁻ᵀ`.
     pub piola: Mat2,
     pub p: f64,
@@ -62,7 +64,7 @@ pub fn kinetic_energy(sim: &Simulation) -> f64 {
         .sum()
 }
 
-/// Per-disc count of force-carrying contacts.
+/// Per-disc count of force-carrying disc–disc contacts.
 pub fn contact_counts(sim: &Simulation) -> Vec<u32> {
     let mut c = vec![0u32; sim.n()];
     for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
@@ -72,9 +74,18 @@ pub fn contact_counts(sim: &Simulation) -> Vec<u32> {
     c
 }
 
-/// Rattlers: discs left with fewer than `min_contacts` force-carrying contacts after
-/// iteratively removing rattlers (3 for frictionless discs, 2 for frictional ones in 2D).
-/// O(N + Nc): adjacency in CSR form, then a work-list peel.
+/// Per-disc count of force-carrying wall contacts.
+pub fn wall_counts(sim: &Simulation) -> Vec<u32> {
+    let mut c = vec![0u32; sim.n()];
+    for wp in sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
+        c[wp.i as usize] += 1;
+    }
+    c
+}
+
+/// Rattlers: discs left with fewer than `min_contacts` force-carrying contacts (walls count
+/// as supports) after iteratively removing rattlers (3 for frictionless discs, 2 for
+/// frictional ones in 2D). O(N + Nc): adjacency in CSR form, then a work-list peel.
 pub fn rattlers(sim: &Simulation, min_contacts: u32) -> Vec<bool> {
     let n = sim.n();
     let mut count = contact_counts(sim);
@@ -90,6 +101,9 @@ pub fn rattlers(sim: &Simulation, min_contacts: u32) -> Vec<bool> {
         fill[a] += 1;
         adj[fill[b]] = pr.i;
         fill[b] += 1;
+    }
+    for (c, w) in count.iter_mut().zip(wall_counts(sim)) {
+        *c += w;
     }
     let mut rattler = vec![false; n];
     let mut work: Vec<usize> = (0..n).filter(|&i| count[i] < min_contacts).collect();
@@ -140,13 +154,17 @@ pub fn measure(sim: &Simulation) -> Measure {
         tsum += sim.ws.torque.get(i).map_or(0.0, |t| t.abs()) / p.radius[i];
     }
     let mut sliding = 0usize;
+    for wp in sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
+        fc += (wp.fnorm * wp.fnorm + wp.ft * wp.ft).sqrt();
+    }
+    let nc_all = nc + sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0).count();
     for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
         fc += (pr.fnorm * pr.fnorm + pr.ft * pr.ft).sqrt();
         if sim.law.mu > 0.0 && pr.ft.abs() >= sim.law.mu * pr.fnorm * (1.0 - 1e-12) {
             sliding += 1;
         }
     }
-    let fmean = fc / nc.max(1) as f64;
+    let fmean = fc / nc_all.max(1) as f64;
     let ratio = |sum: f64| if fc > 0.0 { (sum / n.max(1) as f64) / fmean } else { f64::INFINITY };
     let (unbalanced, unbalanced_torque) = (ratio(fsum), ratio(tsum));
     let pp = pressure(&sigma);
@@ -155,6 +173,7 @@ pub fn measure(sim: &Simulation) -> Measure {
         f: sim.cell.f,
         sigma,
         sigma_kin,
+        wall_stress: matches!(sim.boundary, crate::dem::Boundary::Walls { .. }).then_some(sim.wall_stress),
         piola: piola(&sigma, &sim.cell.f),
         p: pp,
         q,

@@ -5,7 +5,7 @@ use super::cell::{Cell, Comp, Control};
 use super::contact::ContactLaw;
 use super::measure::measure;
 use super::particles::Particles;
-use super::sim::Simulation;
+use super::sim::{Boundary, Simulation};
 use crate::error::{Error, Result};
 use crate::math::{Mat2, Vec2};
 use indicatif::ProgressBar;
@@ -137,8 +137,9 @@ pub fn time_step(p: &Particles, law: &ContactLaw, c: f64) -> f64 {
     c * (p.min_mass() / law.kn).sqrt()
 }
 
-/// A random non-overlapping gas in a square periodic cell at solid fraction φ_init.
-pub fn random_gas(spec: &SampleSpec) -> Result<(Particles, Cell)> {
+/// A random non-overlapping gas at solid fraction φ_init, in a square periodic cell or, with
+/// `walls`, inside a square box (no disc crossing a side).
+pub fn random_gas(spec: &SampleSpec, walls: bool) -> Result<(Particles, Cell)> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let n = spec.n as usize;
     let rmin = spec.mean_diameter / (1.0 + spec.radius_ratio);
@@ -156,11 +157,16 @@ pub fn random_gas(spec: &SampleSpec) -> Result<(Particles, Cell)> {
     let mut order: Vec<usize> = (0..n).collect();
     order.sort_by(|&a, &b| radius[b].total_cmp(&radius[a]));
     let mut pos = vec![Vec2::zeros(); n];
-    let wrap = |d: f64| d - side * (d / side).round();
+    let wrap = |d: f64| if walls { d } else { d - side * (d / side).round() };
     for &i in &order {
         let mut placed = false;
         for _ in 0..100_000 {
-            let c = Vec2::new(rng.gen::<f64>() * side, rng.gen::<f64>() * side);
+            let c = if walls {
+                let free = side - 2.0 * radius[i];
+                Vec2::new(radius[i] + rng.gen::<f64>() * free, radius[i] + rng.gen::<f64>() * free)
+            } else {
+                Vec2::new(rng.gen::<f64>() * side, rng.gen::<f64>() * side)
+            };
             let (bx, by) = (((c.x / bw) as usize).min(nb - 1), ((c.y / bw) as usize).min(nb - 1));
             let mut ok = true;
             'scan: for dy in [nb - 1, 0, 1] {
@@ -190,6 +196,16 @@ pub fn random_gas(spec: &SampleSpec) -> Result<(Particles, Cell)> {
     }
     let s = pos.iter().map(|x| x / side).collect();
     Ok((Particles::new(radius, s, spec.density), Cell::new(Mat2::identity() * side)))
+}
+
+/// Everything that defines a prepared sample.
+#[derive(Clone, Debug, Default)]
+pub struct Recipe {
+    pub sample: SampleSpec,
+    pub contact: LawSpec,
+    pub preparation: PrepSpec,
+    pub numerics: Numerics,
+    pub boundary: Boundary,
 }
 
 /// What preparation reached.
@@ -240,20 +256,16 @@ pub fn equilibrate(sim: &mut Simulation, eq: &Equilibrium, sigma0: f64, bar: Opt
 /// Prepares a dense packing: gas → compaction at inertial number `prep.inertial` until
 /// p ≥ `switch_fraction`·σ0 → isotropic servo to σ0 until equilibrium. The cell is then
 /// rebased (F = I) and the friction set to `law.mu`.
-pub fn prepare(
-    sample: &SampleSpec,
-    law: &LawSpec,
-    prep: &PrepSpec,
-    num: &Numerics,
-    bar: Option<&ProgressBar>,
-) -> Result<(Simulation, PrepReport)> {
+pub fn prepare(recipe: &Recipe, bar: Option<&ProgressBar>) -> Result<(Simulation, PrepReport)> {
+    let Recipe { sample, contact: law, preparation: prep, numerics: num, boundary } = recipe;
+    let boundary = *boundary;
     let t0 = std::time::Instant::now();
-    let (particles, cell) = random_gas(sample)?;
+    let (particles, cell) = random_gas(sample, matches!(boundary, Boundary::Walls { .. }))?;
     let claw = law.law(prep.sigma0, prep.mu_prep);
     let dt = time_step(&particles, &claw, num.dt_factor);
     let skin = num.skin * sample.mean_diameter;
     let t_ref = (particles.mean_mass() / prep.sigma0).sqrt();
-    let mut sim = Simulation::new(particles, cell, claw, dt, skin);
+    let mut sim = Simulation::with_boundary(particles, cell, claw, boundary, dt, skin);
     let rate = prep.inertial / t_ref;
     // Stage 1: strain-controlled isotropic compaction of the gas.
     let mut c = Control::hold(Mat2::identity());

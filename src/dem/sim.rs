@@ -6,6 +6,7 @@ use super::forces::{accelerations, contact_forces, lab_kinematics, Workspace};
 use super::gear;
 use super::neighbours::NeighbourList;
 use super::particles::Particles;
+use super::walls::wall_forces;
 use crate::error::{Error, Result};
 use crate::math::Mat2;
 use serde::{Deserialize, Serialize};
@@ -21,6 +22,17 @@ pub struct StageTimers {
     pub control: f64,
 }
 
+/// What encloses the discs.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Boundary {
+    /// Periodic cell (PLC).
+    #[default]
+    Periodic,
+    /// Four rigid walls on the sides of the box H (WLC), with wall friction `mu`.
+    Walls { mu: f64 },
+}
+
 /// The complete state of one REV. `Clone` is a full snapshot (particles with their Gear
 /// derivatives, cell, pairs with their tangential springs, control state).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -29,6 +41,7 @@ pub struct Simulation {
     pub particles: Particles,
     pub cell: Cell,
     pub law: ContactLaw,
+    pub boundary: Boundary,
     pub control: Control,
     pub nlist: NeighbourList,
     pub dt: f64,
@@ -36,6 +49,8 @@ pub struct Simulation {
     pub step: u64,
     /// Love stress from contacts `(1/S)Σ f⊗l` at the last step (viscous part included).
     pub stress: Mat2,
+    /// Wall stress `(1/S)Σ f⊗x_c` over the wall contacts (wall boxes; zero in periodic cells).
+    pub wall_stress: Mat2,
     /// Largest squared reduced displacement since the last neighbour build.
     pub max_ds2: f64,
     #[serde(skip)]
@@ -45,8 +60,20 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// A simulation of discs `particles` in cell `cell` with time step `dt`, held fixed.
+    /// A periodic simulation of discs `particles` in cell `cell` with time step `dt`, held fixed.
     pub fn new(particles: Particles, cell: Cell, law: ContactLaw, dt: f64, skin: f64) -> Self {
+        Self::with_boundary(particles, cell, law, Boundary::Periodic, dt, skin)
+    }
+
+    /// As [`Simulation::new`], with the given boundary.
+    pub fn with_boundary(
+        particles: Particles,
+        cell: Cell,
+        law: ContactLaw,
+        boundary: Boundary,
+        dt: f64,
+        skin: f64,
+    ) -> Self {
         let n = particles.len();
         let mut ws = Workspace::default();
         ws.resize(n);
@@ -55,12 +82,14 @@ impl Simulation {
             particles,
             cell,
             law,
+            boundary,
             control,
             nlist: NeighbourList::new(skin),
             dt,
             time: 0.0,
             step: 0,
             stress: Mat2::zeros(),
+            wall_stress: Mat2::zeros(),
             max_ds2: 0.0,
             ws,
             timers: StageTimers::default(),
@@ -82,14 +111,20 @@ impl Simulation {
         for pr in &mut self.nlist.pairs {
             pr.cn = law.cn(m[pr.i as usize], m[pr.j as usize]);
         }
+        for wp in &mut self.nlist.walls {
+            wp.cn = 2.0 * law.zeta * (law.kn * m[wp.i as usize]).sqrt();
+        }
     }
 
     fn rebuild(&mut self) -> Result<()> {
         let h = self.cell.h();
         let step = self.step;
-        self.nlist
-            .rebuild(&mut self.particles, &h, &self.law, &mut self.ws.bins)
-            .map_err(|e| Error::Runtime(format!("at step {step}: {e}")))?;
+        let (p, law, ws) = (&mut self.particles, &self.law, &mut self.ws.bins);
+        match self.boundary {
+            Boundary::Periodic => self.nlist.rebuild::<true>(p, &h, law, ws),
+            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, &h, law, ws),
+        }
+        .map_err(|e| Error::Runtime(format!("at step {step}: {e}")))?;
         self.max_ds2 = 0.0;
         Ok(())
     }
@@ -115,13 +150,32 @@ impl Simulation {
         let t2 = Instant::now();
         let hdot = self.cell.hdot();
         lab_kinematics(&self.particles, &h, &hdot, &mut self.ws);
-        let sum = if self.law.clip_tension {
-            contact_forces::<true>(&self.law, &mut self.nlist.pairs, &self.particles, &h, &hdot, dt, &mut self.ws)
-        } else {
-            contact_forces::<false>(&self.law, &mut self.nlist.pairs, &self.particles, &h, &hdot, dt, &mut self.ws)
-        };
+        // Static dispatch, once per step: what a scene leaves off costs nothing in the loops.
+        let (law, pairs, p, ws) = (&self.law, &mut self.nlist.pairs, &self.particles, &mut self.ws);
         let area = h.determinant().abs();
-        self.stress = sum / area;
+        match (self.boundary, law.clip_tension) {
+            (Boundary::Periodic, true) => {
+                self.stress = contact_forces::<true, true>(law, pairs, p, &h, &hdot, dt, ws) / area;
+            }
+            (Boundary::Periodic, false) => {
+                self.stress = contact_forces::<false, true>(law, pairs, p, &h, &hdot, dt, ws) / area;
+            }
+            (Boundary::Walls { mu }, clip) => {
+                let sum = if clip {
+                    contact_forces::<true, false>(law, pairs, p, &h, &hdot, dt, ws)
+                } else {
+                    contact_forces::<false, false>(law, pairs, p, &h, &hdot, dt, ws)
+                };
+                let walls = &mut self.nlist.walls;
+                let (love, bnd) = if clip {
+                    wall_forces::<true>(law, mu, walls, p, &h, &hdot, dt, ws)
+                } else {
+                    wall_forces::<false>(law, mu, walls, p, &h, &hdot, dt, ws)
+                };
+                self.stress = (sum + love) / area;
+                self.wall_stress = bnd / area;
+            }
+        }
         let t3 = Instant::now();
         let hinv = h.try_inverse().ok_or_else(|| Error::Runtime(format!("singular cell at step {}", self.step)))?;
         accelerations(&self.particles, &hinv, &mut self.ws);

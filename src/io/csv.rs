@@ -5,39 +5,14 @@ use crate::error::{Error, Result};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-/// Column names of `path.csv` (index 1 = x, 2 = y). The first 22 are the contract.
+/// Column names of `path.csv` (index 1 = x, 2 = y). The first 22 are the contract; the wall
+/// stress `w..` is empty in periodic cells.
+#[rustfmt::skip]
 pub const COLUMNS: &[&str] = &[
-    "step",
-    "time",
-    "alpha",
-    "F11",
-    "F12",
-    "F21",
-    "F22",
-    "sxx",
-    "sxy",
-    "syx",
-    "syy",
-    "P11",
-    "P12",
-    "P21",
-    "P22",
-    "p",
-    "q",
-    "q_over_p",
-    "z",
-    "phi",
-    "unbalanced",
-    "kinetic",
-    "z_all",
-    "rattlers",
-    "n_contacts",
-    "sliding",
-    "kxx",
-    "kxy",
-    "kyx",
-    "kyy",
-    "unbalanced_torque",
+    "step", "time", "alpha", "F11", "F12", "F21", "F22", "sxx", "sxy", "syx", "syy",
+    "P11", "P12", "P21", "P22", "p", "q", "q_over_p", "z", "phi", "unbalanced", "kinetic",
+    "z_all", "rattlers", "n_contacts", "sliding", "kxx", "kxy", "kyx", "kyy",
+    "unbalanced_torque", "wxx", "wxy", "wyx", "wyy",
 ];
 
 pub struct PathWriter {
@@ -82,6 +57,13 @@ impl PathWriter {
         writeln!(self.out, "{s}").and_then(|_| self.out.flush()).map_err(|e| Error::io(&self.path, e))
     }
     pub fn row(&mut self, sim: &Simulation, m: &Measure) -> Result<()> {
+        self.line(&row_fields(sim, m).join(","))
+    }
+}
+
+/// The fields of one row, in the order of [`COLUMNS`].
+pub fn row_fields(sim: &Simulation, m: &Measure) -> Vec<String> {
+    {
         let mut v: Vec<String> = vec![sim.step.to_string(), fmt(sim.time), fmt(sim.control.alpha)];
         for t in [&m.f, &m.sigma, &m.piola] {
             v.extend(crate::math::flat(t).iter().map(|x| fmt(*x)));
@@ -93,11 +75,34 @@ impl PathWriter {
         v.push(fmt(m.sliding));
         v.extend(crate::math::flat(&m.sigma_kin).iter().map(|x| fmt(*x)));
         v.push(fmt(m.unbalanced_torque));
-        self.line(&v.join(","))
+        match &m.wall_stress {
+            Some(w) => v.extend(crate::math::flat(w).iter().map(|x| fmt(*x))),
+            None => v.extend(std::iter::repeat_n(String::new(), 4)),
+        }
+        v
     }
 }
 
 /// Shortest representation that round-trips exactly.
 pub fn fmt(x: f64) -> String {
     format!("{x:?}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn a_row_has_one_field_per_column() {
+        let p = crate::dem::Particles::new(
+            vec![0.5; 2],
+            vec![crate::math::Vec2::new(0.2, 0.5), crate::math::Vec2::new(0.7, 0.5)],
+            1.0,
+        );
+        let cell = crate::dem::Cell::new(crate::math::Mat2::identity() * 10.0);
+        let law = crate::dem::ContactLaw { kn: 1e3, kt: 1e3, zeta: 0.5, mu: 0.5, clip_tension: true };
+        for b in [crate::dem::Boundary::Periodic, crate::dem::Boundary::Walls { mu: 0.0 }] {
+            let sim = Simulation::with_boundary(p.clone(), cell.clone(), law, b, 1e-3, 0.1);
+            assert_eq!(row_fields(&sim, &crate::dem::measure(&sim)).len(), COLUMNS.len());
+        }
+    }
 }

@@ -13,6 +13,8 @@ pub const FORMAT: &str = "femxdem-packing-1";
 #[serde(deny_unknown_fields)]
 pub struct Summary {
     pub n: usize,
+    /// "periodic" or "walls".
+    pub boundary: String,
     pub phi: f64,
     pub z: f64,
     pub z_all: f64,
@@ -41,7 +43,7 @@ pub struct LabContact {
     pub ft: f64,
 }
 
-/// Lab-frame view: cell matrix H = [H11, H12, H21, H22] (columns are the lattice vectors),
+/// Lab-frame view: cell (or wall box) matrix H = [H11, H12, H21, H22] (columns are the lattice vectors),
 /// wrapped positions, fluctuating velocities `H ṡ`, spins, and touching contacts.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -53,6 +55,17 @@ pub struct LabView {
     pub v: Vec<[f64; 2]>,
     pub omega: Vec<f64>,
     pub contacts: Vec<LabContact>,
+    /// Wall boxes: force-carrying disc–wall contacts (walls 0..4: s_x = 0, 1, s_y = 0, 1).
+    pub wall_contacts: Vec<LabWallContact>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LabWallContact {
+    pub i: u32,
+    pub wall: u8,
+    pub fn_: f64,
+    pub ft: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -69,7 +82,8 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
     let m = measure(sim);
     let h = sim.cell.h();
     let p = &sim.particles;
-    let wrap = |s: Vec2| Vec2::new(s.x - s.x.floor(), s.y - s.y.floor());
+    let periodic = sim.boundary == crate::dem::Boundary::Periodic;
+    let wrap = |s: Vec2| if periodic { Vec2::new(s.x - s.x.floor(), s.y - s.y.floor()) } else { s };
     let lab = LabView {
         cell: flat(&h),
         radius: p.radius.clone(),
@@ -85,7 +99,7 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
             .map(|c| {
                 // Images relative to the wrapped positions written above.
                 let (si, sj) = (p.s[c.i as usize], p.s[c.j as usize]);
-                let sh = |s: Vec2| [s.x.floor() as i32, s.y.floor() as i32];
+                let sh = |s: Vec2| if periodic { [s.x.floor() as i32, s.y.floor() as i32] } else { [0, 0] };
                 let (a, b) = (sh(si), sh(sj));
                 LabContact {
                     i: c.i,
@@ -96,9 +110,20 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
                 }
             })
             .collect(),
+        wall_contacts: sim
+            .nlist
+            .walls
+            .iter()
+            .filter(|w| w.fnorm > 0.0)
+            .map(|w| LabWallContact { i: w.i, wall: w.wall, fn_: w.fnorm, ft: w.ft })
+            .collect(),
     };
     let summary = Summary {
         n: sim.n(),
+        boundary: match sim.boundary {
+            crate::dem::Boundary::Periodic => "periodic".into(),
+            crate::dem::Boundary::Walls { .. } => "walls".into(),
+        },
         phi: m.phi,
         z: m.z,
         z_all: m.z_all,

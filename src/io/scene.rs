@@ -2,7 +2,8 @@
 //! Errors name the file, the field and the value (exit code 2).
 
 use crate::dem::cell::Comp;
-use crate::dem::prepare::{dt_factor_limit, Equilibrium, LawSpec, Numerics, PrepSpec, SampleSpec};
+use crate::dem::prepare::{dt_factor_limit, Equilibrium, LawSpec, Numerics, PrepSpec, Recipe, SampleSpec};
+use crate::dem::Boundary;
 use crate::error::{Error, Result};
 use crate::math::Mat2;
 use crate::rev::path::PathSpec;
@@ -65,6 +66,8 @@ pub struct Scene {
     pub contact: LawSpec,
     pub preparation: PrepSpec,
     pub numerics: Numerics,
+    /// `"periodic"` (PLC) or `{"walls": {"mu": μ_w}}` (WLC, frictionless walls for μ_w = 0).
+    pub boundary: Boundary,
     pub loading: LoadingSpec,
 }
 
@@ -147,6 +150,9 @@ impl Scene {
             ));
         }
         chk("numerics.skin", n.skin, 0.0, 10.0, true)?;
+        if let Boundary::Walls { mu } = self.boundary {
+            chk("boundary.walls.mu", mu, 0.0, 100.0, false)?;
+        }
         let l = &self.loading;
         for i in 0..2 {
             for j in 0..2 {
@@ -170,6 +176,17 @@ impl Scene {
             ));
         }
         Ok(())
+    }
+
+    /// The preparation recipe.
+    pub fn recipe(&self) -> Recipe {
+        Recipe {
+            sample: self.sample.clone(),
+            contact: self.contact.clone(),
+            preparation: self.preparation.clone(),
+            numerics: self.numerics.clone(),
+            boundary: self.boundary,
+        }
     }
 
     /// The loading path in core form.

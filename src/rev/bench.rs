@@ -1,7 +1,7 @@
 //! `femxdem bench`: cost of the biaxial stage, one thread, per particle-step and per
 //! contact-step, with the stage breakdown of `Simulation::step`.
 
-use crate::dem::prepare::{prepare, Equilibrium, LawSpec, Numerics, PrepSpec, SampleSpec};
+use crate::dem::prepare::{prepare, Equilibrium, PrepSpec, Recipe, SampleSpec};
 use crate::error::Result;
 use crate::io::scene::LoadingSpec;
 use crate::rev::path::path_steps;
@@ -30,7 +30,8 @@ pub fn measure(sizes: &[u32], steps: u64) -> Result<Vec<BenchRow>> {
             equilibrium: Equilibrium { unbalanced: 1e-2, stress: 1e-2, ..Equilibrium::default() },
             ..PrepSpec::default()
         };
-        let (mut sim, _) = prepare(&sample, &LawSpec::default(), &prep, &Numerics::default(), None)?;
+        let recipe = Recipe { sample, preparation: prep, ..Recipe::default() };
+        let (mut sim, _) = prepare(&recipe, None)?;
         let scene_default = LoadingSpec::default();
         let spec = crate::io::scene::Scene { loading: scene_default, ..Default::default() }.path_spec();
         let (_, _, alpha_rate) = path_steps(&sim, &spec)?;

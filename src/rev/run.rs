@@ -64,7 +64,7 @@ pub fn initial_state(scene: &Scene, bar: Option<&ProgressBar>) -> Result<(Simula
     let (mut sim, rep) = match &scene.packing {
         Some(p) => (packing::read(p)?.0, None),
         None => {
-            let (s, r) = prepare(&scene.sample, &scene.contact, &scene.preparation, &scene.numerics, bar)?;
+            let (s, r) = prepare(&scene.recipe(), bar)?;
             (s, Some(r))
         }
     };

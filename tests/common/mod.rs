@@ -32,7 +32,7 @@ pub fn dense(n: u32, seed: u64) -> Simulation {
         equilibrium: Equilibrium { unbalanced: 1e-3, stress: 1e-2, ..Equilibrium::default() },
         ..PrepSpec::default()
     };
-    prepare(&sample, &LawSpec::default(), &prep, &Numerics::default(), None).expect("preparation").0
+    prepare(&Recipe { sample, preparation: prep, ..Recipe::default() }, None).expect("preparation").0
 }
 
 /// Equal discs of radius `r` on a triangular lattice of spacing `a` (bonds at 0°, 60°, 120°),
@@ -73,4 +73,16 @@ pub fn exact_increment(e: &Mat2, kn: f64, kt: f64, a: f64, f0: f64) -> Mat2 {
         d += (n * n.transpose() * (kn * nn) + t * n.transpose() * (kt * tn)) * (a * a / s0);
     }
     d
+}
+
+/// A prepared dense packing of `n` discs in a box of rigid frictionless walls.
+pub fn dense_walls(n: u32, seed: u64) -> Simulation {
+    use femxdem::dem::prepare::*;
+    let sample = SampleSpec { n, seed, ..SampleSpec::default() };
+    let prep = PrepSpec {
+        equilibrium: Equilibrium { unbalanced: 1e-3, stress: 1e-2, ..Equilibrium::default() },
+        ..PrepSpec::default()
+    };
+    let boundary = femxdem::dem::Boundary::Walls { mu: 0.0 };
+    prepare(&Recipe { sample, preparation: prep, boundary, ..Recipe::default() }, None).expect("preparation").0
 }

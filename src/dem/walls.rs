@@ -1,0 +1,78 @@
+//! Rigid walls (WLC): the four sides of the box H (s_x = 0, 1 and s_y = 0, 1), moving with
+//! the box, so the same F(α) paths and stress servos drive them. Same normal law as between
+//! discs (m_eff = m), an incremental tangential spring with its own friction μ_w (0 by default).
+
+use super::contact::{pair_force, ContactLaw};
+use super::forces::Workspace;
+use super::neighbours::{perpendicular_widths, wall_distance, WallPair};
+use super::particles::Particles;
+use crate::math::{perp, Mat2, Vec2};
+
+/// Inward unit normals of the walls 0..4 of box `h`.
+#[inline]
+pub fn inward_normals(h: &Mat2) -> [Vec2; 4] {
+    let (a1, a2) = (h.column(0).into_owned(), h.column(1).into_owned());
+    let mut n0 = perp(a2).normalize();
+    if n0.dot(&a1) < 0.0 {
+        n0 = -n0;
+    }
+    let mut n2 = perp(a1).normalize();
+    if n2.dot(&a2) < 0.0 {
+        n2 = -n2;
+    }
+    [n0, -n0, n2, -n2]
+}
+
+/// Wall-force stage. Adds the wall forces and torques to the workspace and returns
+/// `(Σ f⊗(x_c − x_i), Σ f⊗x_c)`: the walls' share of the Love sum and the boundary sum
+/// whose ratio to the area is the wall stress (f: force on the disc, x_c: contact point).
+pub fn wall_forces<const CLIP: bool>(
+    law: &ContactLaw,
+    mu_wall: f64,
+    walls: &mut [WallPair],
+    p: &Particles,
+    h: &Mat2,
+    hdot: &Mat2,
+    dt: f64,
+    ws: &mut Workspace,
+) -> (Mat2, Mat2) {
+    let wd = perpendicular_widths(h);
+    let normals = inward_normals(h);
+    let wlaw = ContactLaw { mu: mu_wall, ..*law };
+    let (mut love, mut boundary) = (Mat2::zeros(), Mat2::zeros());
+    for wp in walls.iter_mut() {
+        let i = wp.i as usize;
+        let s = p.s[i];
+        let dist = wall_distance(s, wp.wall, &wd);
+        let r = p.radius[i];
+        if dist >= r {
+            wp.ft = 0.0;
+            wp.fnorm = 0.0;
+            continue;
+        }
+        let n = normals[wp.wall as usize];
+        let t = perp(n);
+        // The wall's material point under the disc, and its velocity Ḣ s_c.
+        let sc = match wp.wall {
+            0 => Vec2::new(0.0, s.y),
+            1 => Vec2::new(1.0, s.y),
+            2 => Vec2::new(s.x, 0.0),
+            _ => Vec2::new(s.x, 1.0),
+        };
+        let vrel = ws.v[i] - hdot * sc;
+        // Separation rate along the inward normal; slip of the disc surface over the wall.
+        let vn = vrel.dot(&n);
+        let vt = vrel.dot(&t) - p.th1[i] * r;
+        let pf = pair_force::<CLIP>(&wlaw, r - dist, vn, vt, wp.cn, wp.ft, dt);
+        wp.fnorm = pf.fnorm;
+        wp.ft = pf.ft;
+        let f = n * pf.fnorm + t * pf.ft;
+        ws.force[i] += f;
+        ws.torque[i] -= r * pf.ft;
+        let branch = -n * dist;
+        let xc = ws.x[i] + branch;
+        love += f * branch.transpose();
+        boundary += f * xc.transpose();
+    }
+    (love, boundary)
+}
