@@ -105,7 +105,9 @@ fn read_csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(p).unwrap();
     let mut lines = text.lines();
     let head: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
-    let rows = lines.map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap()).collect()).collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|x| if x.is_empty() { f64::NAN } else { x.parse::<f64>().unwrap() }).collect())
+        .collect();
     (head, rows)
 }
 
