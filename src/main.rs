@@ -2,8 +2,10 @@
 
 use clap::{Parser, Subcommand};
 use femxdem::dem::prepare::{prepare, LawSpec, Numerics, PrepSpec, SampleSpec};
+use femxdem::dem::Boundary;
 use femxdem::io::packing;
 use femxdem::io::scene::Scene;
+use femxdem::rev::ensemble::{run_ensemble, EnsembleSpec};
 use femxdem::rev::run::{run_scene, RunOptions};
 use femxdem::Result;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -95,6 +97,32 @@ enum Cmd {
         #[arg(long, default_value = "out/demo")]
         out: PathBuf,
     },
+    /// Independent samples of a scene over sizes (and inertial numbers), run in parallel:
+    /// DIR/N<n>/s<k>/path.csv for each (DIR/I<I>/N<n>/s<k>/ with --inertial), DIR/ensemble.csv
+    /// (mean ± std of q/p and p at each output α, identical whatever the thread count) and
+    /// DIR/ensemble_summary.csv (peak and final q/p per size). Threads: RAYON_NUM_THREADS.
+    Ensemble {
+        /// Scene file (JSON); its seed is the base of the samples' seeds.
+        scene: PathBuf,
+        /// Sample sizes.
+        #[arg(long, value_delimiter = ',', default_value = "400,1024,3025")]
+        sizes: Vec<u32>,
+        /// Samples per size.
+        #[arg(long, default_value_t = 10)]
+        samples: u32,
+        /// Boundary of every sample (default: the scene's).
+        #[arg(long, value_enum)]
+        boundary: Option<BoundaryArg>,
+        /// Inertial numbers of an inertial-number study (adds an `inertial` column).
+        #[arg(long, value_delimiter = ',')]
+        inertial: Option<Vec<f64>>,
+        /// Reuse the samples that already finished in DIR.
+        #[arg(long)]
+        resume: bool,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Cost of the biaxial stage, one thread: ns per particle-step and per contact-step.
     Bench {
         /// Print JSON instead of a table.
@@ -173,6 +201,42 @@ fn run(cli: Cli) -> Result<()> {
             b.finish_and_clear();
             report(&s, &out);
             println!("demo wall time: {:.1} s", t0.elapsed().as_secs_f64());
+            Ok(())
+        }
+        Cmd::Ensemble { scene, sizes, samples, boundary, inertial, resume, out } => {
+            let mut sc = Scene::read(&scene)?;
+            if let Some(b) = boundary {
+                sc.boundary = match (b, sc.boundary) {
+                    (BoundaryArg::Walls, Boundary::Walls { mu }) => Boundary::Walls { mu },
+                    (b, _) => b.boundary(),
+                };
+            }
+            for &n in &sizes {
+                sc.sample.n = n;
+                sc.validate("(command line --sizes)")?;
+            }
+            if samples == 0 {
+                return Err(femxdem::Error::input("(command line)", "--samples", samples, "must be >= 1"));
+            }
+            if let Some(v) = &inertial {
+                for &i in v {
+                    sc.loading.inertial_number = i;
+                    sc.validate("(command line --inertial)")?;
+                }
+            }
+            let spec = EnsembleSpec { sizes, samples, boundary: sc.boundary, inertial, resume };
+            let b = bar(0);
+            let t0 = std::time::Instant::now();
+            let res = run_ensemble(&sc, &spec, &out, Some(&b))?;
+            b.finish_and_clear();
+            println!(
+                "ensemble: {} runs in {:.1} s -> {}/ensemble.csv, {}/ensemble_summary.csv",
+                res.len(),
+                t0.elapsed().as_secs_f64(),
+                out.display(),
+                out.display()
+            );
+            print!("{}", std::fs::read_to_string(out.join("ensemble_summary.csv")).unwrap_or_default());
             Ok(())
         }
         Cmd::Bench { json, sizes, steps } => femxdem::rev::bench::run(&sizes, steps, json),

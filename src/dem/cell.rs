@@ -1,5 +1,6 @@
-//! Periodic cell `H = F·h0` and its control, per component of `F`: either the imposed path
-//! `F(α) = F_start + α·G0` (strain control), or a stress servo on `σ_iJ` (stress control).
+//! Periodic cell (or wall box) `H = F·h0` and its control, per component of `F`: either the
+//! imposed path `F(α) = F_start + α·G0` or `F_start·diag(λ, 1/λ)` (strain control), or a stress
+//! servo on `σ_iJ` (stress control).
 
 use crate::math::{singular_values, Mat2};
 use serde::{Deserialize, Serialize};
@@ -57,12 +58,25 @@ pub enum Comp {
     Stress(f64),
 }
 
+/// Shape of the strain-controlled path.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PathKind {
+    /// `F(α) = F_start + α·G0` (the paper's; J = 1 − 0.04α² for G0 = diag(0.2, −0.2)).
+    #[default]
+    Linear,
+    /// `F(α) = F_start·diag(λ, 1/λ)` with `λ = 1 + α·G0_11`: truly constant area.
+    ConstantArea,
+}
+
 /// Cell control along a path; `comps` in the flattening `[11, 12, 21, 22]`.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Control {
     pub f_start: Mat2,
     pub g0: Mat2,
+    #[serde(default)]
+    pub kind: PathKind,
     pub comps: [Comp; 4],
     /// Path parameter α and its rate α̇.
     pub alpha: f64,
@@ -81,6 +95,7 @@ impl Control {
         Control {
             f_start: f,
             g0: Mat2::zeros(),
+            kind: PathKind::Linear,
             comps: [Comp::Strain; 4],
             alpha: 0.0,
             alpha_rate: 0.0,
@@ -93,11 +108,25 @@ impl Control {
         self.comps.iter().any(|c| matches!(c, Comp::Stress(_)))
     }
     /// Sets `Ḟ` for the coming step from the last measured stress `sigma`.
+    /// The imposed path at `alpha`: `(F, dF/dα)`.
+    #[inline]
+    pub fn path(&self, alpha: f64) -> (Mat2, Mat2) {
+        match self.kind {
+            PathKind::Linear => (self.f_start + self.g0 * alpha, self.g0),
+            PathKind::ConstantArea => {
+                let g = self.g0[(0, 0)];
+                let l = 1.0 + alpha * g;
+                (self.f_start * Mat2::new(l, 0.0, 0.0, 1.0 / l), self.f_start * Mat2::new(g, 0.0, 0.0, -g / (l * l)))
+            }
+        }
+    }
+
     pub fn rates(&self, cell: &mut Cell, sigma: &Mat2) {
+        let (_, dfda) = self.path(self.alpha);
         for (c, comp) in self.comps.iter().enumerate() {
             let (i, j) = (c / 2, c % 2);
             cell.fdot[(i, j)] = match *comp {
-                Comp::Strain => self.alpha_rate * self.g0[(i, j)],
+                Comp::Strain => self.alpha_rate * dfda[(i, j)],
                 Comp::Stress(target) => {
                     let r = self.gain * (target - sigma[(i, j)]) / self.kn;
                     r.clamp(-self.max_rate, self.max_rate)
@@ -110,10 +139,11 @@ impl Control {
     /// `alpha_new` is passed in so that a path ends exactly at its last α.
     pub fn advance(&mut self, cell: &mut Cell, dt: f64, alpha_new: f64) {
         self.alpha = alpha_new;
+        let (f, _) = self.path(alpha_new);
         for (c, comp) in self.comps.iter().enumerate() {
             let (i, j) = (c / 2, c % 2);
             cell.f[(i, j)] = match comp {
-                Comp::Strain => self.f_start[(i, j)] + self.alpha * self.g0[(i, j)],
+                Comp::Strain => f[(i, j)],
                 Comp::Stress(_) => cell.f[(i, j)] + cell.fdot[(i, j)] * dt,
             };
         }

@@ -83,6 +83,35 @@ pub fn row_fields(sim: &Simulation, m: &Measure) -> Vec<String> {
     }
 }
 
+/// Reads the named columns of a table written by [`PathWriter`] (empty fields are NaN).
+pub fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let idx: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            head.iter().position(|h| h == n).ok_or_else(|| Error::Runtime(format!("{}: no column {n}", path.display())))
+        })
+        .collect::<Result<_>>()?;
+    let mut out = Vec::new();
+    for (k, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        let row = idx
+            .iter()
+            .map(|&i| match f.get(i) {
+                Some(x) if x.is_empty() => Ok(f64::NAN),
+                Some(x) => {
+                    x.parse::<f64>().map_err(|_| Error::Runtime(format!("{}: row {k}: bad number {x}", path.display())))
+                }
+                None => Err(Error::Runtime(format!("{}: row {k} is short", path.display()))),
+            })
+            .collect::<Result<Vec<f64>>>()?;
+        out.push(row);
+    }
+    Ok(out)
+}
+
 /// Shortest representation that round-trips exactly.
 pub fn fmt(x: f64) -> String {
     format!("{x:?}")

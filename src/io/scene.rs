@@ -1,7 +1,7 @@
 //! Scenes: JSON read with serde (`deny_unknown_fields`), then every number checked.
 //! Errors name the file, the field and the value (exit code 2).
 
-use crate::dem::cell::Comp;
+use crate::dem::cell::{Comp, PathKind};
 use crate::dem::prepare::{dt_factor_limit, Equilibrium, LawSpec, Numerics, PrepSpec, Recipe, SampleSpec};
 use crate::dem::Boundary;
 use crate::error::{Error, Result};
@@ -22,6 +22,9 @@ pub enum CompKind {
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct LoadingSpec {
+    /// "linear": F(α) = I + α·G0 (the paper's path); "constant_area": F = diag(λ, 1/λ) with
+    /// λ = 1 + α·G0_11 (needs G0 = diag(g, −g)).
+    pub path: PathKind,
     /// G0 in F(α) = I + α·G0, rows [[G11, G12], [G21, G22]].
     pub g0: [[f64; 2]; 2],
     /// "strain" or "stress" per component of F.
@@ -41,6 +44,7 @@ pub struct LoadingSpec {
 impl Default for LoadingSpec {
     fn default() -> Self {
         LoadingSpec {
+            path: PathKind::Linear,
             g0: [[0.2, 0.0], [0.0, -0.2]],
             control: [[CompKind::Strain; 2]; 2],
             stress: [[-1.0, 0.0], [0.0, -1.0]],
@@ -166,6 +170,39 @@ impl Scene {
         chk("loading.servo_gain", l.servo_gain, 0.0, 1e3, true)?;
         chk("loading.servo_cap", l.servo_cap, 1.0, 1e6, false)?;
         check_equilibrium(&l.equilibrium, "loading.equilibrium", file)?;
+        if l.path == PathKind::ConstantArea {
+            let g = l.g0;
+            if g[0][1] != 0.0 || g[1][0] != 0.0 || g[1][1] != -g[0][0] {
+                return Err(Error::input(
+                    file,
+                    "loading.g0",
+                    format!("{g:?}"),
+                    "the constant_area path needs G0 = diag(g, -g)",
+                ));
+            }
+            if l.alpha_end * g[0][0] <= -1.0 {
+                return Err(Error::input(
+                    file,
+                    "loading.alpha_end",
+                    l.alpha_end,
+                    "lambda = 1 + alpha*G0_11 must stay > 0",
+                ));
+            }
+        }
+        if l.path == PathKind::Linear {
+            let g = Mat2::new(l.g0[0][0], l.g0[0][1], l.g0[1][0], l.g0[1][1]);
+            if let Some(k) =
+                (0..=100).find(|&k| (Mat2::identity() + g * (l.alpha_end * k as f64 / 100.0)).determinant() <= 0.0)
+            {
+                let a = l.alpha_end * k as f64 / 100.0;
+                return Err(Error::input(
+                    file,
+                    "loading.g0",
+                    format!("{:?}", l.g0),
+                    &format!("det F(alpha) <= 0 at alpha = {a}"),
+                ));
+            }
+        }
         let spec = self.path_spec();
         if !(crate::rev::path::strain_rate_per_alpha(&spec.g0, &spec.comps) > 0.0) {
             return Err(Error::input(
@@ -201,6 +238,7 @@ impl Scene {
         }
         PathSpec {
             g0: Mat2::new(l.g0[0][0], l.g0[0][1], l.g0[1][0], l.g0[1][1]),
+            kind: l.path,
             comps,
             inertial: l.inertial_number,
             alpha_end: l.alpha_end,

@@ -2,6 +2,7 @@
 //! tensor and the `Material` interface build on these.
 
 pub mod bench;
+pub mod ensemble;
 pub mod material;
 pub mod path;
 pub mod run;

@@ -1,7 +1,7 @@
 //! Loading paths `F(α) = F_start + α·G0` at a controlled inertial number, with any mix of
 //! strain- and stress-controlled components of F.
 
-use crate::dem::cell::{Comp, Control};
+use crate::dem::cell::{Comp, Control, PathKind};
 use crate::dem::measure::{measure, Measure};
 use crate::dem::prepare::{equilibrate, Equilibrium};
 use crate::dem::Simulation;
@@ -15,6 +15,7 @@ use serde::{Deserialize, Serialize};
 pub struct PathSpec {
     /// Direction G0 of the strain-controlled components.
     pub g0: Mat2,
+    pub kind: PathKind,
     /// Control of each component of F, flattening `[11, 12, 21, 22]`.
     pub comps: [Comp; 4],
     /// Inertial number `I = ε̇·sqrt(⟨m⟩/σ0)`, with ε̇ = α̇·max|eig(sym G0)|.
@@ -87,6 +88,7 @@ pub fn start_path(sim: &mut Simulation, spec: &PathSpec) -> Result<PathCursor> {
     let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
     let mut c = Control::hold(sim.cell.f);
     c.g0 = spec.g0;
+    c.kind = spec.kind;
     c.comps = spec.comps;
     c.alpha_rate = alpha_rate;
     c.gain = spec.servo_gain / t_ref;

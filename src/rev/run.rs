@@ -68,12 +68,17 @@ pub fn initial_state(scene: &Scene, bar: Option<&ProgressBar>) -> Result<(Simula
             (s, Some(r))
         }
     };
+    apply_scene(&mut sim, scene);
+    Ok((sim, rep))
+}
+
+/// The scene's loading-time law (friction μ), time step and skin, applied to a state.
+pub fn apply_scene(sim: &mut Simulation, scene: &Scene) {
     sim.law = scene.contact.law(scene.preparation.sigma0, scene.contact.mu);
     sim.dt = time_step(&sim.particles, &sim.law, scene.numerics.dt_factor);
     sim.nlist.skin = scene.numerics.skin * scene.sample.mean_diameter;
     sim.refresh_dashpots();
     sim.invalidate_neighbours();
-    Ok((sim, rep))
 }
 
 fn write_checkpoint(out: &Path, ck: &Checkpoint) -> Result<()> {
@@ -110,6 +115,18 @@ fn read_checkpoint(out: &Path, scene: &Scene) -> Result<Option<Checkpoint>> {
 /// `prepared.json` when it prepared the packing; with `opts.resume`, continues from
 /// `out/checkpoint.json` bit for bit.
 pub fn run_scene(scene: &Scene, out: &Path, opts: RunOptions, bar: Option<&ProgressBar>) -> Result<RunSummary> {
+    run_scene_from(scene, None, out, opts, bar)
+}
+
+/// As [`run_scene`], from a given initial state (with its preparation report) instead of the
+/// scene's packing: ensembles prepare once and run several paths from the same sample.
+pub fn run_scene_from(
+    scene: &Scene,
+    given: Option<(Simulation, Option<PrepReport>)>,
+    out: &Path,
+    opts: RunOptions,
+    bar: Option<&ProgressBar>,
+) -> Result<RunSummary> {
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let spec = scene.path_spec();
     let resumed = if opts.resume { read_checkpoint(out, scene)? } else { None };
@@ -121,7 +138,13 @@ pub fn run_scene(scene: &Scene, out: &Path, opts: RunOptions, bar: Option<&Progr
             (ck.state, ck.prep, ck.cursor, w, ck.rows, peak)
         }
         None => {
-            let (mut sim, prep) = initial_state(scene, bar)?;
+            let (mut sim, prep) = match given {
+                Some((mut sim, prep)) => {
+                    apply_scene(&mut sim, scene);
+                    (sim, prep)
+                }
+                None => initial_state(scene, bar)?,
+            };
             if prep.is_some() {
                 packing::write(
                     &out.join("prepared.json"),
