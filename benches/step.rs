@@ -16,9 +16,7 @@ fn loaded(n: u32) -> femxdem::dem::Simulation {
     let mut c = Control::hold(sim.cell.f);
     c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
     c.alpha_rate = 5.5e-3;
-    sim.control = c;
-    let s = sim.stress;
-    sim.control.rates(&mut sim.cell, &s);
+    sim.set_control(c);
     for _ in 0..200 {
         sim.step().expect("step");
     }

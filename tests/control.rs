@@ -15,12 +15,9 @@ fn stress_servo_reaches_a_new_isotropic_target() {
     let t_ref = (sim.particles.mean_mass() / 1.0f64).sqrt();
     let mut c = Control::hold(sim.cell.f);
     c.comps = [Comp::Stress(-2.0), Comp::Strain, Comp::Strain, Comp::Stress(-2.0)];
-    c.gain = 1.0 / t_ref;
+    c.gain = femxdem::dem::prepare::PrepSpec::default().servo_gain;
     c.max_rate = 1e-2 / t_ref;
-    c.kn = sim.law.kn;
-    sim.control = c;
-    let s = sim.stress;
-    sim.control.rates(&mut sim.cell, &s);
+    sim.set_control(c);
     let eq = Equilibrium { unbalanced: 1e-4, stress: 1e-3, check_every: 200, max_steps: 2_000_000 };
     equilibrate(&mut sim, &eq, 1.0, None).unwrap();
     let m = measure(&sim);
@@ -40,12 +37,9 @@ fn mixed_control_holds_the_lateral_stress() {
     c.g0 = Mat2::new(0.0, 0.0, 0.0, -0.1);
     let rate = 1e-3 / t_ref;
     c.alpha_rate = rate / 0.1;
-    c.gain = femxdem::io::scene::LoadingSpec::default().servo_gain / t_ref;
+    c.gain = femxdem::io::scene::LoadingSpec::default().servo_gain;
     c.max_rate = 10.0 * rate;
-    c.kn = sim.law.kn;
-    sim.control = c;
-    let s = sim.stress;
-    sim.control.rates(&mut sim.cell, &s);
+    sim.set_control(c);
     let (mut worst, mut sum, mut count) = (0.0f64, 0.0, 0.0);
     for k in 0..60_000 {
         sim.step().unwrap();
@@ -78,9 +72,7 @@ fn default_step_is_stable_and_an_unstable_one_is_reported() {
     let mut c = Control::hold(ok.cell.f);
     c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
     c.alpha_rate = 0.02;
-    ok.control = c;
-    let s = ok.stress;
-    ok.control.rates(&mut ok.cell, &s);
+    ok.set_control(c);
     for _ in 0..50_000 {
         ok.step().unwrap();
     }

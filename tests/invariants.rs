@@ -82,9 +82,7 @@ fn loaded(n: u32) -> Simulation {
     let mut c = femxdem::dem::Control::hold(sim.cell.f);
     c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
     c.alpha_rate = 0.02;
-    sim.control = c;
-    let s = sim.stress;
-    sim.control.rates(&mut sim.cell, &s);
+    sim.set_control(c);
     for _ in 0..3000 {
         sim.step().unwrap();
     }
@@ -223,7 +221,7 @@ fn neighbour_search_matches_brute_force_under_shear_and_polydispersity() {
             let mut nl = NeighbourList::new(0.2);
             let mut ws = BinScratch::default();
             let h = sim.cell.h();
-            nl.rebuild::<true>(&mut sim.particles, &h, &law, &mut ws).unwrap();
+            nl.rebuild::<true>(&mut sim.particles, &h, &h, &law, &mut ws).unwrap();
             sim.nlist = nl;
             assert_eq!(listed_touching(&sim), brute_touching(&sim), "ratio {ratio} gamma {gamma}");
             // Drift the configuration while the criterion says the list is valid.
@@ -242,15 +240,101 @@ fn neighbour_search_matches_brute_force_under_shear_and_polydispersity() {
                     .map(|(a, b)| (a - b).norm_squared())
                     .fold(0.0, f64::max);
                 let h = sim.cell.h();
-                if sim.nlist.needs_rebuild(&h, max_ds2, sim.particles.max_radius()) {
+                if sim.nlist.needs_rebuild(&h, &h, max_ds2, sim.particles.max_radius()) {
                     let law = sim.law;
-                    sim.nlist.rebuild::<true>(&mut sim.particles, &h, &law, &mut ws).unwrap();
+                    sim.nlist.rebuild::<true>(&mut sim.particles, &h, &h, &law, &mut ws).unwrap();
                 } else {
                     moved += 1;
                 }
                 assert_eq!(listed_touching(&sim), brute_touching(&sim), "ratio {ratio} gamma {gamma} after drift");
             }
             assert!(moved > 10, "the drift must be tested between rebuilds");
+        }
+    }
+}
+
+/// Wall boxes: lab-frame positions, no images; the touching pairs and the touching disc–wall
+/// contacts match brute force in a sheared box, also after drift between rebuilds.
+#[test]
+fn wall_box_search_matches_brute_force() {
+    use femxdem::dem::neighbours::{perpendicular_widths, wall_distance, BinScratch, NeighbourList};
+    use femxdem::dem::{Boundary, Cell, Particles};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    for &gamma in &[0.0, 0.7] {
+        let n = 200;
+        let radius: Vec<f64> = (0..n).map(|_| 0.2 + 0.3 * rng.gen::<f64>()).collect();
+        let side = 12.0;
+        let h = Mat2::new(1.0, gamma, 0.0, 1.0) * side;
+        let x: Vec<Vec2> = (0..n).map(|_| h * Vec2::new(rng.gen(), rng.gen())).collect();
+        let mut sim = Simulation::with_boundary(
+            Particles::new(radius, x, 1.0),
+            Cell::new(h),
+            law(1000.0, 0.0, 0.5, true),
+            Boundary::Walls { mu: 0.0 },
+            1e-3,
+            0.1,
+        );
+        let law = sim.law;
+        let mut nl = NeighbourList::new(0.2);
+        let mut ws = BinScratch::default();
+        let id = Mat2::identity();
+        nl.rebuild::<false>(&mut sim.particles, &id, &h, &law, &mut ws).unwrap();
+        sim.nlist = nl;
+        let brute_walls = |sim: &Simulation, h: &Mat2| {
+            let wd = perpendicular_widths(h);
+            let hinv = h.try_inverse().unwrap();
+            let mut v = vec![];
+            for i in 0..sim.n() {
+                for w in 0..4u8 {
+                    if wall_distance(hinv * sim.particles.s[i], w, &wd) < sim.particles.radius[i] {
+                        v.push((i as u32, w));
+                    }
+                }
+            }
+            v
+        };
+        let listed_walls = |sim: &Simulation, h: &Mat2| {
+            let wd = perpendicular_widths(h);
+            let hinv = h.try_inverse().unwrap();
+            let mut v: Vec<(u32, u8)> = sim
+                .nlist
+                .walls
+                .iter()
+                .filter(|q| {
+                    wall_distance(hinv * sim.particles.s[q.i as usize], q.wall, &wd)
+                        < sim.particles.radius[q.i as usize]
+                })
+                .map(|q| (q.i, q.wall))
+                .collect();
+            v.sort();
+            v
+        };
+        let no_images = |v: Vec<(u32, u32, [i32; 2])>| v.into_iter().filter(|p| p.2 == [0, 0]).collect::<Vec<_>>();
+        let mut hb = h;
+        for step in 0..300 {
+            if step > 0 {
+                hb[(0, 0)] -= 2e-3;
+                hb[(1, 1)] += 1e-3;
+                sim.cell.h0 = hb;
+                for s in sim.particles.s.iter_mut() {
+                    *s += Vec2::new(rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5) * 2e-3;
+                }
+                let max_ds2 = sim
+                    .particles
+                    .s
+                    .iter()
+                    .zip(&sim.nlist.s_ref)
+                    .map(|(a, b)| (a - b).norm_squared())
+                    .fold(0.0, f64::max);
+                if sim.nlist.needs_rebuild(&id, &hb, max_ds2, sim.particles.max_radius()) {
+                    sim.nlist.rebuild::<false>(&mut sim.particles, &id, &hb, &law, &mut ws).unwrap();
+                }
+            }
+            // Lab positions: brute force with the identity frame, images excluded.
+            let mut lab = sim.clone();
+            lab.cell.h0 = id;
+            assert_eq!(listed_touching(&lab), no_images(brute_touching(&lab)), "gamma {gamma} step {step}");
+            assert_eq!(listed_walls(&sim, &hb), brute_walls(&sim, &hb), "gamma {gamma} step {step}");
         }
     }
 }

@@ -47,14 +47,12 @@ fn lattice_stress_after_a_small_strain_matches_the_exact_moduli() {
             let mut c = femxdem::dem::Control::hold(sim.cell.f);
             c.g0 = eps;
             c.alpha_rate = 1.0 / (steps as f64 * sim.dt);
-            sim.control = c;
-            sim.control.rates(&mut sim.cell, &sigma0);
+            sim.set_control(c);
             for k in 1..=steps {
                 sim.step_to(k as f64 / steps as f64).unwrap();
             }
             sim.control.alpha_rate = 0.0;
-            let s = sim.stress;
-            sim.control.rates(&mut sim.cell, &s);
+            sim.refresh_rates();
             sim.step_to(1.0).unwrap();
             let got = sim.stress - sigma0;
             let f0 = l.kn * (2.0 * r - a);

@@ -11,16 +11,12 @@ fn load(sim: &mut femxdem::dem::Simulation, g0: Mat2, steps: u64) {
     let mut c = Control::hold(sim.cell.f);
     c.g0 = g0;
     c.alpha_rate = 0.02;
-    sim.control = c;
-    let s = sim.stress;
-    sim.control.rates(&mut sim.cell, &s);
+    sim.set_control(c);
     for _ in 0..steps {
         sim.step().unwrap();
     }
     c = Control::hold(sim.cell.f);
-    sim.control = c;
-    let s = sim.stress;
-    sim.control.rates(&mut sim.cell, &s);
+    sim.set_control(c);
 }
 
 /// At equilibrium the stress from the wall forces, (1/S)Σ f⊗x_c, equals Love's
@@ -50,8 +46,11 @@ fn wall_stress_equals_love_stress_at_equilibrium() {
 fn discs_stay_inside_a_sheared_box() {
     let mut sim = dense_walls(200, 5);
     load(&mut sim, Mat2::new(0.0, 0.3, 0.0, 0.0), 20_000);
-    for s in &sim.particles.s {
-        assert!(s.x > -0.01 && s.x < 1.01 && s.y > -0.01 && s.y < 1.01, "{s:?}");
+    // Wall boxes integrate lab positions; u = H⁻¹x are the box-reduced ones.
+    let hinv = sim.cell.h().try_inverse().unwrap();
+    for x in &sim.particles.s {
+        let u = hinv * x;
+        assert!(u.x > -0.01 && u.x < 1.01 && u.y > -0.01 && u.y < 1.01, "{u:?}");
     }
     assert!(sim.cell.f[(0, 1)] > 0.1, "{}", sim.cell.f);
     assert!(measure(&sim).wall_stress.unwrap().norm() > 0.0);

@@ -54,7 +54,8 @@ impl Cell {
 pub enum Comp {
     /// `F_iJ = F_start,iJ + α·G0_iJ`.
     Strain,
-    /// `Ḟ_iJ = clamp(g·(σ*_iJ − σ_iJ)/kn, ±ε̇_max)`.
+    /// PI servo: `Ḟ_iJ = clamp(β·(e + I)/(M_iJ·dt), ±ε̇_max)` with `e = σ*_iJ − σ_iJ` and
+    /// `I ← I + (β/10)·e` each step.
     Stress(f64),
 }
 
@@ -81,13 +82,21 @@ pub struct Control {
     /// Path parameter α and its rate α̇.
     pub alpha: f64,
     pub alpha_rate: f64,
-    /// Servo gain g (1/time): `Ḟ = g·(σ* − σ)/kn`.
+    /// Servo gain β: the fraction of the stress error the servo corrects per time step at the
+    /// affine stiffness M (β < 1 is stable because the relaxed stiffness is below M).
     pub gain: f64,
     /// Servo rate cap ε̇_max (1/time).
     pub max_rate: f64,
-    /// kn, the servo's stress scale.
-    pub kn: f64,
+    /// Affine stiffness `M_iJ = ∂σ_iJ/∂F_iJ`, refreshed by the simulation.
+    #[serde(default)]
+    pub stiffness: [f64; 4],
+    /// Integral of the stress error (PI servo), per component.
+    #[serde(default)]
+    pub integral: [f64; 4],
 }
+
+/// Integral gain of the servo relative to its proportional gain β.
+pub const SERVO_INTEGRAL_RATIO: f64 = 0.1;
 
 impl Control {
     /// A control that holds the cell fixed.
@@ -101,13 +110,13 @@ impl Control {
             alpha_rate: 0.0,
             gain: 0.0,
             max_rate: 0.0,
-            kn: 1.0,
+            stiffness: [0.0; 4],
+            integral: [0.0; 4],
         }
     }
     pub fn has_stress_control(&self) -> bool {
         self.comps.iter().any(|c| matches!(c, Comp::Stress(_)))
     }
-    /// Sets `Ḟ` for the coming step from the last measured stress `sigma`.
     /// The imposed path at `alpha`: `(F, dF/dα)`.
     #[inline]
     pub fn path(&self, alpha: f64) -> (Mat2, Mat2) {
@@ -121,15 +130,35 @@ impl Control {
         }
     }
 
-    pub fn rates(&self, cell: &mut Cell, sigma: &Mat2) {
+    /// Sets `Ḟ` for the coming step of `dt` from the last measured stress `sigma`, and advances
+    /// the servo's integral (not while the rate is at its cap: no wind-up).
+    pub fn rates(&mut self, cell: &mut Cell, sigma: &Mat2, dt: f64) {
         let (_, dfda) = self.path(self.alpha);
-        for (c, comp) in self.comps.iter().enumerate() {
+        for c in 0..4 {
             let (i, j) = (c / 2, c % 2);
-            cell.fdot[(i, j)] = match *comp {
+            cell.fdot[(i, j)] = match self.comps[c] {
                 Comp::Strain => self.alpha_rate * dfda[(i, j)],
                 Comp::Stress(target) => {
-                    let r = self.gain * (target - sigma[(i, j)]) / self.kn;
-                    r.clamp(-self.max_rate, self.max_rate)
+                    let err = target - sigma[(i, j)];
+                    let m = self.stiffness[c];
+                    if m > 0.0 {
+                        let r = self.gain * (err + self.integral[c]) / (m * dt);
+                        if r.abs() < self.max_rate {
+                            // Anti-wind-up: the integral alone never asks for more than the cap.
+                            let lim = self.max_rate * m * dt / self.gain;
+                            self.integral[c] =
+                                (self.integral[c] + SERVO_INTEGRAL_RATIO * self.gain * err).clamp(-lim, lim);
+                        }
+                        r.clamp(-self.max_rate, self.max_rate)
+                    } else {
+                        // No stiffness (a gas): move at the cap towards the target.
+                        self.integral[c] = 0.0;
+                        if err != 0.0 {
+                            self.max_rate * err.signum()
+                        } else {
+                            0.0
+                        }
+                    }
                 }
             };
         }

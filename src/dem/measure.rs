@@ -36,9 +36,9 @@ pub struct Measure {
     pub sliding: f64,
 }
 
-/// Elastic energy stored in the springs, `Σ kn δ²/2 + ft²/(2kt)`.
+/// Elastic energy stored in the disc–disc springs, `Σ kn δ²/2 + ft²/(2kt)`.
 pub fn elastic_energy(sim: &Simulation) -> f64 {
-    let h = sim.cell.h();
+    let (h, _) = sim.frame();
     let p = &sim.particles;
     let mut e = 0.0;
     for pr in &sim.nlist.pairs {
@@ -55,9 +55,9 @@ pub fn elastic_energy(sim: &Simulation) -> f64 {
     e
 }
 
-/// Kinetic energy `Σ ½m|H ṡ|² + ½Iω²` (fluctuating velocities).
+/// Kinetic energy `Σ ½m|P ṡ|² + ½Iω²` (fluctuating velocities; P the frame).
 pub fn kinetic_energy(sim: &Simulation) -> f64 {
-    let h = sim.cell.h();
+    let (h, _) = sim.frame();
     let p = &sim.particles;
     (0..p.len())
         .map(|i| 0.5 * p.mass[i] * (h * p.s1[i]).norm_squared() + 0.5 * p.inertia[i] * p.th1[i] * p.th1[i])
@@ -127,14 +127,14 @@ pub fn rattlers(sim: &Simulation, min_contacts: u32) -> Vec<bool> {
 
 /// All measurements of the current state.
 pub fn measure(sim: &Simulation) -> Measure {
-    let h = sim.cell.h();
-    let area = h.determinant().abs();
+    let (frame, _) = sim.frame();
+    let area = sim.cell.area();
     let p = &sim.particles;
     let n = sim.n();
     let sigma = sim.stress;
     let mut kin = Mat2::zeros();
     for i in 0..n {
-        let v = h * p.s1[i];
+        let v = frame * p.s1[i];
         kin -= v * v.transpose() * p.mass[i];
     }
     let sigma_kin = kin / area;

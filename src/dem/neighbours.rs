@@ -1,9 +1,12 @@
-//! O(N) neighbour search: cell lists in reduced coordinates plus a Verlet skin.
+//! O(N) neighbour search: cell lists plus a Verlet skin.
 //!
-//! Bins live in the unit square of reduced coordinates; their widths follow the cell's
-//! perpendicular widths, so the search is exact for any `H` (shear, stretch) without
-//! Lees–Edwards bookkeeping. Pairs persist between rebuilds with their tangential spring,
-//! keyed by `(i, j, image)` with `x_j + H·image − x_i` the branch vector.
+//! Discs are binned in box-reduced coordinates u = H⁻¹x ∈ [0,1)², with bin widths from the
+//! perpendicular widths of H, so the search is exact for any H (shear, stretch) without
+//! Lees–Edwards bookkeeping. In a periodic cell the integrated coordinates are u itself and
+//! the search runs through the periodic images; in a wall box it does not, and the disc–wall
+//! candidates are listed too. Pairs persist between rebuilds with their tangential spring,
+//! keyed by `(i, j, image)`; the branch vector is `P(s_j + image − s_i)` (`P`: the frame, see
+//! `Simulation::frame`).
 
 use super::contact::ContactLaw;
 use super::particles::Particles;
@@ -17,7 +20,7 @@ use serde::{Deserialize, Serialize};
 pub struct Pair {
     pub i: u32,
     pub j: u32,
-    /// Periodic image of `j`, in lattice units.
+    /// Periodic image of `j`, in lattice units ([0, 0] in wall boxes).
     pub image: [i32; 2],
     /// Normal dashpot coefficient `cn = 2ζ·sqrt(m_eff·kn)`.
     pub cn: f64,
@@ -34,24 +37,8 @@ impl Pair {
     }
 }
 
-/// The persistent pair list and the configuration it was built at.
-#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct NeighbourList {
-    pub pairs: Vec<Pair>,
-    pub skin: f64,
-    /// Reduced positions and cell matrix at the last build.
-    pub s_ref: Vec<Vec2>,
-    pub h_ref: Mat2,
-    pub builds: u64,
-    /// Set when the list must be rebuilt at the next step whatever the displacements.
-    pub stale: bool,
-    /// Disc–wall candidates (wall scenes only).
-    pub walls: Vec<WallPair>,
-}
-
 /// A disc near one of the four walls of a wall box, with its contact state. Walls are the
-/// sides s_x = 0, s_x = 1, s_y = 0, s_y = 1 of the box H (numbered 0..4).
+/// sides u_x = 0, u_x = 1, u_y = 0, u_y = 1 of the box H (numbered 0..4).
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct WallPair {
@@ -63,13 +50,50 @@ pub struct WallPair {
     pub fnorm: f64,
 }
 
+/// The persistent pair list and the configuration it was built at.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NeighbourList {
+    pub pairs: Vec<Pair>,
+    /// Disc–wall candidates (wall boxes only).
+    pub walls: Vec<WallPair>,
+    pub skin: f64,
+    /// Integrated positions, frame and box at the last build.
+    pub s_ref: Vec<Vec2>,
+    pub h_ref: Mat2,
+    pub box_ref: Mat2,
+    pub builds: u64,
+    /// Set when the list must be rebuilt at the next step whatever the displacements.
+    pub stale: bool,
+}
+
 /// Scratch for the rebuild (no persistent meaning).
 #[derive(Clone, Debug, Default)]
 pub struct BinScratch {
     start: Vec<u32>,
     items: Vec<u32>,
     bin_of: Vec<u32>,
+    u: Vec<Vec2>,
     carried: Vec<Pair>,
+}
+
+/// Perpendicular widths `[|det H|/|a2|, |det H|/|a1|]` of the cell: the distances between
+/// the sides u_x = 0, 1 and between u_y = 0, 1.
+#[inline]
+pub fn perpendicular_widths(h: &Mat2) -> [f64; 2] {
+    let det = h.determinant().abs();
+    [det / h.column(1).norm(), det / h.column(0).norm()]
+}
+
+/// Distance of box-reduced point `u` from wall `w` of a box with widths `wd`.
+#[inline(always)]
+pub fn wall_distance(u: Vec2, w: u8, wd: &[f64; 2]) -> f64 {
+    match w {
+        0 => u.x * wd[0],
+        1 => (1.0 - u.x) * wd[0],
+        2 => u.y * wd[1],
+        _ => (1.0 - u.y) * wd[1],
+    }
 }
 
 impl NeighbourList {
@@ -77,68 +101,78 @@ impl NeighbourList {
         NeighbourList { skin, ..Default::default() }
     }
 
-    /// Whether a pair that was farther than `r_i + r_j + skin` at the last build may now
-    /// touch: `‖H − H_b‖/σ_min(H_b)·(2R_max + skin) + 2‖H‖·max|δs| ≥ skin`.
+    /// Whether the list may have gone stale. Pairs: one farther than `r_i + r_j + skin` at
+    /// the build may now touch only if `‖P − P_b‖/σ_min(P_b)·(2R_max + skin) + 2‖P‖·max|δs| ≥
+    /// skin`. Walls: a disc–wall distance changes by at most `‖P‖·max|δs| + 1.5‖H − H_b‖`
+    /// (the disc's motion plus the wall's, |u| ≤ 1.5 with margin).
     #[inline]
-    pub fn needs_rebuild(&self, h: &Mat2, max_ds2: f64, rmax: f64) -> bool {
+    pub fn needs_rebuild(&self, frame: &Mat2, hbox: &Mat2, max_ds2: f64, rmax: f64) -> bool {
         if self.stale || self.s_ref.is_empty() {
             return true;
         }
         let (_, smin_b) = singular_values(&self.h_ref);
-        let e = singular_values(&(h - self.h_ref)).0 / smin_b;
-        let (hmax, _) = singular_values(h);
-        let pair_term = e * (2.0 * rmax + self.skin) + 2.0 * hmax * max_ds2.sqrt();
-        // A disc–wall distance s·w changes by at most |δs|·‖H‖ + |Δw| (0 ≤ s ≤ 1).
-        let wall_term = if self.walls.is_empty() {
-            0.0
-        } else {
-            let (w, wb) = (perpendicular_widths(h), perpendicular_widths(&self.h_ref));
-            hmax * max_ds2.sqrt() + (w[0] - wb[0]).abs().max((w[1] - wb[1]).abs())
-        };
+        let e = singular_values(&(frame - self.h_ref)).0 / smin_b;
+        let pmax = singular_values(frame).0;
+        let ds = max_ds2.sqrt();
+        let pair_term = e * (2.0 * rmax + self.skin) + 2.0 * pmax * ds;
+        let wall_term =
+            if self.walls.is_empty() { 0.0 } else { pmax * ds + 1.5 * singular_values(&(hbox - self.box_ref)).0 };
         pair_term.max(wall_term) >= self.skin
     }
 
-    /// Periodic cells (`PERIODIC`): wraps reduced positions into [0,1)², re-keys the
-    /// persistent pairs, and searches through the periodic images. Wall boxes: no images, and
-    /// the disc–wall candidates are listed too. Tangential springs are carried over.
+    /// Rebuilds the list for frame `frame` (x = frame·s) and box `hbox`. Periodic cells
+    /// (`PERIODIC`, frame = box): wraps s into [0,1)², re-keys the persistent pairs, searches
+    /// through the images. Wall boxes (frame = I): no images; the disc–wall candidates are
+    /// listed too. Tangential springs are carried over.
     pub fn rebuild<const PERIODIC: bool>(
         &mut self,
         p: &mut Particles,
-        h: &Mat2,
+        frame: &Mat2,
+        hbox: &Mat2,
         law: &ContactLaw,
         ws: &mut BinScratch,
     ) -> Result<()> {
         let n = p.len();
-        // Wrap, remembering the integer shifts so that old keys stay valid.
+        let det = hbox.determinant().abs();
+        let hinv = match hbox.try_inverse() {
+            Some(m) if det.is_finite() && det > 0.0 => m,
+            _ => return Err(Error::Runtime(format!("degenerate cell (det H = {det})"))),
+        };
+        // Box-reduced coordinates u = H⁻¹·frame·s (u = s in a periodic cell).
+        let to_u = hinv * frame;
+        // Wrap (periodic), remembering the integer shifts so that old keys stay valid.
         let mut shift = vec![[0i32; 2]; n];
+        ws.u.clear();
         for (k, s) in p.s.iter_mut().enumerate() {
             if !(s.x.is_finite() && s.y.is_finite()) {
                 return Err(Error::Runtime(format!("non-finite position of disc {k} at neighbour rebuild")));
             }
-            if !PERIODIC {
-                if !(-0.5..=1.5).contains(&s.x) || !(-0.5..=1.5).contains(&s.y) {
-                    return Err(Error::Runtime(format!("disc {k} escaped the wall box (s = {:?})", [s.x, s.y])));
+            if PERIODIC {
+                let (fx, fy) = (s.x.floor(), s.y.floor());
+                if fx != 0.0 || fy != 0.0 {
+                    if fx.abs() > 1e6 || fy.abs() > 1e6 {
+                        return Err(Error::Runtime(format!(
+                            "disc {k} left the cell by {fx},{fy} periods in one rebuild interval"
+                        )));
+                    }
+                    s.x -= fx;
+                    s.y -= fy;
+                    // Guard the rounding case s = 1 − ε − floor → 1.0.
+                    if s.x >= 1.0 {
+                        s.x = 0.0;
+                    }
+                    if s.y >= 1.0 {
+                        s.y = 0.0;
+                    }
+                    shift[k] = [fx as i32, fy as i32];
                 }
-                continue;
-            }
-            let fx = s.x.floor();
-            let fy = s.y.floor();
-            if fx != 0.0 || fy != 0.0 {
-                if fx.abs() > 1e6 || fy.abs() > 1e6 {
-                    return Err(Error::Runtime(format!(
-                        "disc {k} left the cell by {fx},{fy} periods in one rebuild interval"
-                    )));
+                ws.u.push(*s);
+            } else {
+                let u = to_u * *s;
+                if !(-0.5..=1.5).contains(&u.x) || !(-0.5..=1.5).contains(&u.y) {
+                    return Err(Error::Runtime(format!("disc {k} escaped the wall box (u = {:?})", [u.x, u.y])));
                 }
-                s.x -= fx;
-                s.y -= fy;
-                // Guard the rounding case s = 1 − ε − floor → 1.0.
-                if s.x >= 1.0 {
-                    s.x = 0.0;
-                }
-                if s.y >= 1.0 {
-                    s.y = 0.0;
-                }
-                shift[k] = [fx as i32, fy as i32];
+                ws.u.push(u);
             }
         }
         ws.carried.clear();
@@ -154,17 +188,13 @@ impl NeighbourList {
 
         let rmax = p.max_radius();
         let cut = 2.0 * rmax + self.skin;
-        let det = h.determinant().abs();
-        if !(det.is_finite() && det > 0.0) {
-            return Err(Error::Runtime(format!("degenerate cell (det H = {det})")));
-        }
-        // Reduced bin widths from the perpendicular widths of the cell.
-        let wx = cut * h.column(1).norm() / det;
-        let wy = cut * h.column(0).norm() / det;
+        // Reduced bin widths from the perpendicular widths of the box.
+        let wd = perpendicular_widths(hbox);
+        let (wx, wy) = (cut / wd[0], cut / wd[1]);
         if PERIODIC && !(wx <= 1.0 && wy <= 1.0) {
             return Err(Error::Runtime(format!(
                 "cell too small for the interaction range: width {:.4} < 2R_max + skin = {cut:.4}",
-                det / h.column(1).norm().max(h.column(0).norm())
+                wd[0].min(wd[1])
             )));
         }
         let cap = (4 * n).max(16) as f64;
@@ -175,9 +205,9 @@ impl NeighbourList {
         ws.start.clear();
         ws.start.resize(nb + 1, 0);
         ws.bin_of.clear();
-        for s in &p.s {
-            let bx = ((s.x.max(0.0) * nx as f64) as usize).min(nx - 1);
-            let by = ((s.y.max(0.0) * ny as f64) as usize).min(ny - 1);
+        for u in &ws.u {
+            let bx = ((u.x.max(0.0) * nx as f64) as usize).min(nx - 1);
+            let by = ((u.y.max(0.0) * ny as f64) as usize).min(ny - 1);
             let b = (by * nx + bx) as u32;
             ws.bin_of.push(b);
             ws.start[b as usize + 1] += 1;
@@ -226,8 +256,11 @@ impl NeighbourList {
                                 if j < i || (j == i && (ky, kx) <= (0, 0)) {
                                     continue;
                                 }
-                                let ds = p.s[j] + Vec2::new(kx as f64, ky as f64) - si;
-                                let d = h * ds;
+                                let d = if PERIODIC {
+                                    frame * (p.s[j] + Vec2::new(kx as f64, ky as f64) - si)
+                                } else {
+                                    frame * (p.s[j] - si)
+                                };
                                 let reach = p.radius[i] + p.radius[j] + skin;
                                 if d.norm_squared() < reach * reach {
                                     let mut pr = Pair {
@@ -251,39 +284,18 @@ impl NeighbourList {
             }
         }
         if !PERIODIC {
-            self.rebuild_walls(p, h, law);
+            self.rebuild_walls(p, &ws.u, &wd, law);
         }
         self.s_ref.clear();
         self.s_ref.extend_from_slice(&p.s);
-        self.h_ref = *h;
+        self.h_ref = *frame;
+        self.box_ref = *hbox;
         self.builds += 1;
         self.stale = false;
         Ok(())
     }
-}
 
-/// Perpendicular widths `[|det H|/|a2|, |det H|/|a1|]` of the cell: the distances between
-/// the sides s_x = 0, 1 and between s_y = 0, 1.
-#[inline]
-pub fn perpendicular_widths(h: &Mat2) -> [f64; 2] {
-    let det = h.determinant().abs();
-    [det / h.column(1).norm(), det / h.column(0).norm()]
-}
-
-/// Distance of reduced point `s` from wall `w` of a box with widths `wd`.
-#[inline(always)]
-pub fn wall_distance(s: Vec2, w: u8, wd: &[f64; 2]) -> f64 {
-    match w {
-        0 => s.x * wd[0],
-        1 => (1.0 - s.x) * wd[0],
-        2 => s.y * wd[1],
-        _ => (1.0 - s.y) * wd[1],
-    }
-}
-
-impl NeighbourList {
-    fn rebuild_walls(&mut self, p: &Particles, h: &Mat2, law: &ContactLaw) {
-        let wd = perpendicular_widths(h);
+    fn rebuild_walls(&mut self, p: &Particles, u: &[Vec2], wd: &[f64; 2], law: &ContactLaw) {
         let old = std::mem::take(&mut self.walls);
         // `old` is ordered by (disc, wall), as built below.
         let carried = |i: u32, w: u8| {
@@ -291,7 +303,7 @@ impl NeighbourList {
         };
         for i in 0..p.len() {
             for w in 0..4u8 {
-                if wall_distance(p.s[i], w, &wd) < p.radius[i] + self.skin {
+                if wall_distance(u[i], w, wd) < p.radius[i] + self.skin {
                     let (ft, fnorm) = carried(i as u32, w).unwrap_or((0.0, 0.0));
                     let cn = 2.0 * law.zeta * (law.kn * p.mass[i]).sqrt();
                     self.walls.push(WallPair { i: i as u32, wall: w, cn, ft, fnorm });

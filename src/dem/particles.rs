@@ -1,8 +1,9 @@
 //! Disc columns, stored as structure-of-arrays.
 //!
-//! Translations are integrated in *reduced* coordinates `s` (lab position `x = H s`, with `H`
-//! the cell matrix), so the affine part of the motion is carried by the cell and the Gear
-//! columns hold only the fluctuation. Rotations are integrated in the lab frame.
+//! Translations are integrated in the coordinates `s` of the simulation's frame, `x = P s`:
+//! in a periodic cell *reduced* coordinates (P = H, the cell matrix), so the affine part of the
+//! motion is carried by the cell and the Gear columns hold only the fluctuation; in a wall box
+//! lab coordinates (P = I). Rotations are integrated in the lab frame.
 
 use crate::math::Vec2;
 use serde::{Deserialize, Serialize};
@@ -17,7 +18,8 @@ pub struct Particles {
     pub mass: Vec<f64>,
     /// Moment of inertia per unit thickness, `mR²/2`.
     pub inertia: Vec<f64>,
-    /// Reduced position `s` and its derivatives.
+    /// Position `s` in the frame (reduced in a periodic cell, lab in a wall box) and its
+    /// derivatives.
     pub s: Vec<Vec2>,
     pub s1: Vec<Vec2>,
     pub s2: Vec<Vec2>,

@@ -63,7 +63,7 @@ pub struct PrepSpec {
     pub mu_prep: f64,
     /// Inertial number of the gas compaction, `I = ε̇·sqrt(⟨m⟩/σ0)`; also the servo's rate cap.
     pub inertial: f64,
-    /// Servo gain g in units of `sqrt(σ0/⟨m⟩)`: `Ḟ = g·sqrt(σ0/⟨m⟩)·(σ* − σ)/kn`.
+    /// Servo gain β: `Ḟ = β·(σ* − σ)/(M·dt)`, M the affine stiffness (see `Control`).
     pub servo_gain: f64,
     /// The gas compaction switches to the servo once p ≥ this fraction of σ0.
     pub switch_fraction: f64,
@@ -76,7 +76,7 @@ impl Default for PrepSpec {
             sigma0: 1.0,
             mu_prep: 0.0,
             inertial: 1e-2,
-            servo_gain: 1.0,
+            servo_gain: 0.01,
             switch_fraction: 0.1,
             equilibrium: Equilibrium::default(),
         }
@@ -194,7 +194,8 @@ pub fn random_gas(spec: &SampleSpec, walls: bool) -> Result<(Particles, Cell)> {
             )));
         }
     }
-    let s = pos.iter().map(|x| x / side).collect();
+    // Periodic cells integrate reduced coordinates, wall boxes lab ones (`Simulation::frame`).
+    let s = if walls { pos } else { pos.iter().map(|x| x / side).collect() };
     Ok((Particles::new(radius, s, spec.density), Cell::new(Mat2::identity() * side)))
 }
 
@@ -271,11 +272,18 @@ pub fn prepare(recipe: &Recipe, bar: Option<&ProgressBar>) -> Result<(Simulation
     let mut c = Control::hold(Mat2::identity());
     c.g0 = -Mat2::identity();
     c.alpha_rate = rate;
-    sim.control = c;
-    sim.control.rates(&mut sim.cell, &Mat2::zeros());
+    sim.set_control(c);
     let max_gas_steps = (2.0 / (rate * dt)).ceil() as u64 + 1;
+    let walls = matches!(boundary, Boundary::Walls { .. });
     while pressure_now(&sim) < prep.switch_fraction * prep.sigma0 {
+        let h_old = sim.cell.h();
         sim.step()?;
+        if walls {
+            // A wall box compacts its gas homogeneously too (as a periodic cell does), so that
+            // the walls do not sweep the grains into dense boundary layers.
+            let m = sim.cell.h() * h_old.try_inverse().unwrap_or_else(Mat2::identity);
+            sim.remap_affinely(&m);
+        }
         if sim.step > max_gas_steps {
             return Err(Error::Runtime(format!("gas compaction did not jam within {max_gas_steps} steps")));
         }
@@ -289,11 +297,9 @@ pub fn prepare(recipe: &Recipe, bar: Option<&ProgressBar>) -> Result<(Simulation
     // Stage 2: isotropic stress servo to σ0.
     let mut c = Control::hold(sim.cell.f);
     c.comps = [Comp::Stress(-prep.sigma0), Comp::Strain, Comp::Strain, Comp::Stress(-prep.sigma0)];
-    c.gain = prep.servo_gain / t_ref;
+    c.gain = prep.servo_gain;
     c.max_rate = rate;
-    c.kn = sim.law.kn;
-    sim.control = c;
-    sim.control.rates(&mut sim.cell, &sim.stress.clone());
+    sim.set_control(c);
     equilibrate(&mut sim, &prep.equilibrium, prep.sigma0, bar)?;
     let m = measure(&sim);
     sim.cell.rebase();

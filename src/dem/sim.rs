@@ -12,6 +12,32 @@ use crate::math::Mat2;
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
+/// Steps between refreshes of the servo's affine stiffness (it changes with the fabric only).
+const SERVO_STIFFNESS_EVERY: u64 = 50;
+
+/// Affine stiffness `M_iJ = ∂σ_iJ/∂F_iJ` of the granular skeleton, the scale of the stress
+/// servo: `(1/S)Σ_c kn (n_i l_J)² + kt (t_i l_J)²` over touching pairs. It is the
+/// instantaneous response of a periodic cell and the quasi-static one of a wall box (where the
+/// walls' own contact stiffness is larger but acts only until the grains rearrange).
+pub fn servo_stiffness(sim: &Simulation) -> [f64; 4] {
+    let (frame, _) = sim.frame();
+    let (kn, kt) = (sim.law.kn, sim.law.kt);
+    let p = &sim.particles;
+    let mut m = [0.0; 4];
+    for pr in sim.nlist.pairs.iter().filter(|q| q.fnorm > 0.0) {
+        let k = crate::math::Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
+        let l = frame * (p.s[pr.j as usize] + k - p.s[pr.i as usize]);
+        let n = l.normalize();
+        let t = crate::math::perp(n);
+        for (c, v) in m.iter_mut().enumerate() {
+            let (i, j) = (c / 2, c % 2);
+            *v += kn * (n[i] * l[j]).powi(2) + kt * (t[i] * l[j]).powi(2);
+        }
+    }
+    let area = sim.cell.area();
+    m.map(|v| v / area)
+}
+
 /// Wall-clock time spent in each stage of [`Simulation::step`], in seconds.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct StageTimers {
@@ -116,17 +142,56 @@ impl Simulation {
         }
     }
 
+    /// The map from integrated coordinates to lab positions, x = P·s, and its rate. Periodic
+    /// cells integrate reduced coordinates (P = H: the cell carries the affine motion); wall
+    /// boxes integrate lab positions (P = I: only the walls move, grains follow by contact).
+    #[inline]
+    pub fn frame(&self) -> (Mat2, Mat2) {
+        match self.boundary {
+            Boundary::Periodic => (self.cell.h(), self.cell.hdot()),
+            Boundary::Walls { .. } => (Mat2::identity(), Mat2::zeros()),
+        }
+    }
+
     fn rebuild(&mut self) -> Result<()> {
+        let (frame, _) = self.frame();
         let h = self.cell.h();
         let step = self.step;
         let (p, law, ws) = (&mut self.particles, &self.law, &mut self.ws.bins);
         match self.boundary {
-            Boundary::Periodic => self.nlist.rebuild::<true>(p, &h, law, ws),
-            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, &h, law, ws),
+            Boundary::Periodic => self.nlist.rebuild::<true>(p, &frame, &h, law, ws),
+            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, &frame, &h, law, ws),
         }
         .map_err(|e| Error::Runtime(format!("at step {step}: {e}")))?;
         self.max_ds2 = 0.0;
         Ok(())
+    }
+
+    /// Installs a cell control and sets `Ḟ` from it for the next step.
+    pub fn set_control(&mut self, c: Control) {
+        self.control = c;
+        self.refresh_rates();
+    }
+
+    /// Re-evaluates `Ḟ` from the current control and stress (after changing the control).
+    pub fn refresh_rates(&mut self) {
+        if self.control.has_stress_control() {
+            self.control.stiffness = servo_stiffness(self);
+        }
+        self.control.rates(&mut self.cell, &self.stress, self.dt);
+    }
+
+    /// Maps the lab-frame positions of a wall box affinely, `s ← M s`, keeping the Verlet
+    /// bound valid (`|δs|` grows by at most `‖M − I‖·max|s|`). Periodic cells need no such
+    /// thing: their frame carries the affine motion.
+    pub fn remap_affinely(&mut self, m: &Mat2) {
+        let mut smax = 0.0f64;
+        for s in self.particles.s.iter_mut() {
+            smax = smax.max(s.norm());
+            *s = m * *s;
+        }
+        let grow = crate::math::singular_values(&(m - Mat2::identity())).0 * smax;
+        self.max_ds2 = (self.max_ds2.sqrt() + grow).powi(2);
     }
 
     /// Forces the neighbour list to be rebuilt at the next step.
@@ -143,13 +208,13 @@ impl Simulation {
         gear::predict(&mut self.particles, dt);
         self.control.advance(&mut self.cell, dt, alpha_new);
         let t1 = Instant::now();
-        let h = self.cell.h();
-        if self.nlist.needs_rebuild(&h, self.max_ds2, self.particles.max_radius()) {
+        let (h, hdot) = (self.cell.h(), self.cell.hdot());
+        let (frame, frame_dot) = self.frame();
+        if self.nlist.needs_rebuild(&frame, &h, self.max_ds2, self.particles.max_radius()) {
             self.rebuild()?;
         }
         let t2 = Instant::now();
-        let hdot = self.cell.hdot();
-        lab_kinematics(&self.particles, &h, &hdot, &mut self.ws);
+        lab_kinematics(&self.particles, &frame, &frame_dot, &mut self.ws);
         // Static dispatch, once per step: what a scene leaves off costs nothing in the loops.
         let (law, pairs, p, ws) = (&self.law, &mut self.nlist.pairs, &self.particles, &mut self.ws);
         let area = h.determinant().abs();
@@ -177,8 +242,8 @@ impl Simulation {
             }
         }
         let t3 = Instant::now();
-        let hinv = h.try_inverse().ok_or_else(|| Error::Runtime(format!("singular cell at step {}", self.step)))?;
-        accelerations(&self.particles, &hinv, &mut self.ws);
+        let finv = frame.try_inverse().ok_or_else(|| Error::Runtime(format!("singular cell at step {}", self.step)))?;
+        accelerations(&self.particles, &finv, &mut self.ws);
         self.max_ds2 = gear::correct(&mut self.particles, &self.ws.acc_s, &self.ws.acc_th, dt, &self.nlist.s_ref);
         if !self.max_ds2.is_finite() {
             let bad = self.particles.s.iter().position(|s| !(s.x.is_finite() && s.y.is_finite())).unwrap_or(0);
@@ -188,7 +253,12 @@ impl Simulation {
             )));
         }
         let t4 = Instant::now();
-        self.control.rates(&mut self.cell, &self.stress);
+        if self.control.has_stress_control()
+            && (self.step % SERVO_STIFFNESS_EVERY == 0 || self.control.stiffness == [0.0; 4])
+        {
+            self.control.stiffness = servo_stiffness(self);
+        }
+        self.refresh_rates();
         self.time += dt;
         self.step += 1;
         let t5 = Instant::now();

@@ -1,6 +1,8 @@
-//! Rigid walls (WLC): the four sides of the box H (s_x = 0, 1 and s_y = 0, 1), moving with
-//! the box, so the same F(α) paths and stress servos drive them. Same normal law as between
-//! discs (m_eff = m), an incremental tangential spring with its own friction μ_w (0 by default).
+//! Rigid walls (WLC): the four sides of the box H (u_x = 0, 1 and u_y = 0, 1 in box-reduced
+//! coordinates u = H⁻¹x), moving with the box, so the same F(α) paths and stress servos drive
+//! them; the grains themselves are integrated in the lab frame and move only through contacts.
+//! Same normal law as between discs (m_eff = m), an incremental tangential spring with its own
+//! friction μ_w (0 by default).
 
 use super::contact::{pair_force, ContactLaw};
 use super::forces::Workspace;
@@ -23,9 +25,21 @@ pub fn inward_normals(h: &Mat2) -> [Vec2; 4] {
     [n0, -n0, n2, -n2]
 }
 
-/// Wall-force stage. Adds the wall forces and torques to the workspace and returns
-/// `(Σ f⊗(x_c − x_i), Σ f⊗x_c)`: the walls' share of the Love sum and the boundary sum
-/// whose ratio to the area is the wall stress (f: force on the disc, x_c: contact point).
+/// The wall's material point facing box-reduced position `u`.
+#[inline(always)]
+pub fn wall_point(u: Vec2, w: u8) -> Vec2 {
+    match w {
+        0 => Vec2::new(0.0, u.y),
+        1 => Vec2::new(1.0, u.y),
+        2 => Vec2::new(u.x, 0.0),
+        _ => Vec2::new(u.x, 1.0),
+    }
+}
+
+/// Wall-force stage, on the lab kinematics in the workspace. Adds the wall forces and torques
+/// and returns `(Σ f⊗(x_c − x_i), Σ f⊗x_c)`: the walls' share of the Love sum and the boundary
+/// sum whose ratio to the area is the wall stress (f: force on the disc, x_c: contact point).
+#[allow(clippy::too_many_arguments)]
 pub fn wall_forces<const CLIP: bool>(
     law: &ContactLaw,
     mu_wall: f64,
@@ -38,12 +52,13 @@ pub fn wall_forces<const CLIP: bool>(
 ) -> (Mat2, Mat2) {
     let wd = perpendicular_widths(h);
     let normals = inward_normals(h);
+    let hinv = h.try_inverse().unwrap_or_else(Mat2::zeros);
     let wlaw = ContactLaw { mu: mu_wall, ..*law };
     let (mut love, mut boundary) = (Mat2::zeros(), Mat2::zeros());
     for wp in walls.iter_mut() {
         let i = wp.i as usize;
-        let s = p.s[i];
-        let dist = wall_distance(s, wp.wall, &wd);
+        let u = hinv * ws.x[i];
+        let dist = wall_distance(u, wp.wall, &wd);
         let r = p.radius[i];
         if dist >= r {
             wp.ft = 0.0;
@@ -52,14 +67,9 @@ pub fn wall_forces<const CLIP: bool>(
         }
         let n = normals[wp.wall as usize];
         let t = perp(n);
-        // The wall's material point under the disc, and its velocity Ḣ s_c.
-        let sc = match wp.wall {
-            0 => Vec2::new(0.0, s.y),
-            1 => Vec2::new(1.0, s.y),
-            2 => Vec2::new(s.x, 0.0),
-            _ => Vec2::new(s.x, 1.0),
-        };
-        let vrel = ws.v[i] - hdot * sc;
+        let uc = wall_point(u, wp.wall);
+        let xc = h * uc;
+        let vrel = ws.v[i] - hdot * uc;
         // Separation rate along the inward normal; slip of the disc surface over the wall.
         let vn = vrel.dot(&n);
         let vt = vrel.dot(&t) - p.th1[i] * r;
@@ -69,9 +79,7 @@ pub fn wall_forces<const CLIP: bool>(
         let f = n * pf.fnorm + t * pf.ft;
         ws.force[i] += f;
         ws.torque[i] -= r * pf.ft;
-        let branch = -n * dist;
-        let xc = ws.x[i] + branch;
-        love += f * branch.transpose();
+        love += f * (xc - ws.x[i]).transpose();
         boundary += f * xc.transpose();
     }
     (love, boundary)

@@ -81,6 +81,7 @@ pub struct PackingFile {
 pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
     let m = measure(sim);
     let h = sim.cell.h();
+    let (frame, _) = sim.frame();
     let p = &sim.particles;
     let periodic = sim.boundary == crate::dem::Boundary::Periodic;
     let wrap = |s: Vec2| if periodic { Vec2::new(s.x - s.x.floor(), s.y - s.y.floor()) } else { s };
@@ -88,8 +89,8 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
         cell: flat(&h),
         radius: p.radius.clone(),
         mass: p.mass.clone(),
-        x: p.s.iter().map(|s| h * wrap(*s)).map(|x| [x.x, x.y]).collect(),
-        v: p.s1.iter().map(|s1| h * s1).map(|v| [v.x, v.y]).collect(),
+        x: p.s.iter().map(|s| frame * wrap(*s)).map(|x| [x.x, x.y]).collect(),
+        v: p.s1.iter().map(|s1| frame * s1).map(|v| [v.x, v.y]).collect(),
         omega: p.th1.clone(),
         contacts: sim
             .nlist

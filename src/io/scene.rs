@@ -35,7 +35,8 @@ pub struct LoadingSpec {
     pub alpha_end: f64,
     pub output_every: f64,
     pub relax_at_output: bool,
-    /// Servo gain in units of sqrt(σ0/⟨m⟩) and rate cap as a multiple of the path's ε̇.
+    /// Servo gain β (fraction of the stress error corrected per step at the affine stiffness,
+    /// in (0, 1]) and rate cap as a multiple of the path's ε̇.
     pub servo_gain: f64,
     pub servo_cap: f64,
     pub equilibrium: Equilibrium,
@@ -52,7 +53,7 @@ impl Default for LoadingSpec {
             alpha_end: 1.0,
             output_every: 0.01,
             relax_at_output: false,
-            servo_gain: 500.0,
+            servo_gain: 0.03,
             servo_cap: 10.0,
             equilibrium: Equilibrium { unbalanced: 1e-3, stress: 1e-3, check_every: 100, max_steps: 1_000_000 },
         }
@@ -137,7 +138,7 @@ impl Scene {
         chk("preparation.sigma0", p.sigma0, 0.0, 1e9, true)?;
         chk("preparation.mu_prep", p.mu_prep, 0.0, 100.0, false)?;
         chk("preparation.inertial", p.inertial, 0.0, 0.1, true)?;
-        chk("preparation.servo_gain", p.servo_gain, 0.0, 1e3, true)?;
+        chk("preparation.servo_gain", p.servo_gain, 0.0, 1.0, true)?;
         chk("preparation.switch_fraction", p.switch_fraction, 0.0, 1.0, true)?;
         check_equilibrium(&p.equilibrium, "preparation.equilibrium", file)?;
         let n = &self.numerics;
@@ -167,7 +168,7 @@ impl Scene {
         chk("loading.inertial_number", l.inertial_number, 0.0, 0.1, true)?;
         chk("loading.alpha_end", l.alpha_end, 0.0, 100.0, true)?;
         chk("loading.output_every", l.output_every, 0.0, l.alpha_end, true)?;
-        chk("loading.servo_gain", l.servo_gain, 0.0, 1e3, true)?;
+        chk("loading.servo_gain", l.servo_gain, 0.0, 1.0, true)?;
         chk("loading.servo_cap", l.servo_cap, 1.0, 1e6, false)?;
         check_equilibrium(&l.equilibrium, "loading.equilibrium", file)?;
         if l.path == PathKind::ConstantArea {

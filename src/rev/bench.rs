@@ -38,9 +38,7 @@ pub fn measure(sizes: &[u32], steps: u64) -> Result<Vec<BenchRow>> {
         let mut c = crate::dem::Control::hold(sim.cell.f);
         c.g0 = spec.g0;
         c.alpha_rate = alpha_rate;
-        sim.control = c;
-        let s = sim.stress;
-        sim.control.rates(&mut sim.cell, &s);
+        sim.set_control(c);
         // Warm up, then time.
         for _ in 0..200 {
             sim.step()?;

@@ -81,21 +81,16 @@ pub fn drive(sim: &mut Simulation, target: &Mat2, inertial: f64, sigma0: f64) ->
         let steps = (steps as u64).max(1);
         c.g0 = df;
         c.alpha_rate = 1.0 / (steps as f64 * sim.dt);
-        sim.control = c;
-        let s = sim.stress;
-        sim.control.rates(&mut sim.cell, &s);
+        sim.set_control(c);
         for k in 1..=steps {
             sim.step_to(k as f64 / steps as f64)?;
         }
         sim.control = crate::dem::Control::hold(*target);
         sim.cell.f = *target;
-        let s = sim.stress;
-        sim.control.rates(&mut sim.cell, &s);
+        sim.refresh_rates();
         Ok(steps)
     } else {
-        sim.control = c;
-        let s = sim.stress;
-        sim.control.rates(&mut sim.cell, &s);
+        sim.set_control(c);
         Ok(0)
     }
 }

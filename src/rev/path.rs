@@ -25,8 +25,8 @@ pub struct PathSpec {
     pub output_every: f64,
     /// Relax to equilibrium (F held) before each output.
     pub relax_at_output: bool,
-    /// Stress servo on stress-controlled components: gain in units of sqrt(σ0/⟨m⟩), cap as a
-    /// multiple of ε̇.
+    /// Stress servo on stress-controlled components: gain β (fraction of the stress error
+    /// corrected per step at the affine stiffness), cap as a multiple of ε̇.
     pub servo_gain: f64,
     pub servo_cap: f64,
     pub sigma0: f64,
@@ -84,19 +84,15 @@ pub struct PathCursor {
 /// Sets the cell control for the path from the current state (F_start = current F).
 pub fn start_path(sim: &mut Simulation, spec: &PathSpec) -> Result<PathCursor> {
     let (steps, every, alpha_rate) = path_steps(sim, spec)?;
-    let t_ref = (sim.particles.mean_mass() / spec.sigma0).sqrt();
     let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
     let mut c = Control::hold(sim.cell.f);
     c.g0 = spec.g0;
     c.kind = spec.kind;
     c.comps = spec.comps;
     c.alpha_rate = alpha_rate;
-    c.gain = spec.servo_gain / t_ref;
+    c.gain = spec.servo_gain;
     c.max_rate = spec.servo_cap * alpha_rate * per_alpha;
-    c.kn = sim.law.kn;
-    sim.control = c;
-    let sigma = sim.stress;
-    sim.control.rates(&mut sim.cell, &sigma);
+    sim.set_control(c);
     Ok(PathCursor { k: 0, steps, every, alpha_end: spec.alpha_end })
 }
 
@@ -105,12 +101,10 @@ pub fn start_path(sim: &mut Simulation, spec: &PathSpec) -> Result<PathCursor> {
 pub fn relax(sim: &mut Simulation, eq: &Equilibrium, sigma0: f64) -> Result<u64> {
     let rate = sim.control.alpha_rate;
     sim.control.alpha_rate = 0.0;
-    let s = sim.stress;
-    sim.control.rates(&mut sim.cell, &s);
+    sim.refresh_rates();
     let n = equilibrate(sim, eq, sigma0, None);
     sim.control.alpha_rate = rate;
-    let s = sim.stress;
-    sim.control.rates(&mut sim.cell, &s);
+    sim.refresh_rates();
     n
 }
 
