@@ -81,7 +81,9 @@ fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Re
             sci.loading.inertial_number = i;
         }
         let t0 = Instant::now();
-        if !(spec.resume && dir.join("final.json").is_file()) {
+        let timing = dir.join("seconds.txt");
+        let reused = spec.resume && dir.join("final.json").is_file();
+        if !reused {
             let (sim, rep) = match &prepared {
                 Some(p) => p.clone(),
                 None => {
@@ -94,6 +96,14 @@ fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Re
                 Error::Runtime(format!("sample N{n}/s{k}{}: {e}", i.map(|i| format!(" I={i:e}")).unwrap_or_default()))
             })?;
         }
+        // Wall time of the run (kept beside it, so that a resumed study still reports it).
+        let seconds = if reused {
+            std::fs::read_to_string(&timing).ok().and_then(|t| t.trim().parse().ok()).unwrap_or(f64::NAN)
+        } else {
+            let s = t0.elapsed().as_secs_f64();
+            std::fs::write(&timing, format!("{s}\n")).map_err(|e| Error::io(&timing, e))?;
+            s
+        };
         let cols = read_columns(&dir.join("path.csv"), &["alpha", "q_over_p", "p"])?;
         results.push(SampleResult {
             n,
@@ -102,7 +112,7 @@ fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Re
             alpha: cols.iter().map(|r| r[0]).collect(),
             qp: cols.iter().map(|r| r[1]).collect(),
             p: cols.iter().map(|r| r[2]).collect(),
-            seconds: t0.elapsed().as_secs_f64(),
+            seconds,
         });
     }
     Ok(results)
