@@ -6,6 +6,8 @@ bash scripts/install_deps.sh
 # One release build serves the CLI and the tests, so neither rebuilds the other.
 cargo build --release --locked
 cargo test --release --locked
+# Quick forms of the validation studies (the full ones are documented commands).
+bash validation/rev_study.sh quick
 if compgen -G "tests/python/test_*.py" >/dev/null; then
   .venv/bin/python -m pytest -q tests/python
 fi

@@ -2,17 +2,21 @@
 
 use crate::dem::{Measure, Simulation};
 use crate::error::{Error, Result};
+use crate::rev::tangent::TangentRow;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 /// Column names of `path.csv` (index 1 = x, 2 = y). The first 22 are the contract; the wall
-/// stress `w..` is empty in periodic cells.
+/// stress `w..` is empty in periodic cells; the tangent (`detq_min`, `theta_crit` and
+/// `B_iJkL` in the order 8i + 4J + 2k + L) is empty on rows without a tangent evaluation.
 #[rustfmt::skip]
 pub const COLUMNS: &[&str] = &[
     "step", "time", "alpha", "F11", "F12", "F21", "F22", "sxx", "sxy", "syx", "syy",
     "P11", "P12", "P21", "P22", "p", "q", "q_over_p", "z", "phi", "unbalanced", "kinetic",
     "z_all", "rattlers", "n_contacts", "sliding", "kxx", "kxy", "kyx", "kyy",
-    "unbalanced_torque", "wxx", "wxy", "wyx", "wyy",
+    "unbalanced_torque", "wxx", "wxy", "wyx", "wyy", "detq_min", "theta_crit",
+    "B1111", "B1112", "B1121", "B1122", "B1211", "B1212", "B1221", "B1222",
+    "B2111", "B2112", "B2121", "B2122", "B2211", "B2212", "B2221", "B2222",
 ];
 
 pub struct PathWriter {
@@ -56,13 +60,13 @@ impl PathWriter {
     fn line(&mut self, s: &str) -> Result<()> {
         writeln!(self.out, "{s}").and_then(|_| self.out.flush()).map_err(|e| Error::io(&self.path, e))
     }
-    pub fn row(&mut self, sim: &Simulation, m: &Measure) -> Result<()> {
-        self.line(&row_fields(sim, m).join(","))
+    pub fn row(&mut self, sim: &Simulation, m: &Measure, t: Option<&TangentRow>) -> Result<()> {
+        self.line(&row_fields(sim, m, t).join(","))
     }
 }
 
 /// The fields of one row, in the order of [`COLUMNS`].
-pub fn row_fields(sim: &Simulation, m: &Measure) -> Vec<String> {
+pub fn row_fields(sim: &Simulation, m: &Measure, t: Option<&TangentRow>) -> Vec<String> {
     {
         let mut v: Vec<String> = vec![sim.step.to_string(), fmt(sim.time), fmt(sim.control.alpha)];
         for t in [&m.f, &m.sigma, &m.piola] {
@@ -78,6 +82,14 @@ pub fn row_fields(sim: &Simulation, m: &Measure) -> Vec<String> {
         match &m.wall_stress {
             Some(w) => v.extend(crate::math::flat(w).iter().map(|x| fmt(*x))),
             None => v.extend(std::iter::repeat_n(String::new(), 4)),
+        }
+        match t {
+            Some(t) => {
+                v.push(fmt(t.detq_min));
+                v.push(fmt(t.theta_crit));
+                v.extend(t.b.iter().map(|x| fmt(*x)));
+            }
+            None => v.extend(std::iter::repeat_n(String::new(), 18)),
         }
         v
     }
@@ -131,7 +143,7 @@ mod tests {
         let law = crate::dem::ContactLaw { kn: 1e3, kt: 1e3, zeta: 0.5, mu: 0.5, clip_tension: true };
         for b in [crate::dem::Boundary::Periodic, crate::dem::Boundary::Walls { mu: 0.0 }] {
             let sim = Simulation::with_boundary(p.clone(), cell.clone(), law, b, 1e-3, 0.1);
-            assert_eq!(row_fields(&sim, &crate::dem::measure(&sim)).len(), COLUMNS.len());
+            assert_eq!(row_fields(&sim, &crate::dem::measure(&sim), None).len(), COLUMNS.len());
         }
     }
 }

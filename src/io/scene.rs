@@ -7,6 +7,7 @@ use crate::dem::Boundary;
 use crate::error::{Error, Result};
 use crate::math::Mat2;
 use crate::rev::path::PathSpec;
+use crate::rev::tangent::TangentSpec;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -74,6 +75,9 @@ pub struct Scene {
     /// `"periodic"` (PLC) or `{"walls": {"mu": μ_w}}` (WLC, frictionless walls for μ_w = 0).
     pub boundary: Boundary,
     pub loading: LoadingSpec,
+    /// Tangent evaluations along the path: `{"every": K, "df", "eps", "scheme", "inertial",
+    /// "kind": "perturbation"|"contact_stiffness", "sliding": "keep_kt"|"drop_kt"}`.
+    pub tangent: TangentSpec,
 }
 
 impl Scene {
@@ -171,6 +175,13 @@ impl Scene {
         chk("loading.servo_gain", l.servo_gain, 0.0, 1.0, true)?;
         chk("loading.servo_cap", l.servo_cap, 1.0, 1e6, false)?;
         check_equilibrium(&l.equilibrium, "loading.equilibrium", file)?;
+        let t = &self.tangent;
+        if t.every > 1_000_000 {
+            return Err(Error::input(file, "tangent.every", t.every, "must be in [0, 1000000]"));
+        }
+        chk("tangent.df", t.df, 0.0, 1.0, false)?;
+        chk("tangent.eps", t.eps, 0.0, 0.1, true)?;
+        chk("tangent.inertial", t.inertial, 0.0, 0.1, true)?;
         if l.path == PathKind::ConstantArea {
             let g = l.g0;
             if g[0][1] != 0.0 || g[1][0] != 0.0 || g[1][1] != -g[0][0] {
@@ -249,6 +260,7 @@ impl Scene {
             servo_cap: l.servo_cap,
             sigma0: self.preparation.sigma0,
             equilibrium: l.equilibrium.clone(),
+            tangent: self.tangent.clone(),
         }
     }
 }

@@ -6,3 +6,4 @@ pub mod ensemble;
 pub mod material;
 pub mod path;
 pub mod run;
+pub mod tangent;

@@ -7,6 +7,7 @@ use crate::dem::prepare::{equilibrate, Equilibrium};
 use crate::dem::Simulation;
 use crate::error::{Error, Result};
 use crate::math::Mat2;
+use crate::rev::tangent::{tangent_on_path, TangentRow, TangentSpec};
 use indicatif::ProgressBar;
 use serde::{Deserialize, Serialize};
 
@@ -31,6 +32,8 @@ pub struct PathSpec {
     pub servo_cap: f64,
     pub sigma0: f64,
     pub equilibrium: Equilibrium,
+    /// Tangent evaluations along the path (`every` = 0: none).
+    pub tangent: TangentSpec,
 }
 
 /// The strain rate that α̇ = 1 produces: the largest |eigenvalue| of sym(G0) over the
@@ -108,8 +111,17 @@ pub fn relax(sim: &mut Simulation, eq: &Equilibrium, sigma0: f64) -> Result<u64>
     n
 }
 
-/// Output callback: the state, its measurements and the cursor just after the output.
-pub type OnRow<'a> = dyn FnMut(&Simulation, &Measure, &PathCursor) -> Result<()> + 'a;
+/// Output callback: the state, its measurements, the tangent when one is due, and the cursor
+/// just after the output.
+pub type OnRow<'a> = dyn FnMut(&Simulation, &Measure, Option<&TangentRow>, &PathCursor) -> Result<()> + 'a;
+
+/// Measurements of an output row, and the tangent when row `row` is due for one (every
+/// `tangent.every`-th row, the initial one included).
+pub fn output_row(sim: &Simulation, spec: &PathSpec, row: u64) -> Result<(Measure, Option<TangentRow>)> {
+    let every = u64::from(spec.tangent.every);
+    let t = if every > 0 && row % every == 0 { Some(tangent_on_path(sim, spec, &spec.tangent)?) } else { None };
+    Ok((measure(sim), t))
+}
 
 /// Advances a started path to its end; `on_row` receives every output, the last one at
 /// α = α_end exactly. A cursor restored with its state continues bit for bit.
@@ -132,7 +144,8 @@ pub fn advance_path(
             if spec.relax_at_output {
                 relax(sim, &spec.equilibrium, spec.sigma0)?;
             }
-            on_row(sim, &measure(sim), cur)?;
+            let (m, t) = output_row(sim, spec, k / cur.every)?;
+            on_row(sim, &m, t.as_ref(), cur)?;
             if let Some(b) = bar {
                 b.set_position(k);
             }
@@ -144,6 +157,7 @@ pub fn advance_path(
 /// Runs the whole path from the current state, the initial state included as the first row.
 pub fn run_path(sim: &mut Simulation, spec: &PathSpec, on_row: &mut OnRow, bar: Option<&ProgressBar>) -> Result<()> {
     let mut cur = start_path(sim, spec)?;
-    on_row(sim, &measure(sim), &cur)?;
+    let (m, t) = output_row(sim, spec, 0)?;
+    on_row(sim, &m, t.as_ref(), &cur)?;
     advance_path(sim, spec, &mut cur, on_row, bar)
 }

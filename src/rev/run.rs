@@ -153,7 +153,8 @@ pub fn run_scene_from(
             }
             let cur = start_path(&mut sim, &spec)?;
             let mut w = PathWriter::create(&out.join("path.csv"))?;
-            w.row(&sim, &crate::dem::measure(&sim))?;
+            let (m, t) = crate::rev::path::output_row(&sim, &spec, 0)?;
+            w.row(&sim, &m, t.as_ref())?;
             (sim, prep, cur, w, 1usize, f64::NEG_INFINITY)
         }
     };
@@ -169,11 +170,11 @@ pub fn run_scene_from(
         &mut sim,
         &spec,
         &mut cur,
-        &mut |s, m, c| {
+        &mut |s, m, t, c| {
             peak = peak.max(m.q_over_p);
             last_qp = m.q_over_p;
             last_p = m.p;
-            w.row(s, m)?;
+            w.row(s, m, t)?;
             rows += 1;
             let stop = opts.max_rows.is_some_and(|m| rows >= m);
             if c.k < c.steps && (stop || last_ck.elapsed().as_secs_f64() >= opts.checkpoint_seconds) {

@@ -1,0 +1,130 @@
+//! Tangent evaluations along a path: the paper's perturbation tangent (Eqs. 10–11) or the
+//! uniform-strain contact-stiffness operator (Kruyt; YADE's getStressAndTangent), then the
+//! acoustic tensor and the minimum of det Q over directions.
+
+use crate::dem::cell::Comp;
+use crate::dem::Simulation;
+use crate::error::Result;
+use crate::material::min_det_q;
+use crate::math::{idx4, perp, Tensor4, Vec2};
+use crate::rev::material::{tangent, RevSettings, Scheme, TangentSettings};
+use crate::rev::path::{relax, PathSpec};
+use serde::{Deserialize, Serialize};
+
+/// Which tangent.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TangentKind {
+    /// The paper's: main step δf·Δα along the path, then 4 (or 8) relaxed perturbations ε·Δ^{kL}.
+    #[default]
+    Perturbation,
+    /// `(1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`, no relaxation, no pre-stress terms.
+    ContactStiffness,
+}
+
+/// How sliding contacts enter the contact-stiffness operator.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Sliding {
+    /// Sliding contacts keep kt (as YADE's `getStressAndTangent`).
+    #[default]
+    KeepKt,
+    /// Sliding contacts contribute no tangential stiffness.
+    DropKt,
+}
+
+/// Scene section `"tangent"`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct TangentSpec {
+    /// A tangent at every `every`-th output row (0: none).
+    pub every: u32,
+    pub kind: TangentKind,
+    /// Main-step fraction δf of the output interval Δα.
+    pub df: f64,
+    /// Perturbation ε.
+    pub eps: f64,
+    pub scheme: Scheme,
+    /// Inertial number of the main step and the perturbations.
+    pub inertial: f64,
+    pub sliding: Sliding,
+}
+
+impl Default for TangentSpec {
+    fn default() -> Self {
+        let t = TangentSettings::default();
+        TangentSpec {
+            every: 0,
+            kind: TangentKind::Perturbation,
+            df: t.df,
+            eps: t.eps,
+            scheme: t.scheme,
+            inertial: t.inertial,
+            sliding: Sliding::KeepKt,
+        }
+    }
+}
+
+/// One tangent evaluation.
+#[derive(Clone, Debug, Serialize)]
+pub struct TangentRow {
+    pub b: Tensor4,
+    pub detq_min: f64,
+    pub theta_crit: f64,
+}
+
+/// Uniform-strain contact stiffness `B_iJkL = (1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`.
+pub fn contact_stiffness(sim: &Simulation, sliding: Sliding) -> Tensor4 {
+    let (frame, _) = sim.frame();
+    let p = &sim.particles;
+    let (kn, kt, mu) = (sim.law.kn, sim.law.kt, sim.law.mu);
+    let mut b = [0.0; 16];
+    for pr in sim.nlist.pairs.iter().filter(|q| q.fnorm > 0.0) {
+        let k = Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
+        let l = frame * (p.s[pr.j as usize] + k - p.s[pr.i as usize]);
+        let n = l.normalize();
+        let t = perp(n);
+        let slides = pr.ft.abs() >= mu * pr.fnorm * (1.0 - 1e-12);
+        let ktc = if slides && sliding == Sliding::DropKt { 0.0 } else { kt };
+        for i in 0..2 {
+            for jj in 0..2 {
+                for kk in 0..2 {
+                    for ll in 0..2 {
+                        b[idx4(i, jj, kk, ll)] +=
+                            kn * n[i] * l[jj] * n[kk] * l[ll] + ktc * t[i] * l[jj] * t[kk] * l[ll];
+                    }
+                }
+            }
+        }
+    }
+    let area = sim.cell.area();
+    b.map(|v| v / area)
+}
+
+/// The tangent at the current state of a path run, on a copy: the path itself is untouched.
+/// Perturbation kind: relax the copy (F held), main step δf·Δα·dF/dα, then the perturbations.
+pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec, t: &TangentSpec) -> Result<TangentRow> {
+    let b = match t.kind {
+        TangentKind::ContactStiffness => contact_stiffness(sim, t.sliding),
+        TangentKind::Perturbation => {
+            let mut base = sim.clone();
+            relax(&mut base, &spec.equilibrium, spec.sigma0)?;
+            let (_, dfda) = base.control.path(base.control.alpha);
+            let mut increment = dfda * (spec.output_every * f64::from(t.every.max(1)));
+            for (c, comp) in base.control.comps.iter().enumerate() {
+                if matches!(comp, Comp::Stress(_)) {
+                    increment[(c / 2, c % 2)] = 0.0;
+                }
+            }
+            let settings = RevSettings {
+                sigma0: spec.sigma0,
+                inertial: t.inertial,
+                equilibrium: spec.equilibrium.clone(),
+                tangent: TangentSettings { df: t.df, eps: t.eps, scheme: t.scheme, inertial: t.inertial },
+            };
+            tangent(&base, &increment, &settings)?.1
+        }
+    };
+    let (detq_min, theta_crit) = min_det_q(&b);
+    Ok(TangentRow { b, detq_min, theta_crit })
+}
