@@ -3,3 +3,4 @@
 pub mod csv;
 pub mod packing;
 pub mod scene;
+pub mod snapshot;

@@ -1,0 +1,103 @@
+//! Tangent evaluations along a path, and the contact-stiffness operator.
+
+mod common;
+use common::*;
+use femxdem::io::csv::read_columns;
+use femxdem::io::scene::Scene;
+use femxdem::math::{idx4, Mat2};
+use femxdem::rev::run::{run_scene, RunOptions};
+use femxdem::rev::tangent::{contact_stiffness, Sliding};
+use std::path::Path;
+
+/// On a triangular lattice the contact-stiffness operator contracted with a symmetric strain is
+/// the elastic (pre-stress-free) part of the exact lattice response.
+#[test]
+fn contact_stiffness_of_the_lattice_is_its_elastic_moduli() {
+    let (r, a) = (0.5, 0.999);
+    let l = law(1000.0, 0.7, 0.5, true);
+    let mut sim = triangular(6, 6, a, r, l, 0.05);
+    sim.step().unwrap();
+    let b = contact_stiffness(&sim, Sliding::KeepKt);
+    for e in [Mat2::new(1.0, 0.0, 0.0, 0.0), Mat2::new(0.0, 0.5, 0.5, 0.0), Mat2::new(0.3, 0.2, 0.2, -1.0)] {
+        let mut got = Mat2::zeros();
+        for i in 0..2 {
+            for j in 0..2 {
+                for k in 0..2 {
+                    for m in 0..2 {
+                        got[(i, j)] += b[idx4(i, j, k, m)] * e[(k, m)];
+                    }
+                }
+            }
+        }
+        let want = exact_increment(&e, l.kn, l.kt, a, 0.0);
+        assert!((got - want).norm() < 1e-10 * want.norm(), "{got} vs {want}");
+    }
+}
+
+/// `tangent.every = K` fills detq_min, theta_crit and the 16 B components on every K-th
+/// output row (the first included) and leaves them empty elsewhere.
+#[test]
+fn tangent_columns_on_every_kth_row() {
+    let dir = std::env::temp_dir().join(format!("femxdem-tan-{}", std::process::id()));
+    let mut sc = Scene::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/tangent_shear_400.json")).unwrap();
+    sc.sample.n = 120;
+    sc.loading.alpha_end = 0.06;
+    sc.loading.output_every = 0.01;
+    sc.tangent.every = 3;
+    for kind in ["perturbation", "contact_stiffness"] {
+        sc.tangent.kind = serde_json::from_str(&format!("\"{kind}\"")).unwrap();
+        let out = dir.join(kind);
+        run_scene(&sc, &out, RunOptions::default(), None).unwrap();
+        let cols = read_columns(&out.join("path.csv"), &["alpha", "detq_min", "theta_crit", "B1111", "B2222", "B1212"])
+            .unwrap();
+        assert_eq!(cols.len(), 7);
+        for (row, c) in cols.iter().enumerate() {
+            if row % 3 == 0 {
+                assert!(c[1..].iter().all(|x| x.is_finite()), "{kind} row {row}: {c:?}");
+                assert!((0.0..std::f64::consts::PI).contains(&c[2]));
+            } else {
+                assert!(c[1..].iter().all(|x| x.is_nan()), "{kind} row {row} should be empty: {c:?}");
+            }
+        }
+        // The initial state of a dense sample is elliptic: det Q > 0, positive normal moduli.
+        assert!(cols[0][1] > 0.0 && cols[0][3] > 0.0 && cols[0][4] > 0.0, "{kind}: {:?}", cols[0]);
+    }
+}
+
+/// A snapshot (JSON or binary) restored and run equals the uninterrupted run bit for bit, for
+/// a periodic cell and a wall box, mid-path with springs, servo integral and all.
+#[test]
+fn snapshot_restore_then_run_is_bitwise_identical() {
+    use femxdem::dem::{Comp, Control};
+    use femxdem::io::snapshot;
+    for walls in [false, true] {
+        let mut sim = if walls { dense_walls(150, 2) } else { dense(150, 2) };
+        let mut c = Control::hold(sim.cell.f);
+        c.comps = [Comp::Stress(-1.0), Comp::Strain, Comp::Strain, Comp::Strain];
+        c.g0 = Mat2::new(0.0, 0.0, 0.0, -0.1);
+        c.alpha_rate = 0.05;
+        c.gain = 0.03;
+        c.max_rate = 0.05;
+        sim.set_control(c);
+        for _ in 0..3000 {
+            sim.step().unwrap();
+        }
+        let json = snapshot::to_json(&sim).unwrap();
+        let bin = snapshot::to_bytes(&sim).unwrap();
+        let mut a = snapshot::from_json(&json).unwrap();
+        let mut b = snapshot::from_bytes(&bin).unwrap();
+        assert!(bin.len() < json.len() / 2, "binary {} vs json {}", bin.len(), json.len());
+        for _ in 0..5000 {
+            sim.step().unwrap();
+            a.step().unwrap();
+            b.step().unwrap();
+        }
+        for other in [&a, &b] {
+            assert_eq!(other.particles, sim.particles, "walls {walls}");
+            assert_eq!(other.nlist, sim.nlist);
+            assert_eq!(other.stress, sim.stress);
+            assert_eq!(other.cell, sim.cell);
+            assert_eq!(other.control, sim.control);
+        }
+    }
+}
