@@ -189,3 +189,31 @@ pub fn measure(sim: &Simulation) -> Measure {
         sliding: if nc > 0 { sliding as f64 / nc as f64 } else { 0.0 },
     }
 }
+
+/// Grain displacement fluctuations between states `m` and `n` of the same REV (paper §4):
+/// `δ_i = (x_i^n − x_i^m) − (F_n F_m⁻¹ − I)·x_i^m`. In a periodic cell this is
+/// `H_n·(s_i^n − s_i^m)` with the reduced difference taken to its nearest image.
+pub fn fluctuations(m: &Simulation, n: &Simulation) -> Vec<Vec2> {
+    let (pm, pn) = (&m.particles.s, &n.particles.s);
+    match n.boundary {
+        crate::dem::Boundary::Periodic => {
+            let h = n.cell.h();
+            pm.iter()
+                .zip(pn)
+                .map(|(a, b)| {
+                    let d = b - a;
+                    h * Vec2::new(d.x - d.x.round(), d.y - d.y.round())
+                })
+                .collect()
+        }
+        crate::dem::Boundary::Walls { .. } => {
+            let de = n.cell.f * m.cell.f.try_inverse().unwrap_or_else(Mat2::identity) - Mat2::identity();
+            pm.iter().zip(pn).map(|(a, b)| (b - a) - de * a).collect()
+        }
+    }
+}
+
+/// Mean square `⟨|δ|²⟩` of a fluctuation field.
+pub fn mean_square(d: &[Vec2]) -> f64 {
+    d.iter().map(|v| v.norm_squared()).sum::<f64>() / d.len().max(1) as f64
+}

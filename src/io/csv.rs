@@ -8,13 +8,15 @@ use std::path::{Path, PathBuf};
 
 /// Column names of `path.csv` (index 1 = x, 2 = y). The first 22 are the contract; the wall
 /// stress `w..` is empty in periodic cells; the tangent (`detq_min`, `theta_crit` and
-/// `B_iJkL` in the order 8i + 4J + 2k + L) is empty on rows without a tangent evaluation.
+/// `B_iJkL` in the order 8i + 4J + 2k + L, and the fluctuations `fluct_main`, `fluct_pert` of
+/// its runs: ⟨δ²⟩ of the main step and the mean over the perturbations) is empty on rows
+/// without a tangent evaluation.
 #[rustfmt::skip]
 pub const COLUMNS: &[&str] = &[
     "step", "time", "alpha", "F11", "F12", "F21", "F22", "sxx", "sxy", "syx", "syy",
     "P11", "P12", "P21", "P22", "p", "q", "q_over_p", "z", "phi", "unbalanced", "kinetic",
     "z_all", "rattlers", "n_contacts", "sliding", "kxx", "kxy", "kyx", "kyy",
-    "unbalanced_torque", "wxx", "wxy", "wyx", "wyy", "detq_min", "theta_crit",
+    "unbalanced_torque", "wxx", "wxy", "wyx", "wyy", "fluct_main", "fluct_pert", "detq_min", "theta_crit",
     "B1111", "B1112", "B1121", "B1122", "B1211", "B1212", "B1221", "B1222",
     "B2111", "B2112", "B2121", "B2122", "B2211", "B2212", "B2221", "B2222",
 ];
@@ -85,11 +87,14 @@ pub fn row_fields(sim: &Simulation, m: &Measure, t: Option<&TangentRow>) -> Vec<
         }
         match t {
             Some(t) => {
+                for x in [t.fluct_main, t.fluct_pert] {
+                    v.push(if x.is_finite() { fmt(x) } else { String::new() });
+                }
                 v.push(fmt(t.detq_min));
                 v.push(fmt(t.theta_crit));
                 v.extend(t.b.iter().map(|x| fmt(*x)));
             }
-            None => v.extend(std::iter::repeat_n(String::new(), 18)),
+            None => v.extend(std::iter::repeat_n(String::new(), 20)),
         }
         v
     }

@@ -4,3 +4,4 @@ pub mod csv;
 pub mod packing;
 pub mod scene;
 pub mod snapshot;
+pub mod vtu;

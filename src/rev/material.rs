@@ -5,11 +5,12 @@
 //! in parallel: `B_iJkL = (P_iJ(main + εΔ^{kL}) − P_iJ(main))/ε` (or the central difference).
 
 use crate::dem::cell::Comp;
+use crate::dem::measure::{fluctuations, mean_square};
 use crate::dem::prepare::Equilibrium;
 use crate::dem::Simulation;
 use crate::error::{Error, Result};
 use crate::material::Material;
-use crate::math::{idx4, piola, Mat2, Tensor4};
+use crate::math::{idx4, piola, Mat2, Tensor4, Vec2};
 use crate::rev::path::{relax, strain_rate_per_alpha};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -106,9 +107,23 @@ fn settle(sim: &mut Simulation, target: &Mat2, inertial: f64, s: &RevSettings) -
     Ok(piola_of(sim))
 }
 
+/// What the paper's tangent protocol yields.
+#[derive(Clone, Debug)]
+pub struct TangentDetail {
+    /// P at the end of the main step, and the tangent.
+    pub p_main: Mat2,
+    pub b: Tensor4,
+    /// Displacement fluctuations of the main step (base → main end; zero without a main step)
+    /// and their mean square, and the mean over the perturbation runs of ⟨δ²⟩ (main end →
+    /// perturbed end).
+    pub fluct_main: Vec<Vec2>,
+    pub fluct_main_ms: f64,
+    pub fluct_pert_ms: f64,
+}
+
 /// The paper's tangent from an equilibrium state `base` whose last increment was `increment`
-/// (ΔF; zero skips the main step). Returns `(P at the main step, B)`.
-pub fn tangent(base: &Simulation, increment: &Mat2, s: &RevSettings) -> Result<(Mat2, Tensor4)> {
+/// (ΔF; zero skips the main step).
+pub fn tangent(base: &Simulation, increment: &Mat2, s: &RevSettings) -> Result<TangentDetail> {
     let t = &s.tangent;
     let mut main = base.clone();
     let p_main = if t.df > 0.0 && increment.norm() > 0.0 {
@@ -117,27 +132,29 @@ pub fn tangent(base: &Simulation, increment: &Mat2, s: &RevSettings) -> Result<(
     } else {
         piola_of(&main)
     };
+    let fluct_main = fluctuations(base, &main);
     let signs: &[f64] = match t.scheme {
         Scheme::Forward => &[1.0],
         Scheme::Central => &[1.0, -1.0],
     };
     let runs: Vec<(usize, f64)> = (0..4).flat_map(|c| signs.iter().map(move |&sg| (c, sg))).collect();
     // Collected in order: the result does not depend on the thread count.
-    let answers: Vec<Mat2> = runs
+    let answers: Vec<(Mat2, f64)> = runs
         .par_iter()
         .map(|&(c, sg)| {
             let mut sim = main.clone();
             let mut target = sim.cell.f;
             target[(c / 2, c % 2)] += sg * t.eps;
-            settle(&mut sim, &target, t.inertial, s)
+            let p = settle(&mut sim, &target, t.inertial, s)?;
+            Ok((p, mean_square(&fluctuations(&main, &sim))))
         })
         .collect::<Result<Vec<_>>>()?;
     let mut b = [0.0; 16];
     for (c, _) in runs.iter().enumerate().filter(|(_, r)| r.1 > 0.0) {
         let kl = runs[c].0;
         let dp = match t.scheme {
-            Scheme::Forward => (answers[c] - p_main) / t.eps,
-            Scheme::Central => (answers[c] - answers[c + 1]) / (2.0 * t.eps),
+            Scheme::Forward => (answers[c].0 - p_main) / t.eps,
+            Scheme::Central => (answers[c].0 - answers[c + 1].0) / (2.0 * t.eps),
         };
         for i in 0..2 {
             for jj in 0..2 {
@@ -145,7 +162,8 @@ pub fn tangent(base: &Simulation, increment: &Mat2, s: &RevSettings) -> Result<(
             }
         }
     }
-    Ok((p_main, b))
+    let fluct_pert_ms = answers.iter().map(|a| a.1).sum::<f64>() / answers.len() as f64;
+    Ok(TangentDetail { p_main, b, fluct_main_ms: mean_square(&fluct_main), fluct_main, fluct_pert_ms })
 }
 
 /// One REV as a material point. `Clone` is cheap enough to batch over Gauss points (one copy
@@ -183,7 +201,7 @@ impl Material for RevMaterial {
         let increment = f - sim.cell.f;
         let s = self.settings.clone();
         settle(&mut sim, f, s.inertial, &s)?;
-        let (_, b) = tangent(&sim, &increment, &s)?;
+        let b = tangent(&sim, &increment, &s)?.b;
         let p = piola_of(&sim);
         self.trial = Some(sim);
         Ok((p, b))

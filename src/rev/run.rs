@@ -111,6 +111,27 @@ fn read_checkpoint(out: &Path, scene: &Scene) -> Result<Option<Checkpoint>> {
     Ok(Some(ck))
 }
 
+/// Writes `out/fluct_<row>.vtu`: the discs at the tangent row's state with the displacement
+/// fluctuation field of the tangent's main step (paper Fig. 10).
+fn write_fluctuation_map(out: &Path, row: usize, sim: &Simulation, field: &[crate::math::Vec2]) -> Result<()> {
+    let (frame, _) = sim.frame();
+    let periodic = sim.boundary == crate::dem::Boundary::Periodic;
+    let x: Vec<_> = sim
+        .particles
+        .s
+        .iter()
+        .map(
+            |s| if periodic { frame * crate::math::Vec2::new(s.x - s.x.floor(), s.y - s.y.floor()) } else { frame * s },
+        )
+        .collect();
+    crate::io::vtu::write_points(
+        &out.join(format!("fluct_{row:04}.vtu")),
+        &x,
+        &sim.particles.radius,
+        &[("delta", field)],
+    )
+}
+
 /// Runs a scene into `out`: writes `path.csv` (flushed per row), `final.json`, and
 /// `prepared.json` when it prepared the packing; with `opts.resume`, continues from
 /// `out/checkpoint.json` bit for bit.
@@ -155,6 +176,9 @@ pub fn run_scene_from(
             let mut w = PathWriter::create(&out.join("path.csv"))?;
             let (m, t) = crate::rev::path::output_row(&sim, &spec, 0)?;
             w.row(&sim, &m, t.as_ref())?;
+            if let Some(t) = t.filter(|t| !t.field.is_empty()) {
+                write_fluctuation_map(out, 0, &sim, &t.field)?;
+            }
             (sim, prep, cur, w, 1usize, f64::NEG_INFINITY)
         }
     };
@@ -175,6 +199,9 @@ pub fn run_scene_from(
             last_qp = m.q_over_p;
             last_p = m.p;
             w.row(s, m, t)?;
+            if let Some(t) = t.filter(|t| !t.field.is_empty()) {
+                write_fluctuation_map(out, rows, s, &t.field)?;
+            }
             rows += 1;
             let stop = opts.max_rows.is_some_and(|m| rows >= m);
             if c.k < c.steps && (stop || last_ck.elapsed().as_secs_f64() >= opts.checkpoint_seconds) {

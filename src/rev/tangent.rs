@@ -66,11 +66,16 @@ impl Default for TangentSpec {
 }
 
 /// One tangent evaluation.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug)]
 pub struct TangentRow {
     pub b: Tensor4,
     pub detq_min: f64,
     pub theta_crit: f64,
+    /// ⟨δ²⟩ of the main step and mean ⟨δ²⟩ of the perturbation runs (perturbation kind).
+    pub fluct_main: f64,
+    pub fluct_pert: f64,
+    /// The main step's fluctuation field (perturbation kind), for maps.
+    pub field: Vec<Vec2>,
 }
 
 /// Uniform-strain contact stiffness `B_iJkL = (1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`.
@@ -104,8 +109,8 @@ pub fn contact_stiffness(sim: &Simulation, sliding: Sliding) -> Tensor4 {
 /// The tangent at the current state of a path run, on a copy: the path itself is untouched.
 /// Perturbation kind: relax the copy (F held), main step δf·Δα·dF/dα, then the perturbations.
 pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec, t: &TangentSpec) -> Result<TangentRow> {
-    let b = match t.kind {
-        TangentKind::ContactStiffness => contact_stiffness(sim, t.sliding),
+    let (b, fm, fp, field) = match t.kind {
+        TangentKind::ContactStiffness => (contact_stiffness(sim, t.sliding), f64::NAN, f64::NAN, Vec::new()),
         TangentKind::Perturbation => {
             let mut base = sim.clone();
             relax(&mut base, &spec.equilibrium, spec.sigma0)?;
@@ -122,9 +127,10 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec, t: &TangentSpec) -> Re
                 equilibrium: spec.equilibrium.clone(),
                 tangent: TangentSettings { df: t.df, eps: t.eps, scheme: t.scheme, inertial: t.inertial },
             };
-            tangent(&base, &increment, &settings)?.1
+            let d = tangent(&base, &increment, &settings)?;
+            (d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main)
         }
     };
     let (detq_min, theta_crit) = min_det_q(&b);
-    Ok(TangentRow { b, detq_min, theta_crit })
+    Ok(TangentRow { b, detq_min, theta_crit, fluct_main: fm, fluct_pert: fp, field })
 }
