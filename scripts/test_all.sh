@@ -8,6 +8,7 @@ cargo build --release --locked
 cargo test --release --locked
 # Quick forms of the validation studies (the full ones are documented commands).
 bash validation/rev_study.sh quick
+bash validation/stability_study.sh quick
 if compgen -G "tests/python/test_*.py" >/dev/null; then
   .venv/bin/python -m pytest -q tests/python
 fi

@@ -87,8 +87,10 @@ pub fn row_fields(sim: &Simulation, m: &Measure, t: Option<&TangentRow>) -> Vec<
         }
         match t {
             Some(t) => {
+                // Empty when the kind has no runs (contact stiffness); NaN when it failed.
+                let failed = t.detq_min.is_nan();
                 for x in [t.fluct_main, t.fluct_pert] {
-                    v.push(if x.is_finite() { fmt(x) } else { String::new() });
+                    v.push(if x.is_finite() || failed { fmt(x) } else { String::new() });
                 }
                 v.push(fmt(t.detq_min));
                 v.push(fmt(t.theta_crit));

@@ -182,6 +182,7 @@ impl Scene {
         chk("tangent.df", t.df, 0.0, 1.0, false)?;
         chk("tangent.eps", t.eps, 0.0, 0.1, true)?;
         chk("tangent.inertial", t.inertial, 0.0, 0.1, true)?;
+        chk("tangent.unbalanced", t.unbalanced, 0.0, 1.0, true)?;
         if l.path == PathKind::ConstantArea {
             let g = l.g0;
             if g[0][1] != 0.0 || g[1][0] != 0.0 || g[1][1] != -g[0][0] {

@@ -117,9 +117,22 @@ pub type OnRow<'a> = dyn FnMut(&Simulation, &Measure, Option<&TangentRow>, &Path
 
 /// Measurements of an output row, and the tangent when row `row` is due for one (every
 /// `tangent.every`-th row, the initial one included).
+/// A tangent whose runs do not reach equilibrium within `max_steps` is reported as NaN (and
+/// on stderr) rather than ending the path: the path itself is not affected by it.
 pub fn output_row(sim: &Simulation, spec: &PathSpec, row: u64) -> Result<(Measure, Option<TangentRow>)> {
     let every = u64::from(spec.tangent.every);
-    let t = if every > 0 && row % every == 0 { Some(tangent_on_path(sim, spec, &spec.tangent)?) } else { None };
+    let t = if every > 0 && row % every == 0 {
+        Some(match tangent_on_path(sim, spec, &spec.tangent) {
+            Ok(t) => t,
+            Err(crate::Error::Runtime(e)) => {
+                eprintln!("femxdem: tangent at alpha = {} failed, written as NaN: {e}", sim.control.alpha);
+                TangentRow::failed()
+            }
+            Err(e) => return Err(e),
+        })
+    } else {
+        None
+    };
     Ok((measure(sim), t))
 }
 

@@ -3,6 +3,7 @@
 //! acoustic tensor and the minimum of det Q over directions.
 
 use crate::dem::cell::Comp;
+use crate::dem::prepare::Equilibrium;
 use crate::dem::Simulation;
 use crate::error::Result;
 use crate::material::min_det_q;
@@ -48,6 +49,9 @@ pub struct TangentSpec {
     /// Inertial number of the main step and the perturbations.
     pub inertial: f64,
     pub sliding: Sliding,
+    /// Equilibrium of the tangent's runs: unbalanced force and torque ratios ≤ this (the
+    /// response to ε must stand above the residual noise, so it is stricter than on the path).
+    pub unbalanced: f64,
 }
 
 impl Default for TangentSpec {
@@ -61,6 +65,7 @@ impl Default for TangentSpec {
             scheme: t.scheme,
             inertial: t.inertial,
             sliding: Sliding::KeepKt,
+            unbalanced: 1e-4,
         }
     }
 }
@@ -76,6 +81,20 @@ pub struct TangentRow {
     pub fluct_pert: f64,
     /// The main step's fluctuation field (perturbation kind), for maps.
     pub field: Vec<Vec2>,
+}
+
+impl TangentRow {
+    /// The row of a tangent evaluation that failed (NaN everywhere).
+    pub fn failed() -> Self {
+        TangentRow {
+            b: [f64::NAN; 16],
+            detq_min: f64::NAN,
+            theta_crit: f64::NAN,
+            fluct_main: f64::NAN,
+            fluct_pert: f64::NAN,
+            field: Vec::new(),
+        }
+    }
 }
 
 /// Uniform-strain contact stiffness `B_iJkL = (1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`.
@@ -112,8 +131,9 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec, t: &TangentSpec) -> Re
     let (b, fm, fp, field) = match t.kind {
         TangentKind::ContactStiffness => (contact_stiffness(sim, t.sliding), f64::NAN, f64::NAN, Vec::new()),
         TangentKind::Perturbation => {
+            let eq = Equilibrium { unbalanced: t.unbalanced, ..spec.equilibrium.clone() };
             let mut base = sim.clone();
-            relax(&mut base, &spec.equilibrium, spec.sigma0)?;
+            relax(&mut base, &eq, spec.sigma0)?;
             let (_, dfda) = base.control.path(base.control.alpha);
             let mut increment = dfda * (spec.output_every * f64::from(t.every.max(1)));
             for (c, comp) in base.control.comps.iter().enumerate() {
@@ -124,7 +144,7 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec, t: &TangentSpec) -> Re
             let settings = RevSettings {
                 sigma0: spec.sigma0,
                 inertial: t.inertial,
-                equilibrium: spec.equilibrium.clone(),
+                equilibrium: eq,
                 tangent: TangentSettings { df: t.df, eps: t.eps, scheme: t.scheme, inertial: t.inertial },
             };
             let d = tangent(&base, &increment, &settings)?;

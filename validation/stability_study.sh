@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The stability study (paper Figs. 6-8): simple shear with the paper's tangent along the path.
+# default: sizes 400-4900 x 2 seeds, sweeps on N = 400 x 3 seeds (about 20 min here); full: the
+# paper's N = 3025 for the sweeps and 10 seeds everywhere.
+#   Fig. 6: sizes (det Q < 0 marked), several seeds each;  Fig. 7: df sweep at eps = 2e-6;
+#   Fig. 8: eps sweep at df = 0.01.  Then validation/figures/fig{6,7,8}_*.png and
+#   validation/STABILITY_STUDY.md.
+#   validation/stability_study.sh [quick|default|full]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+MODE=${1:-default}
+MODE=${MODE#--}
+PY=${PYTHON:-/usr/bin/python3}
+case "$MODE" in
+  quick)   SIZES=100,200;            SEEDS=2;  SWEEPN=100;  SWEEPSEEDS=2;  ALPHA=0.2; EVERY=5 ;;
+  default) SIZES=400,1024,3025,4900; SEEDS=2;  SWEEPN=400;  SWEEPSEEDS=3;  ALPHA=1.0; EVERY=5 ;;
+  full)    SIZES=400,1024,3025,4900; SEEDS=10; SWEEPN=3025; SWEEPSEEDS=10; ALPHA=1.0; EVERY=5 ;;
+  *) echo "usage: $0 [quick|default|full]" >&2; exit 2 ;;
+esac
+OUT=validation/out/stability_$MODE
+mkdir -p "$OUT"
+cargo build --release -q
+BIN=target/release/femxdem
+echo "stage,seconds" > "$OUT/timings.csv"
+scene() { # name df eps
+  "$PY" - "$ALPHA" "$EVERY" "$2" "$3" "$OUT/$1.json" <<'PYEOF'
+import json, sys
+alpha, every, df, eps, out = float(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
+d = json.load(open("examples/tangent_shear_400.json"))
+d["loading"]["alpha_end"] = alpha
+d["tangent"].update({"every": every, "df": df, "eps": eps})
+# A tangent run that cannot settle within this budget is reported as NaN, not waited for.
+d["loading"]["equilibrium"]["max_steps"] = 300000
+json.dump(d, open(out, "w"), indent=1)
+PYEOF
+}
+run() { # dir scene sizes seeds
+  local t0; t0=$(date +%s%N)
+  echo "== $1: sizes $3 x $4" >&2
+  "$BIN" ensemble "$2" --sizes "$3" --samples "$4" --boundary periodic --out "$OUT/$1" --resume >/dev/null
+  local ms=$(( ($(date +%s%N) - t0) / 1000000 ))
+  printf '%s,%d.%03d\n' "$1" $((ms / 1000)) $((ms % 1000)) >> "$OUT/timings.csv"
+}
+scene sizes 0.1 2e-6
+run sizes "$OUT/sizes.json" "$SIZES" "$SEEDS"
+for df in 0.05 0.1 0.25 0.5 1.0; do scene "df_$df" "$df" 2e-6; run "df_$df" "$OUT/df_$df.json" "$SWEEPN" "$SWEEPSEEDS"; done
+for eps in 2e-6 2e-5 2e-4 2e-3; do scene "eps_$eps" 0.01 "$eps"; run "eps_$eps" "$OUT/eps_$eps.json" "$SWEEPN" "$SWEEPSEEDS"; done
+if [ "$MODE" = quick ]; then
+  "$PY" validation/plot_stability.py "$OUT" "$OUT/figures" "$MODE" "$OUT/STABILITY_STUDY.md"
+else
+  "$PY" validation/plot_stability.py "$OUT" validation/figures "$MODE" validation/STABILITY_STUDY.md
+fi
