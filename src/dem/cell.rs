@@ -55,7 +55,7 @@ pub enum Comp {
     /// `F_iJ = F_start,iJ + α·G0_iJ`.
     Strain,
     /// PI servo: `Ḟ_iJ = clamp(β·(e + I)/(M_iJ·dt), ±ε̇_max)` with `e = σ*_iJ − σ_iJ` and
-    /// `I ← I + (β/10)·e` each step.
+    /// `I ← I + (β/10)·e` each step; in a wall box at rest β is capped by 3·dt/t_wave.
     Stress(f64),
 }
 
@@ -93,7 +93,15 @@ pub struct Control {
     /// Integral of the stress error (PI servo), per component.
     #[serde(default)]
     pub integral: [f64; 4],
+    /// Shortest response time of the servo: a wall box answers a wall's move only after a
+    /// wave has crossed it, so its servo must not act faster than that (0 in periodic cells,
+    /// where the affine motion reaches every contact at once).
+    #[serde(default)]
+    pub response_time: f64,
 }
+
+/// In a wall box at rest the servo corrects at most this many times its error per wave crossing.
+pub const WAVE_GAIN: f64 = 3.0;
 
 /// Integral gain of the servo relative to its proportional gain β.
 pub const SERVO_INTEGRAL_RATIO: f64 = 0.1;
@@ -112,6 +120,7 @@ impl Control {
             max_rate: 0.0,
             stiffness: [0.0; 4],
             integral: [0.0; 4],
+            response_time: 0.0,
         }
     }
     pub fn has_stress_control(&self) -> bool {
@@ -134,6 +143,16 @@ impl Control {
     /// the servo's integral (not while the rate is at its cap: no wind-up).
     pub fn rates(&mut self, cell: &mut Cell, sigma: &Mat2, dt: f64) {
         let (_, dfda) = self.path(self.alpha);
+        // Effective gain: β; a wall box at rest (no strain-controlled motion) is given at most
+        // WAVE_GAIN corrections per wave crossing, or its servo and its elastic modes feed each
+        // other (a 3025-disc box never settles at β = 0.01). Under loading, sliding damps
+        // those modes and the full β tracks the target (measured, README "Cell control").
+        let at_rest = self.alpha_rate == 0.0;
+        let gain = if at_rest && self.response_time > 0.0 {
+            self.gain.min(WAVE_GAIN * dt / self.response_time)
+        } else {
+            self.gain
+        };
         for c in 0..4 {
             let (i, j) = (c / 2, c % 2);
             cell.fdot[(i, j)] = match self.comps[c] {
@@ -142,12 +161,11 @@ impl Control {
                     let err = target - sigma[(i, j)];
                     let m = self.stiffness[c];
                     if m > 0.0 {
-                        let r = self.gain * (err + self.integral[c]) / (m * dt);
+                        let r = gain * (err + self.integral[c]) / (m * dt);
                         if r.abs() < self.max_rate {
                             // Anti-wind-up: the integral alone never asks for more than the cap.
-                            let lim = self.max_rate * m * dt / self.gain;
-                            self.integral[c] =
-                                (self.integral[c] + SERVO_INTEGRAL_RATIO * self.gain * err).clamp(-lim, lim);
+                            let lim = self.max_rate * m * dt / gain;
+                            self.integral[c] = (self.integral[c] + SERVO_INTEGRAL_RATIO * gain * err).clamp(-lim, lim);
                         }
                         r.clamp(-self.max_rate, self.max_rate)
                     } else {

@@ -167,6 +167,27 @@ impl Simulation {
         Ok(())
     }
 
+    /// The servo's stiffness and, in a wall box, its response time: the crossing time of a
+    /// compression wave over the box, W/sqrt(M/ρ_b) (W the larger width, ρ_b the mass per area).
+    fn refresh_servo(&mut self) {
+        let m = servo_stiffness(self);
+        self.control.stiffness = m;
+        self.control.response_time = match self.boundary {
+            Boundary::Periodic => 0.0,
+            Boundary::Walls { .. } => {
+                let area = self.cell.area();
+                let rho = self.particles.mass.iter().sum::<f64>() / area;
+                let modulus = 0.5 * (m[0] + m[3]);
+                let w = super::neighbours::perpendicular_widths(&self.cell.h());
+                if modulus > 0.0 {
+                    w[0].max(w[1]) / (modulus / rho).sqrt()
+                } else {
+                    0.0
+                }
+            }
+        };
+    }
+
     /// Installs a cell control and sets `Ḟ` from it for the next step.
     pub fn set_control(&mut self, c: Control) {
         self.control = c;
@@ -176,7 +197,7 @@ impl Simulation {
     /// Re-evaluates `Ḟ` from the current control and stress (after changing the control).
     pub fn refresh_rates(&mut self) {
         if self.control.has_stress_control() {
-            self.control.stiffness = servo_stiffness(self);
+            self.refresh_servo();
         }
         self.control.rates(&mut self.cell, &self.stress, self.dt);
     }
