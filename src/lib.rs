@@ -1,6 +1,9 @@
 //! femxdem: a FEM×DEM (FE²) solver for granular solids (Nitka, Bilbie, Combe, Dascalu &
 //! Desrues). The micro scale is a 2D disc REV ([`dem`]), used as a material point ([`rev`]).
 
+// `!(x > 0.0)` is deliberate throughout: a NaN must fail every range check.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod dem;
 pub mod error;
 pub mod io;

@@ -149,12 +149,14 @@ fn bar(len: u64) -> ProgressBar {
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Prepare { n, seed, kappa, mu_prep, mu, damping, dt_factor, boundary, out } => {
-            let mut scene = Scene::default();
-            scene.sample = SampleSpec { n, seed, ..SampleSpec::default() };
-            scene.contact = LawSpec { kappa, mu, damping_ratio: damping, ..LawSpec::default() };
-            scene.preparation = PrepSpec { mu_prep, ..PrepSpec::default() };
-            scene.numerics = Numerics { dt_factor, ..Numerics::default() };
-            scene.boundary = boundary.boundary();
+            let scene = Scene {
+                sample: SampleSpec { n, seed, ..SampleSpec::default() },
+                contact: LawSpec { kappa, mu, damping_ratio: damping, ..LawSpec::default() },
+                preparation: PrepSpec { mu_prep, ..PrepSpec::default() },
+                numerics: Numerics { dt_factor, ..Numerics::default() },
+                boundary: boundary.boundary(),
+                ..Scene::default()
+            };
             scene.validate("(command line)")?;
             let b = bar(0);
             let (sim, rep) = prepare(&scene.recipe(), Some(&b))?;

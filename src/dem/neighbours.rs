@@ -301,9 +301,9 @@ impl NeighbourList {
         let carried = |i: u32, w: u8| {
             old.binary_search_by_key(&(i, w), |q| (q.i, q.wall)).ok().map(|k| (old[k].ft, old[k].fnorm))
         };
-        for i in 0..p.len() {
+        for (i, &ui) in u.iter().enumerate() {
             for w in 0..4u8 {
-                if wall_distance(u[i], w, wd) < p.radius[i] + self.skin {
+                if wall_distance(ui, w, wd) < p.radius[i] + self.skin {
                     let (ft, fnorm) = carried(i as u32, w).unwrap_or((0.0, 0.0));
                     let cn = 2.0 * law.zeta * (law.kn * p.mass[i]).sqrt();
                     self.walls.push(WallPair { i: i as u32, wall: w, cn, ft, fnorm });

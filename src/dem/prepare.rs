@@ -288,7 +288,7 @@ pub fn prepare(recipe: &Recipe, bar: Option<&ProgressBar>) -> Result<(Simulation
             return Err(Error::Runtime(format!("gas compaction did not jam within {max_gas_steps} steps")));
         }
         if let Some(b) = bar {
-            if sim.step % 1000 == 0 {
+            if sim.step.is_multiple_of(1000) {
                 b.set_message(format!("compacting gas: p={:.4}", pressure_now(&sim)));
                 b.set_position(sim.step);
             }

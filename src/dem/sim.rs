@@ -275,7 +275,7 @@ impl Simulation {
         }
         let t4 = Instant::now();
         if self.control.has_stress_control()
-            && (self.step % SERVO_STIFFNESS_EVERY == 0 || self.control.stiffness == [0.0; 4])
+            && (self.step.is_multiple_of(SERVO_STIFFNESS_EVERY) || self.control.stiffness == [0.0; 4])
         {
             self.control.stiffness = servo_stiffness(self);
         }

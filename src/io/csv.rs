@@ -119,7 +119,7 @@ pub fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
         let row = idx
             .iter()
             .map(|&i| match f.get(i) {
-                Some(x) if x.is_empty() => Ok(f64::NAN),
+                Some(&"") => Ok(f64::NAN),
                 Some(x) => {
                     x.parse::<f64>().map_err(|_| Error::Runtime(format!("{}: row {k}: bad number {x}", path.display())))
                 }

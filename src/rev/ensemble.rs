@@ -161,7 +161,7 @@ pub fn run_ensemble(
         }
     }
     // Fixed order for the reductions: size, inertial level, sample.
-    all.sort_by(|a, b| (a.n, a.k).cmp(&(b.n, b.k)));
+    all.sort_by_key(|a| (a.n, a.k));
     write_tables(spec, out, &all)?;
     if !failures.is_empty() {
         return Err(Error::Runtime(format!("{} sample(s) failed: {}", failures.len(), failures.join("; "))));

@@ -121,7 +121,7 @@ pub type OnRow<'a> = dyn FnMut(&Simulation, &Measure, Option<&TangentRow>, &Path
 /// on stderr) rather than ending the path: the path itself is not affected by it.
 pub fn output_row(sim: &Simulation, spec: &PathSpec, row: u64) -> Result<(Measure, Option<TangentRow>)> {
     let every = u64::from(spec.tangent.every);
-    let t = if every > 0 && row % every == 0 {
+    let t = if every > 0 && row.is_multiple_of(every) {
         Some(match tangent_on_path(sim, spec, &spec.tangent) {
             Ok(t) => t,
             Err(crate::Error::Runtime(e)) => {
@@ -153,7 +153,7 @@ pub fn advance_path(
         let k = cur.k;
         let alpha = if k == cur.steps { cur.alpha_end } else { cur.alpha_end * (k as f64 / cur.steps as f64) };
         sim.step_to(alpha)?;
-        if k % cur.every == 0 || k == cur.steps {
+        if k.is_multiple_of(cur.every) || k == cur.steps {
             if spec.relax_at_output {
                 relax(sim, &spec.equilibrium, spec.sigma0)?;
             }
