@@ -249,6 +249,12 @@ fn report(s: &femxdem::rev::run::RunSummary, out: &std::path::Path) {
     if let Some(k) = s.resumed_at_step {
         println!("resumed from the checkpoint at step {k}");
     }
+    if let Some(o) = &s.onset {
+        println!(
+            "onset of det Q <= 0: alpha in ({:.5}, {:.5}] after {} bisection(s)",
+            o.alpha_lo, o.alpha_hi, o.bisections
+        );
+    }
     if let Some(p) = &s.prep {
         println!(
             "prepared: phi = {:.4}, z = {:.3}, z_all = {:.3}, p = {:.5} ({} steps, {:.1} s)",

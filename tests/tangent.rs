@@ -101,3 +101,34 @@ fn snapshot_restore_then_run_is_bitwise_identical() {
         }
     }
 }
+
+/// With `tangent.bisect`, the onset (first α with min det Q ≤ 0) is bracketed between two
+/// α whose tangents are of opposite sign, narrower than the tangent spacing by 2^bisections.
+#[test]
+fn onset_is_located_by_bisection() {
+    let dir = std::env::temp_dir().join(format!("femxdem-onset-{}", std::process::id()));
+    let mut sc = Scene::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/tangent_shear_400.json")).unwrap();
+    sc.sample.n = 100;
+    sc.loading.alpha_end = 0.4;
+    sc.loading.output_every = 0.01;
+    sc.tangent.every = 4;
+    sc.tangent.bisect = 3;
+    run_scene(&sc, &dir, RunOptions::default(), None).unwrap();
+    let o: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("onset.json")).unwrap()).unwrap();
+    assert!(!o.is_null(), "this sheared 100-disc sample loses ellipticity before alpha = 0.4");
+    let (lo, hi) = (o["alpha_lo"].as_f64().unwrap(), o["alpha_hi"].as_f64().unwrap());
+    let (dlo, dhi) = (o["detq_lo"].as_f64().unwrap(), o["detq_hi"].as_f64().unwrap());
+    let b = o["bisections"].as_u64().unwrap();
+    eprintln!("onset in ({lo:.4}, {hi:.4}] after {b} bisections; det Q {dlo:.3e} -> {dhi:.3e}");
+    if hi > lo {
+        assert!(dlo > 0.0 && dhi <= 0.0);
+        // Halving is on whole steps, so allow a step of rounding.
+        assert!(hi - lo <= 1.01 * 0.04 / 2f64.powi(b as i32), "bracket {lo} {hi}");
+        assert!(b >= 1);
+    } else {
+        assert!(lo == 0.0 && dhi <= 0.0, "an unbracketed onset is only at the first tangent");
+    }
+    let rows = read_columns(&dir.join("path.csv"), &["alpha", "detq_min"]).unwrap();
+    let first_neg = rows.iter().find(|r| r[1] <= 0.0).map(|r| r[0]).unwrap();
+    assert!(hi <= first_neg + 1e-12, "the onset precedes the first negative row");
+}

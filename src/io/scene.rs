@@ -183,6 +183,9 @@ impl Scene {
         chk("tangent.eps", t.eps, 0.0, 0.1, true)?;
         chk("tangent.inertial", t.inertial, 0.0, 0.1, true)?;
         chk("tangent.unbalanced", t.unbalanced, 0.0, 1.0, true)?;
+        if t.bisect > 30 {
+            return Err(Error::input(file, "tangent.bisect", t.bisect, "must be in [0, 30]"));
+        }
         if l.path == PathKind::ConstantArea {
             let g = l.g0;
             if g[0][1] != 0.0 || g[1][0] != 0.0 || g[1][1] != -g[0][0] {

@@ -167,6 +167,16 @@ pub fn advance_path(
     Ok(())
 }
 
+/// Advances a copy of a path run from step `from` to step `to` of cursor `cur`'s schedule
+/// (no outputs, no relaxation).
+pub fn advance_steps(sim: &mut Simulation, cur: &PathCursor, from: u64, to: u64) -> Result<()> {
+    for k in from + 1..=to {
+        let alpha = if k == cur.steps { cur.alpha_end } else { cur.alpha_end * (k as f64 / cur.steps as f64) };
+        sim.step_to(alpha)?;
+    }
+    Ok(())
+}
+
 /// Runs the whole path from the current state, the initial state included as the first row.
 pub fn run_path(sim: &mut Simulation, spec: &PathSpec, on_row: &mut OnRow, bar: Option<&ProgressBar>) -> Result<()> {
     let mut cur = start_path(sim, spec)?;

@@ -25,6 +25,8 @@ pub struct RunSummary {
     pub path_seconds: f64,
     pub ns_per_particle_step: f64,
     pub resumed_at_step: Option<u64>,
+    /// Onset of det Q ≤ 0 along the path (runs with tangents).
+    pub onset: Option<crate::rev::tangent::Onset>,
 }
 
 /// How often a run writes `checkpoint.json`.
@@ -186,6 +188,8 @@ pub fn run_scene_from(
     let step0 = sim.step;
     let t0 = Instant::now();
     let mut last_ck = Instant::now();
+    // The onset tracker restarts with a resumed run (its bracket is not checkpointed).
+    let mut onset = crate::rev::tangent::OnsetTracker::default();
     if let Some(b) = bar {
         b.set_position(cur.k);
         b.set_message("loading path");
@@ -195,6 +199,9 @@ pub fn run_scene_from(
         &spec,
         &mut cur,
         &mut |s, m, t, c| {
+            if let Some(t) = t {
+                onset.observe(s, c, t, &spec)?;
+            }
             peak = peak.max(m.q_over_p);
             last_qp = m.q_over_p;
             last_p = m.p;
@@ -233,6 +240,11 @@ pub fn run_scene_from(
         &packing::to_file(&sim, scene.preparation.sigma0, "final state of the path"),
     )?;
     let _ = std::fs::remove_file(out.join("checkpoint.json"));
+    if spec.tangent.every > 0 {
+        let f = out.join("onset.json");
+        let text = serde_json::to_string_pretty(&onset.onset).unwrap_or_default();
+        std::fs::write(&f, text).map_err(|e| Error::io(&f, e))?;
+    }
     Ok(RunSummary {
         n: sim.n(),
         prep,
@@ -243,5 +255,6 @@ pub fn run_scene_from(
         path_seconds: secs,
         ns_per_particle_step: secs * 1e9 / (steps.max(1) as f64 * sim.n() as f64),
         resumed_at_step: resumed_at,
+        onset: onset.onset,
     })
 }

@@ -52,6 +52,9 @@ pub struct TangentSpec {
     /// Equilibrium of the tangent's runs: unbalanced force and torque ratios ≤ this (the
     /// response to ε must stand above the residual noise, so it is stricter than on the path).
     pub unbalanced: f64,
+    /// Bisection steps that locate the onset (first α with min det Q ≤ 0) between the two
+    /// tangent rows that bracket it (0: the onset is the first such row).
+    pub bisect: u32,
 }
 
 impl Default for TangentSpec {
@@ -66,6 +69,7 @@ impl Default for TangentSpec {
             inertial: t.inertial,
             sliding: Sliding::KeepKt,
             unbalanced: 1e-4,
+            bisect: 0,
         }
     }
 }
@@ -153,4 +157,76 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec, t: &TangentSpec) -> Re
     };
     let (detq_min, theta_crit) = min_det_q(&b);
     Ok(TangentRow { b, detq_min, theta_crit, fluct_main: fm, fluct_pert: fp, field })
+}
+
+/// The onset of loss of ellipticity along a path: min det Q > 0 at `alpha_lo`, ≤ 0 at
+/// `alpha_hi` (equal when the first tangent is already non-elliptic).
+#[derive(Clone, Debug, Serialize)]
+pub struct Onset {
+    pub alpha_lo: f64,
+    pub alpha_hi: f64,
+    pub detq_lo: f64,
+    pub detq_hi: f64,
+    pub bisections: u32,
+}
+
+/// Watches the tangent rows of a run and locates the onset, by bisection on copies of the last
+/// elliptic state when the scene asks for it. The run itself is not touched.
+#[derive(Default)]
+pub struct OnsetTracker {
+    prev: Option<(Simulation, crate::rev::path::PathCursor, f64)>,
+    pub onset: Option<Onset>,
+}
+
+impl OnsetTracker {
+    pub fn observe(
+        &mut self,
+        sim: &Simulation,
+        cur: &crate::rev::path::PathCursor,
+        t: &TangentRow,
+        spec: &PathSpec,
+    ) -> Result<()> {
+        if self.onset.is_some() || t.detq_min.is_nan() {
+            return Ok(());
+        }
+        let alpha = sim.control.alpha;
+        if t.detq_min > 0.0 {
+            self.prev = Some((sim.clone(), *cur, t.detq_min));
+            return Ok(());
+        }
+        let Some((mut lo_state, lo_cur, mut lo_detq)) = self.prev.take() else {
+            self.onset = Some(Onset {
+                alpha_lo: alpha,
+                alpha_hi: alpha,
+                detq_lo: t.detq_min,
+                detq_hi: t.detq_min,
+                bisections: 0,
+            });
+            return Ok(());
+        };
+        let (mut lo_k, mut hi_k, mut hi_detq) = (lo_cur.k, cur.k, t.detq_min);
+        let mut done = 0;
+        for _ in 0..spec.tangent.bisect {
+            if hi_k - lo_k <= 1 {
+                break;
+            }
+            let mid = (lo_k + hi_k) / 2;
+            let mut s = lo_state.clone();
+            crate::rev::path::advance_steps(&mut s, cur, lo_k, mid)?;
+            let tm = tangent_on_path(&s, spec, &spec.tangent)?;
+            done += 1;
+            if tm.detq_min > 0.0 {
+                lo_k = mid;
+                lo_detq = tm.detq_min;
+                lo_state = s;
+            } else {
+                hi_k = mid;
+                hi_detq = tm.detq_min;
+            }
+        }
+        let a = |k: u64| cur.alpha_end * (k as f64 / cur.steps as f64);
+        self.onset =
+            Some(Onset { alpha_lo: a(lo_k), alpha_hi: a(hi_k), detq_lo: lo_detq, detq_hi: hi_detq, bisections: done });
+        Ok(())
+    }
 }
