@@ -34,6 +34,27 @@ def onset(rows):
     return math.nan
 
 
+def bisected(d):
+    """{n: [(alpha_lo, alpha_hi)]} from the onset.json files of an ensemble folder."""
+    import json
+    out = {}
+    for f in sorted(glob.glob(f"{d}/N*/s*/onset.json")):
+        n = int(f.split("/N")[-1].split("/")[0])
+        o = json.load(open(f))
+        if o is not None:
+            out.setdefault(n, []).append((o["alpha_lo"], o["alpha_hi"]))
+    return out
+
+
+def seconds(d):
+    """{n: mean wall seconds per sample} from an ensemble folder."""
+    out = {}
+    for f in sorted(glob.glob(f"{d}/N*/s*/seconds.txt")):
+        n = int(f.split("/N")[-1].split("/")[0])
+        out.setdefault(n, []).append(float(open(f).read()))
+    return {n: sum(v) / len(v) for n, v in out.items()}
+
+
 def stats(v):
     v = [x for x in v if not math.isnan(x)]
     if not v:
@@ -84,12 +105,55 @@ def main():
         fig.tight_layout()
         fig.savefig(f"{figdir}/fig6_stability_sizes.png")
         plt.close(fig)
-        L += ["## Onset against sample size (δf = 0.1, ε = 2e-6)\n", "| N | onset α | fraction of tangent rows with det Q ≤ 0 |", "|---|---|---|"]
+        bis = bisected(f"{study}/sizes")
+        cs = samples(f"{study}/contact_stiffness")
+        L += ["## Onset against sample size (δf = 0.1, ε = 2e-6)\n",
+              "Onset: first tangent row with det Q ≤ 0, and the bracket (α_lo, α_hi] after 3 bisections",
+              "between tangent rows; the contact-stiffness tangent on the same samples for comparison.\n",
+              "| N | onset α (tangent rows) | onset α (bisected, α_hi) | det Q ≤ 0 rows | onset α, contact stiffness |", "|---|---|---|---|---|"]
         for n in sorted(sz):
             m, s, k = stats([onset(r) for r in sz[n]])
+            hb = stats([hi for _, hi in bis.get(n, [])])
             neg = [sum(1 for r in rows if r["detq_min"] and float(r["detq_min"]) <= 0) / max(1, sum(1 for r in rows if r["detq_min"])) for rows in sz[n]]
-            L.append(f"| {n} | {fmt(m, s, k, len(sz[n]))} | {sum(neg) / len(neg):.2f} |")
+            c = stats([onset(r) for r in cs.get(n, [])])
+            L.append(f"| {n} | {fmt(m, s, k, len(sz[n]))} | {fmt(*hb, len(sz[n]))} | {sum(neg) / len(neg):.2f} | {fmt(*c, len(cs.get(n, [])))} |")
         L.append("")
+        tp, tc = seconds(f"{study}/sizes"), seconds(f"{study}/contact_stiffness")
+        if tp and tc:
+            rows0 = sz[sorted(sz)[0]][0]
+            ntan = sum(1 for r in rows0 if r["detq_min"])
+            nrows = len(rows0) - 1
+            L += ["## Cost of a tangent against a plain increment\n",
+                  "Per sample, wall seconds with the perturbation tangent (plus 3 bisections) and with the contact-",
+                  f"stiffness tangent (which costs nothing next to the path); {ntan} tangent rows, {nrows} output intervals.",
+                  "A plain increment is the path between two tangent rows (5 output intervals).\n",
+                  "| N | run with perturbation tangents (s) | run with contact stiffness (s) | one perturbation tangent (s) | one plain increment (s) | ratio |",
+                  "|---|---|---|---|---|---|"]
+            for n in sorted(tp):
+                if n in tc:
+                    per_tan = (tp[n] - tc[n]) / (ntan + 3)
+                    per_inc = tc[n] * 5 / nrows
+                    L.append(f"| {n} | {tp[n]:.1f} | {tc[n]:.1f} | {per_tan:.2f} | {per_inc:.2f} | {per_tan / per_inc:.1f} |")
+            L.append("")
+        # Fig. 9: main-step fluctuation against the mean over the perturbations.
+        n = sorted(sz)[-1]
+        rows = [r for r in sz[n][0] if r["fluct_main"] not in ("", "NaN")]
+        if rows:
+            fig, ax = plt.subplots(figsize=(6, 4.2), dpi=110)
+            a = [GAMMA_PER_ALPHA * float(r["alpha"]) for r in rows]
+            fm = [float(r["fluct_main"]) for r in rows]
+            fp = [float(r["fluct_pert"]) for r in rows]
+            ax.semilogy(a, fm, "o-", label=r"main step $\langle\delta^2\rangle$")
+            ax.semilogy(a, fp, "s-", label=r"mean over the 4 perturbations")
+            ax.semilogy(a, [abs(x - y) for x, y in zip(fm, fp)], "k--", label="difference")
+            ax.set_xlabel(r"shear $\gamma$")
+            ax.set_ylabel(r"$\langle|\delta|^2\rangle$")
+            ax.set_title(f"Fig. 9: grain displacement fluctuations, N = {n}", fontsize=10)
+            ax.grid(alpha=0.3, which="both")
+            ax.legend(fontsize=8)
+            fig.tight_layout()
+            fig.savefig(f"{figdir}/fig9_fluctuations.png")
+            plt.close(fig)
     for kind, title, fname, values, fixed in [("df", "Fig. 7: main step df (eps = 2e-6)", "fig7_stability_df.png", ["0.05", "0.1", "0.25", "0.5", "1.0"], "ε = 2e-6"),
                                               ("eps", "Fig. 8: perturbation eps (df = 0.01)", "fig8_stability_eps.png", ["2e-6", "2e-5", "2e-4", "2e-3"], "δf = 0.01")]:
         runs = []
@@ -119,7 +183,7 @@ def main():
         for r in rows:
             L.append(f"| {r['stage']} | {float(r['seconds']):.0f} |")
         L.append(f"| total | {sum(float(r['seconds']) for r in rows):.0f} |\n")
-    L += ["## Figures\n", "![Fig. 6](figures/fig6_stability_sizes.png)", "![Fig. 7](figures/fig7_stability_df.png)", "![Fig. 8](figures/fig8_stability_eps.png)", ""]
+    L += ["## Figures\n", "![Fig. 6](figures/fig6_stability_sizes.png)", "![Fig. 7](figures/fig7_stability_df.png)", "![Fig. 8](figures/fig8_stability_eps.png)", "![Fig. 9](figures/fig9_fluctuations.png)", ""]
     open(report, "w").write("\n".join(L) + "\n")
     print("wrote", report)
 

@@ -3,7 +3,9 @@
 # default: sizes 400-4900 x 2 seeds, sweeps on N = 400 x 3 seeds (about 20 min here); full: the
 # paper's N = 3025 for the sweeps and 10 seeds everywhere.
 #   Fig. 6: sizes (det Q < 0 marked), several seeds each;  Fig. 7: df sweep at eps = 2e-6;
-#   Fig. 8: eps sweep at df = 0.01.  Then validation/figures/fig{6,7,8}_*.png and
+#   Fig. 8: eps sweep at df = 0.01;  Fig. 9: main-step against perturbation fluctuations; the
+#   contact-stiffness tangent on the same samples for comparison.  Then
+#   validation/figures/fig{6,7,8,9}_*.png and
 #   validation/STABILITY_STUDY.md.
 #   validation/stability_study.sh [quick|default|full]
 set -euo pipefail
@@ -22,13 +24,13 @@ mkdir -p "$OUT"
 cargo build --release -q
 BIN=target/release/femxdem
 echo "stage,seconds" > "$OUT/timings.csv"
-scene() { # name df eps
-  "$PY" - "$ALPHA" "$EVERY" "$2" "$3" "$OUT/$1.json" <<'PYEOF'
+scene() { # name df eps [kind] [bisect]
+  "$PY" - "$ALPHA" "$EVERY" "$2" "$3" "$OUT/$1.json" "${4:-perturbation}" "${5:-0}" <<'PYEOF'
 import json, sys
 alpha, every, df, eps, out = float(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
 d = json.load(open("examples/tangent_shear_400.json"))
 d["loading"]["alpha_end"] = alpha
-d["tangent"].update({"every": every, "df": df, "eps": eps})
+d["tangent"].update({"every": every, "df": df, "eps": eps, "kind": sys.argv[6], "bisect": int(sys.argv[7])})
 # A tangent run that cannot settle within this budget is reported as NaN, not waited for.
 d["loading"]["equilibrium"]["max_steps"] = 300000
 json.dump(d, open(out, "w"), indent=1)
@@ -41,8 +43,11 @@ run() { # dir scene sizes seeds
   local ms=$(( ($(date +%s%N) - t0) / 1000000 ))
   printf '%s,%d.%03d\n' "$1" $((ms / 1000)) $((ms % 1000)) >> "$OUT/timings.csv"
 }
-scene sizes 0.1 2e-6
+scene sizes 0.1 2e-6 perturbation 3
 run sizes "$OUT/sizes.json" "$SIZES" "$SEEDS"
+# The same samples with the contact-stiffness tangent: onset and cost side by side.
+scene contact_stiffness 0.1 2e-6 contact_stiffness
+run contact_stiffness "$OUT/contact_stiffness.json" "$SIZES" "$SEEDS"
 for df in 0.05 0.1 0.25 0.5 1.0; do scene "df_$df" "$df" 2e-6; run "df_$df" "$OUT/df_$df.json" "$SWEEPN" "$SWEEPSEEDS"; done
 for eps in 2e-6 2e-5 2e-4 2e-3; do scene "eps_$eps" 0.01 "$eps"; run "eps_$eps" "$OUT/eps_$eps.json" "$SWEEPN" "$SWEEPSEEDS"; done
 if [ "$MODE" = quick ]; then

@@ -154,6 +154,8 @@ pub fn run_scene_from(
     let spec = scene.path_spec();
     let resumed = if opts.resume { read_checkpoint(out, scene)? } else { None };
     let resumed_at = resumed.as_ref().map(|c| c.state.step);
+    // The onset tracker restarts with a resumed run (its bracket is not checkpointed).
+    let mut onset = crate::rev::tangent::OnsetTracker::default();
     let (mut sim, prep, mut cur, mut w, mut rows, mut peak) = match resumed {
         Some(ck) => {
             let (w, qp) = PathWriter::resume(&out.join("path.csv"), ck.rows)?;
@@ -178,6 +180,9 @@ pub fn run_scene_from(
             let mut w = PathWriter::create(&out.join("path.csv"))?;
             let (m, t) = crate::rev::path::output_row(&sim, &spec, 0)?;
             w.row(&sim, &m, t.as_ref())?;
+            if let Some(t) = &t {
+                onset.observe(&sim, &cur, t, &spec)?;
+            }
             if let Some(t) = t.filter(|t| !t.field.is_empty()) {
                 write_fluctuation_map(out, 0, &sim, &t.field)?;
             }
@@ -188,8 +193,7 @@ pub fn run_scene_from(
     let step0 = sim.step;
     let t0 = Instant::now();
     let mut last_ck = Instant::now();
-    // The onset tracker restarts with a resumed run (its bracket is not checkpointed).
-    let mut onset = crate::rev::tangent::OnsetTracker::default();
+
     if let Some(b) = bar {
         b.set_position(cur.k);
         b.set_message("loading path");
