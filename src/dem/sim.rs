@@ -1,4 +1,4 @@
-//! One REV: discs in a periodic cell, advanced by [`Simulation::step`].
+//! One REV: discs in a periodic cell or a box of rigid walls, advanced by [`Simulation::step`].
 
 use super::cell::{Cell, Control};
 use super::contact::ContactLaw;
@@ -16,26 +16,14 @@ use std::time::Instant;
 const SERVO_STIFFNESS_EVERY: u64 = 50;
 
 /// Affine stiffness `M_iJ = ∂σ_iJ/∂F_iJ` of the granular skeleton, the scale of the stress
-/// servo: `(1/S)Σ_c kn (n_i l_J)² + kt (t_i l_J)²` over touching pairs. It is the
-/// instantaneous response of a periodic cell and the quasi-static one of a wall box (where the
-/// walls' own contact stiffness is larger but acts only until the grains rearrange).
+/// servo: the diagonal `B_iJiJ` of the contact-stiffness operator
+/// `(1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`. It is the instantaneous response of a
+/// periodic cell and the quasi-static one of a wall box (where the walls' own contact stiffness
+/// is larger but acts only until the grains rearrange).
 pub fn servo_stiffness(sim: &Simulation) -> [f64; 4] {
-    let (frame, _) = sim.frame();
-    let (kn, kt) = (sim.law.kn, sim.law.kt);
-    let p = &sim.particles;
-    let mut m = [0.0; 4];
-    for pr in sim.nlist.pairs.iter().filter(|q| q.fnorm > 0.0) {
-        let k = crate::math::Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
-        let l = frame * (p.s[pr.j as usize] + k - p.s[pr.i as usize]);
-        let n = l.normalize();
-        let t = crate::math::perp(n);
-        for (c, v) in m.iter_mut().enumerate() {
-            let (i, j) = (c / 2, c % 2);
-            *v += kn * (n[i] * l[j]).powi(2) + kt * (t[i] * l[j]).powi(2);
-        }
-    }
-    let area = sim.cell.area();
-    m.map(|v| v / area)
+    let b = super::measure::contact_stiffness(sim, super::measure::Sliding::KeepKt);
+    let d = |i: usize, j: usize| b[crate::math::idx4(i, j, i, j)];
+    [d(0, 0), d(0, 1), d(1, 0), d(1, 1)]
 }
 
 /// Wall-clock time spent in each stage of [`Simulation::step`], in seconds.

@@ -3,11 +3,12 @@
 //! acoustic tensor and the minimum of det Q over directions.
 
 use crate::dem::cell::Comp;
+pub use crate::dem::measure::{contact_stiffness, Sliding};
 use crate::dem::prepare::Equilibrium;
 use crate::dem::Simulation;
 use crate::error::Result;
 use crate::material::min_det_q;
-use crate::math::{idx4, perp, Tensor4, Vec2};
+use crate::math::{Tensor4, Vec2};
 use crate::rev::material::{tangent, RevSettings, Scheme, TangentSettings};
 use crate::rev::path::{relax, PathSpec};
 use serde::{Deserialize, Serialize};
@@ -21,17 +22,6 @@ pub enum TangentKind {
     Perturbation,
     /// `(1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`, no relaxation, no pre-stress terms.
     ContactStiffness,
-}
-
-/// How sliding contacts enter the contact-stiffness operator.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum Sliding {
-    /// Sliding contacts keep kt (as YADE's `getStressAndTangent`).
-    #[default]
-    KeepKt,
-    /// Sliding contacts contribute no tangential stiffness.
-    DropKt,
 }
 
 /// Scene section `"tangent"`.
@@ -99,34 +89,6 @@ impl TangentRow {
             field: Vec::new(),
         }
     }
-}
-
-/// Uniform-strain contact stiffness `B_iJkL = (1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`.
-pub fn contact_stiffness(sim: &Simulation, sliding: Sliding) -> Tensor4 {
-    let (frame, _) = sim.frame();
-    let p = &sim.particles;
-    let (kn, kt, mu) = (sim.law.kn, sim.law.kt, sim.law.mu);
-    let mut b = [0.0; 16];
-    for pr in sim.nlist.pairs.iter().filter(|q| q.fnorm > 0.0) {
-        let k = Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
-        let l = frame * (p.s[pr.j as usize] + k - p.s[pr.i as usize]);
-        let n = l.normalize();
-        let t = perp(n);
-        let slides = pr.ft.abs() >= mu * pr.fnorm * (1.0 - 1e-12);
-        let ktc = if slides && sliding == Sliding::DropKt { 0.0 } else { kt };
-        for i in 0..2 {
-            for jj in 0..2 {
-                for kk in 0..2 {
-                    for ll in 0..2 {
-                        b[idx4(i, jj, kk, ll)] +=
-                            kn * n[i] * l[jj] * n[kk] * l[ll] + ktc * t[i] * l[jj] * t[kk] * l[ll];
-                    }
-                }
-            }
-        }
-    }
-    let area = sim.cell.area();
-    b.map(|v| v / area)
 }
 
 /// The tangent at the current state of a path run, on a copy: the path itself is untouched.
