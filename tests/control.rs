@@ -25,9 +25,10 @@ fn stress_servo_reaches_a_new_isotropic_target() {
     assert!(m.unbalanced <= 1e-4);
 }
 
-/// Mixed control: F22 compressed at I = 1e-3 while the servo (the loading default gain 500)
-/// holds σxx = −σ0 (drained biaxial): after the start-up, σxx stays within 5% of −σ0 (2% on
-/// average) while σyy doubles and the sample dilates.
+/// Mixed control: F22 compressed at I = 1e-3 while the servo (the loading default, PI with
+/// β = 0.03) holds σxx = −σ0 (drained biaxial): checked at every step after the start-up, σxx
+/// stays within 5% of −σ0 (1% on average; measured 3.3% and 0.4%) while σyy grows and the
+/// sample dilates.
 #[test]
 fn mixed_control_holds_the_lateral_stress() {
     let mut sim = dense(400, 4);
@@ -43,7 +44,8 @@ fn mixed_control_holds_the_lateral_stress() {
     let (mut worst, mut sum, mut count) = (0.0f64, 0.0, 0.0);
     for k in 0..60_000 {
         sim.step().unwrap();
-        if k > 5000 && k % 50 == 0 {
+        // Every step: a servo that chatters at period 2 must not hide behind the sampling.
+        if k > 5000 {
             let e = (sim.stress[(0, 0)] + 1.0).abs();
             worst = worst.max(e);
             sum += e;
@@ -57,7 +59,7 @@ fn mixed_control_holds_the_lateral_stress() {
         m.sigma[(1, 1)],
         m.f[(0, 0)]
     );
-    assert!(worst < 0.05 && sum / count < 0.02, "worst {worst} mean {}", sum / count);
+    assert!(worst < 0.05 && sum / count < 0.01, "worst {worst} mean {}", sum / count);
     assert!(m.sigma[(1, 1)] < -1.5, "the axial stress must grow: {}", m.sigma);
     assert!(m.f[(0, 0)] > 1.0, "dense samples dilate");
 }
