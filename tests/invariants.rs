@@ -152,6 +152,15 @@ fn periodic_image_invariance() {
     assert!(eb < 1e-9 && ec < 1e-9, "{eb} {ec}");
 }
 
+/// Moves every disc by a random step of size `amp` and returns the largest squared
+/// displacement since the last neighbour build (what the Verlet test is given).
+fn jiggle(sim: &mut Simulation, rng: &mut rand_chacha::ChaCha8Rng, amp: f64) -> f64 {
+    for s in sim.particles.s.iter_mut() {
+        *s += Vec2::new(rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5) * amp;
+    }
+    sim.particles.s.iter().zip(&sim.nlist.s_ref).map(|(a, b)| (a - b).norm_squared()).fold(0.0, f64::max)
+}
+
 /// Touching pairs by brute force over all pairs and images |k| ≤ 3.
 fn brute_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
     let h = sim.cell.h();
@@ -229,16 +238,7 @@ fn neighbour_search_matches_brute_force_under_shear_and_polydispersity() {
             for _ in 0..400 {
                 sim.cell.f[(0, 1)] += 2e-4;
                 sim.cell.f[(1, 1)] -= 1e-4;
-                for s in sim.particles.s.iter_mut() {
-                    *s += Vec2::new(rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5) * 2e-4;
-                }
-                let max_ds2 = sim
-                    .particles
-                    .s
-                    .iter()
-                    .zip(&sim.nlist.s_ref)
-                    .map(|(a, b)| (a - b).norm_squared())
-                    .fold(0.0, f64::max);
+                let max_ds2 = jiggle(&mut sim, &mut rng, 2e-4);
                 let h = sim.cell.h();
                 if sim.nlist.needs_rebuild(&h, &h, max_ds2, sim.particles.max_radius()) {
                     let law = sim.law;
@@ -316,16 +316,7 @@ fn wall_box_search_matches_brute_force() {
                 hb[(0, 0)] -= 2e-3;
                 hb[(1, 1)] += 1e-3;
                 sim.cell.h0 = hb;
-                for s in sim.particles.s.iter_mut() {
-                    *s += Vec2::new(rng.gen::<f64>() - 0.5, rng.gen::<f64>() - 0.5) * 2e-3;
-                }
-                let max_ds2 = sim
-                    .particles
-                    .s
-                    .iter()
-                    .zip(&sim.nlist.s_ref)
-                    .map(|(a, b)| (a - b).norm_squared())
-                    .fold(0.0, f64::max);
+                let max_ds2 = jiggle(&mut sim, &mut rng, 2e-3);
                 if sim.nlist.needs_rebuild(&id, &hb, max_ds2, sim.particles.max_radius()) {
                     sim.nlist.rebuild::<false>(&mut sim.particles, &id, &hb, &law, &mut ws).unwrap();
                 }
