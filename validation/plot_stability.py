@@ -76,13 +76,13 @@ def curves(ax, runs, offset_step, label_of):
         rows = rowsets[0]
         off = k * offset_step
         g = [GAMMA_PER_ALPHA * float(r["alpha"]) for r in rows]
-        p12 = [-float(r["P12"]) + off for r in rows]
+        p12 = [float(r["P12"]) + off for r in rows]
         ax.plot(g, p12, color=c, lw=1.2, label=label_of(label, len(rowsets)))
-        bad = [(GAMMA_PER_ALPHA * float(r["alpha"]), -float(r["P12"]) + off) for r in rows if r["detq_min"] and float(r["detq_min"]) <= 0]
+        bad = [(GAMMA_PER_ALPHA * float(r["alpha"]), float(r["P12"]) + off) for r in rows if r["detq_min"] and float(r["detq_min"]) <= 0]
         if bad:
             ax.plot(*zip(*bad), "*", color=c, ms=8)
     ax.set_xlabel(r"shear $\gamma = F_{12}$")
-    ax.set_ylabel(r"$-P_{12}/\sigma_0$ (shifted up per curve)")
+    ax.set_ylabel(r"$P_{12}/\sigma_0$ (shifted up by 0.3 per curve)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
 
