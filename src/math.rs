@@ -33,12 +33,6 @@ pub fn perp(v: Vec2) -> Vec2 {
     Vec2::new(-v.y, v.x)
 }
 
-/// 2D scalar cross product `a × b = a_x b_y − a_y b_x`.
-#[inline]
-pub fn cross(a: Vec2, b: Vec2) -> f64 {
-    a.x * b.y - a.y * b.x
-}
-
 /// Singular values `(σ_max, σ_min)` of a 2×2 matrix, closed form.
 pub fn singular_values(a: &Mat2) -> (f64, f64) {
     let (p, q, r, s) = (a[(0, 0)], a[(0, 1)], a[(1, 0)], a[(1, 1)]);

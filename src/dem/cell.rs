@@ -2,7 +2,7 @@
 //! imposed path `F(α) = F_start + α·G0` or `F_start·diag(λ, 1/λ)` (strain control), or a stress
 //! servo on `σ_iJ` (stress control).
 
-use crate::math::{singular_values, Mat2};
+use crate::math::Mat2;
 use serde::{Deserialize, Serialize};
 
 /// The cell: reference matrix `h0` (columns are the lattice vectors at F = I), the
@@ -38,13 +38,6 @@ impl Cell {
         self.h0 = self.h();
         self.f = Mat2::identity();
         self.fdot = Mat2::zeros();
-    }
-    /// Smallest perpendicular width of the current cell, `min(|det H|/|a1|, |det H|/|a2|)`.
-    pub fn min_width(&self) -> f64 {
-        let h = self.h();
-        let det = h.determinant().abs();
-        let (a1, a2) = (h.column(0).norm(), h.column(1).norm());
-        (det / a1).min(det / a2)
     }
 }
 
@@ -195,9 +188,4 @@ impl Control {
             };
         }
     }
-}
-
-/// Spectral norm ‖A‖₂.
-pub fn norm2(a: &Mat2) -> f64 {
-    singular_values(a).0
 }
