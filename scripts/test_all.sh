@@ -9,6 +9,8 @@ cargo test --release --locked
 # Quick forms of the validation studies (the full ones are documented commands).
 bash validation/rev_study.sh quick
 bash validation/stability_study.sh quick
+# The YADE cross-validation, quick form (N = 400, 2 seeds, 2 % strain, elastic and dt checks).
+.venv/bin/python validation/compare_yade.py --quick
 if compgen -G "tests/python/test_*.py" >/dev/null; then
   .venv/bin/python -m pytest -q tests/python
 fi

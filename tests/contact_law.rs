@@ -138,3 +138,48 @@ fn coulomb_holds_in_the_step_loop() {
     }
     assert!(saturated > 0, "the pair must slide");
 }
+
+/// A tensile dashpot force: clipped, fn = 0 and no friction; unclipped, fn < 0 and the Coulomb
+/// bound is μ·|fn| (YADE's CundallStrackVisco convention, for the cross-validation).
+#[test]
+fn tension_clipping_and_its_coulomb_bound() {
+    let l = law(1000.0, 0.5, 0.5, true);
+    let (delta, vn, cn, dt) = (1e-4, 1.0, 0.5, 1e-3);
+    let fn_free = l.kn * delta - cn * vn;
+    assert!(fn_free < 0.0, "the case must be tensile");
+    let clipped = pair_force::<true>(&l, delta, vn, 10.0, cn, 0.0, dt);
+    assert_eq!((clipped.fnorm, clipped.ft), (0.0, 0.0));
+    let free = pair_force::<false>(&l, delta, vn, 10.0, cn, 0.0, dt);
+    assert_eq!(free.fnorm, fn_free);
+    assert!((free.ft.abs() - 0.5 * fn_free.abs()).abs() < 1e-15, "ft {} vs mu|fn| {}", free.ft, 0.5 * fn_free.abs());
+    let small = pair_force::<false>(&l, delta, vn, 1e-3, cn, 0.0, dt);
+    assert!((small.ft + l.kt * 1e-3 * dt).abs() < 1e-15, "below the bound the spring is elastic");
+}
+
+/// The torque of a sheared pair: arm r (default) or r − δ/2 (YADE's, "contact_point"); both discs
+/// feel the same tangential force, so τ_i − τ_j = −(r_i − r_j)·ft either way.
+#[test]
+fn torque_arm_radius_or_contact_point() {
+    use femxdem::dem::contact::TorqueArm;
+    let (ri, rj) = (0.5, 0.3);
+    let overlap = 0.004;
+    let x = [Vec2::new(9.5, 10.0), Vec2::new(9.5 + ri + rj - overlap, 10.0)];
+    let v = [Vec2::new(0.0, -0.05), Vec2::new(0.0, 0.05)];
+    for arm in [TorqueArm::Radius, TorqueArm::ContactPoint] {
+        let mut l = law(1000.0, 0.0, 0.5, true);
+        l.torque_arm = arm;
+        let mut sim = discs(vec![ri, rj], &x, &v, 20.0, l, 1e-4);
+        sim.step().unwrap();
+        let ft = sim.nlist.pairs[0].ft;
+        assert!(ft.abs() > 0.0, "the pair must carry a tangential force");
+        let (ti, tj) = (sim.ws.torque[0], sim.ws.torque[1]);
+        assert!((ti - tj + (ri - rj) * ft).abs() < 1e-12 * ft.abs());
+        let delta = 2.0 * (ri + ti / ft);
+        match arm {
+            TorqueArm::Radius => assert!(delta.abs() < 1e-12, "arm r: inferred overlap {delta}"),
+            TorqueArm::ContactPoint => {
+                assert!((delta - overlap).abs() < 1e-5, "arm r - delta/2: inferred overlap {delta} vs {overlap}")
+            }
+        }
+    }
+}

@@ -131,4 +131,12 @@ fn onset_is_located_by_bisection() {
     let rows = read_columns(&dir.join("path.csv"), &["alpha", "detq_min"]).unwrap();
     let first_neg = rows.iter().find(|r| r[1] <= 0.0).map(|r| r[0]).unwrap();
     assert!(hi <= first_neg + 1e-12, "the onset precedes the first negative row");
+    // Stopped after the onset and resumed, the run keeps the onset it had found.
+    let neg_row = rows.iter().position(|r| r[1] <= 0.0).unwrap();
+    let part = dir.join("part");
+    let stop = RunOptions { max_rows: Some(neg_row + 2), ..RunOptions::default() };
+    assert!(matches!(run_scene(&sc, &part, stop, None), Err(femxdem::Error::Stopped(_))));
+    run_scene(&sc, &part, RunOptions { resume: true, ..RunOptions::default() }, None).unwrap();
+    assert_eq!(std::fs::read(dir.join("onset.json")).unwrap(), std::fs::read(part.join("onset.json")).unwrap());
+    assert_eq!(std::fs::read(dir.join("path.csv")).unwrap(), std::fs::read(part.join("path.csv")).unwrap());
 }

@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
 # The stability study (paper Figs. 6-8): simple shear with the paper's tangent along the path.
-# default: sizes 400-3025 x 2 seeds, sweeps on N = 400 x 2 seeds (about 30 min here); full: adds 4900, the
-# paper's N = 3025 for the sweeps and 10 seeds everywhere.
+# default: sizes 400-3025 x 2 seeds, sweeps on N = 400 x 2 seeds (about 20 min here); extended: default plus
+# N = 4900 in Fig. 6 (about 1.5 h more); full: 4900, the paper's N = 3025 for the sweeps and 10 seeds everywhere.
+# extended starts from the default results when they exist (same scenes, so the same numbers), and every mode
+# resumes per sample.
 #   Fig. 6: sizes (det Q < 0 marked), several seeds each;  Fig. 7: df sweep at eps = 2e-6;
 #   Fig. 8: eps sweep at df = 0.01;  Fig. 9: main-step against perturbation fluctuations; the
 #   contact-stiffness tangent on the same samples for comparison.  Then
 #   validation/figures/fig{6,7,8,9}_*.png and
 #   validation/STABILITY_STUDY.md.
-#   validation/stability_study.sh [quick|default|full]
+#   validation/stability_study.sh [quick|default|extended|full]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 MODE=${1:-default}
@@ -16,10 +18,14 @@ PY=${PYTHON:-/usr/bin/python3}
 case "$MODE" in
   quick)   SIZES=100,200;            SEEDS=2;  SWEEPN=100;  SWEEPSEEDS=2;  ALPHA=0.2; EVERY=5 ;;
   default) SIZES=400,1024,3025;      SEEDS=2;  SWEEPN=400;  SWEEPSEEDS=2;  ALPHA=1.0; EVERY=5 ;;
+  extended) SIZES=400,1024,3025,4900; SEEDS=2; SWEEPN=400; SWEEPSEEDS=2; ALPHA=1.0; EVERY=5 ;;
   full)    SIZES=400,1024,3025,4900; SEEDS=10; SWEEPN=3025; SWEEPSEEDS=10; ALPHA=1.0; EVERY=5 ;;
-  *) echo "usage: $0 [quick|default|full]" >&2; exit 2 ;;
+  *) echo "usage: $0 [quick|default|extended|full]" >&2; exit 2 ;;
 esac
 OUT=validation/out/stability_$MODE
+if [ "$MODE" = extended ] && [ ! -d "$OUT" ] && [ -d validation/out/stability_default ]; then
+  cp -r validation/out/stability_default "$OUT"
+fi
 mkdir -p "$OUT"
 cargo build --release -q
 BIN=target/release/femxdem

@@ -3,6 +3,29 @@
 
 use serde::{Deserialize, Serialize};
 
+/// Lever arm of the tangential force about a disc's centre.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TorqueArm {
+    /// `τ_i = −r_i·ft`: consistent with the slip rate `vt − (ω_i r_i + ω_j r_j)`.
+    #[default]
+    Radius,
+    /// `τ_i = −(r_i − δ/2)·ft`, the arm to the middle of the overlap: YADE's choice for spheres
+    /// (`Law2_ScGeom_FrictViscoPhys_CundallStrackVisco`), kept for the cross-validation.
+    ContactPoint,
+}
+
+impl TorqueArm {
+    /// The arm of a disc of radius `r` in a contact of overlap `delta`.
+    #[inline(always)]
+    pub fn arm(self, r: f64, delta: f64) -> f64 {
+        match self {
+            TorqueArm::Radius => r,
+            TorqueArm::ContactPoint => r - 0.5 * delta,
+        }
+    }
+}
+
 /// Contact-law parameters.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -15,8 +38,12 @@ pub struct ContactLaw {
     pub zeta: f64,
     /// Coulomb coefficient μ: `|ft| ≤ μ·fn`.
     pub mu: f64,
-    /// Clip a tensile total normal force to 0 (else the dashpot may pull).
+    /// Clip a tensile total normal force to 0. Without clipping the dashpot may pull, and the
+    /// Coulomb bound is `μ·|fn|`: exactly YADE's `Law2_ScGeom_FrictViscoPhys_CundallStrackVisco`.
     pub clip_tension: bool,
+    /// Lever arm of the tangential force.
+    #[serde(default)]
+    pub torque_arm: TorqueArm,
 }
 
 impl ContactLaw {
@@ -38,7 +65,8 @@ pub struct PairForce {
 
 /// Pair law for overlap `δ > 0`, separation rate `vn = (v_j − v_i)·n` and tangential slip
 /// rate `vt` at the contact point:
-/// `fn = kn·δ − cn·vn` (clipped at 0 if `CLIP`), `ft = clamp(ft_old − kt·vt·dt, ±μ·fn)`.
+/// `fn = kn·δ − cn·vn`, `ft = clamp(ft_old − kt·vt·dt, ±μ·fn)` with fn clipped at 0 if `CLIP`;
+/// unclipped, a tensile fn bounds ft by `μ·|fn|` (YADE's CundallStrackVisco convention).
 #[inline(always)]
 pub fn pair_force<const CLIP: bool>(
     law: &ContactLaw,
@@ -54,7 +82,7 @@ pub fn pair_force<const CLIP: bool>(
         fnorm = 0.0;
     }
     let mut ft = ft_old - law.kt * vt * dt;
-    let fmax = law.mu * fnorm.max(0.0);
+    let fmax = law.mu * if CLIP { fnorm } else { fnorm.abs() };
     if ft.abs() > fmax {
         ft = fmax.copysign(ft);
     }

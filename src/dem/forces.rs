@@ -80,8 +80,9 @@ pub fn contact_forces<const CLIP: bool, const PERIODIC: bool>(
         let fj = n * pf.fnorm + t * pf.ft;
         ws.force[j] += fj;
         ws.force[i] -= fj;
-        ws.torque[i] -= ri * pf.ft;
-        ws.torque[j] -= rj * pf.ft;
+        let delta = rs - dist;
+        ws.torque[i] -= law.torque_arm.arm(ri, delta) * pf.ft;
+        ws.torque[j] -= law.torque_arm.arm(rj, delta) * pf.ft;
         // Love sum with the force on i (−fj) and branch d: tension-positive.
         sxx -= fj.x * d.x;
         sxy -= fj.x * d.y;

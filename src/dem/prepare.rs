@@ -2,7 +2,7 @@
 //! friction μ_prep until equilibrium, then given the loading friction μ (Combe & Roux).
 
 use super::cell::{Cell, Comp, Control};
-use super::contact::ContactLaw;
+use super::contact::{ContactLaw, TorqueArm};
 use super::measure::measure;
 use super::particles::Particles;
 use super::sim::{Boundary, Simulation};
@@ -108,18 +108,34 @@ pub struct LawSpec {
     pub damping_ratio: f64,
     pub mu: f64,
     pub clip_tension: bool,
+    /// `"radius"` (default) or `"contact_point"` (YADE's r − δ/2).
+    pub torque_arm: TorqueArm,
 }
 
 impl Default for LawSpec {
     fn default() -> Self {
-        LawSpec { kappa: 1000.0, kt_over_kn: 1.0, damping_ratio: 0.7, mu: 0.5, clip_tension: true }
+        LawSpec {
+            kappa: 1000.0,
+            kt_over_kn: 1.0,
+            damping_ratio: 0.7,
+            mu: 0.5,
+            clip_tension: true,
+            torque_arm: TorqueArm::Radius,
+        }
     }
 }
 
 impl LawSpec {
     pub fn law(&self, sigma0: f64, mu: f64) -> ContactLaw {
         let kn = self.kappa * sigma0;
-        ContactLaw { kn, kt: self.kt_over_kn * kn, zeta: self.damping_ratio, mu, clip_tension: self.clip_tension }
+        ContactLaw {
+            kn,
+            kt: self.kt_over_kn * kn,
+            zeta: self.damping_ratio,
+            mu,
+            clip_tension: self.clip_tension,
+            torque_arm: self.torque_arm,
+        }
     }
 }
 

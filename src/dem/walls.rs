@@ -78,7 +78,7 @@ pub fn wall_forces<const CLIP: bool>(
         wp.ft = pf.ft;
         let f = n * pf.fnorm + t * pf.ft;
         ws.force[i] += f;
-        ws.torque[i] -= r * pf.ft;
+        ws.torque[i] -= law.torque_arm.arm(r, r - dist) * pf.ft;
         love += f * (xc - ws.x[i]).transpose();
         boundary += f * xc.transpose();
     }

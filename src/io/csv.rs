@@ -147,7 +147,14 @@ mod tests {
             1.0,
         );
         let cell = crate::dem::Cell::new(crate::math::Mat2::identity() * 10.0);
-        let law = crate::dem::ContactLaw { kn: 1e3, kt: 1e3, zeta: 0.5, mu: 0.5, clip_tension: true };
+        let law = crate::dem::ContactLaw {
+            kn: 1e3,
+            kt: 1e3,
+            zeta: 0.5,
+            mu: 0.5,
+            clip_tension: true,
+            torque_arm: Default::default(),
+        };
         for b in [crate::dem::Boundary::Periodic, crate::dem::Boundary::Walls { mu: 0.0 }] {
             let sim = Simulation::with_boundary(p.clone(), cell.clone(), law, b, 1e-3, 0.1);
             assert_eq!(row_fields(&sim, &crate::dem::measure(&sim), None).len(), COLUMNS.len());

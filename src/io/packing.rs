@@ -29,6 +29,8 @@ pub struct Summary {
     pub damping_ratio: f64,
     pub mu: f64,
     pub clip_tension: bool,
+    #[serde(default)]
+    pub torque_arm: crate::dem::contact::TorqueArm,
     pub dt: f64,
     pub note: String,
 }
@@ -138,6 +140,7 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
         damping_ratio: sim.law.zeta,
         mu: sim.law.mu,
         clip_tension: sim.law.clip_tension,
+        torque_arm: sim.law.torque_arm,
         dt: sim.dt,
         note: note.into(),
     };

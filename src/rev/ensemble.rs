@@ -92,7 +92,9 @@ fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Re
                     p
                 }
             };
-            run_scene_from(&sci, Some((sim, Some(rep))), &dir, RunOptions::default(), None).map_err(|e| {
+            // An interrupted sample continues from its checkpoint.
+            let opts = RunOptions { resume: spec.resume, ..RunOptions::default() };
+            run_scene_from(&sci, Some((sim, Some(rep))), &dir, opts, None).map_err(|e| {
                 Error::Runtime(format!("sample N{n}/s{k}{}: {e}", i.map(|i| format!(" I={i:e}")).unwrap_or_default()))
             })?;
         }

@@ -58,6 +58,9 @@ struct Checkpoint {
     rows: usize,
     prep: Option<PrepReport>,
     state: Simulation,
+    /// The onset found before the checkpoint, if any (older checkpoints have none).
+    #[serde(default)]
+    onset: Option<crate::rev::tangent::Onset>,
 }
 
 /// Prepares the scene's packing, or loads the one it names, with the scene's contact law
@@ -154,8 +157,10 @@ pub fn run_scene_from(
     let spec = scene.path_spec();
     let resumed = if opts.resume { read_checkpoint(out, scene)? } else { None };
     let resumed_at = resumed.as_ref().map(|c| c.state.step);
-    // The onset tracker restarts with a resumed run (its bracket is not checkpointed).
+    // A resumed run keeps the onset found before the checkpoint; a bracket still open then is not
+    // checkpointed, so an onset first seen after a resume is located to its tangent row only.
     let mut onset = crate::rev::tangent::OnsetTracker::default();
+    onset.onset = resumed.as_ref().and_then(|c| c.onset.clone());
     let (mut sim, prep, mut cur, mut w, mut rows, mut peak) = match resumed {
         Some(ck) => {
             let (w, qp) = PathWriter::resume(&out.join("path.csv"), ck.rows)?;
@@ -223,6 +228,7 @@ pub fn run_scene_from(
                     rows,
                     prep: prep.clone(),
                     state: s.clone(),
+                    onset: onset.onset.clone(),
                 };
                 write_checkpoint(out, &ck)?;
                 last_ck = Instant::now();

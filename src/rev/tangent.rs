@@ -123,7 +123,8 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec, t: &TangentSpec) -> Re
 
 /// The onset of loss of ellipticity along a path: min det Q > 0 at `alpha_lo`, ≤ 0 at
 /// `alpha_hi` (equal when the first tangent is already non-elliptic).
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
 pub struct Onset {
     pub alpha_lo: f64,
     pub alpha_hi: f64,

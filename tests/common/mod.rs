@@ -5,7 +5,7 @@ use femxdem::dem::{Cell, ContactLaw, Particles, Simulation};
 use femxdem::math::{Mat2, Vec2};
 
 pub fn law(kn: f64, zeta: f64, mu: f64, clip: bool) -> ContactLaw {
-    ContactLaw { kn, kt: kn, zeta, mu, clip_tension: clip }
+    ContactLaw { kn, kt: kn, zeta, mu, clip_tension: clip, torque_arm: Default::default() }
 }
 
 /// Discs at lab positions `x` with lab velocities `v` in a square periodic cell of side `side`.
