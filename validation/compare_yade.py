@@ -157,6 +157,35 @@ TANGENT_PATH = {"every": 5, "kind": "perturbation", "df": 0.1, "eps": 2e-6, "sch
                 "inertial": 1e-4, "sliding": "keep_kt", "unbalanced": 1e-4}
 
 
+def engine_bench(out, scenes, steps=4000):
+    """Engine cost alone, one thread each, one after the other: YADE's engines with velGrad held (no Python
+    per step) on the seed-1 periodic packing of each size, and `femxdem bench` (its own sample of the same
+    size and law). Cached in OUT/bench.json."""
+    f = os.path.join(out, "bench.json")
+    if os.path.isfile(f):
+        with open(f) as fh:
+            cached = json.load(fh)
+        if cached.get("sizes") == sorted(scenes):
+            return cached["rows"]
+    rows_ = []
+    for n in sorted(scenes):
+        script = os.path.join(ROOT, "yade_scripts", "rev_periodic.py")
+        r = subprocess.run([yade_exe(), "-n", "-j1", "-x", script, "--bench", scenes[n], str(steps)], cwd=ROOT,
+                           capture_output=True, text=True, stdin=subprocess.DEVNULL,
+                           env=dict(os.environ, PYTHONUNBUFFERED="1", OMP_NUM_THREADS="1"))
+        y = [json.loads(ln) for ln in r.stdout.splitlines() if ln.startswith("{")]
+        r2 = subprocess.run([BIN, "bench", "--sizes", str(n), "--steps", str(steps), "--json"], cwd=ROOT,
+                            capture_output=True, text=True, env=dict(os.environ, RAYON_NUM_THREADS="1"))
+        fx = json.loads(r2.stdout) if r2.returncode == 0 else []
+        if y and fx:
+            rows_.append((n, y[0]["ns_per_particle_step"], fx[0]["ns_per_particle_step"]))
+        else:
+            log("bench for N = %d failed: %s %s" % (n, r.stderr[-200:], r2.stderr[-200:]))
+    with open(f, "w") as fh:
+        json.dump({"sizes": sorted(scenes), "rows": rows_}, fh)
+    return rows_
+
+
 # ---------------------------------------------------------------------------------------------- reading
 def rows(out):
     with open(os.path.join(out, "path.csv")) as f:
@@ -434,11 +463,16 @@ def main():
             sp["yade_path_only"][0] += yt["path_seconds_incl_outputs"]
             sp["yade_path_only"][1] += yt["path_steps"] * n
     ns = {k: 1e9 * s / max(w, 1) for k, (s, w) in sp.items()}
+    bench_scenes = {n: os.path.join(out, "scenes", "path_periodic_N%d_s1.json" % n) for n in cfg["sizes"]
+                    if os.path.isfile(os.path.join(out, "packings", "periodic_N%d_s1.json" % n))}
+    bench = engine_bench(out, bench_scenes) if bench_scenes and not args.report_only else []
+    if args.report_only and os.path.isfile(os.path.join(out, "bench.json")):
+        bench = json.load(open(os.path.join(out, "bench.json")))["rows"]
     figdir = os.path.join(ROOT, "validation", "figures") if mode == "full" else os.path.join(out, "figures")
     figs = plot_paths(groups, figdir)
     report = os.path.join(ROOT, "validation", "YADE_REPORT.md") if mode == "full" else os.path.join(out, "YADE_REPORT.md")
     write_report(report, mode, cfg, v, el_table, path_tables, onset_res, dt_rows, ns, figs, time.time() - t_start,
-                 pending)
+                 pending, bench)
     bad = v.failed()
     if pending:
         log("%d runs not finished (listed in the report): %s" % (len(pending), ", ".join(pending[:6])))
@@ -451,7 +485,7 @@ def main():
     return 1 if bad else 0
 
 
-def write_report(path, mode, cfg, v, el_table, path_tables, onset_res, dt_rows, ns, figs, seconds, pending):
+def write_report(path, mode, cfg, v, el_table, path_tables, onset_res, dt_rows, ns, figs, seconds, pending, bench):
     L = []
     w = L.append
     w("# femxdem against YADE: the same packings, law and paths\n")
@@ -531,6 +565,14 @@ def write_report(path, mode, cfg, v, el_table, path_tables, onset_res, dt_rows, 
     if ns["femxdem"] > 0:
         w("\nRatio YADE / femxdem: %.1f (whole process), %.1f (path loop only).\n" % (
             ns["yade"] / ns["femxdem"], ns["yade_path_only"] / ns["femxdem"]))
+    if bench:
+        w("Engines alone (4000 steps of the biaxial path, one thread, run one after the other in this study; YADE "
+          "on the seed-1 periodic packing with velGrad held and no Python per step, femxdem `bench` on its own "
+          "sample of the same size):\n")
+        w("| N | YADE ns/particle-step | femxdem ns/particle-step | ratio |\n|---|---|---|---|")
+        for n, y, f in bench:
+            w("| %d | %.1f | %.1f | %.1f |" % (n, y, f, y / f))
+        w("")
     if figs:
         w("## Figures\n")
         for fn in figs:
