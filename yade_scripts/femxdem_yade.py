@@ -439,6 +439,61 @@ class Rev:
     def piola(self):
         return piola(self.stress(), self.F())
 
+    def fluctuating_velocities(self):
+        """v - L x in a periodic cell (YADE's velocities carry the affine field L x), v in the wall box."""
+        le = self.l_eff if O.periodic else [0.0, 0.0, 0.0, 0.0]
+        out = []
+        for i in self.ids:
+            st = O.bodies[i].state
+            x, v = st.pos, st.vel
+            out.append((v[0] - le[0] * x[0] - le[1] * x[1], v[1] - le[2] * x[0] - le[3] * x[1]))
+        return out
+
+    def rattlers(self, cs):
+        """femxdem's rule: discs with fewer than 2 (frictional) or 3 force-carrying contacts, walls
+        included, peeled iteratively."""
+        min_c = 2 if self.prm.mu > 0 else 3
+        idx = {b: k for k, b in enumerate(self.ids)}
+        n = len(self.ids)
+        count = [0] * n
+        adj = [[] for _ in range(n)]
+        for c in cs:
+            if c[2] <= 0:
+                continue
+            if c[6]:
+                count[idx[c[4]]] += 1
+            else:
+                a, b = idx[c[4]], idx[c[5]]
+                count[a] += 1
+                count[b] += 1
+                adj[a].append(b)
+                adj[b].append(a)
+        ratt = [c < min_c for c in count]
+        work = [i for i in range(n) if ratt[i]]
+        while work:
+            i = work.pop()
+            for b in adj[i]:
+                if not ratt[b]:
+                    count[b] -= 1
+                    if count[b] < min_c:
+                        ratt[b] = True
+                        work.append(b)
+        return ratt, idx
+
+    def wall_stress(self, cs):
+        """(1/S) sum f (x) x_c over wall contacts, f on the disc, x_c on the wall (femxdem's wall stress)."""
+        w = [0.0, 0.0, 0.0, 0.0]
+        for f, l, fn, ft, a, b, wall in cs:
+            if wall:
+                xs = O.bodies[a].state.pos
+                xc = (xs[0] + l[0], xs[1] + l[1])
+                w[0] += f[0] * xc[0]
+                w[1] += f[0] * xc[1]
+                w[2] += f[1] * xc[0]
+                w[3] += f[1] * xc[1]
+        ar = self.area()
+        return [x / ar for x in w]
+
     def row(self, step, time_, alpha, tangent=None):
         cs = self.contacts()
         s = self.stress(cs)
@@ -447,9 +502,20 @@ class Rev:
         pp, q = pressure_deviator(s)
         uf, ut = self.unbalanced(cs)
         nc = sum(1 for c in cs if not c[6] and c[2] > 0)
-        kin = sum(0.5 * O.bodies[i].state.mass * O.bodies[i].state.vel.squaredNorm()
-                  + 0.5 * O.bodies[i].state.inertia[2] * O.bodies[i].state.angVel[2] ** 2 for i in self.ids)
-        z_all = (2.0 * nc + sum(1 for c in cs if c[6] and c[2] > 0)) / len(self.ids)
+        vf = self.fluctuating_velocities()
+        kin = 0.0
+        ks = [0.0, 0.0, 0.0, 0.0]
+        for i, (vx, vy) in zip(self.ids, vf):
+            st = O.bodies[i].state
+            kin += 0.5 * st.mass * (vx * vx + vy * vy) + 0.5 * st.inertia[2] * st.angVel[2] ** 2
+            ks = [ks[0] - st.mass * vx * vx, ks[1] - st.mass * vx * vy, ks[2] - st.mass * vy * vx,
+                  ks[3] - st.mass * vy * vy]
+        ar = self.area()
+        ratt, idx = self.rattlers(cs)
+        n_r = sum(ratt)
+        nc_nr = sum(1 for c in cs if not c[6] and c[2] > 0 and not ratt[idx[c[4]]] and not ratt[idx[c[5]]])
+        z = 2.0 * nc_nr / (len(self.ids) - n_r) if len(self.ids) > n_r else 0.0
+        z_all = 2.0 * nc / len(self.ids)
         sliding = sum(1 for c in cs if not c[6] and c[2] > 0 and self.prm.mu > 0
                       and c[3] >= self.prm.mu * c[2] * (1 - 1e-12))
         v = {
@@ -459,9 +525,14 @@ class Rev:
             "P11": repr(p[0]), "P12": repr(p[1]), "P21": repr(p[2]), "P22": repr(p[3]),
             "p": repr(pp), "q": repr(q), "q_over_p": repr(q / pp if pp != 0 else 0.0),
             "phi": repr(self.solid / self.area()), "unbalanced": repr(uf), "unbalanced_torque": repr(ut),
-            "kinetic": repr(kin), "z_all": repr(z_all), "n_contacts": str(nc),
+            "kinetic": repr(kin), "z_all": repr(z_all), "n_contacts": str(nc), "z": repr(z),
+            "rattlers": repr(n_r / len(self.ids)),
+            "kxx": repr(ks[0] / ar), "kxy": repr(ks[1] / ar), "kyx": repr(ks[2] / ar), "kyy": repr(ks[3] / ar),
             "sliding": repr(sliding / nc if nc else 0.0),
         }
+        if not O.periodic:
+            ws = self.wall_stress(cs)
+            v.update({"wxx": repr(ws[0]), "wxy": repr(ws[1]), "wyx": repr(ws[2]), "wyy": repr(ws[3])})
         if tangent is not None:
             b, detq, theta = tangent
             v["detq_min"] = repr(detq)
