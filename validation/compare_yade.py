@@ -519,6 +519,8 @@ def write_report(path, mode, cfg, v, el_table, path_tables, onset_res, dt_rows, 
     for lab, bf, by, wm, wn, ok in el_table:
         w("| %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %.2e | %.2e | %s |" % (
             lab, bf[0], by[0], bf[15], by[15], bf[5], by[5], wm, wn, "pass" if ok else "FAIL"))
+    w("\nBoth codes relax each run until the unbalanced force ratio is ≤ 1e-4, which leaves a stress residual of "
+      "order 1e-4·σ0 against increments dP of order 0.1·σ0: differences of order 1e-3 are that floor, not the law.")
     w("\n## (ii) Ensemble paths\n")
     for grp, (table, peaks) in path_tables.items():
         w("### %s\n" % grp)
