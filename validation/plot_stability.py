@@ -126,7 +126,9 @@ def main():
             L += ["## Cost of a tangent against a plain increment\n",
                   "Per sample, wall seconds with the perturbation tangent (plus 3 bisections) and with the contact-",
                   f"stiffness tangent (which costs nothing next to the path); {ntan} tangent rows, {nrows} output intervals.",
-                  "A plain increment is the path between two tangent rows (5 output intervals).\n",
+                  "A plain increment is the path between two tangent rows (5 output intervals)."
+                  + (" The N = 4900 samples ran on one thread beside another study (the others on two, two samples"
+                     " at a time), so their row is not comparable with the rest." if mode == "extended" else "") + "\n",
                   "| N | run with perturbation tangents (s) | run with contact stiffness (s) | one perturbation tangent (s) | one plain increment (s) | ratio |",
                   "|---|---|---|---|---|---|"]
             for n in sorted(tp):
@@ -178,11 +180,15 @@ def main():
         L.append("")
     t = f"{study}/timings.csv"
     if os.path.exists(t):
-        L += ["## Run times (2 threads)\n", "| run | seconds |", "|---|---|"]
-        rows = list(csv.DictReader(open(t)))
-        for r in rows:
-            L.append(f"| {r['stage']} | {float(r['seconds']):.0f} |")
-        L.append(f"| total | {sum(float(r['seconds']) for r in rows):.0f} |\n")
+        # Per-sample wall seconds are kept beside each sample, so a resumed study still reports its work.
+        L += ["## Run times\n", "Sum over each stage's samples of their wall seconds (samples run two at a time).\n",
+              "| run | seconds |", "|---|---|"]
+        total = 0.0
+        for r in csv.DictReader(open(t)):
+            s = sum(float(open(f).read()) for f in glob.glob(f"{study}/{r['stage']}/N*/s*/seconds.txt"))
+            total += s
+            L.append(f"| {r['stage']} | {s:.0f} |")
+        L.append(f"| total | {total:.0f} |\n")
     L += ["## Figures\n", "![Fig. 6](figures/fig6_stability_sizes.png)", "![Fig. 7](figures/fig7_stability_df.png)", "![Fig. 8](figures/fig8_stability_eps.png)", "![Fig. 9](figures/fig9_fluctuations.png)", ""]
     open(report, "w").write("\n".join(L) + "\n")
     print("wrote", report)
