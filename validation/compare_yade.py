@@ -251,6 +251,7 @@ def path_check(group, ff, yy, v):
     table = []
     ok_all = True
     worst = 0.0
+    exceed = total = 0
     for k in range(COMPARE_EVERY, n_rows, COMPARE_EVERY):
         alpha = num(ff[0][k], "alpha")
         line = [alpha * STRAIN_PER_ALPHA]
@@ -261,10 +262,15 @@ def path_check(group, ff, yy, v):
             d = abs(mf - my)
             ok = d <= TOL["path_se_factor"] * se + 1e-12
             ok_all &= ok
+            exceed += not ok
+            total += 1
             worst = max(worst, d / (TOL["path_se_factor"] * se) if se > 0 else (0.0 if d == 0 else float("inf")))
             line += [mf, sf, my, sy, d, TOL["path_se_factor"] * se, ok]
         table.append(line)
-    v.add("paths %s" % group, ok_all, "%d strain levels x (q/p, p): worst |diff| / (2 SE) = %.2f" % (len(table), worst))
+    # Every comparison at 2 SE has about a 5 % chance of exceeding it for statistically identical ensembles, so
+    # the count of exceedances is reported beside the verdict (the verdict itself is the stated tolerance).
+    v.add("paths %s" % group, ok_all, "%d strain levels x (q/p, p): %d of %d beyond 2 SE (about %.1f expected by "
+          "chance alone), worst |diff| / (2 SE) = %.2f" % (len(table), exceed, total, 0.0455 * total, worst))
     peaks = []
     for name, tol, pick in (("peak", TOL["peak_rel"], max), ("final", TOL["final_rel"], lambda xs: xs[-1])):
         mf = mean_std([pick([num(r, "q_over_p") for r in rr]) for rr in ff])
