@@ -192,6 +192,11 @@ def rows(out):
         return list(csv.DictReader(f))
 
 
+def header(out):
+    with open(os.path.join(out, "path.csv")) as f:
+        return f.readline().strip()
+
+
 def num(r, c):
     v = r.get(c, "")
     return float(v) if v not in ("", None) else float("nan")
@@ -228,9 +233,9 @@ def elastic_check(res, v):
     table = []
     for label, a, b in res:
         # The wall box cannot shear in YADE: those columns are NaN there and not compared.
-        both = [(x, y) for x, y in zip([num(a, c) for c in B_NAMES], [num(b, c) for c in B_NAMES]) if x == x and y == y]
         bf = [num(a, c) for c in B_NAMES]
         by = [num(b, c) for c in B_NAMES]
+        both = [(x, y) for x, y in zip(bf, by) if x == x and y == y]
         big = max([max(abs(x), abs(y)) for x, y in both] or [float("nan")])
         worst_major = worst_minor = 0.0
         for x, y in both:
@@ -429,6 +434,10 @@ def main():
     dtc = dtc if all(have(a, b) for _, a, b in dtc) else []
 
     v = Verdicts()
+    # The YADE scripts keep their own copy of femxdem's column list: both tables must agree.
+    for _, a, b in (elastic + [(None,) + p for prs in paths.values() for p in prs])[:1]:
+        v.add("path.csv columns", header(a.out) == header(b.out), "YADE's header %s femxdem's"
+              % ("equals" if header(a.out) == header(b.out) else "differs from"))
     el_table = elastic_check([(lab, rows(a.out)[0], rows(b.out)[0]) for lab, a, b in elastic], v)
     path_tables, groups = {}, {}
     for grp, prs in paths.items():

@@ -83,12 +83,16 @@ def mat_diff_norm(a):
 
 
 # ---------------------------------------------------------------- inputs
-def read_scene(path):
+def load_json(path, what):
     try:
         with open(path) as f:
-            scene = json.load(f)
+            return json.load(f)
     except (OSError, ValueError) as e:
-        raise InputError("%s: cannot read the scene: %s" % (path, e))
+        raise InputError("%s: cannot read the %s: %s" % (path, what, e))
+
+
+def read_scene(path):
+    scene = load_json(path, "scene")
     if "packing" not in scene or not scene["packing"]:
         raise InputError("%s: field 'packing' is required: YADE runs femxdem's packings, it makes none" % path)
     pk = scene["packing"]
@@ -102,11 +106,7 @@ def read_scene(path):
 
 
 def read_packing(path):
-    try:
-        with open(path) as f:
-            d = json.load(f)
-    except (OSError, ValueError) as e:
-        raise InputError("%s: cannot read the packing: %s" % (path, e))
+    d = load_json(path, "packing")
     if d.get("format") != "femxdem-packing-1":
         raise InputError("%s: format = %r, expected 'femxdem-packing-1'" % (path, d.get("format")))
     return d
@@ -700,3 +700,15 @@ def bench(boundary, argv):
     O.run(steps, True)
     s = time.time() - t
     print(json.dumps({"n": prm.n, "steps": steps, "seconds": s, "ns_per_particle_step": 1e9 * s / (steps * prm.n)}))
+
+
+def main(boundary, argv):
+    """Entry of rev_periodic.py / rev_walls.py: a run, or `--bench SCENE STEPS`."""
+    if len(argv) > 1 and argv[1] == "--bench":
+        try:
+            bench(boundary, argv)
+        except (InputError, IndexError, KeyError, ValueError) as e:
+            print("femxdem_yade: invalid input: %s (usage: --bench SCENE.json STEPS)" % e, file=sys.stderr)
+            sys.exit(2)
+    else:
+        run(boundary, argv)

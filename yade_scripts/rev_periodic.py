@@ -13,7 +13,4 @@ import sys
 sys.path.insert(0, os.path.dirname(os.path.abspath(sys.argv[0])))
 import femxdem_yade  # noqa: E402
 
-if len(sys.argv) > 1 and sys.argv[1] == "--bench":
-    femxdem_yade.bench("periodic", sys.argv)
-else:
-    femxdem_yade.run("periodic", sys.argv)
+femxdem_yade.main("periodic", sys.argv)
