@@ -1,5 +1,7 @@
-//! Error types. Input errors (exit code 2) name the file, the field and the value;
-//! runtime errors (exit code 1) name what failed and where.
+//! Error types. Input errors (exit code 2) name the file, the field and the value; runtime
+//! errors (exit code 1) name what failed and where. Runtime failures are typed, so that a
+//! Newton loop can tell a failure that a smaller load step may cure ([`Error::is_recoverable`])
+//! from one that must stop the run.
 
 use thiserror::Error;
 
@@ -8,7 +10,19 @@ pub enum Error {
     /// Invalid input: a field has a value outside its allowed range, or the file is not valid.
     #[error("invalid input: {file}: field `{field}`{}: {reason}", if value.is_empty() { String::new() } else { format!(" = {value}") })]
     Input { file: String, field: String, value: String, reason: String },
-    /// A runtime failure, e.g. equilibrium not reached or a non-finite state.
+    /// An REV (or any relaxation) did not reach its equilibrium criterion within its step budget.
+    #[error("not settled: {0}")]
+    NotSettled(String),
+    /// The state became non-finite or degenerate (a blow-up, an inverted cell).
+    #[error("non-finite state: {0}")]
+    NonFinite(String),
+    /// A material point was asked for an inadmissible deformation (det F ≤ 0, non-finite F).
+    #[error("inadmissible deformation: {0}")]
+    Inadmissible(String),
+    /// A failure of one material point of a batch.
+    #[error("material point {point}: {source}")]
+    AtPoint { point: usize, source: Box<Error> },
+    /// Any other runtime failure.
     #[error("runtime failure: {0}")]
     Runtime(String),
     /// A run stopped on request (a chunk limit) after writing its checkpoint.
@@ -23,15 +37,65 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Input { .. } => 2,
-            Error::Runtime(_) | Error::Io { .. } | Error::Stopped(_) => 1,
+            Error::AtPoint { source, .. } => source.exit_code(),
+            _ => 1,
+        }
+    }
+    /// Whether a smaller increment may cure the failure (an FE² step is then cut back): an REV
+    /// that did not settle, a non-finite state, an inadmissible F. Input, I/O and other runtime
+    /// failures stop the run.
+    pub fn is_recoverable(&self) -> bool {
+        match self {
+            Error::NotSettled(_) | Error::NonFinite(_) | Error::Inadmissible(_) => true,
+            Error::AtPoint { source, .. } => source.is_recoverable(),
+            _ => false,
+        }
+    }
+    /// The innermost error, through [`Error::AtPoint`].
+    pub fn root(&self) -> &Error {
+        match self {
+            Error::AtPoint { source, .. } => source.root(),
+            e => e,
         }
     }
     pub fn input(file: &str, field: &str, value: impl std::fmt::Display, reason: &str) -> Self {
         Error::Input { file: file.into(), field: field.into(), value: value.to_string(), reason: reason.into() }
+    }
+    /// As [`Error::input`] for a number, written readably (`1e308`, not 309 digits).
+    pub fn input_num(file: &str, field: &str, value: f64, reason: &str) -> Self {
+        Error::input(file, field, num(value), reason)
     }
     pub fn io(path: &std::path::Path, source: std::io::Error) -> Self {
         Error::Io { path: path.display().to_string(), source }
     }
 }
 
+/// A number as a person reads it: the shortest round-trip form, in exponent notation when it is
+/// very large or very small.
+pub fn num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
 pub type Result<T> = std::result::Result<T, Error>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn numbers_are_readable() {
+        assert_eq!(num(1e308), "1e308");
+        assert_eq!(num(-2.5e-7), "-2.5e-7");
+        assert_eq!(num(0.25), "0.25");
+        assert_eq!(num(f64::INFINITY), "inf");
+    }
+    #[test]
+    fn recoverable_failures_are_typed() {
+        let e = Error::AtPoint { point: 3, source: Box::new(Error::NotSettled("x".into())) };
+        assert!(e.is_recoverable() && e.exit_code() == 1);
+        assert!(!Error::input("f", "a", 1, "r").is_recoverable());
+    }
+}

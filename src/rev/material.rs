@@ -9,7 +9,7 @@ use crate::dem::measure::{fluctuations, mean_square};
 use crate::dem::prepare::Equilibrium;
 use crate::dem::Simulation;
 use crate::error::{Error, Result};
-use crate::material::Material;
+use crate::material::{check_admissible, Material, Response, Want};
 use crate::math::{idx4, piola, Mat2, Tensor4, Vec2};
 use crate::rev::path::{relax, strain_rate_per_alpha};
 use rayon::prelude::*;
@@ -193,18 +193,17 @@ impl RevMaterial {
 }
 
 impl Material for RevMaterial {
-    fn evaluate(&mut self, f: &Mat2) -> Result<(Mat2, Tensor4)> {
-        if !(f.iter().all(|v| v.is_finite()) && f.determinant() > 0.0) {
-            return Err(Error::Runtime(format!("REV: inadmissible F = {f:?} (det F must be > 0)")));
-        }
+    type Scratch = ();
+    fn evaluate(&mut self, f: &Mat2, want: Want, _: &mut ()) -> Result<Response> {
+        check_admissible(f)?;
         let mut sim = self.committed.clone();
         let increment = f - sim.cell.f;
         let s = self.settings.clone();
         settle(&mut sim, f, s.inertial, &s)?;
-        let b = tangent(&sim, &increment, &s)?.b;
+        let b = if want.tangent() { Some(tangent(&sim, &increment, &s)?.b) } else { None };
         let p = piola_of(&sim);
         self.trial = Some(sim);
-        Ok((p, b))
+        Ok(Response { p, b })
     }
     fn commit(&mut self) {
         if let Some(t) = self.trial.take() {
@@ -213,5 +212,13 @@ impl Material for RevMaterial {
     }
     fn rollback(&mut self) {
         self.trial = None;
+    }
+    fn save(&self) -> Result<Vec<u8>> {
+        crate::io::snapshot::to_bytes(&self.committed)
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<()> {
+        self.committed = crate::io::snapshot::from_bytes(bytes)?;
+        self.trial = None;
+        Ok(())
     }
 }

@@ -1,0 +1,224 @@
+//! Batches of material points (the Gauss points of a mesh): evaluated in parallel (rayon) into
+//! preallocated arrays, committed and rolled back together, saved for a checkpoint. Every
+//! point's answer depends on its own state only, so the results are bitwise identical for any
+//! thread count; a failure is reported for the lowest-numbered failing point.
+
+use super::{Material, Want};
+use crate::error::{Error, Result};
+use crate::math::{flat, unflat, Tensor4};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// A set of material points, as the FE solver, FE² and the Python module see it. Tensors are
+/// flat and row-major: F and P as `[11, 12, 21, 22]`, B at `8i + 4J + 2k + L`.
+pub trait MaterialBatch: Send {
+    fn len(&self) -> usize;
+    fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    /// Evaluates the points `points` (all when `None`, in order) at `f[k]`, the k-th listed
+    /// point's trial F, writing `p[k]` and, when the tangent is wanted, `b[k]`.
+    fn evaluate(
+        &mut self,
+        points: Option<&[usize]>,
+        f: &[[f64; 4]],
+        want: Want,
+        p: &mut [[f64; 4]],
+        b: &mut [Tensor4],
+    ) -> Result<()>;
+    /// Accepts every point's last trial.
+    fn commit(&mut self);
+    /// Discards every point's last trial.
+    fn rollback(&mut self);
+    /// `(min det Q, θ*)` of each point's last committed tangent (NaN before any).
+    fn det_q(&self) -> Vec<(f64, f64)>;
+    /// Material-point evaluations so far.
+    fn evaluations(&self) -> u64;
+    /// The committed states (and tangents) of every point, serialised.
+    fn save(&self) -> Result<Vec<u8>>;
+    /// Restores what [`MaterialBatch::save`] wrote; trials are discarded.
+    fn restore(&mut self, bytes: &[u8]) -> Result<()>;
+}
+
+const FORMAT: &str = "femxdem-batch-1";
+
+#[derive(Serialize, Deserialize)]
+struct Saved {
+    format: String,
+    points: Vec<Vec<u8>>,
+    tangents: Vec<Option<Tensor4>>,
+}
+
+/// A batch of points of one material type.
+pub struct Batch<M: Material> {
+    points: Vec<M>,
+    /// Last tangent computed per point in the current trial, and at the last commit.
+    trial_b: Vec<Option<Tensor4>>,
+    committed_b: Vec<Option<Tensor4>>,
+    evaluations: u64,
+}
+
+impl<M: Material> Batch<M> {
+    pub fn new(points: Vec<M>) -> Self {
+        let n = points.len();
+        Batch { points, trial_b: vec![None; n], committed_b: vec![None; n], evaluations: 0 }
+    }
+    pub fn points(&self) -> &[M] {
+        &self.points
+    }
+    /// The position of each listed point in the argument arrays (checked: in range, no repeats).
+    fn slots(&self, points: Option<&[usize]>, nf: usize) -> Result<Vec<Option<usize>>> {
+        let n = self.points.len();
+        let mut slot = vec![None; n];
+        match points {
+            None => {
+                if nf != n {
+                    return Err(Error::input("(batch)", "F", format!("{nf} tensors"), &format!("expected {n}")));
+                }
+                slot.iter_mut().enumerate().for_each(|(k, s)| *s = Some(k));
+            }
+            Some(idx) => {
+                if idx.len() != nf {
+                    return Err(Error::input(
+                        "(batch)",
+                        "F",
+                        format!("{nf} tensors"),
+                        &format!("expected one per listed point ({})", idx.len()),
+                    ));
+                }
+                for (k, &i) in idx.iter().enumerate() {
+                    if i >= n {
+                        return Err(Error::input("(batch)", "points", i, &format!("must be < {n}")));
+                    }
+                    if slot[i].replace(k).is_some() {
+                        return Err(Error::input("(batch)", "points", i, "is listed twice"));
+                    }
+                }
+            }
+        }
+        Ok(slot)
+    }
+}
+
+impl<M: Material> MaterialBatch for Batch<M> {
+    fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    fn evaluate(
+        &mut self,
+        points: Option<&[usize]>,
+        f: &[[f64; 4]],
+        want: Want,
+        p: &mut [[f64; 4]],
+        b: &mut [Tensor4],
+    ) -> Result<()> {
+        let slot = self.slots(points, f.len())?;
+        if p.len() != f.len() || (want.tangent() && b.len() != f.len()) {
+            return Err(Error::input("(batch)", "P, B", format!("{}, {}", p.len(), b.len()), "must match F"));
+        }
+        let answers: Vec<(usize, usize, Result<super::Response>)> = self
+            .points
+            .par_iter_mut()
+            .enumerate()
+            .filter_map(|(i, m)| slot[i].map(|k| (i, k, m)))
+            .map_init(M::Scratch::default, |scratch, (i, k, m)| (i, k, m.evaluate(&unflat(&f[k]), want, scratch)))
+            .collect();
+        self.evaluations += answers.len() as u64;
+        let mut first_err = None;
+        for (i, k, r) in answers {
+            match r {
+                Ok(resp) => {
+                    p[k] = flat(&resp.p);
+                    if let Some(bb) = resp.b {
+                        self.trial_b[i] = Some(bb);
+                        if want.tangent() {
+                            b[k] = bb;
+                        }
+                    } else if want.tangent() {
+                        return Err(Error::Runtime(format!("material point {i} gave no tangent")));
+                    }
+                }
+                Err(e) => {
+                    if first_err.is_none() {
+                        first_err = Some(Error::AtPoint { point: i, source: Box::new(e) });
+                    }
+                }
+            }
+        }
+        first_err.map_or(Ok(()), Err)
+    }
+
+    fn commit(&mut self) {
+        self.points.iter_mut().for_each(|m| m.commit());
+        self.committed_b.clone_from(&self.trial_b);
+    }
+
+    fn rollback(&mut self) {
+        self.points.iter_mut().for_each(|m| m.rollback());
+        self.trial_b.clone_from(&self.committed_b);
+    }
+
+    fn det_q(&self) -> Vec<(f64, f64)> {
+        self.committed_b.iter().map(|b| b.as_ref().map_or((f64::NAN, f64::NAN), super::min_det_q)).collect()
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    fn save(&self) -> Result<Vec<u8>> {
+        let points = self.points.iter().map(|m| m.save()).collect::<Result<Vec<_>>>()?;
+        let s = Saved { format: FORMAT.into(), points, tangents: self.committed_b.clone() };
+        bincode::serialize(&s).map_err(|e| Error::Runtime(format!("serialising a batch: {e}")))
+    }
+
+    fn restore(&mut self, bytes: &[u8]) -> Result<()> {
+        let s: Saved = bincode::deserialize(bytes)
+            .map_err(|e| Error::input("(batch state)", "state", "", &format!("not a batch state: {e}")))?;
+        if s.format != FORMAT {
+            return Err(Error::input("(batch state)", "format", &s.format, &format!("expected {FORMAT}")));
+        }
+        let n = self.points.len();
+        if s.points.len() != n || s.tangents.len() != n {
+            return Err(Error::input("(batch state)", "points", s.points.len(), &format!("this batch has {n}")));
+        }
+        for (k, (m, bytes)) in self.points.iter_mut().zip(&s.points).enumerate() {
+            m.restore(bytes).map_err(|e| Error::AtPoint { point: k, source: Box::new(e) })?;
+        }
+        self.committed_b = s.tangents;
+        self.trial_b.clone_from(&self.committed_b);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::material::{NeoHookean, Want};
+
+    #[test]
+    fn subsets_are_checked_and_written_in_place() {
+        let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; 4]);
+        let f = [[1.1, 0.0, 0.0, 0.9], [1.0, 0.1, 0.0, 1.0]];
+        let (mut p, mut b) = ([[0.0; 4]; 2], [[0.0; 16]; 2]);
+        batch.evaluate(Some(&[3, 1]), &f, Want::StressAndTangent, &mut p, &mut b).unwrap();
+        let nh = NeoHookean { lambda: 2.0, mu: 1.0 };
+        assert_eq!(p[0], flat(&nh.stress(&unflat(&f[0]))));
+        assert_eq!(b[1], nh.tangent(&unflat(&f[1])));
+        assert!(batch.evaluate(Some(&[1, 1]), &f, Want::Stress, &mut p, &mut b).is_err());
+        assert!(batch.evaluate(Some(&[4, 1]), &f, Want::Stress, &mut p, &mut b).is_err());
+        batch.commit();
+        let dq = batch.det_q();
+        assert!(dq[0].0.is_nan() && dq[3].0 > 0.0);
+    }
+
+    #[test]
+    fn the_lowest_failing_point_is_reported() {
+        let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; 3]);
+        let f = [[1.0, 0.0, 0.0, 1.0], [-1.0, 0.0, 0.0, 1.0], [f64::NAN, 0.0, 0.0, 1.0]];
+        let (mut p, mut b) = ([[0.0; 4]; 3], [[0.0; 16]; 3]);
+        let e = batch.evaluate(None, &f, Want::Stress, &mut p, &mut b).unwrap_err();
+        assert!(matches!(e, Error::AtPoint { point: 1, .. }) && e.is_recoverable(), "{e}");
+    }
+}

@@ -1,0 +1,71 @@
+//! The material-point interface shared by the FE solver, FE² and the Python module: a point
+//! answers `P(F)` (first Piola–Kirchhoff) and, when asked, `B_iJkL = ∂P_iJ/∂F_kL`; its analytic
+//! laws (for verification); batches of points evaluated in parallel; the acoustic tensor.
+//!
+//! Newton protocol: each `evaluate(F_trial)` re-applies the whole increment from the
+//! *committed* state; `commit` accepts the last trial when the macro step converges,
+//! `rollback` discards it. Failures are typed (`Error::is_recoverable`): a point that did not
+//! settle or blew up asks for a smaller step, invalid input stops the run.
+
+pub mod acoustic;
+pub mod batch;
+pub mod laws;
+
+pub use acoustic::{acoustic_tensor, det_q, fd_tangent, min_det_q};
+pub use batch::{Batch, MaterialBatch};
+pub use laws::{LinearElastic, NeoHookean};
+
+use crate::error::{Error, Result};
+use crate::math::{Mat2, Tensor4};
+
+/// What an evaluation must return: a residual check wants the stress only, and must not pay
+/// for a tangent (for an REV, 4–8 relaxed perturbation runs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Want {
+    Stress,
+    StressAndTangent,
+}
+
+impl Want {
+    pub fn tangent(self) -> bool {
+        self == Want::StressAndTangent
+    }
+}
+
+/// The answer of a material point: `P`, and `B` when it was asked for (a point may give it
+/// anyway when it costs nothing).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Response {
+    pub p: Mat2,
+    pub b: Option<Tensor4>,
+}
+
+/// A constitutive point with a history.
+pub trait Material: Send {
+    /// Scratch memory of an evaluation, one per thread; never part of the state.
+    type Scratch: Default + Send;
+    /// Stress (and tangent when `want` asks) at the trial deformation gradient, from the
+    /// committed history.
+    fn evaluate(&mut self, f: &Mat2, want: Want, scratch: &mut Self::Scratch) -> Result<Response>;
+    /// Accepts the last trial state as the new history.
+    fn commit(&mut self);
+    /// Discards the last trial state.
+    fn rollback(&mut self);
+    /// The committed state, serialised (empty for a law without history).
+    fn save(&self) -> Result<Vec<u8>>;
+    /// Restores a committed state written by [`Material::save`]; the trial is discarded.
+    fn restore(&mut self, bytes: &[u8]) -> Result<()>;
+}
+
+/// Checks that a trial F is admissible: finite, with det F > 0.
+pub fn check_admissible(f: &Mat2) -> Result<()> {
+    if f.iter().all(|v| v.is_finite()) && f.determinant() > 0.0 {
+        Ok(())
+    } else {
+        Err(Error::Inadmissible(format!(
+            "F = {:?} (det F = {}; it must be finite with det F > 0)",
+            crate::math::flat(f),
+            f.determinant()
+        )))
+    }
+}
