@@ -2,23 +2,17 @@
 //! Figures for reports come from `femxdem bench`; this guards the hot loop against regressions.
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
-use femxdem::dem::prepare::{prepare, Equilibrium, PrepSpec, Recipe, SampleSpec};
+use femxdem::dem::prepare::prepare;
 use femxdem::dem::Control;
+use femxdem::io::scene::loose_recipe;
 use femxdem::math::Mat2;
 
 fn loaded(n: u32) -> femxdem::dem::Simulation {
-    let sample = SampleSpec { n, ..SampleSpec::default() };
-    let prep = PrepSpec {
-        equilibrium: Equilibrium { unbalanced: 1e-2, stress: 1e-2, ..Equilibrium::default() },
-        ..PrepSpec::default()
-    };
-    let (mut sim, _) = prepare(&Recipe { sample, preparation: prep, ..Recipe::default() }, None).expect("prepare");
-    let mut c = Control::hold(sim.cell.f);
-    c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
-    c.alpha_rate = 5.5e-3;
-    sim.set_control(c);
+    let mut ws = femxdem::dem::Workspace::default();
+    let (mut sim, _) = prepare(&loose_recipe(n, 1), &femxdem::progress::Silent).expect("prepare");
+    sim.set_control(Control::hold(sim.cell.f).along(Mat2::new(0.2, 0.0, 0.0, -0.2), Default::default(), 5.5e-3));
     for _ in 0..200 {
-        sim.step().expect("step");
+        sim.step(&mut ws).expect("step");
     }
     sim
 }
@@ -27,11 +21,12 @@ fn bench_step(c: &mut Criterion) {
     for n in [400u32, 1024] {
         let base = loaded(n);
         c.bench_function(&format!("step_biaxial_{n}"), |b| {
+            let mut ws = femxdem::dem::Workspace::default();
             b.iter_batched_ref(
                 || base.clone(),
                 |sim| {
                     for _ in 0..10 {
-                        sim.step().expect("step");
+                        sim.step(&mut ws).expect("step");
                     }
                 },
                 BatchSize::LargeInput,

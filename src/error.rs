@@ -58,6 +58,23 @@ impl Error {
             e => e,
         }
     }
+    /// The same error with `ctx` in front of its message (`"{ctx}: {message}"`), keeping its
+    /// kind and never repeating a prefix.
+    pub fn context(self, ctx: &str) -> Self {
+        match self {
+            Error::NotSettled(m) => Error::NotSettled(format!("{ctx}: {m}")),
+            Error::NonFinite(m) => Error::NonFinite(format!("{ctx}: {m}")),
+            Error::Inadmissible(m) => Error::Inadmissible(format!("{ctx}: {m}")),
+            Error::Runtime(m) => Error::Runtime(format!("{ctx}: {m}")),
+            Error::Stopped(m) => Error::Stopped(format!("{ctx}: {m}")),
+            Error::AtPoint { point, source } => Error::AtPoint { point, source: Box::new(source.context(ctx)) },
+            e => e,
+        }
+    }
+    /// [`Error::context`] with the step number.
+    pub fn at_step(self, step: u64) -> Self {
+        self.context(&format!("at step {step}"))
+    }
     pub fn input(file: &str, field: &str, value: impl std::fmt::Display, reason: &str) -> Self {
         Error::Input { file: file.into(), field: field.into(), value: value.to_string(), reason: reason.into() }
     }

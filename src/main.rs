@@ -1,14 +1,13 @@
 //! `femxdem` CLI: parse, run, report. All physics lives in the library.
 
 use clap::{Parser, Subcommand};
-use femxdem::dem::prepare::{prepare, LawSpec, Numerics, PrepSpec, SampleSpec};
+use femxdem::app::ensemble::{run_ensemble, EnsembleSpec};
+use femxdem::app::progress::Bar;
+use femxdem::app::report;
+use femxdem::app::run::{prepare_packing, run_scene, RunOptions};
 use femxdem::dem::Boundary;
-use femxdem::io::packing;
-use femxdem::io::scene::Scene;
-use femxdem::rev::ensemble::{run_ensemble, EnsembleSpec};
-use femxdem::rev::run::{run_scene, RunOptions};
+use femxdem::io::scene::{LawSpec, Numerics, PrepSpec, SampleSpec, Scene};
 use femxdem::Result;
-use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 
 /// The default scene of `femxdem demo`, embedded so the demo needs no files.
@@ -137,15 +136,6 @@ enum Cmd {
     },
 }
 
-fn bar(len: u64) -> ProgressBar {
-    let b = ProgressBar::new(len);
-    b.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {bar:30} {pos}/{len} {msg}")
-            .unwrap_or(ProgressStyle::default_bar()),
-    );
-    b
-}
-
 fn run(cli: Cli) -> Result<()> {
     match cli.cmd {
         Cmd::Prepare { n, seed, kappa, mu_prep, mu, damping, dt_factor, boundary, out } => {
@@ -158,25 +148,10 @@ fn run(cli: Cli) -> Result<()> {
                 ..Scene::default()
             };
             scene.validate("(command line)")?;
-            let b = bar(0);
-            let (sim, rep) = prepare(&scene.recipe(), Some(&b))?;
-            b.finish_and_clear();
-            packing::write(
-                &out,
-                &packing::to_file(&sim, scene.preparation.sigma0, &format!("prepared: n={n} seed={seed}")),
-            )?;
-            println!(
-                "prepared {n} discs: phi = {:.4}, z = {:.3} (rattler-free; {:.1}% rattlers), z_all = {:.3}, p = {:.5}, unbalanced = {:.2e}, {} steps, {:.1} s -> {}",
-                rep.phi,
-                rep.z,
-                100.0 * rep.rattlers,
-                rep.z_all,
-                rep.p,
-                rep.unbalanced,
-                rep.steps,
-                rep.wall_seconds,
-                out.display()
-            );
+            let b = Bar::new();
+            let rep = prepare_packing(&scene, &out, &format!("prepared: n={n} seed={seed}"), &b)?;
+            b.finish();
+            report::prepared(n, &rep, &out);
             Ok(())
         }
         Cmd::Rev { scene, out, resume, checkpoint_seconds, max_rows } => {
@@ -189,19 +164,19 @@ fn run(cli: Cli) -> Result<()> {
                     "must be >= 0",
                 ));
             }
-            let b = bar(0);
-            let s = run_scene(&sc, &out, RunOptions { resume, checkpoint_seconds, max_rows }, Some(&b))?;
-            b.finish_and_clear();
-            report(&s, &out);
+            let b = Bar::new();
+            let s = run_scene(&sc, &out, RunOptions { resume, checkpoint_seconds, max_rows }, &b)?;
+            b.finish();
+            report::run(&s, &out);
             Ok(())
         }
         Cmd::Demo { out } => {
             let t0 = std::time::Instant::now();
             let sc = Scene::parse(DEMO_SCENE, "(embedded demo scene)")?;
-            let b = bar(0);
-            let s = run_scene(&sc, &out, RunOptions::default(), Some(&b))?;
-            b.finish_and_clear();
-            report(&s, &out);
+            let b = Bar::new();
+            let s = run_scene(&sc, &out, RunOptions::default(), &b)?;
+            b.finish();
+            report::run(&s, &out);
             println!("demo wall time: {:.1} s", t0.elapsed().as_secs_f64());
             Ok(())
         }
@@ -227,52 +202,15 @@ fn run(cli: Cli) -> Result<()> {
                 }
             }
             let spec = EnsembleSpec { sizes, samples, boundary: sc.boundary, inertial, resume };
-            let b = bar(0);
+            let b = Bar::new();
             let t0 = std::time::Instant::now();
-            let res = run_ensemble(&sc, &spec, &out, Some(&b))?;
-            b.finish_and_clear();
-            println!(
-                "ensemble: {} runs in {:.1} s -> {}/ensemble.csv, {}/ensemble_summary.csv",
-                res.len(),
-                t0.elapsed().as_secs_f64(),
-                out.display(),
-                out.display()
-            );
-            print!("{}", std::fs::read_to_string(out.join("ensemble_summary.csv")).unwrap_or_default());
+            let res = run_ensemble(&sc, &spec, &out, &b)?;
+            b.finish();
+            report::ensemble(res.len(), t0.elapsed().as_secs_f64(), &out);
             Ok(())
         }
-        Cmd::Bench { json, sizes, steps } => femxdem::rev::bench::run(&sizes, steps, json),
+        Cmd::Bench { json, sizes, steps } => femxdem::app::bench::run(&sizes, steps, json),
     }
-}
-
-fn report(s: &femxdem::rev::run::RunSummary, out: &std::path::Path) {
-    if let Some(k) = s.resumed_at_step {
-        println!("resumed from the checkpoint at step {k}");
-    }
-    if let Some(o) = &s.onset {
-        println!(
-            "onset of det Q <= 0: alpha in ({:.5}, {:.5}] after {} bisection(s)",
-            o.alpha_lo, o.alpha_hi, o.bisections
-        );
-    }
-    if let Some(p) = &s.prep {
-        println!(
-            "prepared: phi = {:.4}, z = {:.3}, z_all = {:.3}, p = {:.5} ({} steps, {:.1} s)",
-            p.phi, p.z, p.z_all, p.p, p.steps, p.wall_seconds
-        );
-    }
-    println!(
-        "path: {} discs, {} steps in {:.1} s ({:.0} ns per particle-step)\npeak q/p = {:.4}, final q/p = {:.4}, final p/sigma0 = {:.4}\nwrote {}/path.csv and {}/final.json",
-        s.n,
-        s.steps,
-        s.path_seconds,
-        s.ns_per_particle_step,
-        s.peak_q_over_p,
-        s.final_q_over_p,
-        s.final_p,
-        out.display(),
-        out.display()
-    );
 }
 
 fn main() {

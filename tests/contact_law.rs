@@ -10,6 +10,7 @@ use femxdem::math::Vec2;
 /// restitution coefficient and the contact duration (from the overlap sign changes,
 /// interpolated linearly between steps).
 fn impact(zeta: f64, clip: bool) -> (f64, f64, f64) {
+    let mut ws = femxdem::dem::Workspace::default();
     let kn = 1000.0;
     let m = std::f64::consts::PI * 0.25;
     let meff = m / 2.0;
@@ -24,7 +25,7 @@ fn impact(zeta: f64, clip: bool) -> (f64, f64, f64) {
     let mut g_prev = gap(&sim);
     let mut t_prev = 0.0;
     for _ in 0..200_000 {
-        sim.step().unwrap();
+        sim.step(&mut ws).unwrap();
         let g = gap(&sim);
         if g_prev > 0.0 && g <= 0.0 && t_in.is_none() {
             t_in = Some(t_prev + (sim.time - t_prev) * g_prev / (g_prev - g));
@@ -37,7 +38,7 @@ fn impact(zeta: f64, clip: bool) -> (f64, f64, f64) {
         t_prev = sim.time;
     }
     for _ in 0..10 {
-        sim.step().unwrap();
+        sim.step(&mut ws).unwrap();
     }
     let vrel = (lab(&sim, 1).1 - lab(&sim, 0).1).x;
     let e = vrel / v0;
@@ -119,6 +120,7 @@ fn coulomb_elastic_below_the_limit_then_saturated() {
 /// A sliding disc pair in the full step loop: the spring never exceeds μ·fn and saturates.
 #[test]
 fn coulomb_holds_in_the_step_loop() {
+    let mut ws = femxdem::dem::Workspace::default();
     let kn = 1000.0;
     let m = std::f64::consts::PI * 0.25;
     let dt = 0.02 * (m / kn).sqrt();
@@ -128,7 +130,7 @@ fn coulomb_holds_in_the_step_loop() {
     let mut sim = discs(vec![0.5, 0.5], &x, &v, 20.0, law(kn, 0.5, 0.5, true), dt);
     let mut saturated = 0;
     for _ in 0..400 {
-        sim.step().unwrap();
+        sim.step(&mut ws).unwrap();
         for p in &sim.nlist.pairs {
             assert!(p.ft.abs() <= 0.5 * p.fnorm * (1.0 + 1e-12), "|ft| {} > mu fn {}", p.ft.abs(), 0.5 * p.fnorm);
             if p.fnorm > 0.0 && p.ft.abs() >= 0.5 * p.fnorm * (1.0 - 1e-12) {
@@ -160,6 +162,7 @@ fn tension_clipping_and_its_coulomb_bound() {
 /// feel the same tangential force, so τ_i − τ_j = −(r_i − r_j)·ft either way.
 #[test]
 fn torque_arm_radius_or_contact_point() {
+    let mut ws = femxdem::dem::Workspace::default();
     use femxdem::dem::contact::TorqueArm;
     let (ri, rj) = (0.5, 0.3);
     let overlap = 0.004;
@@ -169,10 +172,10 @@ fn torque_arm_radius_or_contact_point() {
         let mut l = law(1000.0, 0.0, 0.5, true);
         l.torque_arm = arm;
         let mut sim = discs(vec![ri, rj], &x, &v, 20.0, l, 1e-4);
-        sim.step().unwrap();
+        sim.step(&mut ws).unwrap();
         let ft = sim.nlist.pairs[0].ft;
         assert!(ft.abs() > 0.0, "the pair must carry a tangential force");
-        let (ti, tj) = (sim.ws.torque[0], sim.ws.torque[1]);
+        let (ti, tj) = (sim.net.torque[0], sim.net.torque[1]);
         assert!((ti - tj + (ri - rj) * ft).abs() < 1e-12 * ft.abs());
         let delta = 2.0 * (ri + ti / ft);
         match arm {

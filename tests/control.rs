@@ -2,8 +2,9 @@
 
 mod common;
 use common::*;
+use femxdem::dem::equilibrium::{equilibrate, Equilibrium};
 use femxdem::dem::measure::measure;
-use femxdem::dem::prepare::{equilibrate, time_step, Equilibrium};
+use femxdem::dem::prepare::time_step;
 use femxdem::dem::{Comp, Control};
 use femxdem::math::Mat2;
 
@@ -15,11 +16,11 @@ fn stress_servo_reaches_a_new_isotropic_target() {
     let t_ref = (sim.particles.mean_mass() / 1.0f64).sqrt();
     let mut c = Control::hold(sim.cell.f);
     c.comps = [Comp::Stress(-2.0), Comp::Strain, Comp::Strain, Comp::Stress(-2.0)];
-    c.gain = femxdem::dem::prepare::PrepSpec::default().servo_gain;
+    c.gain = femxdem::io::scene::PrepSpec::default().servo_gain;
     c.max_rate = 1e-2 / t_ref;
     sim.set_control(c);
     let eq = Equilibrium { unbalanced: 1e-4, stress: 1e-3, check_every: 200, max_steps: 2_000_000 };
-    equilibrate(&mut sim, &eq, 1.0, None).unwrap();
+    equilibrate(&mut sim, &mut femxdem::dem::Workspace::default(), &eq, 1.0, &mut |_| {}).unwrap();
     let m = measure(&sim);
     assert!((m.sigma[(0, 0)] + 2.0).abs() <= 1e-3 && (m.sigma[(1, 1)] + 2.0).abs() <= 1e-3, "{}", m.sigma);
     assert!(m.unbalanced <= 1e-4);
@@ -31,6 +32,7 @@ fn stress_servo_reaches_a_new_isotropic_target() {
 /// sample dilates.
 #[test]
 fn mixed_control_holds_the_lateral_stress() {
+    let mut ws = femxdem::dem::Workspace::default();
     let mut sim = dense(400, 4);
     let t_ref = (sim.particles.mean_mass() / 1.0f64).sqrt();
     let mut c = Control::hold(sim.cell.f);
@@ -43,7 +45,7 @@ fn mixed_control_holds_the_lateral_stress() {
     sim.set_control(c);
     let (mut worst, mut sum, mut count) = (0.0f64, 0.0, 0.0);
     for k in 0..60_000 {
-        sim.step().unwrap();
+        sim.step(&mut ws).unwrap();
         // Every step: a servo that chatters at period 2 must not hide behind the sampling.
         if k > 5000 {
             let e = (sim.stress[(0, 0)] + 1.0).abs();
@@ -66,9 +68,11 @@ fn mixed_control_holds_the_lateral_stress() {
 
 /// The default time-step factor keeps a dense, damped, frictional assembly stable under
 /// loading (the two-disc bound that scenes are checked against is conservative for dense
-/// assemblies: c = 0.5 is still stable here at ζ = 0.7); c = 0.7 blows up, and that surfaces as a runtime error naming the step, not a panic.
+/// assemblies: c = 0.5 is still stable here at ζ = 0.7); c = 0.7 blows up, and that surfaces as a typed
+/// non-finite-state error naming the step, not a panic.
 #[test]
 fn default_step_is_stable_and_an_unstable_one_is_reported() {
+    let mut ws = femxdem::dem::Workspace::default();
     let base = dense(200, 6);
     let mut ok = base.clone();
     let mut c = Control::hold(ok.cell.f);
@@ -76,18 +80,20 @@ fn default_step_is_stable_and_an_unstable_one_is_reported() {
     c.alpha_rate = 0.02;
     ok.set_control(c);
     for _ in 0..50_000 {
-        ok.step().unwrap();
+        ok.step(&mut ws).unwrap();
     }
     assert!(measure(&ok).kinetic < 1.0);
     let mut bad = base.clone();
     bad.dt = time_step(&bad.particles, &bad.law, 0.7);
     let mut err = None;
     for _ in 0..100_000 {
-        if let Err(e) = bad.step() {
-            err = Some(e.to_string());
+        if let Err(e) = bad.step(&mut ws) {
+            err = Some(e);
             break;
         }
     }
     let e = err.expect("c = 0.7 at zeta = 0.7 must blow up");
-    assert!(e.starts_with("runtime failure") && e.contains("step"), "{e}");
+    // Typed: a blow-up is a recoverable runtime failure (an FE² step would be cut back).
+    assert!(matches!(e, femxdem::Error::NonFinite(_)) && e.is_recoverable() && e.exit_code() == 1, "{e}");
+    assert!(e.to_string().contains("step"), "{e}");
 }

@@ -1,10 +1,10 @@
 //! The REV experiments: every path on both boundaries, the exactness of the oedometric path,
 //! the drained servo, and ensembles (thread-count independence, std against N).
 
+use femxdem::app::run::{run_scene, RunOptions};
 use femxdem::dem::Boundary;
 use femxdem::io::csv::read_columns;
 use femxdem::io::scene::Scene;
-use femxdem::rev::run::{run_scene, RunOptions};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -39,7 +39,8 @@ fn every_path_runs_on_both_boundaries() {
             sc.boundary = boundary;
             sc.validate("test").unwrap();
             let out = dir.join(format!("{ex}-{boundary:?}"));
-            run_scene(&sc, &out, RunOptions::default(), None).unwrap_or_else(|e| panic!("{ex} {boundary:?}: {e}"));
+            run_scene(&sc, &out, RunOptions::default(), &femxdem::progress::Silent)
+                .unwrap_or_else(|e| panic!("{ex} {boundary:?}: {e}"));
             let rows =
                 read_columns(&out.join("path.csv"), &["alpha", "F11", "F12", "F22", "sxx", "syy", "wxx"]).unwrap();
             let last = rows.last().unwrap();

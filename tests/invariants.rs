@@ -31,13 +31,14 @@ fn conservative(base: &Simulation, c: f64) -> Simulation {
 
 /// Largest relative deviation of E = kinetic + elastic over a run of duration `t_end`.
 fn energy_drift(base: &Simulation, c: f64, t_end: f64) -> f64 {
+    let mut ws = femxdem::dem::Workspace::default();
     let mut sim = conservative(base, c);
-    sim.step().unwrap();
+    sim.step(&mut ws).unwrap();
     let e0 = kinetic_energy(&sim) + elastic_energy(&sim);
     let mut worst = 0.0f64;
     let steps = (t_end / sim.dt).ceil() as u64;
     for _ in 0..steps {
-        sim.step().unwrap();
+        sim.step(&mut ws).unwrap();
         let e = kinetic_energy(&sim) + elastic_energy(&sim);
         worst = worst.max((e - e0).abs() / e0);
     }
@@ -78,13 +79,14 @@ fn energy_drift_of_a_dense_assembly_is_bounded_and_falls_with_dt() {
 
 /// A dense sample part-way along the biaxial path (so springs, spins and dashpots are active).
 fn loaded(n: u32) -> Simulation {
+    let mut ws = femxdem::dem::Workspace::default();
     let mut sim = dense(n, 5);
     let mut c = femxdem::dem::Control::hold(sim.cell.f);
     c.g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
     c.alpha_rate = 0.02;
     sim.set_control(c);
     for _ in 0..3000 {
-        sim.step().unwrap();
+        sim.step(&mut ws).unwrap();
     }
     sim
 }
@@ -97,6 +99,7 @@ fn rel(a: &Mat2, b: &Mat2) -> f64 {
 /// σ' = R σ Rᵀ along the continued path.
 #[test]
 fn objectivity_under_rigid_rotation() {
+    let mut ws = femxdem::dem::Workspace::default();
     let a = loaded(200);
     let r = rotation(0.7);
     let mut b = a.clone();
@@ -108,8 +111,8 @@ fn objectivity_under_rigid_rotation() {
     b.nlist.h_ref = r * a.nlist.h_ref;
     let (mut a, mut b) = (a, b);
     for _ in 0..2000 {
-        a.step().unwrap();
-        b.step().unwrap();
+        a.step(&mut ws).unwrap();
+        b.step(&mut ws).unwrap();
     }
     let expect = r * a.stress * r.transpose();
     let e = rel(&b.stress, &expect);
@@ -122,6 +125,7 @@ fn objectivity_under_rigid_rotation() {
 /// changes nothing; a common arbitrary translation changes nothing either.
 #[test]
 fn periodic_image_invariance() {
+    let mut ws = femxdem::dem::Workspace::default();
     let a = loaded(200);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
     let mut b = a.clone();
@@ -143,9 +147,9 @@ fn periodic_image_invariance() {
         sim.invalidate_neighbours();
     }
     for _ in 0..2000 {
-        a.step().unwrap();
-        b.step().unwrap();
-        c.step().unwrap();
+        a.step(&mut ws).unwrap();
+        b.step(&mut ws).unwrap();
+        c.step(&mut ws).unwrap();
     }
     let (eb, ec) = (rel(&b.stress, &a.stress), rel(&c.stress, &a.stress));
     eprintln!("periodicity: lattice shifts {eb:.2e}, common translation {ec:.2e}");

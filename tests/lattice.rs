@@ -34,6 +34,7 @@ fn unstressed_lattice_moduli_are_the_closed_forms() {
 /// response, to 1e-6 relative, for three strain directions and two stiffness ratios.
 #[test]
 fn lattice_stress_after_a_small_strain_matches_the_exact_moduli() {
+    let mut ws = femxdem::dem::Workspace::default();
     let (r, a) = (0.5, 0.999);
     for kt_ratio in [1.0, 0.5] {
         for e in [Mat2::new(1.0, 0.0, 0.0, 0.0), Mat2::new(0.0, 1.0, 1.0, 0.0), Mat2::new(1.0, 0.3, 0.3, -0.5)] {
@@ -41,7 +42,7 @@ fn lattice_stress_after_a_small_strain_matches_the_exact_moduli() {
             let mut l = law(1000.0, 0.7, 0.5, true);
             l.kt = kt_ratio * l.kn;
             let mut sim = triangular(6, 6, a, r, l, 0.05);
-            sim.step().unwrap();
+            sim.step(&mut ws).unwrap();
             let sigma0 = sim.stress;
             let steps = 200u32;
             let mut c = femxdem::dem::Control::hold(sim.cell.f);
@@ -49,11 +50,11 @@ fn lattice_stress_after_a_small_strain_matches_the_exact_moduli() {
             c.alpha_rate = 1.0 / (steps as f64 * sim.dt);
             sim.set_control(c);
             for k in 1..=steps {
-                sim.step_to(k as f64 / steps as f64).unwrap();
+                sim.step_to(&mut ws, k as f64 / steps as f64).unwrap();
             }
             sim.control.alpha_rate = 0.0;
             sim.refresh_rates();
-            sim.step_to(1.0).unwrap();
+            sim.step_to(&mut ws, 1.0).unwrap();
             let got = sim.stress - sigma0;
             let f0 = l.kn * (2.0 * r - a);
             let want = exact_increment(&eps, l.kn, l.kt, a, f0);

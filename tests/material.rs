@@ -5,7 +5,9 @@ mod common;
 use common::*;
 use femxdem::material::{acoustic_tensor, det_q, fd_tangent, min_det_q, Material, NeoHookean, Want};
 use femxdem::math::{idx4, Mat2, Tensor4, Vec2};
-use femxdem::rev::material::{RevMaterial, RevSettings, Scheme};
+use femxdem::rev::material::{RevMaterial, RevSettings};
+use femxdem::rev::tangent::Scheme;
+use std::sync::Arc;
 
 fn max_diff(a: &Tensor4, b: &Tensor4) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
@@ -95,18 +97,20 @@ fn softening_law_onset_is_found() {
 /// compared: it is the response to the symmetric perturbation.
 #[test]
 fn rev_tangent_of_the_lattice_matches_the_exact_moduli() {
+    let mut ws = femxdem::dem::Workspace::default();
     let (r, a) = (0.5, 0.999);
     let l = law(1000.0, 0.7, 0.5, true);
     let mut sim = triangular(6, 6, a, r, l, 0.05);
-    sim.step().unwrap();
+    sim.step(&mut ws).unwrap();
     let sigma0 = sim.stress;
     let mut settings = RevSettings::default();
     settings.tangent.eps = 1e-7;
     settings.equilibrium.unbalanced = 1e-3;
+    settings.tangent.unbalanced = 1e-3;
     settings.equilibrium.check_every = 50;
-    let mut m = RevMaterial::new(sim, settings);
+    let mut m = RevMaterial::new(sim, Arc::new(settings));
     let (_, b) = {
-        let r = m.evaluate(&Mat2::identity(), Want::StressAndTangent, &mut ()).unwrap();
+        let r = m.evaluate(&Mat2::identity(), Want::StressAndTangent, &mut ws).unwrap();
         (r.p, r.b.unwrap())
     };
     let f0 = l.kn * (2.0 * r - a);
@@ -143,21 +147,22 @@ fn rev_material_commit_and_rollback() {
     let mut s = RevSettings::default();
     s.tangent.scheme = Scheme::Forward;
     s.tangent.eps = 1e-4;
-    let mut m = RevMaterial::new(sim, s);
+    let mut m = RevMaterial::new(sim, Arc::new(s));
+    let mut ws = femxdem::dem::Workspace::default();
     let f1 = Mat2::new(1.002, 0.0, 0.0, 0.998);
     let (p1, b1) = {
-        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ()).unwrap();
+        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws).unwrap();
         (r.p, r.b.unwrap())
     };
     let (p1b, b1b) = {
-        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ()).unwrap();
+        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws).unwrap();
         (r.p, r.b.unwrap())
     };
     assert_eq!((p1, b1), (p1b, b1b), "same F from the same committed state");
     m.rollback();
     assert_eq!(m.f(), Mat2::identity());
     let (p1c, _) = {
-        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ()).unwrap();
+        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws).unwrap();
         (r.p, r.b.unwrap())
     };
     assert_eq!(p1, p1c);
@@ -166,9 +171,9 @@ fn rev_material_commit_and_rollback() {
     assert!(b1.iter().all(|x| x.is_finite()) && b1[idx4(0, 0, 0, 0)] > 0.0 && b1[idx4(1, 1, 1, 1)] > 0.0);
     // P at the committed state (zero increment) matches the trial stress that was committed.
     let (p2, _) = {
-        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ()).unwrap();
+        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws).unwrap();
         (r.p, r.b.unwrap())
     };
     assert!((p2 - p1).norm() < 0.05 * p1.norm(), "{p2} vs {p1}");
-    assert!(m.evaluate(&Mat2::new(1.0, 0.0, 0.0, -1.0), Want::Stress, &mut ()).is_err(), "det F < 0 is refused");
+    assert!(m.evaluate(&Mat2::new(1.0, 0.0, 0.0, -1.0), Want::Stress, &mut ws).is_err(), "det F < 0 is refused");
 }

@@ -2,22 +2,23 @@
 
 mod common;
 use common::*;
+use femxdem::app::run::{run_scene, RunOptions};
+use femxdem::dem::Sliding;
 use femxdem::io::csv::read_columns;
 use femxdem::io::scene::Scene;
 use femxdem::math::{idx4, Mat2};
-use femxdem::rev::run::{run_scene, RunOptions};
-use femxdem::rev::tangent::{contact_stiffness, Sliding};
 use std::path::Path;
 
 /// On a triangular lattice the contact-stiffness operator contracted with a symmetric strain is
 /// the elastic (pre-stress-free) part of the exact lattice response.
 #[test]
 fn contact_stiffness_of_the_lattice_is_its_elastic_moduli() {
+    let mut ws = femxdem::dem::Workspace::default();
     let (r, a) = (0.5, 0.999);
     let l = law(1000.0, 0.7, 0.5, true);
     let mut sim = triangular(6, 6, a, r, l, 0.05);
-    sim.step().unwrap();
-    let b = contact_stiffness(&sim, Sliding::KeepKt);
+    sim.step(&mut ws).unwrap();
+    let b = sim.contact_stiffness(Sliding::KeepKt);
     for e in [Mat2::new(1.0, 0.0, 0.0, 0.0), Mat2::new(0.0, 0.5, 0.5, 0.0), Mat2::new(0.3, 0.2, 0.2, -1.0)] {
         let mut got = Mat2::zeros();
         for i in 0..2 {
@@ -47,7 +48,7 @@ fn tangent_columns_on_every_kth_row() {
     for kind in ["perturbation", "contact_stiffness"] {
         sc.tangent.kind = serde_json::from_str(&format!("\"{kind}\"")).unwrap();
         let out = dir.join(kind);
-        run_scene(&sc, &out, RunOptions::default(), None).unwrap();
+        run_scene(&sc, &out, RunOptions::default(), &femxdem::progress::Silent).unwrap();
         let cols = read_columns(&out.join("path.csv"), &["alpha", "detq_min", "theta_crit", "B1111", "B2222", "B1212"])
             .unwrap();
         assert_eq!(cols.len(), 7);
@@ -68,6 +69,7 @@ fn tangent_columns_on_every_kth_row() {
 /// a periodic cell and a wall box, mid-path with springs, servo integral and all.
 #[test]
 fn snapshot_restore_then_run_is_bitwise_identical() {
+    let mut ws = femxdem::dem::Workspace::default();
     use femxdem::dem::{Comp, Control};
     use femxdem::io::snapshot;
     for walls in [false, true] {
@@ -80,7 +82,7 @@ fn snapshot_restore_then_run_is_bitwise_identical() {
         c.max_rate = 0.05;
         sim.set_control(c);
         for _ in 0..3000 {
-            sim.step().unwrap();
+            sim.step(&mut ws).unwrap();
         }
         let json = snapshot::to_json(&sim).unwrap();
         let bin = snapshot::to_bytes(&sim).unwrap();
@@ -88,9 +90,9 @@ fn snapshot_restore_then_run_is_bitwise_identical() {
         let mut b = snapshot::from_bytes(&bin).unwrap();
         assert!(bin.len() < json.len() / 2, "binary {} vs json {}", bin.len(), json.len());
         for _ in 0..5000 {
-            sim.step().unwrap();
-            a.step().unwrap();
-            b.step().unwrap();
+            sim.step(&mut ws).unwrap();
+            a.step(&mut ws).unwrap();
+            b.step(&mut ws).unwrap();
         }
         for other in [&a, &b] {
             assert_eq!(other.particles, sim.particles, "walls {walls}");
@@ -113,7 +115,7 @@ fn onset_is_located_by_bisection() {
     sc.loading.output_every = 0.01;
     sc.tangent.every = 4;
     sc.tangent.bisect = 3;
-    run_scene(&sc, &dir, RunOptions::default(), None).unwrap();
+    run_scene(&sc, &dir, RunOptions::default(), &femxdem::progress::Silent).unwrap();
     let o: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("onset.json")).unwrap()).unwrap();
     assert!(!o.is_null(), "this sheared 100-disc sample loses ellipticity before alpha = 0.4");
     let (lo, hi) = (o["alpha_lo"].as_f64().unwrap(), o["alpha_hi"].as_f64().unwrap());
@@ -135,8 +137,8 @@ fn onset_is_located_by_bisection() {
     let neg_row = rows.iter().position(|r| r[1] <= 0.0).unwrap();
     let part = dir.join("part");
     let stop = RunOptions { max_rows: Some(neg_row + 2), ..RunOptions::default() };
-    assert!(matches!(run_scene(&sc, &part, stop, None), Err(femxdem::Error::Stopped(_))));
-    run_scene(&sc, &part, RunOptions { resume: true, ..RunOptions::default() }, None).unwrap();
+    assert!(matches!(run_scene(&sc, &part, stop, &femxdem::progress::Silent), Err(femxdem::Error::Stopped(_))));
+    run_scene(&sc, &part, RunOptions { resume: true, ..RunOptions::default() }, &femxdem::progress::Silent).unwrap();
     assert_eq!(std::fs::read(dir.join("onset.json")).unwrap(), std::fs::read(part.join("onset.json")).unwrap());
     assert_eq!(std::fs::read(dir.join("path.csv")).unwrap(), std::fs::read(part.join("path.csv")).unwrap());
 }

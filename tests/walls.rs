@@ -2,18 +2,19 @@
 
 mod common;
 use common::*;
+use femxdem::dem::equilibrium::{equilibrate, Equilibrium};
 use femxdem::dem::measure::measure;
-use femxdem::dem::prepare::{equilibrate, Equilibrium};
 use femxdem::dem::{Boundary, Control};
 use femxdem::math::Mat2;
 
 fn load(sim: &mut femxdem::dem::Simulation, g0: Mat2, steps: u64) {
+    let mut ws = femxdem::dem::Workspace::default();
     let mut c = Control::hold(sim.cell.f);
     c.g0 = g0;
     c.alpha_rate = 0.02;
     sim.set_control(c);
     for _ in 0..steps {
-        sim.step().unwrap();
+        sim.step(&mut ws).unwrap();
     }
     c = Control::hold(sim.cell.f);
     sim.set_control(c);
@@ -28,7 +29,7 @@ fn wall_stress_equals_love_stress_at_equilibrium() {
         sim.boundary = Boundary::Walls { mu: mu_w };
         load(&mut sim, Mat2::new(0.1, 0.0, 0.0, -0.1), 20_000);
         let eq = Equilibrium { unbalanced: 1e-5, stress: 1.0, check_every: 200, max_steps: 3_000_000 };
-        equilibrate(&mut sim, &eq, 1.0, None).unwrap();
+        equilibrate(&mut sim, &mut femxdem::dem::Workspace::default(), &eq, 1.0, &mut |_| {}).unwrap();
         let m = measure(&sim);
         let w = m.wall_stress.unwrap();
         let err = (w - m.sigma).norm() / m.sigma.norm();

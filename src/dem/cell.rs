@@ -52,6 +52,13 @@ pub enum Comp {
     Stress(f64),
 }
 
+impl Comp {
+    #[inline]
+    pub fn is_stress(&self) -> bool {
+        matches!(self, Comp::Stress(_))
+    }
+}
+
 /// Shape of the strain-controlled path.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -116,8 +123,33 @@ impl Control {
             response_time: 0.0,
         }
     }
+    /// Strain control along `F_start + α·G0` (or the constant-area path) at rate α̇.
+    pub fn along(mut self, g0: Mat2, kind: PathKind, alpha_rate: f64) -> Self {
+        self.g0 = g0;
+        self.kind = kind;
+        self.alpha_rate = alpha_rate;
+        self
+    }
+    /// How each component of F is driven, and the servo's gain β and rate cap.
+    pub fn with_comps(mut self, comps: [Comp; 4], gain: f64, max_rate: f64) -> Self {
+        self.comps = comps;
+        self.gain = gain;
+        self.max_rate = max_rate;
+        self
+    }
+    /// `g` with its stress-controlled components set to zero: the part of a rate or an
+    /// increment that the strain control imposes.
+    pub fn strain_part(comps: &[Comp; 4], g: &Mat2) -> Mat2 {
+        let mut g = *g;
+        for (c, comp) in comps.iter().enumerate() {
+            if comp.is_stress() {
+                g[(c / 2, c % 2)] = 0.0;
+            }
+        }
+        g
+    }
     pub fn has_stress_control(&self) -> bool {
-        self.comps.iter().any(|c| matches!(c, Comp::Stress(_)))
+        self.comps.iter().any(Comp::is_stress)
     }
     /// The imposed path at `alpha`: `(F, dF/dα)`.
     #[inline]

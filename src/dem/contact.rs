@@ -52,6 +52,17 @@ impl ContactLaw {
     pub fn cn(&self, mi: f64, mj: f64) -> f64 {
         2.0 * self.zeta * (self.kn * mi * mj / (mi + mj)).sqrt()
     }
+    /// Dashpot coefficient of a disc of mass `m` against a rigid wall: `2ζ·sqrt(kn·m)`
+    /// (m_eff = m).
+    #[inline]
+    pub fn cn_wall(&self, m: f64) -> f64 {
+        2.0 * self.zeta * (self.kn * m).sqrt()
+    }
+    /// Whether a touching contact is at the Coulomb limit, `|ft| ≥ μ·fn` (to round-off).
+    #[inline]
+    pub fn is_sliding(&self, ft: f64, fnorm: f64) -> bool {
+        ft.abs() >= self.mu * fnorm * (1.0 - 1e-12)
+    }
 }
 
 /// Forces of one touching pair.

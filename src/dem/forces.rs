@@ -3,33 +3,9 @@
 
 use super::contact::{pair_force, ContactLaw};
 use super::neighbours::Pair;
-use super::particles::Particles;
+use super::particles::{NetForces, Particles};
+use super::workspace::Workspace;
 use crate::math::{perp, Mat2, Vec2};
-
-/// Per-step scratch: lab kinematics and force sums. Holds no persistent state.
-#[derive(Clone, Debug, Default)]
-pub struct Workspace {
-    /// Lab positions `x = H s` and velocities `v = Ḣ s + H ṡ` at the predicted state.
-    pub x: Vec<Vec2>,
-    pub v: Vec<Vec2>,
-    pub force: Vec<Vec2>,
-    pub torque: Vec<f64>,
-    /// Reduced and angular accelerations handed to the corrector.
-    pub acc_s: Vec<Vec2>,
-    pub acc_th: Vec<f64>,
-    pub bins: super::neighbours::BinScratch,
-}
-
-impl Workspace {
-    pub fn resize(&mut self, n: usize) {
-        self.x.resize(n, Vec2::zeros());
-        self.v.resize(n, Vec2::zeros());
-        self.force.resize(n, Vec2::zeros());
-        self.torque.resize(n, 0.0);
-        self.acc_s.resize(n, Vec2::zeros());
-        self.acc_th.resize(n, 0.0);
-    }
-}
 
 /// Lab kinematics from the reduced state.
 pub fn lab_kinematics(p: &Particles, h: &Mat2, hdot: &Mat2, ws: &mut Workspace) {
@@ -39,9 +15,11 @@ pub fn lab_kinematics(p: &Particles, h: &Mat2, hdot: &Mat2, ws: &mut Workspace) 
     }
 }
 
-/// Contact forces for all pairs; returns `Σ f_i ⊗ l_ij` (force on i, branch i→j).
-/// The branch vector through image `k` is `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`;
-/// wall boxes (`PERIODIC = false`) have no images and skip that arithmetic.
+/// Contact forces for all pairs into the net forces `net` (reset first); returns
+/// `Σ f_i ⊗ l_ij` (force on i, branch i→j). The branch vector through image `k` is
+/// `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`; wall boxes (`PERIODIC = false`) have no
+/// images and skip that arithmetic.
+#[allow(clippy::too_many_arguments)]
 pub fn contact_forces<const CLIP: bool, const PERIODIC: bool>(
     law: &ContactLaw,
     pairs: &mut [Pair],
@@ -49,10 +27,13 @@ pub fn contact_forces<const CLIP: bool, const PERIODIC: bool>(
     h: &Mat2,
     hdot: &Mat2,
     dt: f64,
-    ws: &mut Workspace,
+    ws: &Workspace,
+    net: &mut NetForces,
 ) -> Mat2 {
-    ws.force.iter_mut().for_each(|f| *f = Vec2::zeros());
-    ws.torque.iter_mut().for_each(|t| *t = 0.0);
+    net.force.resize(p.len(), Vec2::zeros());
+    net.torque.resize(p.len(), 0.0);
+    net.force.iter_mut().for_each(|f| *f = Vec2::zeros());
+    net.torque.iter_mut().for_each(|t| *t = 0.0);
     let (a1, a2) = (h.column(0).into_owned(), h.column(1).into_owned());
     let (b1, b2) = (hdot.column(0).into_owned(), hdot.column(1).into_owned());
     let (mut sxx, mut sxy, mut syx, mut syy) = (0.0, 0.0, 0.0, 0.0);
@@ -78,11 +59,11 @@ pub fn contact_forces<const CLIP: bool, const PERIODIC: bool>(
         pr.fnorm = pf.fnorm;
         pr.ft = pf.ft;
         let fj = n * pf.fnorm + t * pf.ft;
-        ws.force[j] += fj;
-        ws.force[i] -= fj;
+        net.force[j] += fj;
+        net.force[i] -= fj;
         let delta = rs - dist;
-        ws.torque[i] -= law.torque_arm.arm(ri, delta) * pf.ft;
-        ws.torque[j] -= law.torque_arm.arm(rj, delta) * pf.ft;
+        net.torque[i] -= law.torque_arm.arm(ri, delta) * pf.ft;
+        net.torque[j] -= law.torque_arm.arm(rj, delta) * pf.ft;
         // Love sum with the force on i (−fj) and branch d: tension-positive.
         sxx -= fj.x * d.x;
         sxy -= fj.x * d.y;
@@ -92,10 +73,10 @@ pub fn contact_forces<const CLIP: bool, const PERIODIC: bool>(
     Mat2::new(sxx, sxy, syx, syy)
 }
 
-/// Accelerations for the corrector: `s̈ = H⁻¹ f/m`, `θ̈ = τ/I`.
-pub fn accelerations(p: &Particles, hinv: &Mat2, ws: &mut Workspace) {
+/// Accelerations for the corrector: `s̈ = P⁻¹ f/m`, `θ̈ = τ/I`.
+pub fn accelerations(p: &Particles, hinv: &Mat2, net: &NetForces, ws: &mut Workspace) {
     for i in 0..p.len() {
-        ws.acc_s[i] = hinv * ws.force[i] / p.mass[i];
-        ws.acc_th[i] = ws.torque[i] / p.inertia[i];
+        ws.acc_s[i] = hinv * net.force[i] / p.mass[i];
+        ws.acc_th[i] = net.torque[i] / p.inertia[i];
     }
 }

@@ -1,8 +1,8 @@
 //! Measurements of an REV state: stresses, coordination, solid fraction, balance, energy.
 
 use super::sim::Simulation;
-use crate::math::{deviator, idx4, perp, piola, pressure, Mat2, Tensor4, Vec2};
-use serde::{Deserialize, Serialize};
+use crate::math::{deviator, piola, pressure, Mat2, Vec2};
+use serde::Serialize;
 
 /// What is reported at each output.
 #[derive(Clone, Debug, Serialize)]
@@ -150,8 +150,8 @@ pub fn measure(sim: &Simulation) -> Measure {
     let (mut fsum, mut fc) = (0.0, 0.0);
     let mut tsum = 0.0;
     for i in 0..n {
-        fsum += sim.ws.force.get(i).map_or(0.0, |f| f.norm());
-        tsum += sim.ws.torque.get(i).map_or(0.0, |t| t.abs()) / p.radius[i];
+        fsum += sim.net.force.get(i).map_or(0.0, |f| f.norm());
+        tsum += sim.net.torque.get(i).map_or(0.0, |t| t.abs()) / p.radius[i];
     }
     let mut sliding = 0usize;
     for wp in sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
@@ -160,7 +160,7 @@ pub fn measure(sim: &Simulation) -> Measure {
     let nc_all = nc + sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0).count();
     for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
         fc += (pr.fnorm * pr.fnorm + pr.ft * pr.ft).sqrt();
-        if sim.law.mu > 0.0 && pr.ft.abs() >= sim.law.mu * pr.fnorm * (1.0 - 1e-12) {
+        if sim.law.mu > 0.0 && sim.law.is_sliding(pr.ft, pr.fnorm) {
             sliding += 1;
         }
     }
@@ -216,43 +216,4 @@ pub fn fluctuations(m: &Simulation, n: &Simulation) -> Vec<Vec2> {
 /// Mean square `⟨|δ|²⟩` of a fluctuation field.
 pub fn mean_square(d: &[Vec2]) -> f64 {
     d.iter().map(|v| v.norm_squared()).sum::<f64>() / d.len().max(1) as f64
-}
-
-/// How sliding contacts enter the contact-stiffness operator.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum Sliding {
-    /// Sliding contacts keep kt (as YADE's `getStressAndTangent`).
-    #[default]
-    KeepKt,
-    /// Sliding contacts contribute no tangential stiffness.
-    DropKt,
-}
-
-/// Uniform-strain contact stiffness `B_iJkL = (1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`.
-pub fn contact_stiffness(sim: &Simulation, sliding: Sliding) -> Tensor4 {
-    let (frame, _) = sim.frame();
-    let p = &sim.particles;
-    let (kn, kt, mu) = (sim.law.kn, sim.law.kt, sim.law.mu);
-    let mut b = [0.0; 16];
-    for pr in sim.nlist.pairs.iter().filter(|q| q.fnorm > 0.0) {
-        let k = Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
-        let l = frame * (p.s[pr.j as usize] + k - p.s[pr.i as usize]);
-        let n = l.normalize();
-        let t = perp(n);
-        let slides = pr.ft.abs() >= mu * pr.fnorm * (1.0 - 1e-12);
-        let ktc = if slides && sliding == Sliding::DropKt { 0.0 } else { kt };
-        for i in 0..2 {
-            for jj in 0..2 {
-                for kk in 0..2 {
-                    for ll in 0..2 {
-                        b[idx4(i, jj, kk, ll)] +=
-                            kn * n[i] * l[jj] * n[kk] * l[ll] + ktc * t[i] * l[jj] * t[kk] * l[ll];
-                    }
-                }
-            }
-        }
-    }
-    let area = sim.cell.area();
-    b.map(|v| v / area)
 }

@@ -1,11 +1,13 @@
-//! Micro scale: 2D discs in a periodic cell or a box of rigid walls (DESIGN.md §1, `dem/`).
+//! Micro scale: 2D discs in a periodic cell or a box of rigid walls.
 //!
 //! `Simulation::step` runs the stages, each in its own file: [`gear`] predict →
 //! [`neighbours`] (only past the Verlet skin) → [`forces`] → [`walls`] (wall boxes only) →
-//! [`gear`] correct → [`cell`] control.
+//! [`gear`] correct → [`cell`] control. [`Simulation`] is the persistent state; the scratch of a
+//! step is a [`Workspace`] owned by the caller.
 
 pub mod cell;
 pub mod contact;
+pub mod equilibrium;
 pub mod forces;
 pub mod gear;
 pub mod measure;
@@ -13,10 +15,15 @@ pub mod neighbours;
 pub mod particles;
 pub mod prepare;
 pub mod sim;
+pub mod stiffness;
 pub mod walls;
+pub mod workspace;
 
 pub use cell::{Cell, Comp, Control};
 pub use contact::ContactLaw;
+pub use equilibrium::{equilibrate, Equilibrium};
 pub use measure::{measure, Measure};
-pub use particles::Particles;
+pub use particles::{NetForces, Particles};
 pub use sim::{Boundary, Simulation};
+pub use stiffness::Sliding;
+pub use workspace::Workspace;

@@ -67,14 +67,26 @@ pub struct NeighbourList {
     pub stale: bool,
 }
 
-/// Scratch for the rebuild (no persistent meaning).
+/// Scratch for the rebuild (no persistent meaning), kept so that a rebuild allocates nothing
+/// once the buffers have grown.
 #[derive(Clone, Debug, Default)]
 pub struct BinScratch {
     start: Vec<u32>,
     items: Vec<u32>,
     bin_of: Vec<u32>,
+    fill: Vec<u32>,
     u: Vec<Vec2>,
+    /// Integer shifts of the wrapped discs (periodic), so that old keys stay valid.
+    shift: Vec<[i32; 2]>,
     carried: Vec<Pair>,
+    old_walls: Vec<WallPair>,
+}
+
+/// The bin grid of a rebuild: `nx × ny` bins over the unit box of reduced coordinates.
+#[derive(Clone, Copy, Debug)]
+struct Grid {
+    nx: usize,
+    ny: usize,
 }
 
 /// Perpendicular widths `[|det H|/|a2|, |det H|/|a1|]` of the cell: the distances between
@@ -132,159 +144,13 @@ impl NeighbourList {
         law: &ContactLaw,
         ws: &mut BinScratch,
     ) -> Result<()> {
-        let n = p.len();
-        let det = hbox.determinant().abs();
-        let hinv = match hbox.try_inverse() {
-            Some(m) if det.is_finite() && det > 0.0 => m,
-            _ => return Err(Error::Runtime(format!("degenerate cell (det H = {det})"))),
-        };
-        // Box-reduced coordinates u = H⁻¹·frame·s (u = s in a periodic cell).
-        let to_u = hinv * frame;
-        // Wrap (periodic), remembering the integer shifts so that old keys stay valid.
-        let mut shift = vec![[0i32; 2]; n];
-        ws.u.clear();
-        for (k, s) in p.s.iter_mut().enumerate() {
-            if !(s.x.is_finite() && s.y.is_finite()) {
-                return Err(Error::Runtime(format!("non-finite position of disc {k} at neighbour rebuild")));
-            }
-            if PERIODIC {
-                let (fx, fy) = (s.x.floor(), s.y.floor());
-                if fx != 0.0 || fy != 0.0 {
-                    if fx.abs() > 1e6 || fy.abs() > 1e6 {
-                        return Err(Error::Runtime(format!(
-                            "disc {k} left the cell by {fx},{fy} periods in one rebuild interval"
-                        )));
-                    }
-                    s.x -= fx;
-                    s.y -= fy;
-                    // Guard the rounding case s = 1 − ε − floor → 1.0.
-                    if s.x >= 1.0 {
-                        s.x = 0.0;
-                    }
-                    if s.y >= 1.0 {
-                        s.y = 0.0;
-                    }
-                    shift[k] = [fx as i32, fy as i32];
-                }
-                ws.u.push(*s);
-            } else {
-                let u = to_u * *s;
-                if !(-0.5..=1.5).contains(&u.x) || !(-0.5..=1.5).contains(&u.y) {
-                    return Err(Error::Runtime(format!("disc {k} escaped the wall box (u = {:?})", [u.x, u.y])));
-                }
-                ws.u.push(u);
-            }
-        }
-        ws.carried.clear();
-        for pr in &self.pairs {
-            if pr.ft != 0.0 || pr.fnorm != 0.0 {
-                let (si, sj) = (shift[pr.i as usize], shift[pr.j as usize]);
-                let mut q = *pr;
-                q.image = [pr.image[0] + sj[0] - si[0], pr.image[1] + sj[1] - si[1]];
-                ws.carried.push(q);
-            }
-        }
-        ws.carried.sort_unstable_by_key(|q| q.key());
-
-        let rmax = p.max_radius();
-        let cut = 2.0 * rmax + self.skin;
-        // Reduced bin widths from the perpendicular widths of the box.
+        reduce::<PERIODIC>(p, frame, hbox, ws)?;
+        self.carry_springs(ws);
         let wd = perpendicular_widths(hbox);
-        let (wx, wy) = (cut / wd[0], cut / wd[1]);
-        if PERIODIC && !(wx <= 1.0 && wy <= 1.0) {
-            return Err(Error::Runtime(format!(
-                "cell too small for the interaction range: width {:.4} < 2R_max + skin = {cut:.4}",
-                wd[0].min(wd[1])
-            )));
-        }
-        let cap = (4 * n).max(16) as f64;
-        let nx = ((1.0 / wx.max(1e-300)).floor().max(1.0)).min(cap) as usize;
-        let ny = ((1.0 / wy.max(1e-300)).floor().max(1.0)).min(cap / nx as f64).max(1.0) as usize;
-        let nb = nx * ny;
-        // Counting sort of discs into bins (CSR): deterministic order.
-        ws.start.clear();
-        ws.start.resize(nb + 1, 0);
-        ws.bin_of.clear();
-        for u in &ws.u {
-            let bx = ((u.x.max(0.0) * nx as f64) as usize).min(nx - 1);
-            let by = ((u.y.max(0.0) * ny as f64) as usize).min(ny - 1);
-            let b = (by * nx + bx) as u32;
-            ws.bin_of.push(b);
-            ws.start[b as usize + 1] += 1;
-        }
-        for b in 0..nb {
-            ws.start[b + 1] += ws.start[b];
-        }
-        ws.items.clear();
-        ws.items.resize(n, 0);
-        let mut fill = ws.start.clone();
-        for (k, &b) in ws.bin_of.iter().enumerate() {
-            ws.items[fill[b as usize] as usize] = k as u32;
-            fill[b as usize] += 1;
-        }
-
-        self.pairs.clear();
-        let skin = self.skin;
-        for by in 0..ny {
-            for bx in 0..nx {
-                let b = by * nx + bx;
-                for &iu in &ws.items[ws.start[b] as usize..ws.start[b + 1] as usize] {
-                    let i = iu as usize;
-                    let si = p.s[i];
-                    for dy in -1i32..=1 {
-                        let (mut cy, mut ky) = (by as i32 + dy, 0i32);
-                        if cy < 0 || cy >= ny as i32 {
-                            if !PERIODIC {
-                                continue;
-                            }
-                            ky = if cy < 0 { -1 } else { 1 };
-                            cy -= ky * ny as i32;
-                        }
-                        for dx in -1i32..=1 {
-                            let (mut cx, mut kx) = (bx as i32 + dx, 0i32);
-                            if cx < 0 || cx >= nx as i32 {
-                                if !PERIODIC {
-                                    continue;
-                                }
-                                kx = if cx < 0 { -1 } else { 1 };
-                                cx -= kx * nx as i32;
-                            }
-                            let c = cy as usize * nx + cx as usize;
-                            for &ju in &ws.items[ws.start[c] as usize..ws.start[c + 1] as usize] {
-                                let j = ju as usize;
-                                // Each unordered (pair, image) once.
-                                if j < i || (j == i && (ky, kx) <= (0, 0)) {
-                                    continue;
-                                }
-                                let d = if PERIODIC {
-                                    frame * (p.s[j] + Vec2::new(kx as f64, ky as f64) - si)
-                                } else {
-                                    frame * (p.s[j] - si)
-                                };
-                                let reach = p.radius[i] + p.radius[j] + skin;
-                                if d.norm_squared() < reach * reach {
-                                    let mut pr = Pair {
-                                        i: iu,
-                                        j: ju,
-                                        image: [kx, ky],
-                                        cn: law.cn(p.mass[i], p.mass[j]),
-                                        ft: 0.0,
-                                        fnorm: 0.0,
-                                    };
-                                    if let Ok(pos) = ws.carried.binary_search_by_key(&pr.key(), |q| q.key()) {
-                                        pr.ft = ws.carried[pos].ft;
-                                        pr.fnorm = ws.carried[pos].fnorm;
-                                    }
-                                    self.pairs.push(pr);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        let grid = bin::<PERIODIC>(p, &wd, self.skin, ws)?;
+        self.search::<PERIODIC>(p, frame, law, grid, ws);
         if !PERIODIC {
-            self.rebuild_walls(p, &ws.u, &wd, law);
+            self.rebuild_walls(p, &wd, law, ws);
         }
         self.s_ref.clear();
         self.s_ref.extend_from_slice(&p.s);
@@ -295,20 +161,205 @@ impl NeighbourList {
         Ok(())
     }
 
-    fn rebuild_walls(&mut self, p: &Particles, u: &[Vec2], wd: &[f64; 2], law: &ContactLaw) {
-        let old = std::mem::take(&mut self.walls);
+    /// Keeps the springs of the pairs that carry force, re-keyed by the wrap shifts and sorted
+    /// by key for the lookup in [`NeighbourList::search`].
+    fn carry_springs(&self, ws: &mut BinScratch) {
+        ws.carried.clear();
+        for pr in &self.pairs {
+            if pr.ft != 0.0 || pr.fnorm != 0.0 {
+                let (si, sj) = (ws.shift[pr.i as usize], ws.shift[pr.j as usize]);
+                let mut q = *pr;
+                q.image = [pr.image[0] + sj[0] - si[0], pr.image[1] + sj[1] - si[1]];
+                ws.carried.push(q);
+            }
+        }
+        ws.carried.sort_unstable_by_key(|q| q.key());
+    }
+
+    /// Lists every pair (each unordered pair and image once) closer than `r_i + r_j + skin`,
+    /// scanning the 3×3 bins around each disc's bin (through the periodic images if
+    /// `PERIODIC`), in a fixed order.
+    fn search<const PERIODIC: bool>(
+        &mut self,
+        p: &Particles,
+        frame: &Mat2,
+        law: &ContactLaw,
+        g: Grid,
+        ws: &BinScratch,
+    ) {
+        self.pairs.clear();
+        let (nx, ny) = (g.nx, g.ny);
+        for by in 0..ny {
+            for bx in 0..nx {
+                let b = by * nx + bx;
+                for &iu in &ws.items[ws.start[b] as usize..ws.start[b + 1] as usize] {
+                    for dy in -1i32..=1 {
+                        let Some((cy, ky)) = neighbour_bin::<PERIODIC>(by, dy, ny) else { continue };
+                        for dx in -1i32..=1 {
+                            let Some((cx, kx)) = neighbour_bin::<PERIODIC>(bx, dx, nx) else { continue };
+                            let c = cy * nx + cx;
+                            for &ju in &ws.items[ws.start[c] as usize..ws.start[c + 1] as usize] {
+                                self.try_pair::<PERIODIC>(p, frame, law, iu, ju, [kx, ky], ws);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Adds pair `(i, j, image)` if it is within reach, with its carried-over spring.
+    #[inline]
+    #[allow(clippy::too_many_arguments)]
+    fn try_pair<const PERIODIC: bool>(
+        &mut self,
+        p: &Particles,
+        frame: &Mat2,
+        law: &ContactLaw,
+        iu: u32,
+        ju: u32,
+        image: [i32; 2],
+        ws: &BinScratch,
+    ) {
+        let (i, j) = (iu as usize, ju as usize);
+        let [kx, ky] = image;
+        // Each unordered (pair, image) once.
+        if j < i || (j == i && (ky, kx) <= (0, 0)) {
+            return;
+        }
+        let si = p.s[i];
+        let d = if PERIODIC { frame * (p.s[j] + Vec2::new(kx as f64, ky as f64) - si) } else { frame * (p.s[j] - si) };
+        let reach = p.radius[i] + p.radius[j] + self.skin;
+        if d.norm_squared() < reach * reach {
+            let mut pr = Pair { i: iu, j: ju, image, cn: law.cn(p.mass[i], p.mass[j]), ft: 0.0, fnorm: 0.0 };
+            if let Ok(pos) = ws.carried.binary_search_by_key(&pr.key(), |q| q.key()) {
+                pr.ft = ws.carried[pos].ft;
+                pr.fnorm = ws.carried[pos].fnorm;
+            }
+            self.pairs.push(pr);
+        }
+    }
+
+    fn rebuild_walls(&mut self, p: &Particles, wd: &[f64; 2], law: &ContactLaw, ws: &mut BinScratch) {
+        ws.old_walls.clear();
+        ws.old_walls.extend_from_slice(&self.walls);
+        self.walls.clear();
+        let old = &ws.old_walls;
         // `old` is ordered by (disc, wall), as built below.
         let carried = |i: u32, w: u8| {
             old.binary_search_by_key(&(i, w), |q| (q.i, q.wall)).ok().map(|k| (old[k].ft, old[k].fnorm))
         };
-        for (i, &ui) in u.iter().enumerate() {
+        for (i, &ui) in ws.u.iter().enumerate() {
             for w in 0..4u8 {
                 if wall_distance(ui, w, wd) < p.radius[i] + self.skin {
                     let (ft, fnorm) = carried(i as u32, w).unwrap_or((0.0, 0.0));
-                    let cn = 2.0 * law.zeta * (law.kn * p.mass[i]).sqrt();
+                    let cn = law.cn_wall(p.mass[i]);
                     self.walls.push(WallPair { i: i as u32, wall: w, cn, ft, fnorm });
                 }
             }
         }
     }
+}
+
+/// The bin `b + d` along an axis of `n` bins, and the image crossed to reach it; `None` past a
+/// wall (no images in a wall box).
+#[inline(always)]
+fn neighbour_bin<const PERIODIC: bool>(b: usize, d: i32, n: usize) -> Option<(usize, i32)> {
+    let c = b as i32 + d;
+    if c >= 0 && c < n as i32 {
+        return Some((c as usize, 0));
+    }
+    if !PERIODIC {
+        return None;
+    }
+    let k = if c < 0 { -1 } else { 1 };
+    Some(((c - k * n as i32) as usize, k))
+}
+
+/// Box-reduced coordinates u = H⁻¹·frame·s of every disc into `ws.u` (u = s in a periodic
+/// cell, after wrapping s into [0,1)² and remembering the integer shifts in `ws.shift`).
+fn reduce<const PERIODIC: bool>(p: &mut Particles, frame: &Mat2, hbox: &Mat2, ws: &mut BinScratch) -> Result<()> {
+    let n = p.len();
+    let det = hbox.determinant().abs();
+    let hinv = match hbox.try_inverse() {
+        Some(m) if det.is_finite() && det > 0.0 => m,
+        _ => return Err(Error::NonFinite(format!("degenerate cell (det H = {det})"))),
+    };
+    let to_u = hinv * frame;
+    ws.shift.clear();
+    ws.shift.resize(n, [0i32; 2]);
+    ws.u.clear();
+    for (k, s) in p.s.iter_mut().enumerate() {
+        if !(s.x.is_finite() && s.y.is_finite()) {
+            return Err(Error::NonFinite(format!("position of disc {k} at neighbour rebuild")));
+        }
+        if PERIODIC {
+            let (fx, fy) = (s.x.floor(), s.y.floor());
+            if fx != 0.0 || fy != 0.0 {
+                if fx.abs() > 1e6 || fy.abs() > 1e6 {
+                    return Err(Error::NonFinite(format!(
+                        "disc {k} left the cell by {fx},{fy} periods in one rebuild interval"
+                    )));
+                }
+                s.x -= fx;
+                s.y -= fy;
+                // Guard the rounding case s = 1 − ε − floor → 1.0.
+                if s.x >= 1.0 {
+                    s.x = 0.0;
+                }
+                if s.y >= 1.0 {
+                    s.y = 0.0;
+                }
+                ws.shift[k] = [fx as i32, fy as i32];
+            }
+            ws.u.push(*s);
+        } else {
+            let u = to_u * *s;
+            if !(-0.5..=1.5).contains(&u.x) || !(-0.5..=1.5).contains(&u.y) {
+                return Err(Error::NonFinite(format!("disc {k} escaped the wall box (u = {:?})", [u.x, u.y])));
+            }
+            ws.u.push(u);
+        }
+    }
+    Ok(())
+}
+
+/// Counting sort of the discs into bins whose reduced widths come from the perpendicular
+/// widths `wd` of the box (CSR in `ws.start`/`ws.items`: a deterministic order).
+fn bin<const PERIODIC: bool>(p: &Particles, wd: &[f64; 2], skin: f64, ws: &mut BinScratch) -> Result<Grid> {
+    let n = p.len();
+    let cut = 2.0 * p.max_radius() + skin;
+    let (wx, wy) = (cut / wd[0], cut / wd[1]);
+    if PERIODIC && !(wx <= 1.0 && wy <= 1.0) {
+        return Err(Error::Runtime(format!(
+            "cell too small for the interaction range: its narrowest width {:.6} is below 2R_max + skin = {cut:.6}",
+            wd[0].min(wd[1])
+        )));
+    }
+    let cap = (4 * n).max(16) as f64;
+    let nx = ((1.0 / wx.max(1e-300)).floor().max(1.0)).min(cap) as usize;
+    let ny = ((1.0 / wy.max(1e-300)).floor().max(1.0)).min(cap / nx as f64).max(1.0) as usize;
+    let nb = nx * ny;
+    ws.start.clear();
+    ws.start.resize(nb + 1, 0);
+    ws.bin_of.clear();
+    for u in &ws.u {
+        let bx = ((u.x.max(0.0) * nx as f64) as usize).min(nx - 1);
+        let by = ((u.y.max(0.0) * ny as f64) as usize).min(ny - 1);
+        let b = (by * nx + bx) as u32;
+        ws.bin_of.push(b);
+        ws.start[b as usize + 1] += 1;
+    }
+    for b in 0..nb {
+        ws.start[b + 1] += ws.start[b];
+    }
+    ws.items.clear();
+    ws.items.resize(n, 0);
+    ws.fill.clear();
+    ws.fill.extend_from_slice(&ws.start);
+    for (k, &b) in ws.bin_of.iter().enumerate() {
+        ws.items[ws.fill[b as usize] as usize] = k as u32;
+        ws.fill[b as usize] += 1;
+    }
+    Ok(Grid { nx, ny })
 }

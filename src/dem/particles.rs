@@ -74,3 +74,13 @@ impl Particles {
         self.radius.iter().map(|r| std::f64::consts::PI * r * r).sum()
     }
 }
+
+/// Net force and torque on each disc at the last step (contacts and walls), the numerator of
+/// the unbalanced-force ratio. Part of the state, so that a reloaded REV measures as the
+/// running one did.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NetForces {
+    pub force: Vec<Vec2>,
+    pub torque: Vec<f64>,
+}

@@ -2,26 +2,27 @@
 //! friction μ_prep until equilibrium, then given the loading friction μ (Combe & Roux).
 
 use super::cell::{Cell, Comp, Control};
-use super::contact::{ContactLaw, TorqueArm};
+use super::contact::ContactLaw;
+use super::equilibrium::{equilibrate, Equilibrium};
 use super::measure::measure;
 use super::particles::Particles;
 use super::sim::{Boundary, Simulation};
+use super::workspace::Workspace;
 use crate::error::{Error, Result};
 use crate::math::{Mat2, Vec2};
-use indicatif::ProgressBar;
+use crate::progress::Progress;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// Grain-size distribution and the initial gas.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct SampleSpec {
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gas {
     pub n: u32,
     pub seed: u64,
     /// Rmax/Rmin; radii are uniform in [Rmin, Rmax].
     pub radius_ratio: f64,
-    /// Mean diameter ⟨d⟩ = Rmin + Rmax (the length unit of the examples).
+    /// Mean diameter ⟨d⟩ = Rmin + Rmax.
     pub mean_diameter: f64,
     /// Grain density ρ: m = ρπR².
     pub density: f64,
@@ -29,114 +30,27 @@ pub struct SampleSpec {
     pub initial_solid_fraction: f64,
 }
 
-impl Default for SampleSpec {
-    fn default() -> Self {
-        SampleSpec { n: 400, seed: 1, radius_ratio: 2.5, mean_diameter: 1.0, density: 1.0, initial_solid_fraction: 0.4 }
-    }
-}
-
-/// When an REV counts as in equilibrium: unbalanced-force and -torque ratios ≤ `unbalanced` and, for
-/// stress-controlled components, `|σ − σ*| ≤ stress·σ0`; tested every `check_every` steps,
-/// for at most `max_steps` steps.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct Equilibrium {
-    pub unbalanced: f64,
-    pub stress: f64,
-    pub check_every: u64,
-    pub max_steps: u64,
-}
-
-impl Default for Equilibrium {
-    fn default() -> Self {
-        Equilibrium { unbalanced: 1e-4, stress: 1e-3, check_every: 200, max_steps: 5_000_000 }
-    }
-}
-
-/// Isotropic compaction.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct PrepSpec {
+/// Everything that defines a prepared sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recipe {
+    pub gas: Gas,
+    /// The contact law of loading; the compaction runs it with friction `mu_prep`.
+    pub law: ContactLaw,
+    pub mu_prep: f64,
     /// Confining stress σ0 (compression, > 0).
     pub sigma0: f64,
-    /// Friction during compaction (0 gives dense samples).
-    pub mu_prep: f64,
     /// Inertial number of the gas compaction, `I = ε̇·sqrt(⟨m⟩/σ0)`; also the servo's rate cap.
     pub inertial: f64,
-    /// Servo gain β: `Ḟ = β·(σ* − σ)/(M·dt)`, M the affine stiffness (see `Control`).
+    /// Servo gain β (see `Control`).
     pub servo_gain: f64,
     /// The gas compaction switches to the servo once p ≥ this fraction of σ0.
     pub switch_fraction: f64,
     pub equilibrium: Equilibrium,
-}
-
-impl Default for PrepSpec {
-    fn default() -> Self {
-        PrepSpec {
-            sigma0: 1.0,
-            mu_prep: 0.0,
-            inertial: 1e-2,
-            servo_gain: 0.01,
-            switch_fraction: 0.1,
-            equilibrium: Equilibrium::default(),
-        }
-    }
-}
-
-/// Numerical parameters.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct Numerics {
     /// dt = c·sqrt(m_min/kn).
     pub dt_factor: f64,
-    /// Verlet skin, in units of ⟨d⟩.
+    /// Verlet skin (a length).
     pub skin: f64,
-}
-
-impl Default for Numerics {
-    fn default() -> Self {
-        Numerics { dt_factor: 0.08, skin: 0.15 }
-    }
-}
-
-/// Contact law as a scene gives it (κ = kn/σ0).
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields, default)]
-pub struct LawSpec {
-    pub kappa: f64,
-    pub kt_over_kn: f64,
-    pub damping_ratio: f64,
-    pub mu: f64,
-    pub clip_tension: bool,
-    /// `"radius"` (default) or `"contact_point"` (YADE's r − δ/2).
-    pub torque_arm: TorqueArm,
-}
-
-impl Default for LawSpec {
-    fn default() -> Self {
-        LawSpec {
-            kappa: 1000.0,
-            kt_over_kn: 1.0,
-            damping_ratio: 0.7,
-            mu: 0.5,
-            clip_tension: true,
-            torque_arm: TorqueArm::Radius,
-        }
-    }
-}
-
-impl LawSpec {
-    pub fn law(&self, sigma0: f64, mu: f64) -> ContactLaw {
-        let kn = self.kappa * sigma0;
-        ContactLaw {
-            kn,
-            kt: self.kt_over_kn * kn,
-            zeta: self.damping_ratio,
-            mu,
-            clip_tension: self.clip_tension,
-            torque_arm: self.torque_arm,
-        }
-    }
+    pub boundary: Boundary,
 }
 
 /// Largest dt factor `c` (dt = c·sqrt(m_min/kn)) for which two equal smallest discs in
@@ -155,7 +69,7 @@ pub fn time_step(p: &Particles, law: &ContactLaw, c: f64) -> f64 {
 
 /// A random non-overlapping gas at solid fraction φ_init, in a square periodic cell or, with
 /// `walls`, inside a square box (no disc crossing a side).
-pub fn random_gas(spec: &SampleSpec, walls: bool) -> Result<(Particles, Cell)> {
+pub fn random_gas(spec: &Gas, walls: bool) -> Result<(Particles, Cell)> {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let n = spec.n as usize;
     let rmin = spec.mean_diameter / (1.0 + spec.radius_ratio);
@@ -215,16 +129,6 @@ pub fn random_gas(spec: &SampleSpec, walls: bool) -> Result<(Particles, Cell)> {
     Ok((Particles::new(radius, s, spec.density), Cell::new(Mat2::identity() * side)))
 }
 
-/// Everything that defines a prepared sample.
-#[derive(Clone, Debug, Default)]
-pub struct Recipe {
-    pub sample: SampleSpec,
-    pub contact: LawSpec,
-    pub preparation: PrepSpec,
-    pub numerics: Numerics,
-    pub boundary: Boundary,
-}
-
 /// What preparation reached.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PrepReport {
@@ -239,88 +143,32 @@ pub struct PrepReport {
     pub wall_seconds: f64,
 }
 
-/// Runs `sim` until the equilibrium criterion holds; stress-controlled components of the
-/// current control are tested against their targets. Returns the steps taken.
-pub fn equilibrate(sim: &mut Simulation, eq: &Equilibrium, sigma0: f64, bar: Option<&ProgressBar>) -> Result<u64> {
-    let start = sim.step;
-    loop {
-        for _ in 0..eq.check_every {
-            sim.step()?;
-        }
-        let m = measure(sim);
-        let mut err = 0.0f64;
-        for (c, comp) in sim.control.comps.iter().enumerate() {
-            if let Comp::Stress(t) = comp {
-                err = err.max((m.sigma[(c / 2, c % 2)] - t).abs() / sigma0);
-            }
-        }
-        if let Some(b) = bar {
-            b.set_message(format!("p={:.4} unbalanced={:.2e} stress err={:.2e}", m.p, m.unbalanced, err));
-            b.set_position(sim.step - start);
-        }
-        if m.unbalanced.max(m.unbalanced_torque) <= eq.unbalanced && err <= eq.stress {
-            return Ok(sim.step - start);
-        }
-        if sim.step - start >= eq.max_steps {
-            return Err(Error::Runtime(format!(
-                "equilibrium not reached in {} steps (unbalanced force {:.3e}, torque {:.3e}, limit {:.1e}; stress error {:.3e}, limit {:.1e})",
-                eq.max_steps, m.unbalanced, m.unbalanced_torque, eq.unbalanced, err, eq.stress
-            )));
-        }
-    }
-}
-
-/// Prepares a dense packing: gas → compaction at inertial number `prep.inertial` until
+/// Prepares a dense packing: gas → compaction at inertial number `inertial` until
 /// p ≥ `switch_fraction`·σ0 → isotropic servo to σ0 until equilibrium. The cell is then
-/// rebased (F = I) and the friction set to `law.mu`.
-pub fn prepare(recipe: &Recipe, bar: Option<&ProgressBar>) -> Result<(Simulation, PrepReport)> {
-    let Recipe { sample, contact: law, preparation: prep, numerics: num, boundary } = recipe;
-    let boundary = *boundary;
+/// rebased (F = I) and the friction set to the loading law's μ.
+pub fn prepare(recipe: &Recipe, progress: &dyn Progress) -> Result<(Simulation, PrepReport)> {
     let t0 = std::time::Instant::now();
-    let (particles, cell) = random_gas(sample, matches!(boundary, Boundary::Walls { .. }))?;
-    let claw = law.law(prep.sigma0, prep.mu_prep);
-    let dt = time_step(&particles, &claw, num.dt_factor);
-    let skin = num.skin * sample.mean_diameter;
-    let t_ref = (particles.mean_mass() / prep.sigma0).sqrt();
-    let mut sim = Simulation::with_boundary(particles, cell, claw, boundary, dt, skin);
-    let rate = prep.inertial / t_ref;
-    // Stage 1: strain-controlled isotropic compaction of the gas.
-    let mut c = Control::hold(Mat2::identity());
-    c.g0 = -Mat2::identity();
-    c.alpha_rate = rate;
-    sim.set_control(c);
-    let max_gas_steps = (2.0 / (rate * dt)).ceil() as u64 + 1;
-    let walls = matches!(boundary, Boundary::Walls { .. });
-    while pressure_now(&sim) < prep.switch_fraction * prep.sigma0 {
-        let h_old = sim.cell.h();
-        sim.step()?;
-        if walls {
-            // A wall box compacts its gas homogeneously too (as a periodic cell does), so that
-            // the walls do not sweep the grains into dense boundary layers.
-            let m = sim.cell.h() * h_old.try_inverse().unwrap_or_else(Mat2::identity);
-            sim.remap_affinely(&m);
-        }
-        if sim.step > max_gas_steps {
-            return Err(Error::Runtime(format!("gas compaction did not jam within {max_gas_steps} steps")));
-        }
-        if let Some(b) = bar {
-            if sim.step.is_multiple_of(1000) {
-                b.set_message(format!("compacting gas: p={:.4}", pressure_now(&sim)));
-                b.set_position(sim.step);
-            }
-        }
-    }
+    let walls = matches!(recipe.boundary, Boundary::Walls { .. });
+    let (particles, cell) = random_gas(&recipe.gas, walls)?;
+    let claw = ContactLaw { mu: recipe.mu_prep, ..recipe.law };
+    let dt = time_step(&particles, &claw, recipe.dt_factor);
+    let t_ref = (particles.mean_mass() / recipe.sigma0).sqrt();
+    let mut sim = Simulation::with_boundary(particles, cell, claw, recipe.boundary, dt, recipe.skin);
+    let mut ws = Workspace::default();
+    let rate = recipe.inertial / t_ref;
+    compact_gas(&mut sim, &mut ws, recipe, rate, progress)?;
     // Stage 2: isotropic stress servo to σ0.
-    let mut c = Control::hold(sim.cell.f);
-    c.comps = [Comp::Stress(-prep.sigma0), Comp::Strain, Comp::Strain, Comp::Stress(-prep.sigma0)];
-    c.gain = prep.servo_gain;
-    c.max_rate = rate;
-    sim.set_control(c);
-    equilibrate(&mut sim, &prep.equilibrium, prep.sigma0, bar)?;
+    let s0 = -recipe.sigma0;
+    let comps = [Comp::Stress(s0), Comp::Strain, Comp::Strain, Comp::Stress(s0)];
+    sim.set_control(Control::hold(sim.cell.f).with_comps(comps, recipe.servo_gain, rate));
+    equilibrate(&mut sim, &mut ws, &recipe.equilibrium, recipe.sigma0, &mut |c| {
+        progress.message(&format!("p={:.4} unbalanced={:.2e} stress err={:.2e}", c.p, c.unbalanced, c.stress_error));
+        progress.set_position(c.steps);
+    })?;
     let m = measure(&sim);
     sim.cell.rebase();
     sim.control = Control::hold(Mat2::identity());
-    sim.law.mu = law.mu;
+    sim.law.mu = recipe.law.mu;
     sim.invalidate_neighbours();
     let report = PrepReport {
         steps: sim.step,
@@ -334,6 +182,38 @@ pub fn prepare(recipe: &Recipe, bar: Option<&ProgressBar>) -> Result<(Simulation
         wall_seconds: t0.elapsed().as_secs_f64(),
     };
     Ok((sim, report))
+}
+
+/// Stage 1: strain-controlled isotropic compaction of the gas at rate `rate` until the
+/// pressure reaches `switch_fraction`·σ0.
+fn compact_gas(
+    sim: &mut Simulation,
+    ws: &mut Workspace,
+    recipe: &Recipe,
+    rate: f64,
+    progress: &dyn Progress,
+) -> Result<()> {
+    sim.set_control(Control::hold(Mat2::identity()).along(-Mat2::identity(), Default::default(), rate));
+    let max_gas_steps = (2.0 / (rate * sim.dt)).ceil() as u64 + 1;
+    let walls = matches!(sim.boundary, Boundary::Walls { .. });
+    while pressure_now(sim) < recipe.switch_fraction * recipe.sigma0 {
+        let h_old = sim.cell.h();
+        sim.step(ws)?;
+        if walls {
+            // A wall box compacts its gas homogeneously too (as a periodic cell does), so that
+            // the walls do not sweep the grains into dense boundary layers.
+            let m = sim.cell.h() * h_old.try_inverse().unwrap_or_else(Mat2::identity);
+            sim.remap_affinely(&m);
+        }
+        if sim.step > max_gas_steps {
+            return Err(Error::NotSettled(format!("gas compaction did not jam within {max_gas_steps} steps")));
+        }
+        if sim.step.is_multiple_of(1000) {
+            progress.message(&format!("compacting gas: p={:.4}", pressure_now(sim)));
+            progress.set_position(sim.step);
+        }
+    }
+    Ok(())
 }
 
 fn pressure_now(sim: &Simulation) -> f64 {

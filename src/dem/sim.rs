@@ -1,40 +1,25 @@
 //! One REV: discs in a periodic cell or a box of rigid walls, advanced by [`Simulation::step`].
+//!
+//! `Simulation` is the persistent state only (discs, cell, pairs with their springs, control,
+//! the last step's stresses and net forces): a clone or a serialised copy is a complete,
+//! reloadable REV. The scratch of a step lives in a [`Workspace`] passed in by the caller.
 
 use super::cell::{Cell, Control};
 use super::contact::ContactLaw;
-use super::forces::{accelerations, contact_forces, lab_kinematics, Workspace};
+use super::forces::{accelerations, contact_forces, lab_kinematics};
 use super::gear;
 use super::neighbours::NeighbourList;
-use super::particles::Particles;
+use super::particles::{NetForces, Particles};
+use super::stiffness::{contact_stiffness, Sliding};
 use super::walls::wall_forces;
+use super::workspace::{StageTimers, Workspace};
 use crate::error::{Error, Result};
-use crate::math::Mat2;
+use crate::math::{Mat2, Vec2};
 use serde::{Deserialize, Serialize};
 use std::time::Instant;
 
 /// Steps between refreshes of the servo's affine stiffness (it changes with the fabric only).
 const SERVO_STIFFNESS_EVERY: u64 = 50;
-
-/// Affine stiffness `M_iJ = ∂σ_iJ/∂F_iJ` of the granular skeleton, the scale of the stress
-/// servo: the diagonal `B_iJiJ` of the contact-stiffness operator
-/// `(1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`. It is the instantaneous response of a
-/// periodic cell and the quasi-static one of a wall box (where the walls' own contact stiffness
-/// is larger but acts only until the grains rearrange).
-pub fn servo_stiffness(sim: &Simulation) -> [f64; 4] {
-    let b = super::measure::contact_stiffness(sim, super::measure::Sliding::KeepKt);
-    let d = |i: usize, j: usize| b[crate::math::idx4(i, j, i, j)];
-    [d(0, 0), d(0, 1), d(1, 0), d(1, 1)]
-}
-
-/// Wall-clock time spent in each stage of [`Simulation::step`], in seconds.
-#[derive(Clone, Copy, Debug, Default)]
-pub struct StageTimers {
-    pub predict: f64,
-    pub neighbours: f64,
-    pub forces: f64,
-    pub correct: f64,
-    pub control: f64,
-}
 
 /// What encloses the discs.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
@@ -45,6 +30,16 @@ pub enum Boundary {
     Periodic,
     /// Four rigid walls on the sides of the box H (WLC), with wall friction `mu`.
     Walls { mu: f64 },
+}
+
+impl Boundary {
+    /// `"periodic"` or `"walls"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Boundary::Periodic => "periodic",
+            Boundary::Walls { .. } => "walls",
+        }
+    }
 }
 
 /// The complete state of one REV. `Clone` is a full snapshot (particles with their Gear
@@ -67,10 +62,10 @@ pub struct Simulation {
     pub wall_stress: Mat2,
     /// Largest squared reduced displacement since the last neighbour build.
     pub max_ds2: f64,
-    #[serde(skip)]
-    pub ws: Workspace,
-    #[serde(skip)]
-    pub timers: StageTimers,
+    /// Net forces of the last step (absent from files written before they were kept: then
+    /// rebuilt from the Gear accelerations by [`Simulation::after_load`]).
+    #[serde(default)]
+    pub net: NetForces,
 }
 
 impl Simulation {
@@ -89,8 +84,6 @@ impl Simulation {
         skin: f64,
     ) -> Self {
         let n = particles.len();
-        let mut ws = Workspace::default();
-        ws.resize(n);
         let control = Control::hold(cell.f);
         Simulation {
             particles,
@@ -105,14 +98,20 @@ impl Simulation {
             stress: Mat2::zeros(),
             wall_stress: Mat2::zeros(),
             max_ds2: 0.0,
-            ws,
-            timers: StageTimers::default(),
+            net: NetForces { force: vec![Vec2::zeros(); n], torque: vec![0.0; n] },
         }
     }
 
-    /// Re-creates the scratch after deserialisation.
-    pub fn restore_workspace(&mut self) {
-        self.ws.resize(self.particles.len());
+    /// Completes a deserialised state: net forces missing from an older file are rebuilt from
+    /// the Gear accelerations (after the corrector, `s̈ = P⁻¹f/m` and `θ̈ = τ/I`, to round-off).
+    pub fn after_load(&mut self) {
+        let n = self.n();
+        if self.net.force.len() != n || self.net.torque.len() != n {
+            let (frame, _) = self.frame();
+            let p = &self.particles;
+            self.net.force = (0..n).map(|i| frame * p.s2[i] * p.mass[i]).collect();
+            self.net.torque = (0..n).map(|i| p.th2[i] * p.inertia[i]).collect();
+        }
     }
 
     pub fn n(&self) -> usize {
@@ -126,7 +125,7 @@ impl Simulation {
             pr.cn = law.cn(m[pr.i as usize], m[pr.j as usize]);
         }
         for wp in &mut self.nlist.walls {
-            wp.cn = 2.0 * law.zeta * (law.kn * m[wp.i as usize]).sqrt();
+            wp.cn = law.cn_wall(m[wp.i as usize]);
         }
     }
 
@@ -141,24 +140,26 @@ impl Simulation {
         }
     }
 
-    fn rebuild(&mut self) -> Result<()> {
+    /// The contact-stiffness operator of the current network.
+    pub fn contact_stiffness(&self, sliding: Sliding) -> crate::math::Tensor4 {
         let (frame, _) = self.frame();
-        let h = self.cell.h();
-        let step = self.step;
-        let (p, law, ws) = (&mut self.particles, &self.law, &mut self.ws.bins);
-        match self.boundary {
-            Boundary::Periodic => self.nlist.rebuild::<true>(p, &frame, &h, law, ws),
-            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, &frame, &h, law, ws),
-        }
-        .map_err(|e| Error::Runtime(format!("at step {step}: {e}")))?;
-        self.max_ds2 = 0.0;
-        Ok(())
+        contact_stiffness(&self.nlist.pairs, &self.particles, &frame, &self.law, self.cell.area(), sliding)
+    }
+
+    /// Affine stiffness `M_iJ = ∂σ_iJ/∂F_iJ` of the granular skeleton, the scale of the stress
+    /// servo: the diagonal `B_iJiJ` of the contact-stiffness operator (sliding contacts keep
+    /// kt). It is the instantaneous response of a periodic cell and the quasi-static one of a
+    /// wall box (where the walls' own contact stiffness acts only until the grains rearrange).
+    pub fn servo_stiffness(&self) -> [f64; 4] {
+        let b = self.contact_stiffness(Sliding::KeepKt);
+        let d = |i: usize, j: usize| b[crate::math::idx4(i, j, i, j)];
+        [d(0, 0), d(0, 1), d(1, 0), d(1, 1)]
     }
 
     /// The servo's stiffness and, in a wall box, its response time: the crossing time of a
     /// compression wave over the box, W/sqrt(M/ρ_b) (W the larger width, ρ_b the mass per area).
     fn refresh_servo(&mut self) {
-        let m = servo_stiffness(self);
+        let m = self.servo_stiffness();
         self.control.stiffness = m;
         self.control.response_time = match self.boundary {
             Boundary::Periodic => 0.0,
@@ -208,86 +209,138 @@ impl Simulation {
         self.nlist.stale = true;
     }
 
-    /// One time step: predict → neighbours (only past the skin) → contact forces → correct
-    /// → cell control. `alpha_new` is the path parameter at the end of the step.
-    pub fn step_to(&mut self, alpha_new: f64) -> Result<()> {
-        let dt = self.dt;
-        let t0 = Instant::now();
-        // Predict: Gear for the discs, the control law for the cell.
-        gear::predict(&mut self.particles, dt);
-        self.control.advance(&mut self.cell, dt, alpha_new);
-        let t1 = Instant::now();
+    /// One time step: predict → neighbours (only past the skin) → contact (and wall) forces →
+    /// correct → cell control. `alpha_new` is the path parameter at the end of the step.
+    pub fn step_to(&mut self, ws: &mut Workspace, alpha_new: f64) -> Result<()> {
+        ws.fit(self.n());
+        let mut clock = Clock::start(ws.timers.is_some());
+        self.predict(alpha_new);
+        clock.lap(&mut ws.timers, |t| &mut t.predict);
+        self.update_neighbours(ws)?;
+        clock.lap(&mut ws.timers, |t| &mut t.neighbours);
+        self.forces(ws);
+        clock.lap(&mut ws.timers, |t| &mut t.forces);
+        self.correct(ws)?;
+        clock.lap(&mut ws.timers, |t| &mut t.correct);
+        self.control_stage();
+        clock.lap(&mut ws.timers, |t| &mut t.control);
+        Ok(())
+    }
+
+    /// One time step along the current control, α advanced by `α̇·dt`.
+    pub fn step(&mut self, ws: &mut Workspace) -> Result<()> {
+        let a = self.control.alpha + self.control.alpha_rate * self.dt;
+        self.step_to(ws, a)
+    }
+
+    /// Predict: Gear for the discs, the control law for the cell.
+    fn predict(&mut self, alpha_new: f64) {
+        gear::predict(&mut self.particles, self.dt);
+        self.control.advance(&mut self.cell, self.dt, alpha_new);
+    }
+
+    /// Rebuilds the neighbour list when the Verlet bound says it may be stale.
+    fn update_neighbours(&mut self, ws: &mut Workspace) -> Result<()> {
+        let (frame, _) = self.frame();
+        let h = self.cell.h();
+        if !self.nlist.needs_rebuild(&frame, &h, self.max_ds2, self.particles.max_radius()) {
+            return Ok(());
+        }
+        let (p, law, bins) = (&mut self.particles, &self.law, &mut ws.bins);
+        match self.boundary {
+            Boundary::Periodic => self.nlist.rebuild::<true>(p, &frame, &h, law, bins),
+            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, &frame, &h, law, bins),
+        }
+        .map_err(|e| e.at_step(self.step))?;
+        self.max_ds2 = 0.0;
+        Ok(())
+    }
+
+    /// Contact and wall forces at the predicted state, the Love stress and the wall stress.
+    /// Static dispatch, once per step: what a scene leaves off costs nothing in the loops.
+    fn forces(&mut self, ws: &mut Workspace) {
         let (h, hdot) = (self.cell.h(), self.cell.hdot());
         let (frame, frame_dot) = self.frame();
-        if self.nlist.needs_rebuild(&frame, &h, self.max_ds2, self.particles.max_radius()) {
-            self.rebuild()?;
-        }
-        let t2 = Instant::now();
-        lab_kinematics(&self.particles, &frame, &frame_dot, &mut self.ws);
-        // Static dispatch, once per step: what a scene leaves off costs nothing in the loops.
-        let (law, pairs, p, ws) = (&self.law, &mut self.nlist.pairs, &self.particles, &mut self.ws);
+        lab_kinematics(&self.particles, &frame, &frame_dot, ws);
+        let (law, pairs, p, net, dt) = (&self.law, &mut self.nlist.pairs, &self.particles, &mut self.net, self.dt);
         let area = h.determinant().abs();
         match (self.boundary, law.clip_tension) {
             (Boundary::Periodic, true) => {
-                self.stress = contact_forces::<true, true>(law, pairs, p, &h, &hdot, dt, ws) / area;
+                self.stress = contact_forces::<true, true>(law, pairs, p, &h, &hdot, dt, ws, net) / area;
             }
             (Boundary::Periodic, false) => {
-                self.stress = contact_forces::<false, true>(law, pairs, p, &h, &hdot, dt, ws) / area;
+                self.stress = contact_forces::<false, true>(law, pairs, p, &h, &hdot, dt, ws, net) / area;
             }
             (Boundary::Walls { mu }, clip) => {
                 let sum = if clip {
-                    contact_forces::<true, false>(law, pairs, p, &h, &hdot, dt, ws)
+                    contact_forces::<true, false>(law, pairs, p, &h, &hdot, dt, ws, net)
                 } else {
-                    contact_forces::<false, false>(law, pairs, p, &h, &hdot, dt, ws)
+                    contact_forces::<false, false>(law, pairs, p, &h, &hdot, dt, ws, net)
                 };
                 let walls = &mut self.nlist.walls;
                 let (love, bnd) = if clip {
-                    wall_forces::<true>(law, mu, walls, p, &h, &hdot, dt, ws)
+                    wall_forces::<true>(law, mu, walls, p, &h, &hdot, dt, ws, net)
                 } else {
-                    wall_forces::<false>(law, mu, walls, p, &h, &hdot, dt, ws)
+                    wall_forces::<false>(law, mu, walls, p, &h, &hdot, dt, ws, net)
                 };
                 self.stress = (sum + love) / area;
                 self.wall_stress = bnd / area;
             }
         }
-        let t3 = Instant::now();
-        let finv = frame.try_inverse().ok_or_else(|| Error::Runtime(format!("singular cell at step {}", self.step)))?;
-        accelerations(&self.particles, &finv, &mut self.ws);
-        self.max_ds2 = gear::correct(&mut self.particles, &self.ws.acc_s, &self.ws.acc_th, dt, &self.nlist.s_ref);
+    }
+
+    /// Correct: accelerations from the net forces, the Gear corrector, and the chokepoint
+    /// check for non-finite values.
+    fn correct(&mut self, ws: &mut Workspace) -> Result<()> {
+        let (frame, _) = self.frame();
+        let finv = frame
+            .try_inverse()
+            .ok_or_else(|| Error::NonFinite(format!("singular cell at step {} (det H = 0)", self.step)))?;
+        accelerations(&self.particles, &finv, &self.net, ws);
+        self.max_ds2 = gear::correct(&mut self.particles, &ws.acc_s, &ws.acc_th, self.dt, &self.nlist.s_ref);
         if !self.max_ds2.is_finite() {
             let bad = self.particles.s.iter().position(|s| !(s.x.is_finite() && s.y.is_finite())).unwrap_or(0);
-            return Err(Error::Runtime(format!(
-                "non-finite state at step {} (disc {bad}); the time step may be too large for the damping",
+            return Err(Error::NonFinite(format!(
+                "at step {} (disc {bad}); the time step may be too large for the damping",
                 self.step
             )));
         }
-        let t4 = Instant::now();
-        if self.control.has_stress_control()
-            && (self.step.is_multiple_of(SERVO_STIFFNESS_EVERY) || self.control.stiffness == [0.0; 4])
-        {
-            self.control.stiffness = servo_stiffness(self);
-        }
-        self.refresh_rates();
-        self.time += dt;
-        self.step += 1;
-        let t5 = Instant::now();
-        let tm = &mut self.timers;
-        tm.predict += (t1 - t0).as_secs_f64();
-        tm.neighbours += (t2 - t1).as_secs_f64();
-        tm.forces += (t3 - t2).as_secs_f64();
-        tm.correct += (t4 - t3).as_secs_f64();
-        tm.control += (t5 - t4).as_secs_f64();
         Ok(())
     }
 
-    /// One time step along the current control, α advanced by `α̇·dt`.
-    pub fn step(&mut self) -> Result<()> {
-        let a = self.control.alpha + self.control.alpha_rate * self.dt;
-        self.step_to(a)
+    /// Cell control for the next step: the servo's stiffness (every
+    /// `SERVO_STIFFNESS_EVERY` steps) and `Ḟ`; the clock advances.
+    fn control_stage(&mut self) {
+        if self.control.has_stress_control()
+            && (self.step.is_multiple_of(SERVO_STIFFNESS_EVERY) || self.control.stiffness == [0.0; 4])
+        {
+            self.control.stiffness = self.servo_stiffness();
+        }
+        self.refresh_rates();
+        self.time += self.dt;
+        self.step += 1;
     }
 
     /// Number of pairs currently touching.
     pub fn n_contacts(&self) -> usize {
         self.nlist.pairs.iter().filter(|p| p.fnorm > 0.0).count()
+    }
+}
+
+/// Stage clock of a step: reads the time only when timers are on.
+struct Clock(Option<Instant>);
+
+impl Clock {
+    #[inline]
+    fn start(on: bool) -> Self {
+        Clock(on.then(Instant::now))
+    }
+    #[inline]
+    fn lap(&mut self, timers: &mut Option<StageTimers>, slot: impl Fn(&mut StageTimers) -> &mut f64) {
+        if let (Some(t0), Some(t)) = (self.0.as_mut(), timers.as_mut()) {
+            let now = Instant::now();
+            *slot(t) += (now - *t0).as_secs_f64();
+            *t0 = now;
+        }
     }
 }

@@ -5,9 +5,9 @@
 //! friction μ_w (0 by default).
 
 use super::contact::{pair_force, ContactLaw};
-use super::forces::Workspace;
 use super::neighbours::{perpendicular_widths, wall_distance, WallPair};
-use super::particles::Particles;
+use super::particles::{NetForces, Particles};
+use super::workspace::Workspace;
 use crate::math::{perp, Mat2, Vec2};
 
 /// Inward unit normals of the walls 0..4 of box `h`.
@@ -48,7 +48,8 @@ pub fn wall_forces<const CLIP: bool>(
     h: &Mat2,
     hdot: &Mat2,
     dt: f64,
-    ws: &mut Workspace,
+    ws: &Workspace,
+    net: &mut NetForces,
 ) -> (Mat2, Mat2) {
     let wd = perpendicular_widths(h);
     let normals = inward_normals(h);
@@ -77,8 +78,8 @@ pub fn wall_forces<const CLIP: bool>(
         wp.fnorm = pf.fnorm;
         wp.ft = pf.ft;
         let f = n * pf.fnorm + t * pf.ft;
-        ws.force[i] += f;
-        ws.torque[i] -= law.torque_arm.arm(r, r - dist) * pf.ft;
+        net.force[i] += f;
+        net.torque[i] -= law.torque_arm.arm(r, r - dist) * pf.ft;
         love += f * (xc - ws.x[i]).transpose();
         boundary += f * xc.transpose();
     }

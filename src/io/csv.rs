@@ -21,49 +21,88 @@ pub const COLUMNS: &[&str] = &[
     "B2111", "B2112", "B2121", "B2122", "B2211", "B2212", "B2221", "B2222",
 ];
 
+/// Writes `path.csv` row by row, each row flushed. While the run goes on the table is
+/// `path.csv.part`; [`PathWriter::finish`] renames it, so that a `path.csv` is always complete.
 pub struct PathWriter {
     out: std::io::BufWriter<std::fs::File>,
+    part: PathBuf,
     path: PathBuf,
 }
 
+/// The name of the table while it is being written.
+pub fn part_path(path: &Path) -> PathBuf {
+    let mut name = path.file_name().map(|s| s.to_os_string()).unwrap_or_default();
+    name.push(".part");
+    path.with_file_name(name)
+}
+
 impl PathWriter {
-    /// Re-opens a table for a resumed run, keeping the header and the first `keep` rows;
+    /// Re-opens a table for a resumed run, keeping the header and the first `keep` rows (the
+    /// file is cut there, never rewritten, so a kill at any instant leaves it resumable);
     /// returns the writer and the kept rows' `q_over_p` values.
     pub fn resume(path: &Path, keep: usize) -> Result<(Self, Vec<f64>)> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let mut lines = text.lines();
+        let part = part_path(path);
+        if !part.is_file() && path.is_file() {
+            // Killed after the final rename but before the run was marked finished.
+            std::fs::rename(path, &part).map_err(|e| Error::io(&part, e))?;
+        }
+        let text = std::fs::read_to_string(&part).map_err(|e| Error::io(&part, e))?;
+        let mut lines = text.split_inclusive('\n');
         let header = lines.next().unwrap_or_default();
-        if header != COLUMNS.join(",") {
-            return Err(Error::Runtime(format!("{}: header differs from this version's columns", path.display())));
+        if header.trim_end() != COLUMNS.join(",") {
+            return Err(Error::Runtime(format!("{}: header differs from this version's columns", part.display())));
         }
-        let rows: Vec<&str> = lines.take(keep).collect();
-        if rows.len() < keep {
-            return Err(Error::Runtime(format!(
-                "{}: has {} rows, the checkpoint needs {keep}",
-                path.display(),
-                rows.len()
-            )));
-        }
+        let mut len = header.len();
+        let mut qp = Vec::with_capacity(keep);
         let qp_col = COLUMNS.iter().position(|c| *c == "q_over_p").unwrap_or(0);
-        let qp = rows.iter().filter_map(|r| r.split(',').nth(qp_col)?.parse().ok()).collect();
-        let mut w = Self::create(path)?;
-        for r in rows {
-            w.line(r)?;
+        for k in 0..keep {
+            let row = match lines.next() {
+                Some(r) if r.ends_with('\n') => r,
+                _ => {
+                    return Err(Error::Runtime(format!(
+                        "{}: has {k} complete rows, the checkpoint needs {keep}",
+                        part.display()
+                    )))
+                }
+            };
+            len += row.len();
+            qp.push(row.trim_end().split(',').nth(qp_col).and_then(|x| x.parse().ok()).unwrap_or(f64::NAN));
         }
-        Ok((w, qp))
+        let f = std::fs::OpenOptions::new().write(true).open(&part).map_err(|e| Error::io(&part, e))?;
+        f.set_len(len as u64).map_err(|e| Error::io(&part, e))?;
+        drop(f);
+        let f = std::fs::OpenOptions::new().append(true).open(&part).map_err(|e| Error::io(&part, e))?;
+        Ok((PathWriter { out: std::io::BufWriter::new(f), part, path: path.to_path_buf() }, qp))
     }
 
+    /// Starts a new table (a `path.csv` left by an earlier run is removed first).
     pub fn create(path: &Path) -> Result<Self> {
-        let f = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-        let mut w = PathWriter { out: std::io::BufWriter::new(f), path: path.to_path_buf() };
+        remove_if_present(path)?;
+        let part = part_path(path);
+        let f = std::fs::File::create(&part).map_err(|e| Error::io(&part, e))?;
+        let mut w = PathWriter { out: std::io::BufWriter::new(f), part, path: path.to_path_buf() };
         w.line(&COLUMNS.join(","))?;
         Ok(w)
     }
     fn line(&mut self, s: &str) -> Result<()> {
-        writeln!(self.out, "{s}").and_then(|_| self.out.flush()).map_err(|e| Error::io(&self.path, e))
+        writeln!(self.out, "{s}").and_then(|_| self.out.flush()).map_err(|e| Error::io(&self.part, e))
     }
     pub fn row(&mut self, sim: &Simulation, m: &Measure, t: Option<&TangentRow>) -> Result<()> {
         self.line(&row_fields(sim, m, t).join(","))
+    }
+    /// The table is complete: it becomes `path.csv`.
+    pub fn finish(self) -> Result<()> {
+        let PathWriter { out, part, path } = self;
+        out.into_inner().map_err(|e| Error::io(&part, e.into_error()))?;
+        crate::io::atomic::commit(&part, &path)
+    }
+}
+
+/// Removes a file if it exists.
+pub fn remove_if_present(path: &Path) -> Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(Error::io(path, e)),
+        _ => Ok(()),
     }
 }
 

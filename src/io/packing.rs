@@ -123,10 +123,7 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
     };
     let summary = Summary {
         n: sim.n(),
-        boundary: match sim.boundary {
-            crate::dem::Boundary::Periodic => "periodic".into(),
-            crate::dem::Boundary::Walls { .. } => "walls".into(),
-        },
+        boundary: sim.boundary.name().into(),
         phi: m.phi,
         z: m.z,
         z_all: m.z_all,
@@ -147,27 +144,22 @@ pub fn to_file(sim: &Simulation, sigma0: f64, note: &str) -> PackingFile {
     PackingFile { format: FORMAT.into(), summary, lab, state: sim.clone() }
 }
 
+/// Writes a packing file atomically (a killed run never leaves one that looks complete).
 pub fn write(path: &Path, file: &PackingFile) -> Result<()> {
     let s = serde_json::to_string(file).map_err(|e| Error::Runtime(format!("serialising {}: {e}", path.display())))?;
-    std::fs::write(path, s).map_err(|e| Error::io(path, e))
+    crate::io::atomic::write(path, s.as_bytes())
 }
 
 /// Reads a packing and checks it, returning the state with its cell rebased (F = I).
 pub fn read(path: &Path) -> Result<(Simulation, Summary)> {
     let name = path.display().to_string();
-    let text =
-        std::fs::read_to_string(path).map_err(|e| Error::input(&name, "packing", "(unreadable)", &e.to_string()))?;
-    let de = &mut serde_json::Deserializer::from_str(&text);
-    let file: PackingFile = serde_path_to_error::deserialize(de).map_err(|e| {
-        let field = e.path().to_string();
-        Error::input(&name, &field, "", &e.into_inner().to_string())
-    })?;
+    let file: PackingFile = crate::io::json::read(path, "packing")?;
     if file.format != FORMAT {
         return Err(Error::input(&name, "format", &file.format, &format!("expected \"{FORMAT}\"")));
     }
     let mut sim = file.state;
     validate_state(&sim, &name)?;
-    sim.restore_workspace();
+    sim.after_load();
     sim.cell.rebase();
     sim.control = crate::dem::Control::hold(sim.cell.f);
     sim.invalidate_neighbours();
@@ -191,6 +183,17 @@ fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
     ];
     if n < 2 {
         return Err(Error::input(file, "state.particles.radius", n, "needs at least 2 discs"));
+    }
+    let net = &sim.net;
+    if !net.force.is_empty() || !net.torque.is_empty() {
+        for (field, len) in [("state.net.force", net.force.len()), ("state.net.torque", net.torque.len())] {
+            if len != n {
+                return Err(Error::input(file, field, format!("length {len}"), &format!("must have {n} entries")));
+            }
+        }
+        if !(net.force.iter().all(|f| f.x.is_finite() && f.y.is_finite()) && net.torque.iter().all(|t| t.is_finite())) {
+            return Err(Error::input(file, "state.net", "", "net forces must be finite"));
+        }
     }
     for (field, len) in cols {
         if len != n {

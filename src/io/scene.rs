@@ -1,15 +1,127 @@
 //! Scenes: JSON read with serde (`deny_unknown_fields`), then every number checked.
-//! Errors name the file, the field and the value (exit code 2).
+//! Errors name the file, the field and the value (exit code 2). The scene's sections are the
+//! input types; [`Scene::recipe`] and [`Scene::path_spec`] turn them into the core's.
 
 use crate::dem::cell::{Comp, PathKind};
-use crate::dem::prepare::{dt_factor_limit, Equilibrium, LawSpec, Numerics, PrepSpec, Recipe, SampleSpec};
-use crate::dem::Boundary;
+use crate::dem::contact::{ContactLaw, TorqueArm};
+use crate::dem::prepare::{dt_factor_limit, Gas, Recipe};
+use crate::dem::{Boundary, Equilibrium};
 use crate::error::{Error, Result};
 use crate::math::Mat2;
+use crate::rev::drive::strain_rate_per_alpha;
 use crate::rev::path::PathSpec;
 use crate::rev::tangent::TangentSpec;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+/// Grain-size distribution and the initial gas.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SampleSpec {
+    pub n: u32,
+    pub seed: u64,
+    /// Rmax/Rmin; radii are uniform in [Rmin, Rmax].
+    pub radius_ratio: f64,
+    /// Mean diameter ⟨d⟩ = Rmin + Rmax (the length unit of the examples).
+    pub mean_diameter: f64,
+    /// Grain density ρ: m = ρπR².
+    pub density: f64,
+    /// Solid fraction of the initial gas.
+    pub initial_solid_fraction: f64,
+}
+
+impl Default for SampleSpec {
+    fn default() -> Self {
+        SampleSpec { n: 400, seed: 1, radius_ratio: 2.5, mean_diameter: 1.0, density: 1.0, initial_solid_fraction: 0.4 }
+    }
+}
+
+/// Isotropic compaction.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PrepSpec {
+    /// Confining stress σ0 (compression, > 0).
+    pub sigma0: f64,
+    /// Friction during compaction (0 gives dense samples).
+    pub mu_prep: f64,
+    /// Inertial number of the gas compaction, `I = ε̇·sqrt(⟨m⟩/σ0)`; also the servo's rate cap.
+    pub inertial: f64,
+    /// Servo gain β: `Ḟ = β·(σ* − σ)/(M·dt)`, M the affine stiffness (see `Control`).
+    pub servo_gain: f64,
+    /// The gas compaction switches to the servo once p ≥ this fraction of σ0.
+    pub switch_fraction: f64,
+    pub equilibrium: Equilibrium,
+}
+
+impl Default for PrepSpec {
+    fn default() -> Self {
+        PrepSpec {
+            sigma0: 1.0,
+            mu_prep: 0.0,
+            inertial: 1e-2,
+            servo_gain: 0.01,
+            switch_fraction: 0.1,
+            equilibrium: Equilibrium::default(),
+        }
+    }
+}
+
+/// Numerical parameters.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Numerics {
+    /// dt = c·sqrt(m_min/kn).
+    pub dt_factor: f64,
+    /// Verlet skin, in units of ⟨d⟩.
+    pub skin: f64,
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Numerics { dt_factor: 0.08, skin: 0.15 }
+    }
+}
+
+/// Contact law as a scene gives it (κ = kn/σ0).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct LawSpec {
+    pub kappa: f64,
+    pub kt_over_kn: f64,
+    pub damping_ratio: f64,
+    pub mu: f64,
+    pub clip_tension: bool,
+    /// `"radius"` (default) or `"contact_point"` (YADE's r − δ/2).
+    pub torque_arm: TorqueArm,
+}
+
+impl Default for LawSpec {
+    fn default() -> Self {
+        LawSpec {
+            kappa: 1000.0,
+            kt_over_kn: 1.0,
+            damping_ratio: 0.7,
+            mu: 0.5,
+            clip_tension: true,
+            torque_arm: TorqueArm::Radius,
+        }
+    }
+}
+
+impl LawSpec {
+    /// The contact law at stress scale σ0 with friction μ: kn = κσ0, kt = (kt/kn)·kn.
+    pub fn law(&self, sigma0: f64, mu: f64) -> ContactLaw {
+        let kn = self.kappa * sigma0;
+        ContactLaw {
+            kn,
+            kt: self.kt_over_kn * kn,
+            zeta: self.damping_ratio,
+            mu,
+            clip_tension: self.clip_tension,
+            torque_arm: self.torque_arm,
+        }
+    }
+}
 
 /// How a component of F is driven, as a scene spells it.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
@@ -80,8 +192,36 @@ pub struct Scene {
     pub tangent: TangentSpec,
 }
 
+/// The part of a packing file that a scene is checked against.
+#[derive(Deserialize)]
+struct PackingHead {
+    summary: PackingSummaryHead,
+}
+
+#[derive(Deserialize)]
+struct PackingSummaryHead {
+    n: usize,
+    boundary: String,
+}
+
+/// A range check: `v` finite and in `[lo, hi]` (`(lo, hi]` when `lo_open`).
+fn check_range(file: &str, field: &str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<()> {
+    let ok = v.is_finite() && (if lo_open { v > lo } else { v >= lo }) && v <= hi;
+    if ok {
+        Ok(())
+    } else {
+        let range = format!(
+            "must be finite and in {}{}, {}]",
+            if lo_open { "(" } else { "[" },
+            crate::error::num(lo),
+            crate::error::num(hi)
+        );
+        Err(Error::input_num(file, field, v, &range))
+    }
+}
+
 impl Scene {
-    /// Reads and validates a scene file.
+    /// Reads and validates a scene file; a packing it names must exist and agree with it.
     pub fn read(path: &Path) -> Result<Scene> {
         let name = path.display().to_string();
         let text =
@@ -92,63 +232,95 @@ impl Scene {
             if !full.is_file() {
                 return Err(Error::input(&name, "packing", full.display(), "no such packing file"));
             }
+            let sample_given = serde_json::from_str::<serde_json::Value>(&text)
+                .ok()
+                .is_some_and(|v| v.get("sample").and_then(|s| s.get("n")).is_some());
+            scene.check_packing(&full, &name, sample_given)?;
             scene.packing = Some(full);
         }
         Ok(scene)
     }
 
+    /// A packing contradicts the scene when its boundary differs, or its size differs from a
+    /// `sample.n` that the scene states.
+    fn check_packing(&self, packing: &Path, file: &str, sample_given: bool) -> Result<()> {
+        let head: PackingHead = crate::io::json::read(packing, "packing")?;
+        let want = self.boundary.name();
+        if head.summary.boundary != want {
+            return Err(Error::input(
+                file,
+                "boundary",
+                want,
+                &format!("the packing {} has boundary \"{}\"", packing.display(), head.summary.boundary),
+            ));
+        }
+        if sample_given && head.summary.n != self.sample.n as usize {
+            return Err(Error::input(
+                file,
+                "sample.n",
+                self.sample.n,
+                &format!("the packing {} has {} discs", packing.display(), head.summary.n),
+            ));
+        }
+        Ok(())
+    }
+
     /// Parses and validates scene text; `name` labels errors.
     pub fn parse(text: &str, name: &str) -> Result<Scene> {
-        let de = &mut serde_json::Deserializer::from_str(text);
-        let scene: Scene = serde_path_to_error::deserialize(de).map_err(|e| {
-            let field = e.path().to_string();
-            let inner = e.into_inner();
-            let reason = if inner.is_eof() || inner.is_syntax() {
-                format!("malformed JSON: {inner}")
-            } else {
-                inner.to_string()
-            };
-            Error::input(name, if field == "." { "(document)" } else { &field }, "", &reason)
-        })?;
+        let scene: Scene = crate::io::json::parse(text, name)?;
         scene.validate(name)?;
         Ok(scene)
     }
 
-    /// Checks every number: finite and in range.
+    /// Checks every number: finite and in range, section by section.
     pub fn validate(&self, file: &str) -> Result<()> {
-        let chk = |field: &str, v: f64, lo: f64, hi: f64, lo_open: bool| -> Result<()> {
-            let ok = v.is_finite() && (if lo_open { v > lo } else { v >= lo }) && v <= hi;
-            if ok {
-                Ok(())
-            } else {
-                let range = format!("must be finite and in {}{lo}, {hi}]", if lo_open { "(" } else { "[" });
-                Err(Error::input(file, field, v, &range))
-            }
-        };
+        self.validate_sample(file)?;
+        self.validate_contact(file)?;
+        self.validate_preparation(file)?;
+        self.validate_numerics(file)?;
+        self.validate_loading(file)?;
+        self.validate_tangent(file)?;
+        self.validate_path_shape(file)
+    }
+
+    fn validate_sample(&self, file: &str) -> Result<()> {
         let s = &self.sample;
         if !(10..=2_000_000).contains(&s.n) {
             return Err(Error::input(file, "sample.n", s.n, "must be in [10, 2000000]"));
         }
-        chk("sample.radius_ratio", s.radius_ratio, 1.0, 10.0, false)?;
-        chk("sample.mean_diameter", s.mean_diameter, 0.0, 1e6, true)?;
-        chk("sample.density", s.density, 0.0, 1e9, true)?;
-        chk("sample.initial_solid_fraction", s.initial_solid_fraction, 0.0, 0.6, true)?;
+        check_range(file, "sample.radius_ratio", s.radius_ratio, 1.0, 10.0, false)?;
+        check_range(file, "sample.mean_diameter", s.mean_diameter, 0.0, 1e6, true)?;
+        check_range(file, "sample.density", s.density, 0.0, 1e9, true)?;
+        check_range(file, "sample.initial_solid_fraction", s.initial_solid_fraction, 0.0, 0.6, true)
+    }
+
+    fn validate_contact(&self, file: &str) -> Result<()> {
         let c = &self.contact;
-        chk("contact.kappa", c.kappa, 0.0, 1e9, true)?;
-        chk("contact.kt_over_kn", c.kt_over_kn, 0.0, 10.0, false)?;
-        chk("contact.damping_ratio", c.damping_ratio, 0.0, 2.0, false)?;
-        chk("contact.mu", c.mu, 0.0, 100.0, false)?;
+        check_range(file, "contact.kappa", c.kappa, 0.0, 1e9, true)?;
+        check_range(file, "contact.kt_over_kn", c.kt_over_kn, 0.0, 10.0, false)?;
+        check_range(file, "contact.damping_ratio", c.damping_ratio, 0.0, 2.0, false)?;
+        check_range(file, "contact.mu", c.mu, 0.0, 100.0, false)?;
+        if let Boundary::Walls { mu } = self.boundary {
+            check_range(file, "boundary.walls.mu", mu, 0.0, 100.0, false)?;
+        }
+        Ok(())
+    }
+
+    fn validate_preparation(&self, file: &str) -> Result<()> {
         let p = &self.preparation;
-        chk("preparation.sigma0", p.sigma0, 0.0, 1e9, true)?;
-        chk("preparation.mu_prep", p.mu_prep, 0.0, 100.0, false)?;
-        chk("preparation.inertial", p.inertial, 0.0, 0.1, true)?;
-        chk("preparation.servo_gain", p.servo_gain, 0.0, 1.0, true)?;
-        chk("preparation.switch_fraction", p.switch_fraction, 0.0, 1.0, true)?;
-        check_equilibrium(&p.equilibrium, "preparation.equilibrium", file)?;
-        let n = &self.numerics;
+        check_range(file, "preparation.sigma0", p.sigma0, 0.0, 1e9, true)?;
+        check_range(file, "preparation.mu_prep", p.mu_prep, 0.0, 100.0, false)?;
+        check_range(file, "preparation.inertial", p.inertial, 0.0, 0.1, true)?;
+        check_range(file, "preparation.servo_gain", p.servo_gain, 0.0, 1.0, true)?;
+        check_range(file, "preparation.switch_fraction", p.switch_fraction, 0.0, 1.0, true)?;
+        check_equilibrium(&p.equilibrium, "preparation.equilibrium", file)
+    }
+
+    fn validate_numerics(&self, file: &str) -> Result<()> {
+        let (n, c) = (&self.numerics, &self.contact);
         let limit = dt_factor_limit(c.damping_ratio, c.kt_over_kn);
         if !(n.dt_factor.is_finite() && n.dt_factor > 0.0 && n.dt_factor <= limit) {
-            return Err(Error::input(
+            return Err(Error::input_num(
                 file,
                 "numerics.dt_factor",
                 n.dt_factor,
@@ -158,73 +330,80 @@ impl Scene {
                 ),
             ));
         }
-        chk("numerics.skin", n.skin, 0.0, 10.0, true)?;
-        if let Boundary::Walls { mu } = self.boundary {
-            chk("boundary.walls.mu", mu, 0.0, 100.0, false)?;
-        }
-        let l = &self.loading;
+        check_range(file, "numerics.skin", n.skin, 0.0, 10.0, true)
+    }
+
+    fn validate_loading(&self, file: &str) -> Result<()> {
+        let (l, s0) = (&self.loading, self.preparation.sigma0);
         for i in 0..2 {
             for j in 0..2 {
-                chk(&format!("loading.g0[{i}][{j}]"), l.g0[i][j], -10.0, 10.0, false)?;
-                chk(&format!("loading.stress[{i}][{j}]"), l.stress[i][j], -1e3 * p.sigma0, 1e3 * p.sigma0, false)?;
+                check_range(file, &format!("loading.g0[{i}][{j}]"), l.g0[i][j], -10.0, 10.0, false)?;
+                check_range(file, &format!("loading.stress[{i}][{j}]"), l.stress[i][j], -1e3 * s0, 1e3 * s0, false)?;
             }
         }
-        chk("loading.inertial_number", l.inertial_number, 0.0, 0.1, true)?;
-        chk("loading.alpha_end", l.alpha_end, 0.0, 100.0, true)?;
-        chk("loading.output_every", l.output_every, 0.0, l.alpha_end, true)?;
-        chk("loading.servo_gain", l.servo_gain, 0.0, 1.0, true)?;
-        chk("loading.servo_cap", l.servo_cap, 1.0, 1e6, false)?;
-        check_equilibrium(&l.equilibrium, "loading.equilibrium", file)?;
-        let t = &self.tangent;
-        if t.every > 1_000_000 {
-            return Err(Error::input(file, "tangent.every", t.every, "must be in [0, 1000000]"));
+        check_range(file, "loading.inertial_number", l.inertial_number, 0.0, 0.1, true)?;
+        check_range(file, "loading.alpha_end", l.alpha_end, 0.0, 100.0, true)?;
+        check_range(file, "loading.output_every", l.output_every, 0.0, l.alpha_end, true)?;
+        check_range(file, "loading.servo_gain", l.servo_gain, 0.0, 1.0, true)?;
+        check_range(file, "loading.servo_cap", l.servo_cap, 1.0, 1e6, false)?;
+        check_equilibrium(&l.equilibrium, "loading.equilibrium", file)
+    }
+
+    fn validate_tangent(&self, file: &str) -> Result<()> {
+        validate_tangent(&self.tangent, "tangent", file)?;
+        if self.tangent.every > 1_000_000 {
+            return Err(Error::input(file, "tangent.every", self.tangent.every, "must be in [0, 1000000]"));
         }
-        chk("tangent.df", t.df, 0.0, 1.0, false)?;
-        chk("tangent.eps", t.eps, 0.0, 0.1, true)?;
-        chk("tangent.inertial", t.inertial, 0.0, 0.1, true)?;
-        chk("tangent.unbalanced", t.unbalanced, 0.0, 1.0, true)?;
-        if t.bisect > 30 {
-            return Err(Error::input(file, "tangent.bisect", t.bisect, "must be in [0, 30]"));
+        if self.tangent.bisect > 30 {
+            return Err(Error::input(file, "tangent.bisect", self.tangent.bisect, "must be in [0, 30]"));
         }
-        if l.path == PathKind::ConstantArea {
-            let g = l.g0;
-            if g[0][1] != 0.0 || g[1][0] != 0.0 || g[1][1] != -g[0][0] {
-                return Err(Error::input(
-                    file,
-                    "loading.g0",
-                    format!("{g:?}"),
-                    "the constant_area path needs G0 = diag(g, -g)",
-                ));
+        Ok(())
+    }
+
+    /// The path's shape: the constant-area path's G0, F(α) invertible along a linear path, and
+    /// a strain-controlled rate.
+    fn validate_path_shape(&self, file: &str) -> Result<()> {
+        let l = &self.loading;
+        let g = l.g0;
+        match l.path {
+            PathKind::ConstantArea => {
+                if g[0][1] != 0.0 || g[1][0] != 0.0 || g[1][1] != -g[0][0] {
+                    return Err(Error::input(
+                        file,
+                        "loading.g0",
+                        format!("{g:?}"),
+                        "the constant_area path needs G0 = diag(g, -g)",
+                    ));
+                }
+                if l.alpha_end * g[0][0] <= -1.0 {
+                    return Err(Error::input_num(
+                        file,
+                        "loading.alpha_end",
+                        l.alpha_end,
+                        "lambda = 1 + alpha*G0_11 must stay > 0",
+                    ));
+                }
             }
-            if l.alpha_end * g[0][0] <= -1.0 {
-                return Err(Error::input(
-                    file,
-                    "loading.alpha_end",
-                    l.alpha_end,
-                    "lambda = 1 + alpha*G0_11 must stay > 0",
-                ));
-            }
-        }
-        if l.path == PathKind::Linear {
-            let g = Mat2::new(l.g0[0][0], l.g0[0][1], l.g0[1][0], l.g0[1][1]);
-            if let Some(k) =
-                (0..=100).find(|&k| (Mat2::identity() + g * (l.alpha_end * k as f64 / 100.0)).determinant() <= 0.0)
-            {
-                let a = l.alpha_end * k as f64 / 100.0;
-                return Err(Error::input(
-                    file,
-                    "loading.g0",
-                    format!("{:?}", l.g0),
-                    &format!("det F(alpha) <= 0 at alpha = {a}"),
-                ));
+            PathKind::Linear => {
+                let gm = Mat2::new(g[0][0], g[0][1], g[1][0], g[1][1]);
+                let det_at = |k: u32| (Mat2::identity() + gm * (l.alpha_end * f64::from(k) / 100.0)).determinant();
+                if let Some(k) = (0..=100).find(|&k| det_at(k) <= 0.0) {
+                    let a = l.alpha_end * f64::from(k) / 100.0;
+                    return Err(Error::input(
+                        file,
+                        "loading.g0",
+                        format!("{g:?}"),
+                        &format!("det F(alpha) <= 0 at alpha = {a}"),
+                    ));
+                }
             }
         }
         let spec = self.path_spec();
-        if !(crate::rev::path::strain_rate_per_alpha(&spec.g0, &spec.comps) > 0.0) {
+        if !(strain_rate_per_alpha(&spec.g0, &spec.comps) > 0.0) {
             return Err(Error::input(
                 file,
                 "loading.g0",
-                format!("{:?}", l.g0),
+                format!("{g:?}"),
                 "no strain-controlled component has a rate",
             ));
         }
@@ -233,11 +412,25 @@ impl Scene {
 
     /// The preparation recipe.
     pub fn recipe(&self) -> Recipe {
+        let (s, p) = (&self.sample, &self.preparation);
         Recipe {
-            sample: self.sample.clone(),
-            contact: self.contact.clone(),
-            preparation: self.preparation.clone(),
-            numerics: self.numerics.clone(),
+            gas: Gas {
+                n: s.n,
+                seed: s.seed,
+                radius_ratio: s.radius_ratio,
+                mean_diameter: s.mean_diameter,
+                density: s.density,
+                initial_solid_fraction: s.initial_solid_fraction,
+            },
+            law: self.contact.law(p.sigma0, self.contact.mu),
+            mu_prep: p.mu_prep,
+            sigma0: p.sigma0,
+            inertial: p.inertial,
+            servo_gain: p.servo_gain,
+            switch_fraction: p.switch_fraction,
+            equilibrium: p.equilibrium.clone(),
+            dt_factor: self.numerics.dt_factor,
+            skin: self.numerics.skin * s.mean_diameter,
             boundary: self.boundary,
         }
     }
@@ -269,10 +462,32 @@ impl Scene {
     }
 }
 
-fn check_equilibrium(e: &Equilibrium, at: &str, file: &str) -> Result<()> {
+/// The recipe that the bench, the criterion bench and the tests prepare quickly: the default
+/// scene's, `n` discs, seed `seed`, to a looser equilibrium (1e-2), since only the state's
+/// cost or its invariants matter there, not its precise equilibrium.
+pub fn loose_recipe(n: u32, seed: u64) -> Recipe {
+    let mut scene = Scene::default();
+    scene.sample.n = n;
+    scene.sample.seed = seed;
+    scene.preparation.equilibrium.unbalanced = 1e-2;
+    scene.preparation.equilibrium.stress = 1e-2;
+    scene.recipe()
+}
+
+/// Checks the numbers of a tangent section at `at` (its `every` and `bisect` are checked by
+/// the caller that uses them).
+pub fn validate_tangent(t: &TangentSpec, at: &str, file: &str) -> Result<()> {
+    check_range(file, &format!("{at}.df"), t.df, 0.0, 1.0, false)?;
+    check_range(file, &format!("{at}.eps"), t.eps, 0.0, 0.1, true)?;
+    check_range(file, &format!("{at}.inertial"), t.inertial, 0.0, 0.1, true)?;
+    check_range(file, &format!("{at}.unbalanced"), t.unbalanced, 0.0, 1.0, true)
+}
+
+/// Checks an equilibrium criterion at `at`.
+pub fn check_equilibrium(e: &Equilibrium, at: &str, file: &str) -> Result<()> {
     for (f, v) in [("unbalanced", e.unbalanced), ("stress", e.stress)] {
         if !(v.is_finite() && v > 0.0 && v <= 1.0) {
-            return Err(Error::input(file, &format!("{at}.{f}"), v, "must be finite and in (0, 1]"));
+            return Err(Error::input_num(file, &format!("{at}.{f}"), v, "must be finite and in (0, 1]"));
         }
     }
     if !(1..=10_000_000).contains(&e.check_every) {

@@ -13,7 +13,7 @@ pub fn to_json(sim: &Simulation) -> Result<String> {
 pub fn from_json(text: &str) -> Result<Simulation> {
     let mut sim: Simulation =
         serde_json::from_str(text).map_err(|e| Error::input("(snapshot)", "state", "", &e.to_string()))?;
-    sim.restore_workspace();
+    sim.after_load();
     Ok(sim)
 }
 
@@ -26,6 +26,6 @@ pub fn to_bytes(sim: &Simulation) -> Result<Vec<u8>> {
 pub fn from_bytes(bytes: &[u8]) -> Result<Simulation> {
     let mut sim: Simulation =
         bincode::deserialize(bytes).map_err(|e| Error::input("(snapshot)", "state", "", &e.to_string()))?;
-    sim.restore_workspace();
+    sim.after_load();
     Ok(sim)
 }

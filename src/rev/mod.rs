@@ -1,9 +1,9 @@
-//! The REV as a material point: loading paths and scene runs; the tangent, the acoustic
-//! tensor and the `Material` interface build on these.
+//! The REV as a material point: driving and relaxing it ([`drive`]), the paper's tangent
+//! ([`tangent`]), loading paths with outputs ([`path`]), the onset of det Q ≤ 0 ([`onset`]),
+//! and the REV behind the `Material` interface ([`material`]).
 
-pub mod bench;
-pub mod ensemble;
+pub mod drive;
 pub mod material;
+pub mod onset;
 pub mod path;
-pub mod run;
 pub mod tangent;

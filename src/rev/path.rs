@@ -1,14 +1,15 @@
 //! Loading paths `F(α) = F_start + α·G0` at a controlled inertial number, with any mix of
-//! strain- and stress-controlled components of F.
+//! strain- and stress-controlled components of F, and their output rows.
 
 use crate::dem::cell::{Comp, Control, PathKind};
+use crate::dem::equilibrium::Equilibrium;
 use crate::dem::measure::{measure, Measure};
-use crate::dem::prepare::{equilibrate, Equilibrium};
-use crate::dem::Simulation;
+use crate::dem::{Simulation, Workspace};
 use crate::error::{Error, Result};
 use crate::math::Mat2;
-use crate::rev::tangent::{tangent_on_path, TangentRow, TangentSpec};
-use indicatif::ProgressBar;
+use crate::progress::Progress;
+use crate::rev::drive::{inertial_time, relax, strain_rate_per_alpha};
+use crate::rev::tangent::{perturbation_tangent, TangentKind, TangentRow, TangentSpec};
 use serde::{Deserialize, Serialize};
 
 /// A loading path.
@@ -36,22 +37,6 @@ pub struct PathSpec {
     pub tangent: TangentSpec,
 }
 
-/// The strain rate that α̇ = 1 produces: the largest |eigenvalue| of sym(G0) over the
-/// strain-controlled components.
-pub fn strain_rate_per_alpha(g0: &Mat2, comps: &[Comp; 4]) -> f64 {
-    let mut g = *g0;
-    for (c, comp) in comps.iter().enumerate() {
-        if matches!(comp, Comp::Stress(_)) {
-            g[(c / 2, c % 2)] = 0.0;
-        }
-    }
-    let s = (g + g.transpose()) * 0.5;
-    let (a, b, d) = (s[(0, 0)], s[(0, 1)], s[(1, 1)]);
-    let mean = 0.5 * (a + d);
-    let r = (0.25 * (a - d) * (a - d) + b * b).sqrt();
-    (mean + r).abs().max((mean - r).abs())
-}
-
 /// Step counts of a path: total steps, steps between outputs, and the adjusted α̇.
 pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> {
     let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
@@ -60,8 +45,7 @@ pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> 
             "the path has no strain-controlled rate: G0 vanishes on its strain components".into(),
         ));
     }
-    let t_ref = (sim.particles.mean_mass() / spec.sigma0).sqrt();
-    let alpha_rate = spec.inertial / t_ref / per_alpha;
+    let alpha_rate = spec.inertial / inertial_time(sim, spec.sigma0) / per_alpha;
     let steps = (spec.alpha_end / (alpha_rate * sim.dt)).ceil();
     if !(steps.is_finite() && steps <= 1e12) {
         return Err(Error::Runtime(format!("the path needs {steps:e} steps")));
@@ -84,49 +68,71 @@ pub struct PathCursor {
     pub alpha_end: f64,
 }
 
+impl PathCursor {
+    /// The path parameter after step `k`: `α_end·k/steps`, exactly `α_end` at the last step.
+    #[inline]
+    pub fn alpha_at(&self, k: u64) -> f64 {
+        if k == self.steps {
+            self.alpha_end
+        } else {
+            self.alpha_end * (k as f64 / self.steps as f64)
+        }
+    }
+}
+
 /// Sets the cell control for the path from the current state (F_start = current F).
 pub fn start_path(sim: &mut Simulation, spec: &PathSpec) -> Result<PathCursor> {
     let (steps, every, alpha_rate) = path_steps(sim, spec)?;
     let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
-    let mut c = Control::hold(sim.cell.f);
-    c.g0 = spec.g0;
-    c.kind = spec.kind;
-    c.comps = spec.comps;
-    c.alpha_rate = alpha_rate;
-    c.gain = spec.servo_gain;
-    c.max_rate = spec.servo_cap * alpha_rate * per_alpha;
+    let c = Control::hold(sim.cell.f).along(spec.g0, spec.kind, alpha_rate).with_comps(
+        spec.comps,
+        spec.servo_gain,
+        spec.servo_cap * alpha_rate * per_alpha,
+    );
     sim.set_control(c);
     Ok(PathCursor { k: 0, steps, every, alpha_end: spec.alpha_end })
 }
 
-/// Brings the REV to equilibrium with the strain-controlled components of F held (the stress
-/// servo keeps acting on the others). Returns the steps taken.
-pub fn relax(sim: &mut Simulation, eq: &Equilibrium, sigma0: f64) -> Result<u64> {
-    let rate = sim.control.alpha_rate;
-    sim.control.alpha_rate = 0.0;
-    sim.refresh_rates();
-    let n = equilibrate(sim, eq, sigma0, None);
-    sim.control.alpha_rate = rate;
-    sim.refresh_rates();
-    n
+/// The tangent at the current state of a path run, on a copy: the path itself is untouched.
+/// Perturbation kind: relax the copy (F held), main step δf·Δα·dF/dα over `every` output
+/// intervals, then the perturbations.
+pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec) -> Result<TangentRow> {
+    let t = &spec.tangent;
+    Ok(match t.kind {
+        TangentKind::ContactStiffness => {
+            TangentRow::new(sim.contact_stiffness(t.sliding), f64::NAN, f64::NAN, Vec::new())
+        }
+        TangentKind::Perturbation => {
+            let eq = t.run_equilibrium(&spec.equilibrium);
+            let mut base = sim.clone();
+            relax(&mut base, &mut Workspace::default(), &eq, spec.sigma0)?;
+            let (_, dfda) = base.control.path(base.control.alpha);
+            let increment =
+                Control::strain_part(&base.control.comps, &(dfda * (spec.output_every * f64::from(t.every.max(1)))));
+            let d = perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, true)?;
+            TangentRow::new(d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main)
+        }
+    })
 }
 
-/// Output callback: the state, its measurements, the tangent when one is due, and the cursor
-/// just after the output.
-pub type OnRow<'a> = dyn FnMut(&Simulation, &Measure, Option<&TangentRow>, &PathCursor) -> Result<()> + 'a;
-
 /// Measurements of an output row, and the tangent when row `row` is due for one (every
-/// `tangent.every`-th row, the initial one included).
-/// A tangent whose runs do not reach equilibrium within `max_steps` is reported as NaN (and
-/// on stderr) rather than ending the path: the path itself is not affected by it.
-pub fn output_row(sim: &Simulation, spec: &PathSpec, row: u64) -> Result<(Measure, Option<TangentRow>)> {
+/// `tangent.every`-th row, the initial one included). A tangent whose runs fail in a way that
+/// does not concern the path (they did not settle within `max_steps`, or blew up) is a NaN
+/// row with its reason, reported through `progress`; the path goes on.
+pub fn output_row(
+    sim: &Simulation,
+    spec: &PathSpec,
+    row: u64,
+    progress: &dyn Progress,
+) -> Result<(Measure, Option<TangentRow>)> {
     let every = u64::from(spec.tangent.every);
     let t = if every > 0 && row.is_multiple_of(every) {
-        Some(match tangent_on_path(sim, spec, &spec.tangent) {
+        Some(match tangent_on_path(sim, spec) {
             Ok(t) => t,
-            Err(crate::Error::Runtime(e)) => {
-                eprintln!("femxdem: tangent at alpha = {} failed, written as NaN: {e}", sim.control.alpha);
-                TangentRow::failed()
+            Err(e) if e.is_recoverable() || matches!(e, Error::Runtime(_)) => {
+                let why = format!("tangent at alpha = {} failed, written as NaN: {e}", sim.control.alpha);
+                progress.warn(&why);
+                TangentRow::failed(why)
             }
             Err(e) => return Err(e),
         })
@@ -136,32 +142,32 @@ pub fn output_row(sim: &Simulation, spec: &PathSpec, row: u64) -> Result<(Measur
     Ok((measure(sim), t))
 }
 
+/// Output callback: the state, its measurements, the tangent when one is due, and the cursor
+/// just after the output.
+pub type OnRow<'a> = dyn FnMut(&Simulation, &Measure, Option<&TangentRow>, &PathCursor) -> Result<()> + 'a;
+
 /// Advances a started path to its end; `on_row` receives every output, the last one at
 /// α = α_end exactly. A cursor restored with its state continues bit for bit.
 pub fn advance_path(
     sim: &mut Simulation,
+    ws: &mut Workspace,
     spec: &PathSpec,
     cur: &mut PathCursor,
     on_row: &mut OnRow,
-    bar: Option<&ProgressBar>,
+    progress: &dyn Progress,
 ) -> Result<()> {
-    if let Some(b) = bar {
-        b.set_length(cur.steps);
-    }
+    progress.set_length(cur.steps);
     while cur.k < cur.steps {
         cur.k += 1;
         let k = cur.k;
-        let alpha = if k == cur.steps { cur.alpha_end } else { cur.alpha_end * (k as f64 / cur.steps as f64) };
-        sim.step_to(alpha)?;
+        sim.step_to(ws, cur.alpha_at(k))?;
         if k.is_multiple_of(cur.every) || k == cur.steps {
             if spec.relax_at_output {
-                relax(sim, &spec.equilibrium, spec.sigma0)?;
+                relax(sim, ws, &spec.equilibrium, spec.sigma0)?;
             }
-            let (m, t) = output_row(sim, spec, k / cur.every)?;
+            let (m, t) = output_row(sim, spec, k / cur.every, progress)?;
             on_row(sim, &m, t.as_ref(), cur)?;
-            if let Some(b) = bar {
-                b.set_position(k);
-            }
+            progress.set_position(k);
         }
     }
     Ok(())
@@ -169,18 +175,23 @@ pub fn advance_path(
 
 /// Advances a copy of a path run from step `from` to step `to` of cursor `cur`'s schedule
 /// (no outputs, no relaxation).
-pub fn advance_steps(sim: &mut Simulation, cur: &PathCursor, from: u64, to: u64) -> Result<()> {
+pub fn advance_steps(sim: &mut Simulation, ws: &mut Workspace, cur: &PathCursor, from: u64, to: u64) -> Result<()> {
     for k in from + 1..=to {
-        let alpha = if k == cur.steps { cur.alpha_end } else { cur.alpha_end * (k as f64 / cur.steps as f64) };
-        sim.step_to(alpha)?;
+        sim.step_to(ws, cur.alpha_at(k))?;
     }
     Ok(())
 }
 
 /// Runs the whole path from the current state, the initial state included as the first row.
-pub fn run_path(sim: &mut Simulation, spec: &PathSpec, on_row: &mut OnRow, bar: Option<&ProgressBar>) -> Result<()> {
+pub fn run_path(
+    sim: &mut Simulation,
+    ws: &mut Workspace,
+    spec: &PathSpec,
+    on_row: &mut OnRow,
+    progress: &dyn Progress,
+) -> Result<()> {
     let mut cur = start_path(sim, spec)?;
-    let (m, t) = output_row(sim, spec, 0)?;
+    let (m, t) = output_row(sim, spec, 0, progress)?;
     on_row(sim, &m, t.as_ref(), &cur)?;
-    advance_path(sim, spec, &mut cur, on_row, bar)
+    advance_path(sim, ws, spec, &mut cur, on_row, progress)
 }

@@ -1,37 +1,48 @@
-//! Tangent evaluations along a path: the paper's perturbation tangent (Eqs. 10–11) or the
-//! uniform-strain contact-stiffness operator (Kruyt; YADE's getStressAndTangent), then the
-//! acoustic tensor and the minimum of det Q over directions.
+//! The REV's tangent: the paper's perturbation protocol (Eqs. 10–11) — a main step `δf·ΔF`
+//! along the increment, then four perturbations `ε·Δ^{kL}` from its end state, each relaxed,
+//! `B_iJkL = (P_iJ(main + εΔ^{kL}) − P_iJ(main))/ε` (or the central difference) — or the
+//! uniform-strain contact-stiffness operator; then min det Q over directions.
 
-use crate::dem::cell::Comp;
-pub use crate::dem::measure::{contact_stiffness, Sliding};
-use crate::dem::prepare::Equilibrium;
-use crate::dem::Simulation;
+use crate::dem::equilibrium::Equilibrium;
+use crate::dem::measure::{fluctuations, mean_square};
+use crate::dem::{Simulation, Sliding, Workspace};
 use crate::error::Result;
 use crate::material::min_det_q;
-use crate::math::{Tensor4, Vec2};
-use crate::rev::material::{tangent, RevSettings, Scheme, TangentSettings};
-use crate::rev::path::{relax, PathSpec};
+use crate::math::{idx4, Mat2, Tensor4, Vec2};
+use crate::rev::drive::{piola_of, settle};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Finite-difference scheme of the perturbation tangent.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheme {
+    #[default]
+    Forward,
+    Central,
+}
 
 /// Which tangent.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum TangentKind {
-    /// The paper's: main step δf·Δα along the path, then 4 (or 8) relaxed perturbations ε·Δ^{kL}.
+    /// The paper's: main step δf·ΔF, then 4 (or 8) relaxed perturbations ε·Δ^{kL}.
     #[default]
     Perturbation,
     /// `(1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`, no relaxation, no pre-stress terms.
     ContactStiffness,
 }
 
-/// Scene section `"tangent"`.
+/// How a tangent is computed (the scene section `"tangent"`, and the tangent of an REV
+/// material point). `every` and `bisect` schedule tangents along a path; a material point
+/// ignores them.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct TangentSpec {
-    /// A tangent at every `every`-th output row (0: none).
+    /// A tangent at every `every`-th output row of a path (0: none).
     pub every: u32,
     pub kind: TangentKind,
-    /// Main-step fraction δf of the output interval Δα.
+    /// Main-step fraction δf of the increment ΔF (0 skips the main step).
     pub df: f64,
     /// Perturbation ε.
     pub eps: f64,
@@ -39,7 +50,7 @@ pub struct TangentSpec {
     /// Inertial number of the main step and the perturbations.
     pub inertial: f64,
     pub sliding: Sliding,
-    /// Equilibrium of the tangent's runs: unbalanced force and torque ratios ≤ this (the
+    /// Equilibrium of the perturbation runs: unbalanced force and torque ratios ≤ this (the
     /// response to ε must stand above the residual noise, so it is stricter than on the path).
     pub unbalanced: f64,
     /// Bisection steps that locate the onset (first α with min det Q ≤ 0) between the two
@@ -49,14 +60,13 @@ pub struct TangentSpec {
 
 impl Default for TangentSpec {
     fn default() -> Self {
-        let t = TangentSettings::default();
         TangentSpec {
             every: 0,
             kind: TangentKind::Perturbation,
-            df: t.df,
-            eps: t.eps,
-            scheme: t.scheme,
-            inertial: t.inertial,
+            df: 0.1,
+            eps: 2e-6,
+            scheme: Scheme::Forward,
+            inertial: 1e-4,
             sliding: Sliding::KeepKt,
             unbalanced: 1e-4,
             bisect: 0,
@@ -64,7 +74,83 @@ impl Default for TangentSpec {
     }
 }
 
-/// One tangent evaluation.
+impl TangentSpec {
+    /// The equilibrium criterion of the perturbation runs: `base` with this spec's unbalanced.
+    pub fn run_equilibrium(&self, base: &Equilibrium) -> Equilibrium {
+        Equilibrium { unbalanced: self.unbalanced, ..base.clone() }
+    }
+}
+
+/// What the paper's tangent protocol yields.
+#[derive(Clone, Debug)]
+pub struct TangentDetail {
+    /// P at the end of the main step, and the tangent.
+    pub p_main: Mat2,
+    pub b: Tensor4,
+    /// Displacement fluctuations of the main step (base → main end; zero without a main step)
+    /// and their mean square, and the mean over the perturbation runs of ⟨δ²⟩ (main end →
+    /// perturbed end).
+    pub fluct_main: Vec<Vec2>,
+    pub fluct_main_ms: f64,
+    pub fluct_pert_ms: f64,
+}
+
+/// The paper's tangent from an equilibrium state `base` whose last increment was `increment`
+/// (ΔF; zero skips the main step). Every run relaxes to `eq`. The perturbations run in
+/// parallel when `parallel` (collected in order: the result does not depend on the thread
+/// count either way).
+pub fn perturbation_tangent(
+    base: &Simulation,
+    increment: &Mat2,
+    t: &TangentSpec,
+    eq: &Equilibrium,
+    sigma0: f64,
+    parallel: bool,
+) -> Result<TangentDetail> {
+    let mut main = base.clone();
+    let mut ws = Workspace::default();
+    let p_main = if t.df > 0.0 && increment.norm() > 0.0 {
+        let target = main.cell.f + increment * t.df;
+        settle(&mut main, &mut ws, &target, t.inertial, eq, sigma0)?
+    } else {
+        piola_of(&main)
+    };
+    let fluct_main = fluctuations(base, &main);
+    let signs: &[f64] = match t.scheme {
+        Scheme::Forward => &[1.0],
+        Scheme::Central => &[1.0, -1.0],
+    };
+    let runs: Vec<(usize, f64)> = (0..4).flat_map(|c| signs.iter().map(move |&sg| (c, sg))).collect();
+    let run = |ws: &mut Workspace, &(c, sg): &(usize, f64)| -> Result<(Mat2, f64)> {
+        let mut sim = main.clone();
+        let mut target = sim.cell.f;
+        target[(c / 2, c % 2)] += sg * t.eps;
+        let p = settle(&mut sim, ws, &target, t.inertial, eq, sigma0)?;
+        Ok((p, mean_square(&fluctuations(&main, &sim))))
+    };
+    let answers: Vec<(Mat2, f64)> = if parallel {
+        runs.par_iter().map_init(Workspace::default, run).collect::<Result<Vec<_>>>()?
+    } else {
+        runs.iter().map(|r| run(&mut ws, r)).collect::<Result<Vec<_>>>()?
+    };
+    let mut b = [0.0; 16];
+    for (c, _) in runs.iter().enumerate().filter(|(_, r)| r.1 > 0.0) {
+        let kl = runs[c].0;
+        let dp = match t.scheme {
+            Scheme::Forward => (answers[c].0 - p_main) / t.eps,
+            Scheme::Central => (answers[c].0 - answers[c + 1].0) / (2.0 * t.eps),
+        };
+        for i in 0..2 {
+            for jj in 0..2 {
+                b[idx4(i, jj, kl / 2, kl % 2)] = dp[(i, jj)];
+            }
+        }
+    }
+    let fluct_pert_ms = answers.iter().map(|a| a.1).sum::<f64>() / answers.len() as f64;
+    Ok(TangentDetail { p_main, b, fluct_main_ms: mean_square(&fluct_main), fluct_main, fluct_pert_ms })
+}
+
+/// One tangent evaluation as a path reports it.
 #[derive(Clone, Debug)]
 pub struct TangentRow {
     pub b: Tensor4,
@@ -75,11 +161,18 @@ pub struct TangentRow {
     pub fluct_pert: f64,
     /// The main step's fluctuation field (perturbation kind), for maps.
     pub field: Vec<Vec2>,
+    /// Why the evaluation failed, when it did (the row is then NaN).
+    pub failure: Option<String>,
 }
 
 impl TangentRow {
+    /// The row of a tangent `b` with its min det Q.
+    pub fn new(b: Tensor4, fluct_main: f64, fluct_pert: f64, field: Vec<Vec2>) -> Self {
+        let (detq_min, theta_crit) = min_det_q(&b);
+        TangentRow { b, detq_min, theta_crit, fluct_main, fluct_pert, field, failure: None }
+    }
     /// The row of a tangent evaluation that failed (NaN everywhere).
-    pub fn failed() -> Self {
+    pub fn failed(why: String) -> Self {
         TangentRow {
             b: [f64::NAN; 16],
             detq_min: f64::NAN,
@@ -87,109 +180,7 @@ impl TangentRow {
             fluct_main: f64::NAN,
             fluct_pert: f64::NAN,
             field: Vec::new(),
+            failure: Some(why),
         }
-    }
-}
-
-/// The tangent at the current state of a path run, on a copy: the path itself is untouched.
-/// Perturbation kind: relax the copy (F held), main step δf·Δα·dF/dα, then the perturbations.
-pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec, t: &TangentSpec) -> Result<TangentRow> {
-    let (b, fm, fp, field) = match t.kind {
-        TangentKind::ContactStiffness => (contact_stiffness(sim, t.sliding), f64::NAN, f64::NAN, Vec::new()),
-        TangentKind::Perturbation => {
-            let eq = Equilibrium { unbalanced: t.unbalanced, ..spec.equilibrium.clone() };
-            let mut base = sim.clone();
-            relax(&mut base, &eq, spec.sigma0)?;
-            let (_, dfda) = base.control.path(base.control.alpha);
-            let mut increment = dfda * (spec.output_every * f64::from(t.every.max(1)));
-            for (c, comp) in base.control.comps.iter().enumerate() {
-                if matches!(comp, Comp::Stress(_)) {
-                    increment[(c / 2, c % 2)] = 0.0;
-                }
-            }
-            let settings = RevSettings {
-                sigma0: spec.sigma0,
-                inertial: t.inertial,
-                equilibrium: eq,
-                tangent: TangentSettings { df: t.df, eps: t.eps, scheme: t.scheme, inertial: t.inertial },
-            };
-            let d = tangent(&base, &increment, &settings)?;
-            (d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main)
-        }
-    };
-    let (detq_min, theta_crit) = min_det_q(&b);
-    Ok(TangentRow { b, detq_min, theta_crit, fluct_main: fm, fluct_pert: fp, field })
-}
-
-/// The onset of loss of ellipticity along a path: min det Q > 0 at `alpha_lo`, ≤ 0 at
-/// `alpha_hi` (equal when the first tangent is already non-elliptic).
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct Onset {
-    pub alpha_lo: f64,
-    pub alpha_hi: f64,
-    pub detq_lo: f64,
-    pub detq_hi: f64,
-    pub bisections: u32,
-}
-
-/// Watches the tangent rows of a run and locates the onset, by bisection on copies of the last
-/// elliptic state when the scene asks for it. The run itself is not touched.
-#[derive(Default)]
-pub struct OnsetTracker {
-    prev: Option<(Simulation, crate::rev::path::PathCursor, f64)>,
-    pub onset: Option<Onset>,
-}
-
-impl OnsetTracker {
-    pub fn observe(
-        &mut self,
-        sim: &Simulation,
-        cur: &crate::rev::path::PathCursor,
-        t: &TangentRow,
-        spec: &PathSpec,
-    ) -> Result<()> {
-        if self.onset.is_some() || t.detq_min.is_nan() {
-            return Ok(());
-        }
-        let alpha = sim.control.alpha;
-        if t.detq_min > 0.0 {
-            self.prev = Some((sim.clone(), *cur, t.detq_min));
-            return Ok(());
-        }
-        let Some((mut lo_state, lo_cur, mut lo_detq)) = self.prev.take() else {
-            self.onset = Some(Onset {
-                alpha_lo: alpha,
-                alpha_hi: alpha,
-                detq_lo: t.detq_min,
-                detq_hi: t.detq_min,
-                bisections: 0,
-            });
-            return Ok(());
-        };
-        let (mut lo_k, mut hi_k, mut hi_detq) = (lo_cur.k, cur.k, t.detq_min);
-        let mut done = 0;
-        for _ in 0..spec.tangent.bisect {
-            if hi_k - lo_k <= 1 {
-                break;
-            }
-            let mid = (lo_k + hi_k) / 2;
-            let mut s = lo_state.clone();
-            crate::rev::path::advance_steps(&mut s, cur, lo_k, mid)?;
-            let tm = tangent_on_path(&s, spec, &spec.tangent)?;
-            done += 1;
-            if tm.detq_min > 0.0 {
-                lo_k = mid;
-                lo_detq = tm.detq_min;
-                lo_state = s;
-            } else {
-                hi_k = mid;
-                hi_detq = tm.detq_min;
-            }
-        }
-        let a = |k: u64| cur.alpha_end * (k as f64 / cur.steps as f64);
-        self.onset =
-            Some(Onset { alpha_lo: a(lo_k), alpha_hi: a(hi_k), detq_lo: lo_detq, detq_hi: hi_detq, bisections: done });
-        Ok(())
     }
 }

@@ -26,13 +26,9 @@ pub fn lab(sim: &Simulation, i: usize) -> (Vec2, Vec2) {
 
 /// A prepared dense 2D packing of `n` discs (default scene parameters, fixed seed).
 pub fn dense(n: u32, seed: u64) -> Simulation {
-    use femxdem::dem::prepare::*;
-    let sample = SampleSpec { n, seed, ..SampleSpec::default() };
-    let prep = PrepSpec {
-        equilibrium: Equilibrium { unbalanced: 1e-3, stress: 1e-2, ..Equilibrium::default() },
-        ..PrepSpec::default()
-    };
-    prepare(&Recipe { sample, preparation: prep, ..Recipe::default() }, None).expect("preparation").0
+    let mut r = femxdem::io::scene::loose_recipe(n, seed);
+    r.equilibrium.unbalanced = 1e-3;
+    femxdem::dem::prepare::prepare(&r, &femxdem::progress::Silent).expect("preparation").0
 }
 
 /// Equal discs of radius `r` on a triangular lattice of spacing `a` (bonds at 0°, 60°, 120°),
@@ -77,12 +73,8 @@ pub fn exact_increment(e: &Mat2, kn: f64, kt: f64, a: f64, f0: f64) -> Mat2 {
 
 /// A prepared dense packing of `n` discs in a box of rigid frictionless walls.
 pub fn dense_walls(n: u32, seed: u64) -> Simulation {
-    use femxdem::dem::prepare::*;
-    let sample = SampleSpec { n, seed, ..SampleSpec::default() };
-    let prep = PrepSpec {
-        equilibrium: Equilibrium { unbalanced: 1e-3, stress: 1e-2, ..Equilibrium::default() },
-        ..PrepSpec::default()
-    };
-    let boundary = femxdem::dem::Boundary::Walls { mu: 0.0 };
-    prepare(&Recipe { sample, preparation: prep, boundary, ..Recipe::default() }, None).expect("preparation").0
+    let mut r = femxdem::io::scene::loose_recipe(n, seed);
+    r.equilibrium.unbalanced = 1e-3;
+    r.boundary = femxdem::dem::Boundary::Walls { mu: 0.0 };
+    femxdem::dem::prepare::prepare(&r, &femxdem::progress::Silent).expect("preparation").0
 }

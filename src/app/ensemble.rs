@@ -2,15 +2,14 @@
 //! each with its own seed derived from the scene's, aggregated in a fixed order so that the
 //! output is bitwise identical whatever the thread count.
 
+use crate::app::run::{run_scene_from, RunOptions};
 use crate::dem::prepare::prepare;
 use crate::dem::Boundary;
 use crate::error::{Error, Result};
 use crate::io::csv::{fmt, read_columns};
 use crate::io::scene::Scene;
-use crate::rev::run::{run_scene_from, RunOptions};
-use indicatif::ProgressBar;
+use crate::progress::{Progress, Silent};
 use rayon::prelude::*;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -22,7 +21,9 @@ pub struct EnsembleSpec {
     pub boundary: Boundary,
     /// Inertial numbers of the path (None: the scene's, and no `inertial` column).
     pub inertial: Option<Vec<f64>>,
-    /// Reuse samples whose run already finished (their `final.json` exists).
+    /// Reuse samples whose run already finished (their `final.json` exists and their
+    /// `scene.json` is the scene they would be run with now), and continue interrupted ones
+    /// from their checkpoints.
     pub resume: bool,
 }
 
@@ -33,13 +34,6 @@ pub fn sample_seed(base: u64, n: u32, k: u32) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
-}
-
-pub fn boundary_name(b: Boundary) -> &'static str {
-    match b {
-        Boundary::Periodic => "periodic",
-        Boundary::Walls { .. } => "walls",
-    }
 }
 
 /// Folder of one sample's path.
@@ -62,12 +56,45 @@ pub struct SampleResult {
     pub seconds: f64,
 }
 
-fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Result<Vec<SampleResult>> {
+/// The scene of sample `k` of size `n`: its own seed, the ensemble's boundary, no packing.
+fn sample_scene(scene: &Scene, spec: &EnsembleSpec, n: u32, k: u32, inertial: Option<f64>) -> Scene {
     let mut sc = scene.clone();
     sc.sample.n = n;
     sc.sample.seed = sample_seed(scene.sample.seed, n, k);
     sc.boundary = spec.boundary;
     sc.packing = None;
+    if let Some(i) = inertial {
+        sc.loading.inertial_number = i;
+    }
+    sc
+}
+
+/// Whether a finished sample in `dir` can be reused for `scene`: it must have been run with
+/// exactly that scene (an input error names the first field that differs).
+fn finished_for(dir: &Path, scene: &Scene) -> Result<bool> {
+    if !dir.join("final.json").is_file() {
+        return Ok(false);
+    }
+    let f = dir.join("scene.json");
+    let name = f.display().to_string();
+    let old: Scene = match crate::io::json::read(&f, "scene") {
+        Ok(s) => s,
+        Err(_) => return Ok(false),
+    };
+    if &old == scene {
+        return Ok(true);
+    }
+    let (a, b) = (serde_json::to_value(&old).unwrap_or_default(), serde_json::to_value(scene).unwrap_or_default());
+    let field = crate::io::json::first_difference(&a, &b).unwrap_or_else(|| "(scene)".into());
+    Err(Error::input(
+        &name,
+        &field,
+        "",
+        "this sample was run with a different scene; resume into a new --out folder, or run without --resume to replace it",
+    ))
+}
+
+fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Result<Vec<SampleResult>> {
     let levels: Vec<Option<f64>> = match &spec.inertial {
         Some(v) => v.iter().map(|&i| Some(i)).collect(),
         None => vec![None],
@@ -76,26 +103,26 @@ fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Re
     let mut results = Vec::new();
     for i in levels {
         let dir = sample_dir(out, i, n, k);
-        let mut sci = sc.clone();
-        if let Some(i) = i {
-            sci.loading.inertial_number = i;
-        }
+        let sci = sample_scene(scene, spec, n, k, i);
         let t0 = Instant::now();
         let timing = dir.join("seconds.txt");
-        let reused = spec.resume && dir.join("final.json").is_file();
+        let reused = spec.resume && finished_for(&dir, &sci)?;
         if !reused {
+            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+            let text = serde_json::to_string_pretty(&sci).unwrap_or_default();
+            crate::io::atomic::write(&dir.join("scene.json"), text.as_bytes())?;
             let (sim, rep) = match &prepared {
                 Some(p) => p.clone(),
                 None => {
-                    let p = prepare(&sci.recipe(), None)?;
+                    let p = prepare(&sci.recipe(), &Silent)?;
                     prepared = Some(p.clone());
                     p
                 }
             };
-            // An interrupted sample continues from its checkpoint.
+            // An interrupted sample continues from its checkpoint (which checks the scene).
             let opts = RunOptions { resume: spec.resume, ..RunOptions::default() };
-            run_scene_from(&sci, Some((sim, Some(rep))), &dir, opts, None).map_err(|e| {
-                Error::Runtime(format!("sample N{n}/s{k}{}: {e}", i.map(|i| format!(" I={i:e}")).unwrap_or_default()))
+            run_scene_from(&sci, Some((sim, Some(rep))), &dir, opts, &Silent).map_err(|e| {
+                e.context(&format!("sample N{n}/s{k}{}", i.map(|i| format!(" I={i:e}")).unwrap_or_default()))
             })?;
         }
         // Wall time of the run (kept beside it, so that a resumed study still reports it).
@@ -103,7 +130,7 @@ fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Re
             std::fs::read_to_string(&timing).ok().and_then(|t| t.trim().parse().ok()).unwrap_or(f64::NAN)
         } else {
             let s = t0.elapsed().as_secs_f64();
-            std::fs::write(&timing, format!("{s}\n")).map_err(|e| Error::io(&timing, e))?;
+            crate::io::atomic::write(&timing, format!("{s}\n").as_bytes())?;
             s
         };
         let cols = read_columns(&dir.join("path.csv"), &["alpha", "q_over_p", "p"])?;
@@ -118,6 +145,16 @@ fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Re
         });
     }
     Ok(results)
+}
+
+/// Refuses a list that names a value twice (two jobs would run into one folder at once).
+fn check_unique<T: PartialEq + std::fmt::Display>(v: &[T], flag: &str) -> Result<()> {
+    for (k, x) in v.iter().enumerate() {
+        if v[..k].contains(x) {
+            return Err(Error::input("(command line)", flag, x, "is listed twice"));
+        }
+    }
+    Ok(())
 }
 
 /// Mean and sample standard deviation (n − 1), summed in a fixed order.
@@ -135,22 +172,22 @@ pub fn run_ensemble(
     scene: &Scene,
     spec: &EnsembleSpec,
     out: &Path,
-    bar: Option<&ProgressBar>,
+    progress: &dyn Progress,
 ) -> Result<Vec<SampleResult>> {
+    check_unique(&spec.sizes, "--sizes")?;
+    if let Some(v) = &spec.inertial {
+        check_unique(v, "--inertial")?;
+    }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     // Largest first, so that two threads finish together.
     let mut jobs: Vec<(u32, u32)> = spec.sizes.iter().flat_map(|&n| (0..spec.samples).map(move |k| (n, k))).collect();
     jobs.sort_by_key(|&(n, k)| (std::cmp::Reverse(n), k));
-    if let Some(b) = bar {
-        b.set_length(jobs.len() as u64);
-    }
+    progress.set_length(jobs.len() as u64);
     let outcome: Vec<Result<Vec<SampleResult>>> = jobs
         .par_iter()
         .map(|&(n, k)| {
             let r = run_job(scene, spec, out, n, k);
-            if let Some(b) = bar {
-                b.inc(1);
-            }
+            progress.inc(1);
             r
         })
         .collect();
@@ -159,6 +196,8 @@ pub fn run_ensemble(
     for r in outcome {
         match r {
             Ok(v) => all.extend(v),
+            // A scene that contradicts a finished sample is the user's input: say so first.
+            Err(e @ Error::Input { .. }) => return Err(e),
             Err(e) => failures.push(e.to_string()),
         }
     }
@@ -172,7 +211,7 @@ pub fn run_ensemble(
 }
 
 fn write_tables(spec: &EnsembleSpec, out: &Path, all: &[SampleResult]) -> Result<()> {
-    let bname = boundary_name(spec.boundary);
+    let bname = spec.boundary.name();
     let levels: Vec<Option<f64>> = match &spec.inertial {
         Some(v) => v.iter().map(|&i| Some(i)).collect(),
         None => vec![None],
@@ -232,10 +271,6 @@ fn write_tables(spec: &EnsembleSpec, out: &Path, all: &[SampleResult]) -> Result
             ));
         }
     }
-    let write = |p: &Path, s: &str| -> Result<()> {
-        let mut f = std::fs::File::create(p).map_err(|e| Error::io(p, e))?;
-        f.write_all(s.as_bytes()).map_err(|e| Error::io(p, e))
-    };
-    write(&path, &t)?;
-    write(&spath, &st)
+    crate::io::atomic::write(&path, t.as_bytes())?;
+    crate::io::atomic::write(&spath, st.as_bytes())
 }

@@ -1,0 +1,332 @@
+//! Running a scene end to end: packing (prepared or loaded) → path → `path.csv`, `final.json`.
+//! Rows are flushed as they are written, a checkpoint lets an interrupted run resume bit for
+//! bit, and the files a reader takes as finished appear only when they are.
+
+use crate::dem::prepare::{prepare, time_step, PrepReport};
+use crate::dem::{Simulation, Workspace};
+use crate::error::{Error, Result};
+use crate::io::checkpoint::{self, RevCheckpoint};
+use crate::io::csv::{remove_if_present, PathWriter};
+use crate::io::packing;
+use crate::io::scene::Scene;
+use crate::progress::Progress;
+use crate::rev::onset::{Onset, OnsetTracker};
+use crate::rev::path::{advance_path, output_row, start_path, PathCursor, PathSpec};
+use crate::rev::tangent::TangentRow;
+use serde::Serialize;
+use std::path::Path;
+use std::time::Instant;
+
+/// What a run reports.
+#[derive(Clone, Debug, Serialize)]
+pub struct RunSummary {
+    pub n: usize,
+    pub prep: Option<PrepReport>,
+    pub peak_q_over_p: f64,
+    pub final_q_over_p: f64,
+    pub final_p: f64,
+    pub steps: u64,
+    pub path_seconds: f64,
+    pub ns_per_particle_step: f64,
+    pub resumed_at_step: Option<u64>,
+    /// Onset of det Q ≤ 0 along the path (runs with tangents).
+    pub onset: Option<Onset>,
+}
+
+/// How often a run writes `checkpoint.json`.
+#[derive(Clone, Copy, Debug)]
+pub struct RunOptions {
+    pub resume: bool,
+    /// Wall-clock seconds between checkpoints (0: after every output row).
+    pub checkpoint_seconds: f64,
+    /// Stop (with a checkpoint) once `path.csv` holds this many rows: runs in chunks.
+    pub max_rows: Option<usize>,
+}
+
+impl Default for RunOptions {
+    fn default() -> Self {
+        RunOptions { resume: false, checkpoint_seconds: 30.0, max_rows: None }
+    }
+}
+
+/// `femxdem prepare`: prepares the scene's packing and writes it to `out`.
+pub fn prepare_packing(scene: &Scene, out: &Path, note: &str, progress: &dyn Progress) -> Result<PrepReport> {
+    let (sim, rep) = prepare(&scene.recipe(), progress)?;
+    packing::write(out, &packing::to_file(&sim, scene.preparation.sigma0, note))?;
+    Ok(rep)
+}
+
+/// Prepares the scene's packing, or loads the one it names, with the scene's contact law
+/// and time step applied for loading.
+pub fn initial_state(scene: &Scene, progress: &dyn Progress) -> Result<(Simulation, Option<PrepReport>)> {
+    let (mut sim, rep) = match &scene.packing {
+        Some(p) => (packing::read(p)?.0, None),
+        None => {
+            let (s, r) = prepare(&scene.recipe(), progress)?;
+            (s, Some(r))
+        }
+    };
+    apply_scene(&mut sim, scene);
+    Ok((sim, rep))
+}
+
+/// The scene's loading-time law (friction μ), time step and skin, applied to a state.
+pub fn apply_scene(sim: &mut Simulation, scene: &Scene) {
+    sim.law = scene.contact.law(scene.preparation.sigma0, scene.contact.mu);
+    sim.dt = time_step(&sim.particles, &sim.law, scene.numerics.dt_factor);
+    sim.nlist.skin = scene.numerics.skin * scene.sample.mean_diameter;
+    sim.refresh_dashpots();
+    sim.invalidate_neighbours();
+}
+
+/// Writes `out/fluct_<row>.vtu`: the discs at the tangent row's state with the displacement
+/// fluctuation field of the tangent's main step (paper Fig. 10).
+fn write_fluctuation_map(out: &Path, row: usize, sim: &Simulation, field: &[crate::math::Vec2]) -> Result<()> {
+    let (frame, _) = sim.frame();
+    let periodic = sim.boundary == crate::dem::Boundary::Periodic;
+    let wrap = |s: &crate::math::Vec2| {
+        if periodic {
+            frame * crate::math::Vec2::new(s.x - s.x.floor(), s.y - s.y.floor())
+        } else {
+            frame * s
+        }
+    };
+    let x: Vec<_> = sim.particles.s.iter().map(wrap).collect();
+    crate::io::vtu::write_points(
+        &out.join(format!("fluct_{row:04}.vtu")),
+        &x,
+        &sim.particles.radius,
+        &[("delta", field)],
+    )
+}
+
+/// Files a run writes; a fresh run removes those an earlier run left in the same folder, so
+/// that nothing stale can pass for its result.
+fn clear_outputs(out: &Path) -> Result<()> {
+    for f in ["final.json", "onset.json", "prepared.json", checkpoint::FILE, "path.csv"] {
+        remove_if_present(&out.join(f))?;
+    }
+    let entries = std::fs::read_dir(out).map_err(|e| Error::io(out, e))?;
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("fluct_") && name.ends_with(".vtu") {
+            remove_if_present(&e.path())?;
+        }
+    }
+    Ok(())
+}
+
+/// A run in progress: the state, its cursor, the table and what the summary needs.
+struct Run {
+    sim: Simulation,
+    prep: Option<PrepReport>,
+    cur: PathCursor,
+    writer: PathWriter,
+    rows: usize,
+    peak: f64,
+    last: (f64, f64),
+    onset: OnsetTracker,
+    resumed_at: Option<u64>,
+}
+
+impl Run {
+    /// From a checkpoint: the table is cut back to the checkpoint's rows.
+    fn resumed(ck: RevCheckpoint, out: &Path) -> Result<Self> {
+        let (writer, qp) = PathWriter::resume(&out.join("path.csv"), ck.rows)?;
+        let peak = qp.iter().skip(1).cloned().fold(f64::NEG_INFINITY, f64::max);
+        // A bracket still open at the checkpoint is not kept, so an onset first seen after a
+        // resume is located to its tangent row only.
+        let onset = OnsetTracker::resumed(ck.onset);
+        let resumed_at = Some(ck.state.step);
+        Ok(Run {
+            sim: ck.state,
+            prep: ck.prep,
+            cur: ck.cursor,
+            writer,
+            rows: ck.rows,
+            peak,
+            last: (0.0, 0.0),
+            onset,
+            resumed_at,
+        })
+    }
+
+    /// A fresh run: the initial state (given, loaded or prepared), the path started, row 0.
+    fn start(
+        scene: &Scene,
+        given: Option<(Simulation, Option<PrepReport>)>,
+        out: &Path,
+        spec: &PathSpec,
+        progress: &dyn Progress,
+    ) -> Result<Self> {
+        clear_outputs(out)?;
+        let (mut sim, prep) = match given {
+            Some((mut sim, prep)) => {
+                apply_scene(&mut sim, scene);
+                (sim, prep)
+            }
+            None => initial_state(scene, progress)?,
+        };
+        if prep.is_some() {
+            let file = packing::to_file(&sim, scene.preparation.sigma0, "prepared");
+            packing::write(&out.join("prepared.json"), &file)?;
+        }
+        let cur = start_path(&mut sim, spec)?;
+        let writer = PathWriter::create(&out.join("path.csv"))?;
+        let mut run = Run {
+            sim,
+            prep,
+            cur,
+            writer,
+            rows: 0,
+            peak: f64::NEG_INFINITY,
+            last: (0.0, 0.0),
+            onset: OnsetTracker::default(),
+            resumed_at: None,
+        };
+        let (m, t) = output_row(&run.sim, spec, 0, progress)?;
+        let sim = run.sim.clone();
+        run.record(&sim, &m, t.as_ref(), &run.cur.clone(), spec, out, false)?;
+        Ok(run)
+    }
+
+    /// One output row: onset tracking, the table, the fluctuation map.
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &mut self,
+        sim: &Simulation,
+        m: &crate::dem::Measure,
+        t: Option<&TangentRow>,
+        cur: &PathCursor,
+        spec: &PathSpec,
+        out: &Path,
+        on_path: bool,
+    ) -> Result<()> {
+        if let Some(t) = t {
+            self.onset.observe(sim, cur, t, spec)?;
+        }
+        if on_path {
+            self.peak = self.peak.max(m.q_over_p);
+            self.last = (m.q_over_p, m.p);
+        }
+        self.writer.row(sim, m, t)?;
+        if let Some(t) = t.filter(|t| !t.field.is_empty()) {
+            write_fluctuation_map(out, self.rows, sim, &t.field)?;
+        }
+        self.rows += 1;
+        Ok(())
+    }
+
+    fn checkpoint(&self, scene: &Scene, sim: &Simulation, cur: &PathCursor, out: &Path) -> Result<()> {
+        let ck = RevCheckpoint {
+            format: checkpoint::FORMAT.into(),
+            scene: scene.clone(),
+            cursor: *cur,
+            rows: self.rows,
+            prep: self.prep.clone(),
+            state: sim.clone(),
+            onset: self.onset.onset.clone(),
+        };
+        checkpoint::write(out, &ck)
+    }
+
+    /// The path to its end, with checkpoints every `opts.checkpoint_seconds` (and a stop at
+    /// `opts.max_rows`).
+    fn advance(
+        &mut self,
+        scene: &Scene,
+        spec: &PathSpec,
+        out: &Path,
+        opts: RunOptions,
+        progress: &dyn Progress,
+    ) -> Result<(u64, f64)> {
+        let step0 = self.sim.step;
+        let t0 = Instant::now();
+        let mut last_ck = Instant::now();
+        progress.set_position(self.cur.k);
+        progress.message("loading path");
+        let mut sim = self.sim.clone();
+        let mut cur = self.cur;
+        let mut ws = Workspace::default();
+        advance_path(
+            &mut sim,
+            &mut ws,
+            spec,
+            &mut cur,
+            &mut |s, m, t, c| {
+                self.record(s, m, t, c, spec, out, true)?;
+                let stop = opts.max_rows.is_some_and(|m| self.rows >= m);
+                if c.k < c.steps && (stop || last_ck.elapsed().as_secs_f64() >= opts.checkpoint_seconds) {
+                    self.checkpoint(scene, s, c, out)?;
+                    last_ck = Instant::now();
+                    if stop {
+                        return Err(Error::Stopped(format!(
+                            "stopped after {} rows at step {}; continue with --resume",
+                            self.rows, s.step
+                        )));
+                    }
+                }
+                Ok(())
+            },
+            progress,
+        )?;
+        let steps = sim.step - step0;
+        self.sim = sim;
+        self.cur = cur;
+        Ok((steps, t0.elapsed().as_secs_f64()))
+    }
+
+    /// The finished run's files, in an order that a kill at any point leaves resumable:
+    /// `path.csv`, `onset.json`, then `final.json` (which marks the run finished), then the
+    /// checkpoint goes.
+    fn finish(self, scene: &Scene, spec: &PathSpec, out: &Path, steps: u64, secs: f64) -> Result<RunSummary> {
+        self.writer.finish()?;
+        if spec.tangent.every > 0 {
+            let text = serde_json::to_string_pretty(&self.onset.onset).unwrap_or_default();
+            crate::io::atomic::write(&out.join("onset.json"), text.as_bytes())?;
+        }
+        let file = packing::to_file(&self.sim, scene.preparation.sigma0, "final state of the path");
+        packing::write(&out.join("final.json"), &file)?;
+        remove_if_present(&out.join(checkpoint::FILE))?;
+        let n = self.sim.n();
+        Ok(RunSummary {
+            n,
+            prep: self.prep,
+            peak_q_over_p: self.peak,
+            final_q_over_p: self.last.0,
+            final_p: self.last.1,
+            steps,
+            path_seconds: secs,
+            ns_per_particle_step: secs * 1e9 / (steps.max(1) as f64 * n as f64),
+            resumed_at_step: self.resumed_at,
+            onset: self.onset.onset,
+        })
+    }
+}
+
+/// Runs a scene into `out`: writes `path.csv` (flushed per row), `final.json`, and
+/// `prepared.json` when it prepared the packing; with `opts.resume`, continues from
+/// `out/checkpoint.json` bit for bit.
+pub fn run_scene(scene: &Scene, out: &Path, opts: RunOptions, progress: &dyn Progress) -> Result<RunSummary> {
+    run_scene_from(scene, None, out, opts, progress)
+}
+
+/// As [`run_scene`], from a given initial state (with its preparation report) instead of the
+/// scene's packing: ensembles prepare once and run several paths from the same sample.
+pub fn run_scene_from(
+    scene: &Scene,
+    given: Option<(Simulation, Option<PrepReport>)>,
+    out: &Path,
+    opts: RunOptions,
+    progress: &dyn Progress,
+) -> Result<RunSummary> {
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let spec = scene.path_spec();
+    let resumed = if opts.resume { checkpoint::read(out, scene)? } else { None };
+    let mut run = match resumed {
+        Some(ck) => Run::resumed(ck, out)?,
+        None => Run::start(scene, given, out, &spec, progress)?,
+    };
+    let (steps, secs) = run.advance(scene, &spec, out, opts, progress)?;
+    run.finish(scene, &spec, out, steps, secs)
+}

@@ -1,0 +1,32 @@
+//! Files that a reader takes as finished are written to a temporary file beside them and
+//! renamed into place, so that a killed run never leaves a file that looks complete.
+
+use crate::error::{Error, Result};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+fn tmp_of(path: &Path) -> PathBuf {
+    let mut name = path.file_name().map(|s| s.to_os_string()).unwrap_or_default();
+    name.push(".tmp");
+    path.with_file_name(name)
+}
+
+/// Writes `bytes` to `path` atomically: temporary file, flush and sync, rename.
+pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = tmp_of(path);
+    let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    f.write_all(bytes).and_then(|_| f.sync_all()).map_err(|e| Error::io(&tmp, e))?;
+    drop(f);
+    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// Moves a finished temporary file (written by the caller) into place.
+pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
+    std::fs::File::open(tmp).and_then(|f| f.sync_all()).map_err(|e| Error::io(tmp, e))?;
+    std::fs::rename(tmp, path).map_err(|e| Error::io(path, e))
+}
+
+/// The temporary name that [`write`] uses for `path`.
+pub fn tmp_path(path: &Path) -> PathBuf {
+    tmp_of(path)
+}
