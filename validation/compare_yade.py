@@ -17,14 +17,16 @@ The tolerances below are fixed before anything runs; a failure is reported, not 
 """
 import argparse
 import concurrent.futures as cf
-import csv
 import json
 import math
 import os
 import shutil
 import subprocess
 import sys
-import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import (combined_se, load_scene, mean_std, num, onset_alpha, read_csv, read_header,  # noqa: E402
+                    run_timed, set_fields, write_scene)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "femxdem")
@@ -66,10 +68,8 @@ def log(msg):
 def run_cmd(cmd, logfile, env=None, cwd=ROOT):
     e = dict(os.environ)
     e.update(env or {})
-    t0 = time.time()
     with open(logfile, "w") as f:
-        rc = subprocess.call(cmd, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=e, cwd=cwd)
-    return rc, time.time() - t0
+        return run_timed(cmd, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=e, cwd=cwd)
 
 
 def yade_exe():
@@ -134,23 +134,22 @@ def prepare(out, n, seed, boundary, dry=False):
 
 
 def scene(path, packing, boundary, alpha_end, tangent=None, dt_factor=None, output_every=OUTPUT_EVERY):
-    with open(os.path.join(ROOT, "examples", "biaxial_isochoric_400.json")) as f:
-        d = json.load(f)
-    d["description"] = "cross-validation against YADE: " + d["description"]
-    d["packing"] = packing
-    # YADE's CundallStrackVisco: no clipping (|ft| <= mu|fn|), torque arm r - delta/2.
-    d["contact"]["clip_tension"] = False
-    d["contact"]["torque_arm"] = "contact_point"
-    d["boundary"] = "periodic" if boundary == "periodic" else {"walls": {"mu": 0.0}}
-    d["loading"]["alpha_end"] = alpha_end
-    d["loading"]["output_every"] = output_every
+    d = load_scene(os.path.join(ROOT, "examples", "biaxial_isochoric_400.json"))
+    fields = {
+        "description": "cross-validation against YADE: " + d["description"],
+        "packing": packing,
+        # YADE's CundallStrackVisco: no clipping (|ft| <= mu|fn|), torque arm r - delta/2.
+        "contact.clip_tension": False,
+        "contact.torque_arm": "contact_point",
+        "boundary": "periodic" if boundary == "periodic" else {"walls": {"mu": 0.0}},
+        "loading.alpha_end": alpha_end,
+        "loading.output_every": output_every,
+    }
     if dt_factor is not None:
-        d["numerics"]["dt_factor"] = dt_factor
+        fields["numerics.dt_factor"] = dt_factor
     if tangent is not None:
-        d["tangent"] = tangent
-    with open(path, "w") as f:
-        json.dump(d, f, indent=1)
-    return path
+        fields["tangent"] = tangent
+    return write_scene(set_fields(d, fields), path)
 
 
 TANGENT_PATH = {"every": 5, "kind": "perturbation", "df": 0.1, "eps": 2e-6, "scheme": "forward",
@@ -188,31 +187,14 @@ def engine_bench(out, scenes, steps=4000):
 
 # ---------------------------------------------------------------------------------------------- reading
 def rows(out):
-    with open(os.path.join(out, "path.csv")) as f:
-        return list(csv.DictReader(f))
+    return read_csv(os.path.join(out, "path.csv"))
 
 
 def header(out):
-    with open(os.path.join(out, "path.csv")) as f:
-        return f.readline().strip()
-
-
-def num(r, c):
-    v = r.get(c, "")
-    return float(v) if v not in ("", None) else float("nan")
+    return read_header(os.path.join(out, "path.csv"))
 
 
 B_NAMES = ["B%d%d%d%d" % (i, j, k, l) for i in (1, 2) for j in (1, 2) for k in (1, 2) for l in (1, 2)]
-
-
-def mean_std(xs):
-    xs = [x for x in xs if x == x]
-    n = len(xs)
-    if n == 0:
-        return float("nan"), float("nan"), 0
-    m = sum(xs) / n
-    s = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1)) if n > 1 else 0.0
-    return m, s, n
 
 
 # ---------------------------------------------------------------------------------------------- checks
@@ -261,9 +243,10 @@ def path_check(group, ff, yy, v):
         alpha = num(ff[0][k], "alpha")
         line = [alpha * STRAIN_PER_ALPHA]
         for col in ("q_over_p", "p"):
-            mf, sf, nf = mean_std([num(r[k], col) for r in ff])
-            my, sy, ny = mean_std([num(r[k], col) for r in yy])
-            se = math.sqrt(sf * sf / nf + sy * sy / ny)
+            f_stats = mean_std([num(r[k], col) for r in ff])
+            y_stats = mean_std([num(r[k], col) for r in yy])
+            (mf, sf, _), (my, sy, _) = f_stats, y_stats
+            se = combined_se(f_stats, y_stats)
             d = abs(mf - my)
             ok = d <= TOL["path_se_factor"] * se + 1e-12
             ok_all &= ok
@@ -290,17 +273,9 @@ def path_check(group, ff, yy, v):
     return table, peaks
 
 
-def onset_of(rr):
-    for r in rr:
-        d = num(r, "detq_min")
-        if d == d and d <= 0:
-            return num(r, "alpha")
-    return float("nan")
-
-
 def onset_check(ff, yy, v):
-    of = [onset_of(r) for r in ff]
-    oy = [onset_of(r) for r in yy]
+    of = [onset_alpha(r) for r in ff]
+    oy = [onset_alpha(r) for r in yy]
     mf, sf, nf = mean_std(of)
     my, sy, ny = mean_std(oy)
     std = max(sf, sy)

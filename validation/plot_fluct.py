@@ -4,7 +4,6 @@ evaluation, read from the VTU files that `femxdem rev` writes at tangent rows.
 
 Usage: plot_fluct.py RUN_DIR [OUT_DIR]   (RUN_DIR holds fluct_*.vtu and path.csv)
 """
-import csv
 import glob
 import os
 import sys
@@ -16,12 +15,15 @@ import matplotlib.pyplot as plt  # noqa: E402
 import meshio  # noqa: E402
 import numpy as np  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import num, read_csv  # noqa: E402
+
 
 def main():
     run = sys.argv[1]
     out = sys.argv[2] if len(sys.argv) > 2 else run
     os.makedirs(out, exist_ok=True)
-    rows = list(csv.DictReader(open(f"{run}/path.csv")))
+    rows = read_csv(f"{run}/path.csv")
     for f in sorted(glob.glob(f"{run}/fluct_*.vtu")):
         row = int(os.path.basename(f)[6:10])
         m = meshio.read(f)
@@ -32,7 +34,7 @@ def main():
         q = ax.quiver(x[:, 0], x[:, 1], d[:, 0], d[:, 1], mag, cmap="viridis", angles="xy")
         fig.colorbar(q, ax=ax, shrink=0.7, label=r"$|\delta|$")
         a = rows[row]
-        ax.set_title(f"main-step fluctuations, alpha = {float(a['alpha']):.3f}, det Q = {float(a['detq_min']):.3g}", fontsize=9)
+        ax.set_title(f"main-step fluctuations, alpha = {num(a, 'alpha'):.3f}, det Q = {num(a, 'detq_min'):.3g}", fontsize=9)
         ax.set_aspect("equal")
         ax.set_xticks([])
         ax.set_yticks([])

@@ -4,9 +4,7 @@ where det Q <= 0, and the onset alpha (first tangent row with min det Q <= 0) pe
 
 Usage: plot_stability.py STUDY_DIR FIG_DIR MODE REPORT.md
 """
-import csv
-import glob
-import math
+import json
 import os
 import sys
 
@@ -15,53 +13,33 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import (mean, mean_std, num, onset_alpha, per_sample, read_csv, sample_paths, sample_seconds,  # noqa: E402
+                    seconds_under)
+
 GAMMA_PER_ALPHA = 0.4  # the shear path: F12 = 0.4 alpha
-
-
-def samples(d):
-    """{n: [rows of each sample's path.csv]} for an ensemble folder."""
-    out = {}
-    for f in sorted(glob.glob(f"{d}/N*/s*/path.csv")):
-        n = int(f.split("/N")[-1].split("/")[0])
-        out.setdefault(n, []).append(list(csv.DictReader(open(f))))
-    return out
-
-
-def onset(rows):
-    for r in rows:
-        if r["detq_min"] and float(r["detq_min"]) <= 0.0:
-            return float(r["alpha"])
-    return math.nan
 
 
 def bisected(d):
     """{n: [(alpha_lo, alpha_hi)]} from the onset.json files of an ensemble folder."""
-    import json
     out = {}
-    for f in sorted(glob.glob(f"{d}/N*/s*/onset.json")):
-        n = int(f.split("/N")[-1].split("/")[0])
-        o = json.load(open(f))
-        if o is not None:
-            out.setdefault(n, []).append((o["alpha_lo"], o["alpha_hi"]))
+    for n, fs in per_sample(d, "onset.json").items():
+        for f in fs:
+            with open(f) as fh:
+                o = json.load(fh)
+            if o is not None:
+                out.setdefault(n, []).append((o["alpha_lo"], o["alpha_hi"]))
     return out
 
 
 def seconds(d):
     """{n: mean wall seconds per sample} from an ensemble folder."""
-    out = {}
-    for f in sorted(glob.glob(f"{d}/N*/s*/seconds.txt")):
-        n = int(f.split("/N")[-1].split("/")[0])
-        out.setdefault(n, []).append(float(open(f).read()))
-    return {n: sum(v) / len(v) for n, v in out.items()}
+    return {n: mean(v) for n, v in sample_seconds(d).items()}
 
 
-def stats(v):
-    v = [x for x in v if not math.isnan(x)]
-    if not v:
-        return math.nan, math.nan, 0
-    m = sum(v) / len(v)
-    s = math.sqrt(sum((x - m) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else 0.0
-    return m, s, len(v)
+def negative_fraction(rows):
+    """The fraction of a sample's tangent rows (detq_min not empty) with det Q <= 0."""
+    return sum(1 for r in rows if num(r, "detq_min") <= 0) / max(1, sum(1 for r in rows if r["detq_min"]))
 
 
 def fmt(m, s, k, total):
@@ -78,7 +56,7 @@ def curves(ax, runs, offset_step, label_of):
         g = [GAMMA_PER_ALPHA * float(r["alpha"]) for r in rows]
         p12 = [float(r["P12"]) + off for r in rows]
         ax.plot(g, p12, color=c, lw=1.2, label=label_of(label, len(rowsets)))
-        bad = [(GAMMA_PER_ALPHA * float(r["alpha"]), float(r["P12"]) + off) for r in rows if r["detq_min"] and float(r["detq_min"]) <= 0]
+        bad = [(GAMMA_PER_ALPHA * float(r["alpha"]), float(r["P12"]) + off) for r in rows if num(r, "detq_min") <= 0]
         if bad:
             ax.plot(*zip(*bad), "*", color=c, ms=8)
     ax.set_xlabel(r"shear $\gamma = F_{12}$")
@@ -97,7 +75,7 @@ def main():
          "I = 1e-4, each relaxed (unbalanced force and torque ≤ 1e-3); det Q minimised over N by a 360-angle",
          "scan plus golden-section refinement. Onset: the first tangent row with min det Q ≤ 0",
          "(mean ± std over the samples that reach it). Stars in the figures mark det Q ≤ 0.\n"]
-    sz = samples(f"{study}/sizes")
+    sz = sample_paths(f"{study}/sizes")
     if sz:
         fig, ax = plt.subplots(figsize=(6, 4.5), dpi=110)
         curves(ax, [(n, sz[n]) for n in sorted(sz)], 0.3, lambda n, k: f"N = {n} (seed 1 of {k})")
@@ -106,16 +84,16 @@ def main():
         fig.savefig(f"{figdir}/fig6_stability_sizes.png")
         plt.close(fig)
         bis = bisected(f"{study}/sizes")
-        cs = samples(f"{study}/contact_stiffness")
+        cs = sample_paths(f"{study}/contact_stiffness")
         L += ["## Onset against sample size (δf = 0.1, ε = 2e-6)\n",
               "Onset: first tangent row with det Q ≤ 0, and the bracket (α_lo, α_hi] after 3 bisections",
               "between tangent rows; the contact-stiffness tangent on the same samples for comparison.\n",
               "| N | onset α (tangent rows) | onset α (bisected, α_hi) | det Q ≤ 0 rows | onset α, contact stiffness |", "|---|---|---|---|---|"]
         for n in sorted(sz):
-            m, s, k = stats([onset(r) for r in sz[n]])
-            hb = stats([hi for _, hi in bis.get(n, [])])
-            neg = [sum(1 for r in rows if r["detq_min"] and float(r["detq_min"]) <= 0) / max(1, sum(1 for r in rows if r["detq_min"])) for rows in sz[n]]
-            c = stats([onset(r) for r in cs.get(n, [])])
+            m, s, k = mean_std([onset_alpha(r) for r in sz[n]])
+            hb = mean_std([hi for _, hi in bis.get(n, [])])
+            neg = [negative_fraction(rows) for rows in sz[n]]
+            c = mean_std([onset_alpha(r) for r in cs.get(n, [])])
             L.append(f"| {n} | {fmt(m, s, k, len(sz[n]))} | {fmt(*hb, len(sz[n]))} | {sum(neg) / len(neg):.2f} | {fmt(*c, len(cs.get(n, [])))} |")
         L.append("")
         tp, tc = seconds(f"{study}/sizes"), seconds(f"{study}/contact_stiffness")
@@ -160,7 +138,7 @@ def main():
                                               ("eps", "Fig. 8: perturbation eps (df = 0.01)", "fig8_stability_eps.png", ["2e-6", "2e-5", "2e-4", "2e-3"], "δf = 0.01")]:
         runs = []
         for v in values:
-            s = samples(f"{study}/{kind}_{v}")
+            s = sample_paths(f"{study}/{kind}_{v}")
             if s:
                 n = sorted(s)[0]
                 runs.append((v, s[n]))
@@ -174,8 +152,8 @@ def main():
         plt.close(fig)
         L += [f"## Onset against {kind} ({fixed}, N = {n})\n", f"| {kind} | onset α | fraction of tangent rows with det Q ≤ 0 |", "|---|---|---|"]
         for v, rowsets in runs:
-            m, s, k = stats([onset(r) for r in rowsets])
-            neg = [sum(1 for r in rows if r["detq_min"] and float(r["detq_min"]) <= 0) / max(1, sum(1 for r in rows if r["detq_min"])) for rows in rowsets]
+            m, s, k = mean_std([onset_alpha(r) for r in rowsets])
+            neg = [negative_fraction(rows) for rows in rowsets]
             L.append(f"| {v} | {fmt(m, s, k, len(rowsets))} | {sum(neg) / len(neg):.2f} |")
         L.append("")
     t = f"{study}/timings.csv"
@@ -184,8 +162,8 @@ def main():
         L += ["## Run times\n", "Sum over each stage's samples of their wall seconds (samples run two at a time).\n",
               "| run | seconds |", "|---|---|"]
         total = 0.0
-        for r in csv.DictReader(open(t)):
-            s = sum(float(open(f).read()) for f in glob.glob(f"{study}/{r['stage']}/N*/s*/seconds.txt"))
+        for r in read_csv(t):
+            s = sum(seconds_under(f"{study}/{r['stage']}"))
             total += s
             L.append(f"| {r['stage']} | {s:.0f} |")
         L.append(f"| total | {total:.0f} |\n")

@@ -3,18 +3,14 @@
 
 Usage: rev_report.py STUDY_DIR MODE REPORT.md
 """
-import csv
 import glob
 import json
 import math
 import os
-import statistics as st
 import sys
 
-
-def read(path):
-    with open(path) as f:
-        return list(csv.DictReader(f))
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from common import mean, mean_std, read_csv, seconds_under  # noqa: E402
 
 
 def pm(m, s):
@@ -37,8 +33,9 @@ def main():
             summ = [json.load(open(f))["summary"] for f in glob.glob(f"{d}/s*/prepared.json")]
             if len(summ) > 1:
                 ph, z = [x["phi"] for x in summ], [x["z"] for x in summ]
-                prep.append(f"| {d.split('/N')[-1]} | {name} | {len(summ)} | {st.mean(ph):.4f} ± {st.stdev(ph):.4f} | {min(ph):.4f} | "
-                            f"{st.mean(z):.3f} ± {st.stdev(z):.3f} | {min(z):.3f} |")
+                (mph, sph, _), (mz, sz, _) = mean_std(ph), mean_std(z)
+                prep.append(f"| {d.split('/N')[-1]} | {name} | {len(summ)} | {mph:.4f} ± {sph:.4f} | {min(ph):.4f} | "
+                            f"{mz:.3f} ± {sz:.3f} | {min(z):.3f} |")
     if prep:
         L.append("## Prepared samples (μ_prep = 0, σ0 = 1, unbalanced force ≤ 1e-4)\n")
         L.append("| N | boundary | samples | φ | min φ | z (rattler-free) | min z |")
@@ -49,7 +46,7 @@ def main():
     for b in ["plc", "wlc"]:
         f = f"{study}/{b}/ensemble_summary.csv"
         if os.path.exists(f):
-            rows += read(f)
+            rows += read_csv(f)
     if rows:
         L.append("## Peak and final q/p by size and boundary (I = 1e-3)\n")
         L.append("| N | boundary | samples | peak q/p | final q/p (α = 1) | final p/σ0 | s per sample |")
@@ -68,11 +65,11 @@ def main():
             f = f"{study}/{b}/ensemble.csv"
             if not os.path.exists(f):
                 continue
-            e = read(f)
+            e = read_csv(f)
             ns = sorted({int(r["n"]) for r in e})
             for n in ns:
                 v = [float(r["qp_std"]) for r in e if int(r["n"]) == n and float(r["alpha"]) >= 0.05]
-                s = sum(v) / len(v)
+                s = mean(v)
                 trend[(b, n)] = s
                 L.append(f"| {e[0]['boundary']} | {n} | {s:.4f} | {s * math.sqrt(n / ns[0]):.4f} |")
         L.append("")
@@ -90,7 +87,7 @@ def main():
         L.append("(the `full` mode adds 4900 and 9801).\n")
     f = f"{study}/inertial/ensemble_summary.csv"
     if os.path.exists(f):
-        r = read(f)
+        r = read_csv(f)
         L.append(f"## Inertial number (N = {r[0]['n']}, PLC)\n")
         L.append("| I | samples | peak q/p | final q/p | final p/σ0 | s per sample |")
         L.append("|---|---|---|---|---|---|")
@@ -100,7 +97,7 @@ def main():
         L.append("")
     f = f"{study}/constant_area/ensemble_summary.csv"
     if os.path.exists(f):
-        r = read(f)
+        r = read_csv(f)
         L.append("## The paper's path against the truly constant-area path (PLC)\n")
         L.append("Constant area: **F = diag(λ, 1/λ)**, λ = 1 + 0.2α (J = 1 exactly); the paper's path")
         L.append("F = I + α·diag(0.2, −0.2) compresses the area by 4% at α = 1, which with κ = 1000 raises")
@@ -118,7 +115,7 @@ def main():
     L.append("|---|---|---|---|")
     grand = 0.0
     for b, name in [("plc", "PLC sizes"), ("wlc", "WLC sizes"), ("inertial", "inertial study"), ("constant_area", "constant-area path")]:
-        secs = [float(open(f).read()) for f in glob.glob(f"{study}/{b}/**/seconds.txt", recursive=True)]
+        secs = seconds_under(f"{study}/{b}")
         if secs:
             grand += sum(secs)
             L.append(f"| {name} | {len(secs)} | {sum(secs):.0f} | {sum(secs) / 2:.0f} |")

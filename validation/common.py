@@ -1,0 +1,190 @@
+#!/usr/bin/env python3
+"""Helpers shared by the validation scripts: CSV reading, ensemble statistics, scene patching, timing.
+
+A script in validation/ imports them, whatever the working directory, with
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    import common  # noqa: E402
+
+The study scripts (rev_study.sh, stability_study.sh) call two of them from the shell:
+
+    python3 validation/common.py scene SRC.json OUT.json KEY=VALUE ...
+        SRC with each KEY (a dotted path such as loading.alpha_end) set to VALUE, read as JSON
+        (a string is quoted: 'tangent.kind="perturbation"'), written to OUT.
+    python3 validation/common.py timed TIMINGS.csv NAME CMD [ARG ...]
+        runs CMD; when it succeeds, appends "NAME,SECONDS" (wall clock, to the millisecond, commas in
+        NAME made spaces) to TIMINGS.csv. Exits with CMD's exit code.
+"""
+import csv
+import glob
+import json
+import math
+import subprocess
+import sys
+import time
+
+NAN = float("nan")
+
+
+# ---------------------------------------------------------------------------------------------- CSV
+def read_csv(path):
+    """The rows of a CSV with a header line (path.csv, ensemble.csv, ensemble_summary.csv, timings.csv)
+    as dicts of strings, one per row."""
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def read_header(path):
+    """The header line of a CSV, without its line ending."""
+    with open(path) as f:
+        return f.readline().strip()
+
+
+def num(row, col):
+    """row[col] as a float; an empty or missing field (path.csv leaves the tangent columns empty off the
+    tangent rows, the wall stress in periodic cells) is NaN."""
+    v = row.get(col, "")
+    return float(v) if v not in ("", None) else NAN
+
+
+def column(rows, col):
+    """One column of `rows` as floats (empty fields NaN)."""
+    return [num(r, col) for r in rows]
+
+
+def onset_alpha(rows):
+    """alpha of the first row of a path.csv with det Q <= 0 (min over N), NaN when there is none."""
+    for r in rows:
+        d = num(r, "detq_min")
+        if d <= 0.0:
+            return num(r, "alpha")
+    return NAN
+
+
+# ---------------------------------------------------------------------------------------------- ensembles
+def size_of(path):
+    """N of a file below an ensemble folder's N<n>/ (femxdem ensemble: DIR/N<n>/s<k>/...)."""
+    return int(path.split("/N")[-1].split("/")[0])
+
+
+def per_sample(d, name):
+    """{N: [paths of the file `name` in each sample folder d/N<n>/s<k>/]}, in sorted order."""
+    out = {}
+    for f in sorted(glob.glob(f"{d}/N*/s*/{name}")):
+        out.setdefault(size_of(f), []).append(f)
+    return out
+
+
+def sample_paths(d):
+    """{N: [rows of each sample's path.csv]} for an ensemble folder."""
+    return {n: [read_csv(f) for f in fs] for n, fs in per_sample(d, "path.csv").items()}
+
+
+# ---------------------------------------------------------------------------------------------- statistics
+def mean(xs):
+    return sum(xs) / len(xs)
+
+
+def mean_std(xs):
+    """(mean, sample std with n - 1, n) over the values that are not NaN; (NaN, NaN, 0) for none, std 0 for one."""
+    xs = [x for x in xs if x == x]
+    n = len(xs)
+    if n == 0:
+        return NAN, NAN, 0
+    m = sum(xs) / n
+    s = math.sqrt(sum((x - m) ** 2 for x in xs) / (n - 1)) if n > 1 else 0.0
+    return m, s, n
+
+
+def combined_se(a, b):
+    """Standard error of the difference of two means, sqrt(s_a^2/n_a + s_b^2/n_b), from two mean_std results."""
+    _, sa, na = a
+    _, sb, nb = b
+    return math.sqrt(sa * sa / na + sb * sb / nb)
+
+
+# ---------------------------------------------------------------------------------------------- scenes
+def load_scene(path):
+    with open(path) as f:
+        return json.load(f)
+
+
+def set_fields(d, fields):
+    """Sets each dotted key of `fields` ({"loading.alpha_end": 0.1, ...}, in order) in the scene dict d;
+    a missing last key is added at the end of its section."""
+    for key, value in fields.items():
+        *sections, last = key.split(".")
+        node = d
+        for s in sections:
+            node = node[s]
+        node[last] = value
+    return d
+
+
+def write_scene(d, path):
+    with open(path, "w") as f:
+        json.dump(d, f, indent=1)
+    return path
+
+
+def patch_scene(src, out, fields):
+    """The scene file `src` with `fields` set (see set_fields), written to `out`; returns out."""
+    return write_scene(set_fields(load_scene(src), fields), out)
+
+
+# ---------------------------------------------------------------------------------------------- timing
+def run_timed(cmd, **kwargs):
+    """Runs cmd (subprocess.call with kwargs); returns (exit code, wall seconds)."""
+    t0 = time.time()
+    rc = subprocess.call(cmd, **kwargs)
+    return rc, time.time() - t0
+
+
+def read_seconds(path):
+    """The wall seconds a sample took (its seconds.txt, written by femxdem ensemble)."""
+    with open(path) as f:
+        return float(f.read())
+
+
+def sample_seconds(d):
+    """{N: [wall seconds of each sample]} for an ensemble folder."""
+    return {n: [read_seconds(f) for f in fs] for n, fs in per_sample(d, "seconds.txt").items()}
+
+
+def seconds_under(d):
+    """Wall seconds of every sample anywhere below d (an --inertial ensemble nests them under I<I>/)."""
+    return [read_seconds(f) for f in glob.glob(f"{d}/**/seconds.txt", recursive=True)]
+
+
+# ---------------------------------------------------------------------------------------------- shell entry
+def _cli(argv):
+    usage = ("usage: common.py scene SRC.json OUT.json KEY=JSON ...\n"
+             "       common.py timed TIMINGS.csv NAME CMD [ARG ...]")
+    if len(argv) >= 3 and argv[0] == "scene":
+        fields = {}
+        for a in argv[3:]:
+            key, sep, value = a.partition("=")
+            if not sep:
+                print("common.py scene: %r is not KEY=VALUE\n%s" % (a, usage), file=sys.stderr)
+                return 2
+            try:
+                fields[key] = json.loads(value)
+            except ValueError:
+                print("common.py scene: the value of %s is not JSON: %r (quote a string)" % (key, value),
+                      file=sys.stderr)
+                return 2
+        patch_scene(argv[1], argv[2], fields)
+        return 0
+    if len(argv) >= 4 and argv[0] == "timed":
+        rc, secs = run_timed(argv[3:])
+        if rc == 0:
+            ms = int(secs * 1000)
+            with open(argv[1], "a") as f:
+                f.write("%s,%d.%03d\n" % (argv[2].replace(",", " "), ms // 1000, ms % 1000))
+        return rc
+    print(usage, file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(_cli(sys.argv[1:]))
