@@ -22,23 +22,13 @@ cargo build --release -q
 BIN=target/release/femxdem
 SCENE="$OUT/scene.json"
 CASCENE="$OUT/scene_constant_area.json"
-"$PY" - "$ALPHA" "$SCENE" "$CASCENE" <<'PYEOF'
-import json, sys
-alpha, out, ca = float(sys.argv[1]), sys.argv[2], sys.argv[3]
-d = json.load(open("examples/biaxial_isochoric_400.json"))
-d["loading"]["alpha_end"] = alpha
-json.dump(d, open(out, "w"), indent=1)
-d["loading"]["path"] = "constant_area"
-json.dump(d, open(ca, "w"), indent=1)
-PYEOF
+common() { "$PY" validation/common.py "$@"; } # scene patching and stage timing (validation/common.py)
+common scene examples/biaxial_isochoric_400.json "$SCENE" "loading.alpha_end=$ALPHA"
+common scene examples/biaxial_isochoric_400.json "$CASCENE" "loading.alpha_end=$ALPHA" 'loading.path="constant_area"'
 echo "stage,seconds" > "$OUT/timings.csv"
-stage() {
-  local name=${1//,/ }; shift
-  local t0; t0=$(date +%s%N)
-  echo "== $name: $*" >&2
-  "$@"
-  local ms=$(( ($(date +%s%N) - t0) / 1000000 ))
-  printf '%s,%d.%03d\n' "$name" $((ms / 1000)) $((ms % 1000)) >> "$OUT/timings.csv"
+stage() { # name cmd...: runs cmd, its wall seconds appended to timings.csv (commas in the name made spaces)
+  echo "== ${1//,/ }: ${*:2}" >&2
+  common timed "$OUT/timings.csv" "$@"
 }
 stage "PLC sizes $SIZES x $SAMPLES" "$BIN" ensemble "$SCENE" --sizes "$SIZES" --samples "$SAMPLES" --boundary periodic --out "$OUT/plc" --resume
 stage "WLC sizes $SIZES x $SAMPLES" "$BIN" ensemble "$SCENE" --sizes "$SIZES" --samples "$SAMPLES" --boundary walls --out "$OUT/wlc" --resume

@@ -30,24 +30,17 @@ mkdir -p "$OUT"
 cargo build --release -q
 BIN=target/release/femxdem
 echo "stage,seconds" > "$OUT/timings.csv"
+common() { "$PY" validation/common.py "$@"; } # scene patching and stage timing (validation/common.py)
 scene() { # name df eps [kind] [bisect]
-  "$PY" - "$ALPHA" "$EVERY" "$2" "$3" "$OUT/$1.json" "${4:-perturbation}" "${5:-0}" <<'PYEOF'
-import json, sys
-alpha, every, df, eps, out = float(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
-d = json.load(open("examples/tangent_shear_400.json"))
-d["loading"]["alpha_end"] = alpha
-d["tangent"].update({"every": every, "df": df, "eps": eps, "kind": sys.argv[6], "bisect": int(sys.argv[7])})
-# A tangent run that cannot settle within this budget is reported as NaN, not waited for.
-d["loading"]["equilibrium"]["max_steps"] = 300000
-json.dump(d, open(out, "w"), indent=1)
-PYEOF
+  # A tangent run that cannot settle within max_steps is reported as NaN, not waited for.
+  common scene examples/tangent_shear_400.json "$OUT/$1.json" "loading.alpha_end=$ALPHA" \
+    "tangent.every=$EVERY" "tangent.df=$2" "tangent.eps=$3" "tangent.kind=\"${4:-perturbation}\"" \
+    "tangent.bisect=${5:-0}" "loading.equilibrium.max_steps=300000"
 }
-run() { # dir scene sizes seeds
-  local t0; t0=$(date +%s%N)
+run() { # dir scene sizes seeds: one ensemble, its wall seconds appended to timings.csv
   echo "== $1: sizes $3 x $4" >&2
-  "$BIN" ensemble "$2" --sizes "$3" --samples "$4" --boundary periodic --out "$OUT/$1" --resume >/dev/null
-  local ms=$(( ($(date +%s%N) - t0) / 1000000 ))
-  printf '%s,%d.%03d\n' "$1" $((ms / 1000)) $((ms % 1000)) >> "$OUT/timings.csv"
+  common timed "$OUT/timings.csv" "$1" "$BIN" ensemble "$2" --sizes "$3" --samples "$4" --boundary periodic \
+    --out "$OUT/$1" --resume >/dev/null
 }
 scene sizes 0.1 2e-6 perturbation 3
 run sizes "$OUT/sizes.json" "$SIZES" "$SEEDS"
