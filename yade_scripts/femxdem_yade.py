@@ -19,6 +19,7 @@ Mapping (printed and written to OUT/yade_params.json by every run):
 - measures: Love stress (contacts only, tension-positive), P = J sigma F^-T, femxdem's unbalanced
   force and torque ratios (mean |net force| / mean |contact force|).
 """
+import collections
 import json
 import math
 import os
@@ -41,6 +42,17 @@ COLUMNS = [
 
 class InputError(Exception):
     """Invalid input (exit code 2)."""
+
+
+class Contact(collections.namedtuple("Contact", "force branch fn ft id1 id2 wall")):
+    """A touching contact, as Rev.contacts gives it.
+
+    force: the contact force on body id1 (lab axes, Vector3); branch: from the centre of id1 to that of
+    id2 (periodic image included), or for a wall contact to the contact point on the wall; fn, ft: normal
+    force (compression positive, a tensile fn < 0 kept) and |tangential force|; id1, id2: YADE body ids;
+    wall: True when id2 is a wall (id1 is then the disc)."""
+
+    __slots__ = ()
 
 
 # ---------------------------------------------------------------- small 2x2 algebra (lists [a, b, c, d])
@@ -80,6 +92,17 @@ def strain_rate_per_alpha(g):
 
 def mat_diff_norm(a):
     return math.sqrt(sum(x * x for x in a))
+
+
+def outer_sum(pairs):
+    """sum of a (x) b over pairs of 2-vectors (the first two components of each), as [xx, xy, yx, yy]."""
+    s = [0.0, 0.0, 0.0, 0.0]
+    for a, b in pairs:
+        s[0] += a[0] * b[0]
+        s[1] += a[0] * b[1]
+        s[2] += a[1] * b[0]
+        s[3] += a[1] * b[1]
+    return s
 
 
 # ---------------------------------------------------------------- inputs
@@ -195,6 +218,15 @@ def yade_version():
 
 
 # ---------------------------------------------------------------- the REV in YADE
+def step_at_zero_dt():
+    """One YADE step at dt = 0: it moves nothing, but it creates the interactions of touching bodies and
+    makes a velGrad just set from Python act at once (YADE applies it at the end of the next step)."""
+    dt = O.dt
+    O.dt = 0.0
+    O.step()
+    O.dt = dt
+
+
 class Rev:
     def __init__(self, prm, packing):
         self.prm = prm
@@ -259,10 +291,7 @@ class Rev:
         for c in lab.get("contacts", []):
             if c["ft"] != 0.0:
                 springs[(min(c["i"], c["j"]), max(c["i"], c["j"]))] = c["ft"]
-        dt = O.dt
-        O.dt = 0.0
-        O.step()
-        O.dt = dt
+        step_at_zero_dt()
         set_ = 0
         for I in O.interactions:
             if not I.isReal:
@@ -295,10 +324,7 @@ class Rev:
 
     def _flush(self, rate):
         O.cell.velGrad = Matrix3(rate[0], rate[1], 0, rate[2], rate[3], 0, 0, 0, 0)
-        dt = O.dt
-        O.dt = 0.0
-        O.step()
-        O.dt = dt
+        step_at_zero_dt()
         self.l_eff = list(rate)
 
     def begin(self, f_first):
@@ -368,8 +394,8 @@ class Rev:
 
     # ---- measures
     def contacts(self):
-        """(force on body 1 along the lab axes, branch 1 -> 2, fn, ft, id1, id2, wall?) of every touching
-        contact (a tensile fn < 0 included: it is part of the Love stress as in femxdem)."""
+        """A Contact for every touching contact (a tensile fn < 0 included: it is part of the Love stress as
+        in femxdem)."""
         out = []
         walls = set(self.walls)
         hs = O.cell.hSize if O.periodic else None
@@ -392,7 +418,7 @@ class Rev:
                 k = self.walls.index(w)
                 xw = O.bodies[w].state.pos
                 xc = Vector3(xw[0], xs[1], 0) if k < 2 else Vector3(xs[0], xw[1], 0)
-                out.append((fs_, xc - xs, fn, ft, s, w, True))
+                out.append(Contact(fs_, xc - xs, fn, ft, s, w, True))
                 continue
             x1, x2 = b1.state.pos, b2.state.pos
             if O.periodic:
@@ -401,7 +427,7 @@ class Rev:
                 branch = x2 + shift - x1
             else:
                 branch = x2 - x1
-            out.append((f1, branch, fn, ft, I.id1, I.id2, False))
+            out.append(Contact(f1, branch, fn, ft, I.id1, I.id2, False))
         return out
 
     def area(self):
@@ -414,20 +440,15 @@ class Rev:
         """Love stress (1/S) sum f1 (x) l over force-carrying contacts (tension-positive). In the wall box the
         wall contacts count with their branch disc centre -> wall point, as in femxdem."""
         cs = self.contacts() if contacts is None else contacts
-        s = [0.0, 0.0, 0.0, 0.0]
-        for f1, l, fn, ft, a, b, wall in cs:
-            s[0] += f1[0] * l[0]
-            s[1] += f1[0] * l[1]
-            s[2] += f1[1] * l[0]
-            s[3] += f1[1] * l[1]
+        s = outer_sum((c.force, c.branch) for c in cs)
         a = self.area()
         return [x / a for x in s]
 
     def unbalanced(self, contacts=None):
-        cs = [c for c in (self.contacts() if contacts is None else contacts) if c[2] > 0]
+        cs = [c for c in (self.contacts() if contacts is None else contacts) if c.fn > 0]
         if not cs:
             return float("inf"), float("inf")
-        fmean = sum(math.sqrt(fn * fn + ft * ft) for _, _, fn, ft, _, _, _ in cs) / len(cs)
+        fmean = sum(math.sqrt(c.fn * c.fn + c.ft * c.ft) for c in cs) / len(cs)
         fsum = tsum = 0.0
         for i, r in zip(self.ids, self.prm.radius):
             f = O.forces.f(i)
@@ -458,12 +479,12 @@ class Rev:
         count = [0] * n
         adj = [[] for _ in range(n)]
         for c in cs:
-            if c[2] <= 0:
+            if c.fn <= 0:
                 continue
-            if c[6]:
-                count[idx[c[4]]] += 1
+            if c.wall:
+                count[idx[c.id1]] += 1
             else:
-                a, b = idx[c[4]], idx[c[5]]
+                a, b = idx[c.id1], idx[c.id2]
                 count[a] += 1
                 count[b] += 1
                 adj[a].append(b)
@@ -482,15 +503,11 @@ class Rev:
 
     def wall_stress(self, cs):
         """(1/S) sum f (x) x_c over wall contacts, f on the disc, x_c on the wall (femxdem's wall stress)."""
-        w = [0.0, 0.0, 0.0, 0.0]
-        for f, l, fn, ft, a, b, wall in cs:
-            if wall:
-                xs = O.bodies[a].state.pos
-                xc = (xs[0] + l[0], xs[1] + l[1])
-                w[0] += f[0] * xc[0]
-                w[1] += f[0] * xc[1]
-                w[2] += f[1] * xc[0]
-                w[3] += f[1] * xc[1]
+        def contact_point(c):
+            xs = O.bodies[c.id1].state.pos
+            return (xs[0] + c.branch[0], xs[1] + c.branch[1])
+
+        w = outer_sum((c.force, contact_point(c)) for c in cs if c.wall)
         ar = self.area()
         return [x / ar for x in w]
 
@@ -501,7 +518,7 @@ class Rev:
         p = piola(s, f)
         pp, q = pressure_deviator(s)
         uf, ut = self.unbalanced(cs)
-        nc = sum(1 for c in cs if not c[6] and c[2] > 0)
+        nc = sum(1 for c in cs if not c.wall and c.fn > 0)
         vf = self.fluctuating_velocities()
         kin = 0.0
         ks = [0.0, 0.0, 0.0, 0.0]
@@ -513,11 +530,11 @@ class Rev:
         ar = self.area()
         ratt, idx = self.rattlers(cs)
         n_r = sum(ratt)
-        nc_nr = sum(1 for c in cs if not c[6] and c[2] > 0 and not ratt[idx[c[4]]] and not ratt[idx[c[5]]])
+        nc_nr = sum(1 for c in cs if not c.wall and c.fn > 0 and not ratt[idx[c.id1]] and not ratt[idx[c.id2]])
         z = 2.0 * nc_nr / (len(self.ids) - n_r) if len(self.ids) > n_r else 0.0
         z_all = 2.0 * nc / len(self.ids)
-        sliding = sum(1 for c in cs if not c[6] and c[2] > 0 and self.prm.mu > 0
-                      and c[3] >= self.prm.mu * c[2] * (1 - 1e-12))
+        sliding = sum(1 for c in cs if not c.wall and c.fn > 0 and self.prm.mu > 0
+                      and c.ft >= self.prm.mu * c.fn * (1 - 1e-12))
         v = {
             "step": str(step), "time": repr(time_), "alpha": repr(alpha),
             "F11": repr(f[0]), "F12": repr(f[1]), "F21": repr(f[2]), "F22": repr(f[3]),
