@@ -3,6 +3,7 @@
 It reads a femxdem scene and the packing that femxdem wrote (`prepare` or `final.json`; it never
 generates one), builds the same 2D REV in YADE and runs the same path, equilibrium criterion and
 4-perturbation tangent, writing `path.csv` with femxdem's columns wherever YADE can compute them.
+Threads are YADE's: `yade -j N` when it starts (one without it); the scripts take no thread option.
 
 Mapping (printed and written to OUT/yade_params.json by every run):
 - discs: spheres in the plane z = 0, blockedDOFs 'zXY', mass m = rho*pi*r^2 and inertia m r^2/2 from
@@ -638,12 +639,18 @@ def min_det_q(b):
 
 # ---------------------------------------------------------------- the run
 def run(boundary, argv):
-    """yade -n -x rev_<boundary>.py SCENE.json OUT_DIR [--threads N]"""
-    args = [a for a in argv[1:]]
-    if len(args) < 2:
-        print("usage: yade -n -x %s SCENE.json OUT_DIR" % os.path.basename(argv[0]), file=sys.stderr)
+    """yade -n [-j N] -x rev_<boundary>.py SCENE.json OUT_DIR
+
+    The script takes no thread option: YADE fixes its thread count when it starts (`yade -j N`, one
+    thread without it; compare_yade.py runs `yade -n -j1`), and a script cannot change it afterwards.
+    Any argument beyond the two is refused (exit 2), so that nothing given to the script is silently
+    ignored."""
+    args = argv[1:]
+    if len(args) != 2:
+        print("usage: yade -n [-j N] -x %s SCENE.json OUT_DIR   (threads: yade's -j N)" % os.path.basename(argv[0]),
+              file=sys.stderr)
         sys.exit(2)
-    scene_path, out = args[0], args[1]
+    scene_path, out = args
     try:
         scene = read_scene(scene_path)
         packing = read_packing(scene["packing"])
