@@ -50,12 +50,26 @@ pub enum Comp {
     /// PI servo: `Ḟ_iJ = clamp(β·(e + I)/(M_iJ·dt), ±ε̇_max)` with `e = σ*_iJ − σ_iJ` and
     /// `I ← I + (β/10)·e` each step; in a wall box at rest β is capped by 3·dt/t_wave.
     Stress(f64),
+    /// On F12 and F21 together (F12 = F21: a pure shear of the cell, no rotation): the same PI
+    /// servo on the mean shear stress `τ = (σ12 + σ21)/2`, with the stiffness of that mode,
+    /// `M_s = (B_1212 + B_1221 + B_2121 + B_2112)/2`. Preparation takes τ to 0 with it.
+    SymShear(f64),
 }
 
 impl Comp {
+    /// Whether the component follows a stress servo (not the strain path).
     #[inline]
     pub fn is_stress(&self) -> bool {
-        matches!(self, Comp::Stress(_))
+        matches!(self, Comp::Stress(_) | Comp::SymShear(_))
+    }
+    /// The servo's stress error `σ* − σ` for component `c` of the flattening.
+    #[inline]
+    pub fn stress_error(&self, c: usize, sigma: &Mat2) -> Option<f64> {
+        match *self {
+            Comp::Strain => None,
+            Comp::Stress(t) => Some(t - sigma[(c / 2, c % 2)]),
+            Comp::SymShear(t) => Some(t - 0.5 * (sigma[(0, 1)] + sigma[(1, 0)])),
+        }
     }
 }
 
@@ -180,30 +194,33 @@ impl Control {
         };
         for c in 0..4 {
             let (i, j) = (c / 2, c % 2);
-            cell.fdot[(i, j)] = match self.comps[c] {
-                Comp::Strain => self.alpha_rate * dfda[(i, j)],
-                Comp::Stress(target) => {
-                    let err = target - sigma[(i, j)];
-                    let m = self.stiffness[c];
-                    if m > 0.0 {
-                        let r = gain * (err + self.integral[c]) / (m * dt);
-                        if r.abs() < self.max_rate {
-                            // Anti-wind-up: the integral alone never asks for more than the cap.
-                            let lim = self.max_rate * m * dt / gain;
-                            self.integral[c] = (self.integral[c] + SERVO_INTEGRAL_RATIO * gain * err).clamp(-lim, lim);
-                        }
-                        r.clamp(-self.max_rate, self.max_rate)
-                    } else {
-                        // No stiffness (a gas): move at the cap towards the target.
-                        self.integral[c] = 0.0;
-                        if err != 0.0 {
-                            self.max_rate * err.signum()
-                        } else {
-                            0.0
-                        }
-                    }
-                }
+            cell.fdot[(i, j)] = match self.comps[c].stress_error(c, sigma) {
+                None => self.alpha_rate * dfda[(i, j)],
+                Some(err) => self.servo_rate(c, err, gain, dt),
             };
+        }
+    }
+
+    /// The PI servo's rate for component `c` at stress error `err`, and its integral advanced.
+    #[inline]
+    fn servo_rate(&mut self, c: usize, err: f64, gain: f64, dt: f64) -> f64 {
+        let m = self.stiffness[c];
+        if m > 0.0 {
+            let r = gain * (err + self.integral[c]) / (m * dt);
+            if r.abs() < self.max_rate {
+                // Anti-wind-up: the integral alone never asks for more than the cap.
+                let lim = self.max_rate * m * dt / gain;
+                self.integral[c] = (self.integral[c] + SERVO_INTEGRAL_RATIO * gain * err).clamp(-lim, lim);
+            }
+            r.clamp(-self.max_rate, self.max_rate)
+        } else {
+            // No stiffness (a gas): move at the cap towards the target.
+            self.integral[c] = 0.0;
+            if err != 0.0 {
+                self.max_rate * err.signum()
+            } else {
+                0.0
+            }
         }
     }
     /// Advances `α` and `F` by one step of `dt`. Strain components are set exactly from α
@@ -214,10 +231,7 @@ impl Control {
         let (f, _) = self.path(alpha_new);
         for (c, comp) in self.comps.iter().enumerate() {
             let (i, j) = (c / 2, c % 2);
-            cell.f[(i, j)] = match comp {
-                Comp::Strain => f[(i, j)],
-                Comp::Stress(_) => cell.f[(i, j)] + cell.fdot[(i, j)] * dt,
-            };
+            cell.f[(i, j)] = if comp.is_stress() { cell.f[(i, j)] + cell.fdot[(i, j)] * dt } else { f[(i, j)] };
         }
     }
 }

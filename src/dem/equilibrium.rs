@@ -25,12 +25,14 @@ impl Default for Equilibrium {
     }
 }
 
-/// Largest error of the stress-controlled components against their targets, over σ0.
+/// Largest error of the stress-controlled components against their targets, over σ0 (for a
+/// servoed shear, of σ12 and σ21 each: both must be within the tolerance).
 pub fn stress_error(sim: &Simulation, m: &Measure, sigma0: f64) -> f64 {
     let mut err = 0.0f64;
     for (c, comp) in sim.control.comps.iter().enumerate() {
-        if let Comp::Stress(t) = comp {
-            err = err.max((m.sigma[(c / 2, c % 2)] - t).abs() / sigma0);
+        match *comp {
+            Comp::Strain => {}
+            Comp::Stress(t) | Comp::SymShear(t) => err = err.max((m.sigma[(c / 2, c % 2)] - t).abs() / sigma0),
         }
     }
     err

@@ -157,9 +157,14 @@ pub fn prepare(recipe: &Recipe, progress: &dyn Progress) -> Result<(Simulation, 
     let mut ws = Workspace::default();
     let rate = recipe.inertial / t_ref;
     compact_gas(&mut sim, &mut ws, recipe, rate, progress)?;
-    // Stage 2: isotropic stress servo to σ0.
+    // Stage 2: isotropic stress servo to σ0, with the shear stress taken to 0 in a periodic
+    // cell (F12 = F21); a wall box keeps its rectangle (its walls cannot shear in YADE either).
     let s0 = -recipe.sigma0;
-    let comps = [Comp::Stress(s0), Comp::Strain, Comp::Strain, Comp::Stress(s0)];
+    let shear = match recipe.boundary {
+        Boundary::Periodic => Comp::SymShear(0.0),
+        Boundary::Walls { .. } => Comp::Strain,
+    };
+    let comps = [Comp::Stress(s0), shear, shear, Comp::Stress(s0)];
     sim.set_control(Control::hold(sim.cell.f).with_comps(comps, recipe.servo_gain, rate));
     equilibrate(&mut sim, &mut ws, &recipe.equilibrium, recipe.sigma0, &mut |c| {
         progress.message(&format!("p={:.4} unbalanced={:.2e} stress err={:.2e}", c.p, c.unbalanced, c.stress_error));

@@ -150,10 +150,19 @@ impl Simulation {
     /// servo: the diagonal `B_iJiJ` of the contact-stiffness operator (sliding contacts keep
     /// kt). It is the instantaneous response of a periodic cell and the quasi-static one of a
     /// wall box (where the walls' own contact stiffness acts only until the grains rearrange).
+    /// A servoed symmetric shear (`Comp::SymShear`) has the stiffness of its mode,
+    /// `(B_1212 + B_1221 + B_2121 + B_2112)/2`, on both of its components.
     pub fn servo_stiffness(&self) -> [f64; 4] {
+        use crate::math::idx4;
         let b = self.contact_stiffness(Sliding::KeepKt);
-        let d = |i: usize, j: usize| b[crate::math::idx4(i, j, i, j)];
-        [d(0, 0), d(0, 1), d(1, 0), d(1, 1)]
+        let d = |i: usize, j: usize| b[idx4(i, j, i, j)];
+        let mut m = [d(0, 0), d(0, 1), d(1, 0), d(1, 1)];
+        if matches!(self.control.comps[1], super::cell::Comp::SymShear(_)) {
+            let s = 0.5 * (b[idx4(0, 1, 0, 1)] + b[idx4(0, 1, 1, 0)] + b[idx4(1, 0, 1, 0)] + b[idx4(1, 0, 0, 1)]);
+            m[1] = s;
+            m[2] = s;
+        }
+        m
     }
 
     /// The servo's stiffness and, in a wall box, its response time: the crossing time of a
@@ -177,17 +186,19 @@ impl Simulation {
         };
     }
 
-    /// Installs a cell control and sets `Ḟ` from it for the next step.
+    /// Installs a cell control (with a fresh servo stiffness when it servos a stress) and sets
+    /// `Ḟ` from it for the next step.
     pub fn set_control(&mut self, c: Control) {
         self.control = c;
-        self.refresh_rates();
-    }
-
-    /// Re-evaluates `Ḟ` from the current control and stress (after changing the control).
-    pub fn refresh_rates(&mut self) {
         if self.control.has_stress_control() {
             self.refresh_servo();
         }
+        self.refresh_rates();
+    }
+
+    /// Re-evaluates `Ḟ` from the current control and stress (after changing the control's
+    /// rate); the servo's stiffness is kept.
+    pub fn refresh_rates(&mut self) {
         self.control.rates(&mut self.cell, &self.stress, self.dt);
     }
 
@@ -308,13 +319,14 @@ impl Simulation {
         Ok(())
     }
 
-    /// Cell control for the next step: the servo's stiffness (every
-    /// `SERVO_STIFFNESS_EVERY` steps) and `Ḟ`; the clock advances.
+    /// Cell control for the next step: the servo's stiffness and response time (every
+    /// `SERVO_STIFFNESS_EVERY` steps, or while the network has none) and `Ḟ`; the clock
+    /// advances.
     fn control_stage(&mut self) {
         if self.control.has_stress_control()
             && (self.step.is_multiple_of(SERVO_STIFFNESS_EVERY) || self.control.stiffness == [0.0; 4])
         {
-            self.control.stiffness = self.servo_stiffness();
+            self.refresh_servo();
         }
         self.refresh_rates();
         self.time += self.dt;
