@@ -122,7 +122,9 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
-    /// Cost of the biaxial stage, one thread: ns per particle-step and per contact-step.
+    /// Cost per particle-step, one thread, of the preparation, a strain-controlled and a
+    /// stress-controlled path, with the stage breakdown and the memory of one REV; with
+    /// --material, the cost of a batch of REV material points on RAYON_NUM_THREADS threads.
     Bench {
         /// Print JSON instead of a table.
         #[arg(long)]
@@ -133,6 +135,9 @@ enum Cmd {
         /// Steps timed per size.
         #[arg(long, default_value_t = 4000)]
         steps: u64,
+        /// Time a batch of this many REV material points instead (of the first size).
+        #[arg(long)]
+        material: Option<usize>,
     },
 }
 
@@ -209,7 +214,10 @@ fn run(cli: Cli) -> Result<()> {
             report::ensemble(res.len(), t0.elapsed().as_secs_f64(), &out);
             Ok(())
         }
-        Cmd::Bench { json, sizes, steps } => femxdem::app::bench::run(&sizes, steps, json),
+        Cmd::Bench { json, sizes, steps, material } => match material {
+            Some(points) => femxdem::app::bench::run_material(sizes.first().copied().unwrap_or(400), points, json),
+            None => femxdem::app::bench::run(&sizes, steps, json),
+        },
     }
 }
 

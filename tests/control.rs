@@ -97,3 +97,23 @@ fn default_step_is_stable_and_an_unstable_one_is_reported() {
     assert!(matches!(e, femxdem::Error::NonFinite(_)) && e.is_recoverable() && e.exit_code() == 1, "{e}");
     assert!(e.to_string().contains("step"), "{e}");
 }
+
+/// Preparation servos the shear stress to zero through F12 = F21 (a pure shear of the cell, no
+/// rotation): a prepared periodic packing starts isotropic, |σxy|, |σyx| within the stress
+/// tolerance of the equilibrium criterion, as every FE² Gauss point must. (Before the shear
+/// servo, 400-disc packings kept |σxy| up to 0.07 σ0.)
+#[test]
+fn prepared_periodic_packings_are_isotropic() {
+    for seed in [1, 2] {
+        let mut r = femxdem::io::scene::loose_recipe(200, seed);
+        r.equilibrium.unbalanced = 1e-4;
+        r.equilibrium.stress = 1e-3;
+        let (sim, _) = femxdem::dem::prepare::prepare(&r, &femxdem::progress::Silent).unwrap();
+        let s = sim.stress;
+        eprintln!("seed {seed}: sxy {:.2e} syx {:.2e}, h0 = {}", s[(0, 1)], s[(1, 0)], sim.cell.h0);
+        assert!(s[(0, 1)].abs() <= 1e-3 && s[(1, 0)].abs() <= 1e-3, "seed {seed}: {s}");
+        assert!((s[(0, 0)] + 1.0).abs() <= 1e-3 && (s[(1, 1)] + 1.0).abs() <= 1e-3, "seed {seed}: {s}");
+        let h = sim.cell.h0;
+        assert!((h[(0, 1)] - h[(1, 0)]).abs() <= 1e-12 * h[(0, 0)], "the cell turned: {h}");
+    }
+}

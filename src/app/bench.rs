@@ -22,6 +22,8 @@ pub struct BenchRow {
     pub ns_per_particle_step: f64,
     pub ns_per_contact_step: f64,
     pub neighbour_builds: u64,
+    /// Memory of one committed REV of this size (a clone of the state), per disc.
+    pub state_bytes_per_disc: f64,
     /// Share of the time in each stage of a step: predict, neighbours, forces, correct, control
     /// (not measured for the preparation, which runs untimed steps).
     pub stage_share: [f64; 5],
@@ -68,6 +70,7 @@ fn time_path(base: &Simulation, scene: &Scene, steps: u64, stage: &str) -> Resul
         ns_per_particle_step: secs * 1e9 / (steps as f64 * sim.n() as f64),
         ns_per_contact_step: secs * 1e9 / (steps as f64 * mean_contacts.max(1.0)),
         neighbour_builds: sim.nlist.builds - builds0,
+        state_bytes_per_disc: sim.clone().memory_bytes() as f64 / sim.n() as f64,
         stage_share: [t.predict / tot, t.neighbours / tot, t.forces / tot, t.correct / tot, t.control / tot],
     })
 }
@@ -92,14 +95,26 @@ pub fn measure(sizes: &[u32], steps: u64) -> Result<Vec<BenchRow>> {
             ns_per_particle_step: prep_secs * 1e9 / (rep.steps as f64 * sim.n() as f64),
             ns_per_contact_step: prep_secs * 1e9 / (rep.steps as f64 * contacts.max(1.0)),
             neighbour_builds: sim.nlist.builds,
+            state_bytes_per_disc: sim.clone().memory_bytes() as f64 / sim.n() as f64,
             stage_share: [f64::NAN; 5],
         });
     }
     Ok(rows)
 }
 
+fn check_args(sizes: &[u32], steps: u64) -> Result<()> {
+    if steps == 0 {
+        return Err(crate::Error::input("(command line)", "--steps", steps, "must be >= 1"));
+    }
+    if let Some(&n) = sizes.iter().find(|&&n| !(10..=2_000_000).contains(&n)) {
+        return Err(crate::Error::input("(command line)", "--sizes", n, "each size must be in [10, 2000000]"));
+    }
+    Ok(())
+}
+
 /// The bench as a table (or JSON) on stdout.
 pub fn run(sizes: &[u32], steps: u64, json: bool) -> Result<()> {
+    check_args(sizes, steps)?;
     let rows = measure(sizes, steps)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
@@ -107,22 +122,87 @@ pub fn run(sizes: &[u32], steps: u64, json: bool) -> Result<()> {
     }
     println!("one thread; strain and stress stages: {steps} steps each; prepare: the whole preparation");
     println!(
-        "{:>6} {:>8} {:>10} {:>12} {:>12} {:>8}  predict/neigh/forces/correct/control",
-        "N", "stage", "contacts", "ns/p-step", "ns/c-step", "builds"
+        "{:>6} {:>8} {:>10} {:>12} {:>12} {:>8} {:>8}  predict/neigh/forces/correct/control",
+        "N", "stage", "contacts", "ns/p-step", "ns/c-step", "builds", "B/disc"
     );
     for r in &rows {
         let sh: Vec<String> =
             r.stage_share.iter().filter(|x| x.is_finite()).map(|x| format!("{:.0}%", 100.0 * x)).collect();
         println!(
-            "{:>6} {:>8} {:>10.0} {:>12.1} {:>12.1} {:>8}  {}",
+            "{:>6} {:>8} {:>10.0} {:>12.1} {:>12.1} {:>8} {:>8.0}  {}",
             r.n,
             r.stage,
             r.mean_contacts,
             r.ns_per_particle_step,
             r.ns_per_contact_step,
             r.neighbour_builds,
+            r.state_bytes_per_disc,
             sh.join("/")
         );
+    }
+    Ok(())
+}
+
+/// One row of the material-point bench.
+#[derive(Serialize)]
+pub struct MaterialRow {
+    pub n: usize,
+    pub points: usize,
+    pub threads: usize,
+    /// "stress", "tangent (parallel perturbations)" or "tangent (serial perturbations)".
+    pub what: String,
+    /// Wall seconds of one batch evaluation, and material-point evaluations per second.
+    pub seconds: f64,
+    pub evaluations_per_second: f64,
+}
+
+/// The cost of a batch of `points` REVs of `n` discs (all copies of one prepared packing) on
+/// the current thread pool: one evaluation at a small biaxial increment (the paper's
+/// equilibrium protocol), stress only, and with the perturbation tangent nested two ways — the
+/// perturbations of each point in parallel, or serial inside a parallel batch.
+pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
+    use crate::material::{Batch, MaterialBatch, Want};
+    use crate::rev::material::{RevMaterial, RevSettings};
+    let (sim, _) = prepare(&loose_recipe(n, 1), &Silent)?;
+    let f = vec![[1.0005, 0.0, 0.0, 0.9995]; points];
+    let (mut p, mut b) = (vec![[0.0; 4]; points], vec![[0.0; 16]; points]);
+    let mut rows = Vec::new();
+    for (what, want, parallel) in [
+        ("stress", Want::Stress, false),
+        ("tangent (parallel perturbations)", Want::StressAndTangent, true),
+        ("tangent (serial perturbations)", Want::StressAndTangent, false),
+    ] {
+        let settings = std::sync::Arc::new(RevSettings { parallel_perturbations: parallel, ..RevSettings::default() });
+        let mut batch = Batch::new(vec![RevMaterial::new(sim.clone(), settings); points]);
+        let t0 = Instant::now();
+        batch.evaluate(None, &f, want, &mut p, &mut b)?;
+        let seconds = t0.elapsed().as_secs_f64();
+        rows.push(MaterialRow {
+            n: sim.n(),
+            points,
+            threads: rayon::current_num_threads(),
+            what: what.into(),
+            seconds,
+            evaluations_per_second: points as f64 / seconds,
+        });
+    }
+    Ok(rows)
+}
+
+/// The material-point bench as a table (or JSON) on stdout.
+pub fn run_material(n: u32, points: usize, json: bool) -> Result<()> {
+    check_args(&[n], 1)?;
+    if points == 0 {
+        return Err(crate::Error::input("(command line)", "--material", points, "must be >= 1"));
+    }
+    let rows = material(n, points)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
+        return Ok(());
+    }
+    println!("batch of {points} REVs of {n} discs, {} threads, one evaluation:", rayon::current_num_threads());
+    for r in &rows {
+        println!("{:>36}: {:8.3} s ({:.2} evaluations/s)", r.what, r.seconds, r.evaluations_per_second);
     }
     Ok(())
 }

@@ -333,6 +333,27 @@ impl Simulation {
         self.step += 1;
     }
 
+    /// Memory of the state in bytes (the struct and its heap columns, by capacity): what one
+    /// committed REV costs a batch of Gauss points.
+    pub fn memory_bytes(&self) -> usize {
+        fn v<T>(x: &[T], cap: usize) -> usize {
+            cap.max(x.len()) * std::mem::size_of::<T>()
+        }
+        let p = &self.particles;
+        let cols = [&p.radius, &p.mass, &p.inertia, &p.th, &p.th1, &p.th2, &p.th3];
+        let scalars: usize = cols.iter().map(|c| v(c, c.capacity())).sum();
+        let vectors: usize = [&p.s, &p.s1, &p.s2, &p.s3, &self.nlist.s_ref, &self.net.force]
+            .iter()
+            .map(|c| v(c, c.capacity()))
+            .sum();
+        std::mem::size_of::<Self>()
+            + scalars
+            + vectors
+            + v(&self.net.torque, self.net.torque.capacity())
+            + v(&self.nlist.pairs, self.nlist.pairs.capacity())
+            + v(&self.nlist.walls, self.nlist.walls.capacity())
+    }
+
     /// Number of pairs currently touching.
     pub fn n_contacts(&self) -> usize {
         self.nlist.pairs.iter().filter(|p| p.fnorm > 0.0).count()

@@ -6,6 +6,7 @@ use crate::dem::equilibrium::{equilibrate, Equilibrium};
 use crate::dem::{Simulation, Workspace};
 use crate::error::{Error, Result};
 use crate::math::{piola, Mat2};
+use serde::{Deserialize, Serialize};
 
 /// The strain rate that α̇ = 1 produces: the largest |eigenvalue| of sym(G0) over the
 /// strain-controlled components.
@@ -16,6 +17,28 @@ pub fn strain_rate_per_alpha(g0: &Mat2, comps: &[Comp; 4]) -> f64 {
     let mean = 0.5 * (a + d);
     let r = (0.25 * (a - d) * (a - d) + b * b).sqrt();
     (mean + r).abs().max((mean - r).abs())
+}
+
+/// The step schedule of a path (or a drive): where a run stands: step `k` of `steps`, an output every `every` steps.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PathCursor {
+    pub k: u64,
+    pub steps: u64,
+    pub every: u64,
+    pub alpha_end: f64,
+}
+
+impl PathCursor {
+    /// The path parameter after step `k`: `α_end·k/steps`, exactly `α_end` at the last step.
+    #[inline]
+    pub fn alpha_at(&self, k: u64) -> f64 {
+        if k == self.steps {
+            self.alpha_end
+        } else {
+            self.alpha_end * (k as f64 / self.steps as f64)
+        }
+    }
 }
 
 /// Time unit of the inertial number, `t_ref = sqrt(⟨m⟩/σ0)`: I = ε̇·t_ref.
@@ -56,8 +79,9 @@ pub fn drive_in_steps(sim: &mut Simulation, ws: &mut Workspace, target: &Mat2, s
     }
     let rate = 1.0 / (steps as f64 * sim.dt);
     sim.set_control(Control::hold(f0).along(target - f0, Default::default(), rate));
+    let schedule = PathCursor { k: 0, steps, every: steps, alpha_end: 1.0 };
     for k in 1..=steps {
-        sim.step_to(ws, k as f64 / steps as f64)?;
+        sim.step_to(ws, schedule.alpha_at(k))?;
     }
     sim.control = Control::hold(*target);
     sim.cell.f = *target;

@@ -8,9 +8,9 @@ use crate::dem::{Simulation, Workspace};
 use crate::error::{Error, Result};
 use crate::math::Mat2;
 use crate::progress::Progress;
+pub use crate::rev::drive::PathCursor;
 use crate::rev::drive::{inertial_time, relax, strain_rate_per_alpha};
 use crate::rev::tangent::{perturbation_tangent, TangentKind, TangentRow, TangentSpec};
-use serde::{Deserialize, Serialize};
 
 /// A loading path.
 #[derive(Clone, Debug)]
@@ -56,28 +56,6 @@ pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> 
     let steps = every * n_out;
     // α̇ adjusted so that the last step lands exactly on α_end.
     Ok((steps, every, spec.alpha_end / (steps as f64 * sim.dt)))
-}
-
-/// Where a path run stands: step `k` of `steps`, an output every `every` steps.
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct PathCursor {
-    pub k: u64,
-    pub steps: u64,
-    pub every: u64,
-    pub alpha_end: f64,
-}
-
-impl PathCursor {
-    /// The path parameter after step `k`: `α_end·k/steps`, exactly `α_end` at the last step.
-    #[inline]
-    pub fn alpha_at(&self, k: u64) -> f64 {
-        if k == self.steps {
-            self.alpha_end
-        } else {
-            self.alpha_end * (k as f64 / self.steps as f64)
-        }
-    }
 }
 
 /// Sets the cell control for the path from the current state (F_start = current F).
