@@ -342,10 +342,8 @@ impl Simulation {
         let p = &self.particles;
         let cols = [&p.radius, &p.mass, &p.inertia, &p.th, &p.th1, &p.th2, &p.th3];
         let scalars: usize = cols.iter().map(|c| v(c, c.capacity())).sum();
-        let vectors: usize = [&p.s, &p.s1, &p.s2, &p.s3, &self.nlist.s_ref, &self.net.force]
-            .iter()
-            .map(|c| v(c, c.capacity()))
-            .sum();
+        let vectors: usize =
+            [&p.s, &p.s1, &p.s2, &p.s3, &self.nlist.s_ref, &self.net.force].iter().map(|c| v(c, c.capacity())).sum();
         std::mem::size_of::<Self>()
             + scalars
             + vectors

@@ -13,6 +13,28 @@ fn delta(a: usize, c: usize) -> f64 {
     }
 }
 
+/// A law without history: `P(F)` and `B(F)` in closed form. Every such law is a [`Material`]
+/// whose commit and rollback do nothing and whose tangent costs nothing extra.
+pub trait Law: Send {
+    fn stress_tangent(&self, f: &Mat2) -> Result<(Mat2, Tensor4)>;
+}
+
+impl<L: Law> Material for L {
+    type Scratch = ();
+    fn evaluate(&mut self, f: &Mat2, _want: Want, _: &mut ()) -> Result<Response> {
+        let (p, b) = self.stress_tangent(f)?;
+        Ok(Response { p, b: Some(b) })
+    }
+    fn commit(&mut self) {}
+    fn rollback(&mut self) {}
+    fn save(&self) -> Result<Vec<u8>> {
+        Ok(Vec::new())
+    }
+    fn restore(&mut self, _: &[u8]) -> Result<()> {
+        Ok(())
+    }
+}
+
 /// Builds `B` from a function of its four indices.
 fn tensor4(f: impl Fn(usize, usize, usize, usize) -> f64) -> Tensor4 {
     let mut b = [0.0; 16];
@@ -54,19 +76,10 @@ impl NeoHookean {
     }
 }
 
-impl Material for NeoHookean {
-    type Scratch = ();
-    fn evaluate(&mut self, f: &Mat2, _want: Want, _: &mut ()) -> Result<Response> {
+impl Law for NeoHookean {
+    fn stress_tangent(&self, f: &Mat2) -> Result<(Mat2, Tensor4)> {
         check_admissible(f)?;
-        Ok(Response { p: self.stress(f), b: Some(self.tangent(f)) })
-    }
-    fn commit(&mut self) {}
-    fn rollback(&mut self) {}
-    fn save(&self) -> Result<Vec<u8>> {
-        Ok(Vec::new())
-    }
-    fn restore(&mut self, _: &[u8]) -> Result<()> {
-        Ok(())
+        Ok((self.stress(f), self.tangent(f)))
     }
 }
 
@@ -100,20 +113,12 @@ impl LinearElastic {
     }
 }
 
-impl Material for LinearElastic {
-    type Scratch = ();
-    fn evaluate(&mut self, f: &Mat2, _want: Want, _: &mut ()) -> Result<Response> {
+impl Law for LinearElastic {
+    fn stress_tangent(&self, f: &Mat2) -> Result<(Mat2, Tensor4)> {
+        // Small strain: any finite F is admissible.
         if !f.iter().all(|v| v.is_finite()) {
             check_admissible(f)?;
         }
-        Ok(Response { p: self.stress(f), b: Some(self.tangent()) })
-    }
-    fn commit(&mut self) {}
-    fn rollback(&mut self) {}
-    fn save(&self) -> Result<Vec<u8>> {
-        Ok(Vec::new())
-    }
-    fn restore(&mut self, _: &[u8]) -> Result<()> {
-        Ok(())
+        Ok((self.stress(f), self.tangent()))
     }
 }

@@ -13,7 +13,7 @@ pub mod laws;
 
 pub use acoustic::{acoustic_tensor, det_q, fd_tangent, min_det_q};
 pub use batch::{Batch, MaterialBatch};
-pub use laws::{LinearElastic, NeoHookean};
+pub use laws::{Law, LinearElastic, NeoHookean};
 
 use crate::error::{Error, Result};
 use crate::math::{Mat2, Tensor4};
