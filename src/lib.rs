@@ -6,6 +6,7 @@
 
 pub mod dem;
 pub mod error;
+pub mod fem;
 pub mod io;
 pub mod material;
 pub mod math;

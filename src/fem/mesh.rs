@@ -1,0 +1,347 @@
+//! Meshes of one element type, with named boundary tags, and a structured rectangle generator.
+
+use super::element::{ElementKind, MAX_NODES};
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+
+/// A named part of the boundary: its facets (edges) and the set of their nodes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BoundaryTag {
+    /// The tag's nodes, sorted, without repeats (a corner node belongs to both of its edges).
+    pub nodes: Vec<usize>,
+    /// The tag's facets as node lists `[start, end]` or `[start, end, middle]`, oriented with the
+    /// body on the left, so that the outward normal is the tangent `x_end − x_start` turned by
+    /// −90°: `n da = (dx_y, −dx_x)`.
+    pub facets: Vec<Vec<usize>>,
+}
+
+/// A 2D mesh: reference node coordinates, cells of one [`ElementKind`] (local node order of
+/// [`super::element`], counter-clockwise), and boundary tags.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mesh {
+    kind: ElementKind,
+    nodes: Vec<[f64; 2]>,
+    /// Cell connectivity, `kind.nodes()` entries per cell.
+    cells: Vec<usize>,
+    tags: BTreeMap<String, BoundaryTag>,
+    /// Where the mesh came from, for error messages (a file name or "(mesh)").
+    source: String,
+}
+
+/// Which diagonal splits each square of a structured triangle mesh, as dolfinx 0.5.2's
+/// `create_rectangle` does it: `Right` (its default) is the diagonal from the bottom-left to
+/// the top-right corner (cells {v0, v1, v3}, {v0, v2, v3} with v0, v1 the bottom and v2, v3
+/// the top corners), `Left` the one from the bottom-right to the top-left ({v0, v1, v2},
+/// {v1, v2, v3}). Here the vertices of each triangle are listed counter-clockwise.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Diagonal {
+    #[default]
+    Right,
+    Left,
+}
+
+/// A structured mesh of the rectangle `origin + [0, lx] × [0, ly]` with `nx × ny` squares (each
+/// split in two triangles for T3/T6), tags `left`, `right`, `bottom`, `top`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Rectangle {
+    pub size: [f64; 2],
+    pub cells: [usize; 2],
+    pub element: ElementKind,
+    #[serde(default)]
+    pub diagonal: Diagonal,
+    #[serde(default)]
+    pub origin: [f64; 2],
+}
+
+impl Rectangle {
+    pub fn new(size: [f64; 2], cells: [usize; 2], element: ElementKind) -> Self {
+        Rectangle { size, cells, element, diagonal: Diagonal::Right, origin: [0.0, 0.0] }
+    }
+}
+
+impl Mesh {
+    /// A checked mesh: node indices in range, finite coordinates, and every cell with a positive
+    /// Jacobian `det ∂X/∂ξ` at its corners and at its default quadrature points (an inverted or
+    /// degenerate cell is an input error naming it). `tags` maps a name to facets (node lists as
+    /// in [`BoundaryTag::facets`], any orientation): each must be an edge of a cell, and is
+    /// reoriented with that cell on its left.
+    pub fn new(
+        source: &str,
+        kind: ElementKind,
+        nodes: Vec<[f64; 2]>,
+        cells: Vec<usize>,
+        tags: BTreeMap<String, Vec<Vec<usize>>>,
+    ) -> Result<Mesh> {
+        let nen = kind.nodes();
+        if cells.is_empty() || !cells.len().is_multiple_of(nen) {
+            return Err(Error::input(
+                source,
+                "cells",
+                cells.len(),
+                &format!("expected a positive multiple of {nen} node indices ({} cells)", kind.name()),
+            ));
+        }
+        for (i, x) in nodes.iter().enumerate() {
+            if !x.iter().all(|v| v.is_finite()) {
+                return Err(Error::input(source, &format!("nodes[{i}]"), format!("{x:?}"), "must be finite"));
+            }
+        }
+        for (e, c) in cells.chunks(nen).enumerate() {
+            if let Some(&a) = c.iter().find(|&&a| a >= nodes.len()) {
+                return Err(Error::input(
+                    source,
+                    &format!("cells[{e}]"),
+                    a,
+                    &format!("node index out of range (the mesh has {} nodes)", nodes.len()),
+                ));
+            }
+        }
+        let mut mesh = Mesh { kind, nodes, cells, tags: BTreeMap::new(), source: source.into() };
+        mesh.check_jacobians(kind.default_degree())?;
+        // Each edge by its sorted end nodes: (cell, local edge).
+        let mut edges: HashMap<(usize, usize), (usize, usize)> = HashMap::new();
+        for e in 0..mesh.n_cells() {
+            let c = mesh.cell(e);
+            for (le, ed) in kind.edges().iter().enumerate() {
+                let (a, b) = (c[ed[0]], c[ed[1]]);
+                edges.entry((a.min(b), a.max(b))).or_insert((e, le));
+            }
+        }
+        for (name, facets) in tags {
+            let mut oriented = Vec::with_capacity(facets.len());
+            let mut set = BTreeSet::new();
+            for (k, f) in facets.iter().enumerate() {
+                let field = format!("tags[{name}].facets[{k}]");
+                if f.len() != kind.facet_nodes() {
+                    return Err(Error::input(
+                        source,
+                        &field,
+                        format!("{f:?}"),
+                        &format!("a {} edge has {} nodes", kind.name(), kind.facet_nodes()),
+                    ));
+                }
+                let key = (f[0].min(f[1]), f[0].max(f[1]));
+                let Some(&(e, le)) = edges.get(&key) else {
+                    return Err(Error::input(source, &field, format!("{f:?}"), "is not an edge of any cell"));
+                };
+                let ed = kind.edges()[le];
+                let local: Vec<usize> = ed.iter().map(|&a| mesh.cell(e)[a]).collect();
+                if f.len() == 3 && f[2] != local[2] {
+                    return Err(Error::input(
+                        source,
+                        &field,
+                        format!("{f:?}"),
+                        &format!("its middle node is not that of cell {e}'s edge ({})", local[2]),
+                    ));
+                }
+                set.extend(local.iter().copied());
+                oriented.push(local);
+            }
+            mesh.tags.insert(name, BoundaryTag { nodes: set.into_iter().collect(), facets: oriented });
+        }
+        Ok(mesh)
+    }
+
+    /// Checks `det ∂X/∂ξ > 0` at the corners and at the quadrature points of degree `degree`.
+    pub(crate) fn check_jacobians(&self, degree: usize) -> Result<()> {
+        let rule = self.kind.rule(degree)?;
+        let corners = &self.kind.reference_nodes()[..self.kind.corners()];
+        for e in 0..self.n_cells() {
+            let pts =
+                corners.iter().map(|p| ("corner", *p)).chain(rule.points.iter().map(|p| ("quadrature point", *p)));
+            for (k, (what, xi)) in pts.enumerate() {
+                let det = self.jacobian(e, xi).determinant();
+                if !(det > 0.0) {
+                    let k = if what == "corner" { k } else { k - corners.len() };
+                    return Err(Error::input(
+                        &self.source,
+                        &format!("cells[{e}]"),
+                        format!("{:?}", self.cell(e)),
+                        &format!(
+                            "det J = {} ≤ 0 at {what} {k}: the element is {} (its corners must be counter-clockwise)",
+                            crate::error::num(det),
+                            if det.abs() <= 1e-14 * self.cell_scale(e) { "degenerate" } else { "inverted" }
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn cell_scale(&self, e: usize) -> f64 {
+        let c = self.cell(e);
+        let (a, b) = (self.nodes[c[0]], self.nodes[c[1]]);
+        (b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)
+    }
+
+    /// `J_iJ = ∂X_i/∂ξ_J = Σ_a X_a,i ∂N_a/∂ξ_J` of cell `e` at `xi`.
+    pub fn jacobian(&self, e: usize, xi: [f64; 2]) -> crate::math::Mat2 {
+        let s = self.kind.shape(xi);
+        let mut j = crate::math::Mat2::zeros();
+        for (a, &n) in self.cell(e).iter().enumerate() {
+            for i in 0..2 {
+                for jj in 0..2 {
+                    j[(i, jj)] += self.nodes[n][i] * s.dref[a][jj];
+                }
+            }
+        }
+        j
+    }
+
+    /// The same mesh with its nodes moved (checked again).
+    pub fn with_nodes(&self, nodes: Vec<[f64; 2]>) -> Result<Mesh> {
+        if nodes.len() != self.nodes.len() {
+            return Err(Error::input(&self.source, "nodes", nodes.len(), &format!("expected {}", self.nodes.len())));
+        }
+        let tags = self.tags.iter().map(|(k, t)| (k.clone(), t.facets.clone())).collect();
+        Mesh::new(&self.source, self.kind, nodes, self.cells.clone(), tags)
+    }
+
+    /// Structured mesh of a rectangle (see [`Rectangle`]). Nodes are numbered row by row from
+    /// the bottom (x fastest) on the grid of corners (linear) or of corners and mid-edges
+    /// (quadratic; Q8 skips the cell centres); cells likewise, the two triangles of a square
+    /// in dolfinx's order.
+    pub fn rectangle(r: &Rectangle) -> Result<Mesh> {
+        let src = "(rectangle)";
+        for (k, &l) in r.size.iter().enumerate() {
+            if !(l > 0.0) || !l.is_finite() {
+                return Err(Error::input_num(src, &format!("size[{k}]"), l, "must be positive and finite"));
+            }
+        }
+        for (k, &n) in r.cells.iter().enumerate() {
+            if n == 0 || n > 100_000 {
+                return Err(Error::input(src, &format!("cells[{k}]"), n, "must be in 1..=100000"));
+            }
+        }
+        let kind = r.element;
+        let q = kind.order(); // grid points per cell edge, minus one
+        let [nx, ny] = r.cells;
+        let (gx, gy) = (q * nx + 1, q * ny + 1);
+        let gid = |i: usize, j: usize| j * gx + i;
+        let mut cells_g: Vec<usize> = Vec::new();
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let (i0, j0) = (q * ix, q * iy);
+                // Grid coordinates of a point at reference position (s, t) of the square, in
+                // units of 1/q.
+                let at = |s: usize, t: usize| gid(i0 + s, j0 + t);
+                let (v0, v1, v2, v3) = (at(0, 0), at(q, 0), at(0, q), at(q, q));
+                match kind {
+                    ElementKind::T3 | ElementKind::T6 => {
+                        let tris: [[(usize, usize); 3]; 2] = match r.diagonal {
+                            Diagonal::Right => [[(0, 0), (q, 0), (q, q)], [(0, 0), (q, q), (0, q)]],
+                            Diagonal::Left => [[(0, 0), (q, 0), (0, q)], [(q, 0), (q, q), (0, q)]],
+                        };
+                        for t in tris {
+                            cells_g.extend(t.iter().map(|&(s, u)| at(s, u)));
+                            if kind == ElementKind::T6 {
+                                for (a, b) in [(0, 1), (1, 2), (2, 0)] {
+                                    cells_g.push(at((t[a].0 + t[b].0) / 2, (t[a].1 + t[b].1) / 2));
+                                }
+                            }
+                        }
+                    }
+                    ElementKind::Q4 => cells_g.extend([v0, v1, v3, v2]),
+                    ElementKind::Q8 | ElementKind::Q9 => {
+                        cells_g.extend([v0, v1, v3, v2, at(1, 0), at(2, 1), at(1, 2), at(0, 1)]);
+                        if kind == ElementKind::Q9 {
+                            cells_g.push(at(1, 1));
+                        }
+                    }
+                }
+            }
+        }
+        // Keep the grid points that cells use (all but the Q8 cell centres), in grid order.
+        let mut new_id = vec![usize::MAX; gx * gy];
+        for &g in &cells_g {
+            new_id[g] = 0;
+        }
+        let mut nodes = Vec::new();
+        for j in 0..gy {
+            for i in 0..gx {
+                let g = gid(i, j);
+                if new_id[g] == 0 {
+                    new_id[g] = nodes.len();
+                    let x = r.origin[0] + r.size[0] * (i as f64 / (gx - 1) as f64);
+                    let y = r.origin[1] + r.size[1] * (j as f64 / (gy - 1) as f64);
+                    nodes.push([x, y]);
+                }
+            }
+        }
+        let cells: Vec<usize> = cells_g.iter().map(|&g| new_id[g]).collect();
+        // Boundary edges, counter-clockwise around the rectangle.
+        let edge = |a: (usize, usize), b: (usize, usize)| -> Vec<usize> {
+            let mut f = vec![new_id[gid(a.0, a.1)], new_id[gid(b.0, b.1)]];
+            if q == 2 {
+                f.push(new_id[gid((a.0 + b.0) / 2, (a.1 + b.1) / 2)]);
+            }
+            f
+        };
+        let mut tags = BTreeMap::new();
+        tags.insert("bottom".to_string(), (0..nx).map(|i| edge((q * i, 0), (q * i + q, 0))).collect());
+        tags.insert("right".to_string(), (0..ny).map(|j| edge((gx - 1, q * j), (gx - 1, q * j + q))).collect());
+        tags.insert("top".to_string(), (0..nx).rev().map(|i| edge((q * i + q, gy - 1), (q * i, gy - 1))).collect());
+        tags.insert("left".to_string(), (0..ny).rev().map(|j| edge((0, q * j + q), (0, q * j))).collect());
+        Mesh::new(src, kind, nodes, cells, tags)
+    }
+
+    pub fn kind(&self) -> ElementKind {
+        self.kind
+    }
+    pub fn source(&self) -> &str {
+        &self.source
+    }
+    pub fn nodes(&self) -> &[[f64; 2]] {
+        &self.nodes
+    }
+    pub fn n_nodes(&self) -> usize {
+        self.nodes.len()
+    }
+    pub fn n_cells(&self) -> usize {
+        self.cells.len() / self.kind.nodes()
+    }
+    /// Node indices of cell `e`.
+    pub fn cell(&self, e: usize) -> &[usize] {
+        let n = self.kind.nodes();
+        &self.cells[n * e..n * e + n]
+    }
+    pub fn tags(&self) -> &BTreeMap<String, BoundaryTag> {
+        &self.tags
+    }
+    /// The boundary tag `name`; an unknown name is an input error listing the known ones.
+    pub fn tag(&self, name: &str) -> Result<&BoundaryTag> {
+        self.tags.get(name).ok_or_else(|| {
+            let known: Vec<&str> = self.tags.keys().map(|s| s.as_str()).collect();
+            Error::input(
+                &self.source,
+                "tag",
+                name,
+                &format!(
+                    "no such boundary tag (the mesh has: {})",
+                    if known.is_empty() { "none".into() } else { known.join(", ") }
+                ),
+            )
+        })
+    }
+    /// Nodes on no tag (interior nodes, when the tags cover the whole boundary).
+    pub fn untagged_nodes(&self) -> Vec<usize> {
+        let mut on = vec![false; self.nodes.len()];
+        for t in self.tags.values() {
+            for &n in &t.nodes {
+                on[n] = true;
+            }
+        }
+        (0..self.nodes.len()).filter(|&n| !on[n]).collect()
+    }
+    /// Reference coordinates of the nodes of cell `e`.
+    pub(crate) fn cell_coords(&self, e: usize) -> [[f64; 2]; MAX_NODES] {
+        let mut x = [[0.0; 2]; MAX_NODES];
+        for (a, &n) in self.cell(e).iter().enumerate() {
+            x[a] = self.nodes[n];
+        }
+        x
+    }
+}
