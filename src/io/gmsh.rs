@@ -1,0 +1,175 @@
+//! Gmsh MSH 4.1 meshes (ASCII or binary, parsed with `mshio`) as [`crate::fem::Mesh`]: the 2D
+//! elements, all of one supported type (3- or 6-node triangles, 4-, 8- or 9-node
+//! quadrilaterals; Gmsh's local node order is the solver's), and the physical groups of
+//! dimension 1 as boundary tags, by name (by number when unnamed). Only nodes used by the 2D
+//! elements are kept, in the file's order; z is ignored. A clockwise element (a surface meshed
+//! with normal −z) is listed counter-clockwise; a tangled one is an input error.
+
+use crate::error::{Error, Result};
+use crate::fem::{ElementKind, Mesh};
+use mshio::ElementType;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+/// `$PhysicalNames`, which `mshio` does not parse: `(dim, tag) → name`.
+fn physical_names(text: &[u8]) -> HashMap<(i32, i32), String> {
+    let mut out = HashMap::new();
+    let s = String::from_utf8_lossy(text);
+    let Some(start) = s.find("$PhysicalNames") else { return out };
+    let Some(end) = s[start..].find("$EndPhysicalNames") else { return out };
+    for line in s[start..start + end].lines().skip(2) {
+        let mut it = line.trim().splitn(3, char::is_whitespace);
+        let (Some(d), Some(t), Some(name)) = (it.next(), it.next(), it.next()) else { continue };
+        if let (Ok(d), Ok(t)) = (d.parse(), t.parse()) {
+            out.insert((d, t), name.trim().trim_matches('"').to_string());
+        }
+    }
+    out
+}
+
+fn kind_of(t: ElementType) -> Option<ElementKind> {
+    match t {
+        ElementType::Tri3 => Some(ElementKind::T3),
+        ElementType::Tri6 => Some(ElementKind::T6),
+        ElementType::Qua4 => Some(ElementKind::Q4),
+        ElementType::Qua8 => Some(ElementKind::Q8),
+        ElementType::Qua9 => Some(ElementKind::Q9),
+        _ => None,
+    }
+}
+
+/// The local order of a cell listed the other way round (corner 0 kept).
+fn reversed(kind: ElementKind) -> &'static [usize] {
+    match kind {
+        ElementKind::T3 => &[0, 2, 1],
+        ElementKind::T6 => &[0, 2, 1, 5, 4, 3],
+        ElementKind::Q4 => &[0, 3, 2, 1],
+        ElementKind::Q8 => &[0, 3, 2, 1, 7, 6, 5, 4],
+        ElementKind::Q9 => &[0, 3, 2, 1, 7, 6, 5, 4, 8],
+    }
+}
+
+/// Reads a Gmsh MSH 4.1 file as a mesh (see the module doc). A missing or unparsable file,
+/// no 2D elements, unsupported or mixed 2D element types are input errors naming the file.
+pub fn read(path: &Path) -> Result<Mesh> {
+    let file = path.display().to_string();
+    let bad = |field: &str, value: String, reason: &str| Error::input(&file, field, value, reason);
+    let bytes = std::fs::read(path).map_err(|e| bad("file", String::new(), &format!("cannot be read: {e}")))?;
+    let names = physical_names(&bytes);
+    let msh = mshio::parse_msh_bytes(bytes.as_slice())
+        .map_err(|e| bad("file", String::new(), &format!("not a valid MSH 4.1 file: {e}")))?;
+    let data = &msh.data;
+    // Node tag → coordinates.
+    let mut coords: HashMap<u64, [f64; 2]> = HashMap::new();
+    let mut order: Vec<u64> = Vec::new();
+    if let Some(nodes) = &data.nodes {
+        let mut next = nodes.min_node_tag;
+        for b in &nodes.node_blocks {
+            let mut tags = vec![0u64; b.nodes.len()];
+            match &b.node_tags {
+                Some(map) => map.iter().for_each(|(&t, &i)| tags[i] = t),
+                None => tags.iter_mut().for_each(|t| {
+                    *t = next;
+                    next += 1;
+                }),
+            }
+            for (t, n) in tags.into_iter().zip(&b.nodes) {
+                if coords.insert(t, [n.x, n.y]).is_none() {
+                    order.push(t);
+                }
+            }
+        }
+    }
+    // Curve entity → physical group tags.
+    let mut curve_groups: HashMap<i32, Vec<i32>> = HashMap::new();
+    if let Some(ent) = &data.entities {
+        for c in &ent.curves {
+            curve_groups.insert(c.tag, c.physical_tags.clone());
+        }
+    }
+    let blocks = data.elements.as_ref().map(|e| e.element_blocks.as_slice()).unwrap_or(&[]);
+    let mut kind: Option<(ElementKind, ElementType)> = None;
+    let mut cells_t: Vec<Vec<u64>> = Vec::new();
+    for b in blocks.iter().filter(|b| b.entity_dim == 2) {
+        let Some(k) = kind_of(b.element_type) else {
+            return Err(bad(
+                "elements",
+                format!("{:?}", b.element_type),
+                "unsupported 2D element type (supported: Tri3, Tri6, Qua4, Qua8, Qua9)",
+            ));
+        };
+        match kind {
+            Some((k0, t0)) if k0 != k => {
+                return Err(bad(
+                    "elements",
+                    format!("{t0:?} and {:?}", b.element_type),
+                    "mixed 2D element types: a mesh must have one element type",
+                ))
+            }
+            _ => kind = Some((k, b.element_type)),
+        }
+        cells_t.extend(b.elements.iter().map(|e| e.nodes.clone()));
+    }
+    let Some((kind, _)) = kind else {
+        return Err(bad("elements", String::new(), "no 2D elements (mesh the surface: gmsh -2)"));
+    };
+    // Keep the nodes the cells use, in file order.
+    let mut used: HashMap<u64, usize> = HashMap::new();
+    for c in &cells_t {
+        for t in c {
+            if !coords.contains_key(t) {
+                return Err(bad("elements", format!("node {t}"), "an element refers to a node that is not in $Nodes"));
+            }
+            used.insert(*t, usize::MAX);
+        }
+    }
+    let mut nodes = Vec::new();
+    for t in &order {
+        if let Some(i) = used.get_mut(t) {
+            *i = nodes.len();
+            nodes.push(coords[t]);
+        }
+    }
+    let nen = kind.nodes();
+    let mut cells = Vec::with_capacity(cells_t.len() * nen);
+    for c in &cells_t {
+        if c.len() != nen {
+            return Err(bad("elements", format!("{} nodes", c.len()), &format!("a {} element has {nen}", kind.name())));
+        }
+        let idx: Vec<usize> = c.iter().map(|t| used[t]).collect();
+        let area2: f64 = (0..kind.corners())
+            .map(|a| {
+                let (p, q) = (nodes[idx[a]], nodes[idx[(a + 1) % kind.corners()]]);
+                p[0] * q[1] - q[0] * p[1]
+            })
+            .sum();
+        if area2 < 0.0 {
+            cells.extend(reversed(kind).iter().map(|&a| idx[a]));
+        } else {
+            cells.extend(idx);
+        }
+    }
+    // Boundary tags from the line elements of dimension-1 physical groups.
+    let mut tags: BTreeMap<String, Vec<Vec<usize>>> = BTreeMap::new();
+    for b in blocks.iter().filter(|b| b.entity_dim == 1) {
+        let Some(groups) = curve_groups.get(&b.entity_tag) else { continue };
+        if groups.is_empty() {
+            continue;
+        }
+        for e in &b.elements {
+            let facet: Option<Vec<usize>> = e.nodes.iter().map(|t| used.get(t).copied()).collect();
+            let Some(facet) = facet else {
+                return Err(bad(
+                    "elements",
+                    format!("line element {}", e.element_tag),
+                    "a boundary line uses a node of no 2D element",
+                ));
+            };
+            for g in groups {
+                let name = names.get(&(1, g.abs())).cloned().unwrap_or_else(|| g.abs().to_string());
+                tags.entry(name).or_default().push(facet.clone());
+            }
+        }
+    }
+    Mesh::new(&file, kind, nodes, cells, tags)
+}
