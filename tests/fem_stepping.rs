@@ -1,0 +1,152 @@
+//! Load stepping: cut-back on recoverable material failures lands on the nominal λ values and
+//! matches a run with smaller steps; a problem that cannot succeed fails with a typed error;
+//! a run resumes from a serialised checkpoint to the same result.
+
+mod fem_common;
+use fem_common::*;
+use femxdem::fem::{Dirichlet, ElementKind, Loads, Solver, State, Stepping};
+use femxdem::material::{Batch, Material, MaterialBatch, NeoHookean, Response, Want};
+use femxdem::math::{flat, unflat, Mat2};
+use femxdem::{Error, Result};
+
+/// A neo-Hookean point that "does not settle" when the trial F is farther than `max_jump`
+/// (Frobenius) from its committed F, as an REV may fail on too large an increment.
+#[derive(Clone)]
+struct Fragile {
+    law: NeoHookean,
+    max_jump: f64,
+    committed: Mat2,
+    trial: Mat2,
+}
+
+impl Fragile {
+    fn new(max_jump: f64) -> Self {
+        Fragile {
+            law: NeoHookean { lambda: 3.0, mu: 1.0 },
+            max_jump,
+            committed: Mat2::identity(),
+            trial: Mat2::identity(),
+        }
+    }
+}
+
+impl Material for Fragile {
+    type Scratch = ();
+    fn evaluate(&mut self, f: &Mat2, want: Want, s: &mut ()) -> Result<Response> {
+        if (f - self.committed).norm() > self.max_jump {
+            return Err(Error::NotSettled(format!("increment {} too large", (f - self.committed).norm())));
+        }
+        self.trial = *f;
+        self.law.evaluate(f, want, s)
+    }
+    fn commit(&mut self) {
+        self.committed = self.trial;
+    }
+    fn rollback(&mut self) {
+        self.trial = self.committed;
+    }
+    fn save(&self) -> Result<Vec<u8>> {
+        Ok(bincode::serialize(&flat(&self.committed)).unwrap())
+    }
+    fn restore(&mut self, bytes: &[u8]) -> Result<()> {
+        let f: [f64; 4] = bincode::deserialize(bytes).map_err(|e| Error::Runtime(e.to_string()))?;
+        self.committed = unflat(&f);
+        self.trial = self.committed;
+        Ok(())
+    }
+}
+
+fn problem() -> Solver {
+    let mesh = rect(ElementKind::Q4, [1.0, 1.0], [4, 4]);
+    let loads = Loads {
+        dirichlet: vec![
+            Dirichlet::components("bottom", Some(0.0), Some(0.0)),
+            Dirichlet::components("top", Some(0.2), Some(-0.2)),
+        ],
+        ..Default::default()
+    };
+    Solver::new(mesh, loads, None).unwrap()
+}
+
+/// u at each nominal λ, and the accepted steps' (λ, cut-backs).
+type Path = (Vec<(f64, Vec<f64>)>, Vec<(f64, usize)>);
+
+/// Runs to λ = 1.
+fn run(s: &mut Solver, batch: &mut dyn MaterialBatch, steps: usize) -> Result<Path> {
+    let mut nominal = Vec::new();
+    let mut all = Vec::new();
+    let st = Stepping { steps, ..Default::default() };
+    s.run(batch, &st, |s, _, a| {
+        all.push((a.lambda, a.cutbacks));
+        if a.nominal.is_some() {
+            nominal.push((a.lambda, s.displacement().to_vec()));
+        }
+        Ok(())
+    })?;
+    Ok((nominal, all))
+}
+
+#[test]
+fn cut_back_recovers_and_lands_on_the_nominal_values() {
+    let mut s = problem();
+    let mut batch = Batch::new(vec![Fragile::new(0.06); s.n_points()]);
+    let (nominal, all) = run(&mut s, &mut batch, 2).unwrap();
+    eprintln!("accepted (λ, cut-backs): {all:?}");
+    assert!(all.iter().map(|a| a.1).sum::<usize>() > 0, "the test must need cut-backs");
+    assert!(all.len() > 2);
+    assert_eq!(nominal.iter().map(|n| n.0).collect::<Vec<_>>(), [0.5, 1.0]);
+    // A run with small enough steps needs no cut-back, and agrees at λ = 1/2 and 1.
+    let mut s8 = problem();
+    let mut batch8 = Batch::new(vec![Fragile::new(0.06); s8.n_points()]);
+    let (nominal8, all8) = run(&mut s8, &mut batch8, 16).unwrap();
+    assert!(all8.iter().all(|a| a.1 == 0));
+    for (lam, u) in &nominal {
+        let (_, u8) = nominal8.iter().find(|n| n.0 == *lam).unwrap();
+        let d = u.iter().zip(u8).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(d < 1e-9, "λ = {lam}: {d:e}");
+    }
+}
+
+#[test]
+fn a_problem_that_cannot_succeed_fails_with_a_typed_error() {
+    let mut s = problem();
+    let mut batch = Batch::new(vec![Fragile::new(0.0); s.n_points()]);
+    let e = run(&mut s, &mut batch, 2).unwrap_err();
+    let msg = e.to_string();
+    eprintln!("{msg}");
+    assert!(matches!(e, Error::Runtime(_)) && !e.is_recoverable(), "{e:?}");
+    assert!(msg.contains("load step 1 of 2") && msg.contains("λ = 0"), "{msg}");
+    assert_eq!(s.lambda(), 0.0);
+}
+
+#[test]
+fn a_run_resumes_from_a_checkpoint() {
+    // Uninterrupted.
+    let mut s = problem();
+    let mut batch = Batch::new(vec![Fragile::new(0.06); s.n_points()]);
+    run(&mut s, &mut batch, 4).unwrap();
+    let u_ref = s.displacement().to_vec();
+    // Stopped after the second nominal step, its state serialised, resumed in a new solver.
+    let mut s1 = problem();
+    let mut batch1 = Batch::new(vec![Fragile::new(0.06); s1.n_points()]);
+    let mut saved = None;
+    let st = Stepping { steps: 4, ..Default::default() };
+    let e = s1
+        .run(&mut batch1 as &mut dyn MaterialBatch, &st, |s, b, a| {
+            if a.nominal == Some(2) {
+                saved = Some(serde_json::to_string(&s.state(b)?).unwrap());
+                return Err(Error::Stopped("checkpoint".into()));
+            }
+            Ok(())
+        })
+        .unwrap_err();
+    assert!(matches!(e, Error::Stopped(_)));
+    let state: State = serde_json::from_str(&saved.unwrap()).unwrap();
+    assert_eq!((state.step, state.lambda), (2, 0.5));
+    let mut s2 = problem();
+    let mut batch2 = Batch::new(vec![Fragile::new(0.06); s2.n_points()]);
+    s2.restore(&state, &mut batch2).unwrap();
+    let (nominal, _) = run(&mut s2, &mut batch2, 4).unwrap();
+    assert_eq!(nominal.iter().map(|n| n.0).collect::<Vec<_>>(), [0.75, 1.0]);
+    assert!(s2.displacement().iter().zip(&u_ref).all(|(a, b)| a.to_bits() == b.to_bits()));
+}
