@@ -15,7 +15,12 @@ pub type VectorField = Arc<dyn Fn([f64; 2], f64) -> [f64; 2] + Send + Sync>;
 #[derive(Clone)]
 pub enum Prescribed {
     /// `u_x = λ·ux`, `u_y = λ·uy` (each when given).
-    Components { ux: Option<f64>, uy: Option<f64> },
+    Components {
+        /// `u_x` at λ = 1.
+        ux: Option<f64>,
+        /// `u_y` at λ = 1.
+        uy: Option<f64>,
+    },
     /// `u = λ·H·X`: a homogeneous deformation `F = I + λH`.
     Grad([[f64; 2]; 2]),
     /// `u = g(X, λ)` (both components; for manufactured solutions).
@@ -25,7 +30,9 @@ pub enum Prescribed {
 /// A Dirichlet condition on the nodes of a boundary tag.
 #[derive(Clone)]
 pub struct Dirichlet {
+    /// The boundary tag whose nodes are constrained.
     pub tag: String,
+    /// The prescribed values.
     pub value: Prescribed,
 }
 
@@ -49,11 +56,15 @@ impl Dirichlet {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DirichletSpec {
+    /// The boundary tag.
     pub tag: String,
+    /// `u_x` at λ = 1.
     #[serde(default)]
     pub ux: Option<f64>,
+    /// `u_y` at λ = 1.
     #[serde(default)]
     pub uy: Option<f64>,
+    /// `H` of `u = λ H X`.
     #[serde(default)]
     pub grad: Option<[[f64; 2]; 2]>,
 }
@@ -75,11 +86,12 @@ impl DirichletSpec {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Pressure {
+    /// The boundary tag (its facets carry the load).
     pub tag: String,
+    /// The pressure (force per unit length, positive inward).
     pub p: f64,
     /// Acts on the current normal `n da` (with its load stiffness in K), else on the reference
-    /// normal `N dA` (a dead load).
-    #[serde(default)]
+    /// normal `N dA` (a dead load). Required in a scene: neither is a safe default.
     pub follower: bool,
     /// Scaled with λ; otherwise held at its full value from step 0.
     #[serde(default)]
@@ -90,12 +102,18 @@ pub struct Pressure {
 #[derive(Clone)]
 pub enum BodyForce {
     /// `b` (times λ when `ramp`).
-    Constant { b: [f64; 2], ramp: bool },
+    Constant {
+        /// The force per unit reference area.
+        b: [f64; 2],
+        /// Scaled with λ (else full from step 0).
+        ramp: bool,
+    },
     /// `b(X, λ)`.
     Field(VectorField),
 }
 
 impl BodyForce {
+    /// `b(X, λ)`.
     pub fn at(&self, x: [f64; 2], lambda: f64) -> [f64; 2] {
         match self {
             BodyForce::Constant { b, ramp } => {
@@ -110,8 +128,11 @@ impl BodyForce {
 /// All the loads of a problem.
 #[derive(Clone, Default)]
 pub struct Loads {
+    /// Dirichlet conditions (a node on two tags takes both).
     pub dirichlet: Vec<Dirichlet>,
+    /// Normal pressures.
     pub pressure: Vec<Pressure>,
+    /// Body force per unit reference area.
     pub body: Option<BodyForce>,
 }
 

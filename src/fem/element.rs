@@ -14,10 +14,15 @@ pub const MAX_NODES: usize = 9;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ElementKind {
+    /// 3-node linear triangle.
     T3,
+    /// 6-node quadratic triangle.
     T6,
+    /// 4-node bilinear quadrilateral.
     Q4,
+    /// 8-node serendipity quadrilateral.
     Q8,
+    /// 9-node biquadratic quadrilateral.
     Q9,
 }
 
@@ -25,8 +30,11 @@ pub enum ElementKind {
 /// only the first `n` entries are meaningful.
 #[derive(Clone, Copy, Debug)]
 pub struct Shape {
+    /// Number of nodes.
     pub n: usize,
+    /// `N_a(ξ)`.
     pub val: [f64; MAX_NODES],
+    /// `∂N_a/∂ξ_J`.
     pub dref: [[f64; 2]; MAX_NODES],
 }
 
@@ -42,6 +50,7 @@ impl ElementKind {
             _ => Err(Error::input("(mesh)", "element", s, "expected t3, t6, q4, q8 or q9")),
         }
     }
+    /// Lower-case name (`t3`, …).
     pub fn name(self) -> &'static str {
         match self {
             Self::T3 => "t3",
@@ -61,6 +70,7 @@ impl ElementKind {
             Self::Q9 => 9,
         }
     }
+    /// T3 or T6.
     pub fn is_triangle(self) -> bool {
         matches!(self, Self::T3 | Self::T6)
     }

@@ -34,15 +34,19 @@ impl Pattern {
         let sym = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         Ok(Pattern { n, sym })
     }
+    /// Order of the matrix.
     pub fn n(&self) -> usize {
         self.n
     }
+    /// Stored entries.
     pub fn nnz(&self) -> usize {
         self.sym.row_idx().len()
     }
+    /// Column pointers (CSC).
     pub fn col_ptr(&self) -> &[usize] {
         self.sym.col_ptr()
     }
+    /// Row indices (CSC, sorted per column).
     pub fn row_idx(&self) -> &[usize] {
         self.sym.row_idx()
     }

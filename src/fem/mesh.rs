@@ -33,12 +33,15 @@ pub struct Mesh {
 /// `create_rectangle` does it: `Right` (its default) is the diagonal from the bottom-left to
 /// the top-right corner (cells {v0, v1, v3}, {v0, v2, v3} with v0, v1 the bottom and v2, v3
 /// the top corners), `Left` the one from the bottom-right to the top-left ({v0, v1, v2},
-/// {v1, v2, v3}). Here the vertices of each triangle are listed counter-clockwise.
+/// {v1, v2, v3}); checked against the installed dolfinx 0.5.2. Here the vertices of each
+/// triangle are listed counter-clockwise (dolfinx's second triangle of `Right` is clockwise).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Diagonal {
     #[default]
+    /// Bottom-left to top-right.
     Right,
+    /// Bottom-right to top-left.
     Left,
 }
 
@@ -46,16 +49,22 @@ pub enum Diagonal {
 /// split in two triangles for T3/T6), tags `left`, `right`, `bottom`, `top`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Rectangle {
+    /// `[lx, ly]`.
     pub size: [f64; 2],
+    /// `[nx, ny]` squares.
     pub cells: [usize; 2],
+    /// Element type.
     pub element: ElementKind,
     #[serde(default)]
+    /// Diagonal of the triangles (default `right`).
     pub diagonal: Diagonal,
     #[serde(default)]
+    /// Bottom-left corner (default (0, 0)).
     pub origin: [f64; 2],
 }
 
 impl Rectangle {
+    /// A rectangle at the origin with `right` diagonals.
     pub fn new(size: [f64; 2], cells: [usize; 2], element: ElementKind) -> Self {
         Rectangle { size, cells, element, diagonal: Diagonal::Right, origin: [0.0, 0.0] }
     }
@@ -288,18 +297,23 @@ impl Mesh {
         Mesh::new(src, kind, nodes, cells, tags)
     }
 
+    /// Element type.
     pub fn kind(&self) -> ElementKind {
         self.kind
     }
+    /// Where the mesh came from (file name, or a generator).
     pub fn source(&self) -> &str {
         &self.source
     }
+    /// Reference coordinates of the nodes.
     pub fn nodes(&self) -> &[[f64; 2]] {
         &self.nodes
     }
+    /// Number of nodes.
     pub fn n_nodes(&self) -> usize {
         self.nodes.len()
     }
+    /// Number of cells.
     pub fn n_cells(&self) -> usize {
         self.cells.len() / self.kind.nodes()
     }
@@ -308,6 +322,7 @@ impl Mesh {
         let n = self.kind.nodes();
         &self.cells[n * e..n * e + n]
     }
+    /// Boundary tags by name.
     pub fn tags(&self) -> &BTreeMap<String, BoundaryTag> {
         &self.tags
     }

@@ -22,9 +22,11 @@ pub struct Rule {
 }
 
 impl Rule {
+    /// Number of points.
     pub fn len(&self) -> usize {
         self.weights.len()
     }
+    /// True for a rule without points.
     pub fn is_empty(&self) -> bool {
         self.weights.is_empty()
     }
@@ -53,10 +55,9 @@ fn table(t: &[&[[f64; 3]]; 7], degree: usize) -> Result<Rule> {
 }
 
 /// Gauss–Legendre rule on [0, 1] with `n` points (clamped to 1..=4), for boundary facets
-/// (exact to degree 2n − 1): `(points, weights)`.
-pub fn line(n: usize) -> (Vec<f64>, Vec<f64>) {
-    let t = INTERVAL[n.clamp(1, 4) - 1];
-    (t.iter().map(|r| r[0]).collect(), t.iter().map(|r| r[1]).collect())
+/// (exact to degree 2n − 1): `[t, w]` pairs (a static table: no allocation in assembly).
+pub fn line(n: usize) -> &'static [[f64; 2]] {
+    INTERVAL[n.clamp(1, 4) - 1]
 }
 
 /// basix 0.5.1 default (Gauss–Jacobi) rules on the reference interval [0, 1] with 1..=4 points: `[x, w]`.

@@ -60,13 +60,16 @@ impl Default for NewtonSettings {
 pub enum Criterion {
     /// Nothing to do: the start of the step was already in equilibrium.
     Equilibrium,
+    /// `‖R_k‖ ≤ max(rtol ‖R_0‖, atol)`.
     Residual,
+    /// `‖δu_k‖ ≤ increment_rtol ‖u_k‖`.
     Increment,
 }
 
 /// What a converged Newton solve did.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NewtonReport {
+    /// The load factor solved for.
     pub lambda: f64,
     /// Linear solves.
     pub iterations: usize,
@@ -74,6 +77,7 @@ pub struct NewtonReport {
     pub residuals: Vec<f64>,
     /// `‖δu_k‖`, k = 1..=iterations.
     pub increments: Vec<f64>,
+    /// The test that ended the solve.
     pub criterion: Criterion,
     /// Evaluations with `Want::StressAndTangent`.
     pub tangents: usize,
@@ -88,6 +92,7 @@ pub struct Stepping {
     pub steps: usize,
     /// Default 2⁻¹⁰.
     pub min_fraction: f64,
+    /// Newton settings of each increment.
     pub newton: NewtonSettings,
 }
 
@@ -102,7 +107,9 @@ impl Default for Stepping {
 /// platen that compresses the body.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Reaction {
+    /// The Dirichlet tag.
     pub tag: String,
+    /// `Σ_a (f_int − f_ext)` over the tag's nodes.
     pub force: [f64; 2],
 }
 
@@ -113,26 +120,34 @@ pub struct AcceptedStep {
     pub count: usize,
     /// `Some(k)` when λ reached the k-th nominal value k/n.
     pub nominal: Option<usize>,
+    /// Load factor reached.
     pub lambda: f64,
+    /// Increment of λ of this step.
     pub dlambda: f64,
     /// Failed attempts (cut-backs) before this step.
     pub cutbacks: usize,
+    /// The Newton solve of this step.
     pub newton: NewtonReport,
+    /// Reactions of the Dirichlet tags at this step.
     pub reactions: Vec<Reaction>,
 }
 
 /// Everything needed to resume a run after an accepted step (serialisable).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct State {
+    /// Nodal displacements (interleaved).
     pub u: Vec<f64>,
+    /// Load factor.
     pub lambda: f64,
     /// Nominal steps completed, of `steps`.
     pub step: usize,
+    /// Nominal steps of the run.
     pub steps: usize,
     /// Current increment of λ (after regrowth).
     pub dlambda: f64,
     /// F and P at the Gauss points.
     pub f: Vec<[f64; 4]>,
+    /// P at the Gauss points.
     pub p: Vec<[f64; 4]>,
     /// The batch's [`MaterialBatch::save`].
     pub batch: Vec<u8>,
@@ -293,9 +308,11 @@ impl Solver {
         Ok(s)
     }
 
+    /// The mesh.
     pub fn mesh(&self) -> &Mesh {
         &self.mesh
     }
+    /// The Gauss points.
     pub fn space(&self) -> &Space {
         &self.space
     }
@@ -767,7 +784,7 @@ fn facet_pressure(
     k: Option<(&[usize], &mut [f64])>,
 ) {
     let m = facet.len();
-    let (pts, wts) = quadrature::line(3);
+
     let pos = |a: usize| -> [f64; 2] {
         let n = facet[a];
         match u {
@@ -776,8 +793,8 @@ fn facet_pressure(
         }
     };
     let mut k = k;
-    for (t, w) in pts.iter().zip(&wts) {
-        let (nv, dn) = facet_shape(m, *t);
+    for &[t, w] in quadrature::line(3) {
+        let (nv, dn) = facet_shape(m, t);
         let mut dx = [0.0; 2];
         for (a, d) in dn.iter().enumerate().take(m) {
             let xa = pos(a);

@@ -63,6 +63,7 @@ impl Space {
         }
         Ok(s)
     }
+    /// Element type.
     pub fn kind(&self) -> ElementKind {
         self.kind
     }
@@ -78,6 +79,7 @@ impl Space {
     pub fn len(&self) -> usize {
         self.wdet.len()
     }
+    /// True for a mesh without Gauss points.
     pub fn is_empty(&self) -> bool {
         self.wdet.is_empty()
     }
