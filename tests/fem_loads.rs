@@ -101,3 +101,38 @@ fn one_and_two_threads_give_bitwise_identical_displacements() {
     assert!(u1.iter().any(|v| v.abs() > 1e-3));
     assert!(u1.iter().zip(&u2).all(|(a, b)| a.to_bits() == b.to_bits()), "results differ between 1 and 2 threads");
 }
+
+/// A column under its own weight, laterally confined (u_x = 0 on the sides, u_y = 0 at the
+/// bottom, linear elastic): u_y = −(ρg/(λ + 2μ)) (H Y − Y²/2), a quadratic field that the
+/// quadratic elements reproduce to round-off on an undistorted mesh (where it is in their span);
+/// the bottom reaction carries the whole weight.
+#[test]
+fn a_confined_column_under_its_own_weight_is_exact_with_quadratic_elements() {
+    let law = LinearElastic::from_young(100.0, 0.25);
+    let (w, h, rho_g) = (0.5, 2.0, 3.0);
+    for kind in [ElementKind::T6, ElementKind::Q8, ElementKind::Q9] {
+        let mesh = rect(kind, [w, h], [2, 5]);
+        let loads = Loads {
+            dirichlet: vec![
+                Dirichlet::components("bottom", Some(0.0), Some(0.0)),
+                Dirichlet::components("left", Some(0.0), None),
+                Dirichlet::components("right", Some(0.0), None),
+            ],
+            body: Some(femxdem::fem::BodyForce::Constant { b: [0.0, -rho_g], ramp: true }),
+            ..Default::default()
+        };
+        let mut s = Solver::new(mesh.clone(), loads, None).unwrap();
+        let mut batch = Batch::new(vec![law; s.n_points()]);
+        s.run(&mut batch as &mut dyn MaterialBatch, &Stepping::default(), |_, _, _| Ok(())).unwrap();
+        let m = law.lambda + 2.0 * law.mu;
+        let mut err: f64 = 0.0;
+        for (n, x) in mesh.nodes().iter().enumerate() {
+            let uy = -rho_g / m * (h * x[1] - 0.5 * x[1] * x[1]);
+            err = err.max(s.displacement()[2 * n].abs()).max((s.displacement()[2 * n + 1] - uy).abs());
+        }
+        let bottom = s.reactions()[0].force;
+        eprintln!("{kind:?}: max |u − u_exact| = {err:.1e}, bottom reaction {bottom:?}");
+        assert!(err < 1e-13, "{kind:?}: {err:e}");
+        assert!((bottom[1] - rho_g * w * h).abs() < 1e-12 && bottom[0].abs() < 1e-12);
+    }
+}

@@ -14,22 +14,27 @@ pub struct Pattern {
 }
 
 impl Pattern {
-    /// The pattern of the union of dense blocks `dofs × dofs`, one per group (a cell's dofs).
-    pub fn from_groups<'a>(n: usize, groups: impl Iterator<Item = &'a [usize]>) -> Result<Pattern> {
-        let mut cols: Vec<Vec<usize>> = vec![Vec::new(); n];
-        for g in groups {
-            for &c in g {
-                cols[c].extend_from_slice(g);
+    /// The pattern of a mesh with two interleaved dofs per node (`2n`, `2n + 1`): dofs of two
+    /// nodes are coupled when the nodes share a cell. Built from node adjacency (nen² entries
+    /// per cell), then expanded to dofs.
+    pub fn from_cells<'a>(n_nodes: usize, cells: impl Iterator<Item = &'a [usize]>) -> Result<Pattern> {
+        let mut adj: Vec<Vec<usize>> = vec![Vec::new(); n_nodes];
+        for c in cells {
+            for &a in c {
+                adj[a].extend_from_slice(c);
             }
         }
+        let n = 2 * n_nodes;
         let mut col_ptr = Vec::with_capacity(n + 1);
         let mut row_idx = Vec::new();
         col_ptr.push(0);
-        for c in cols.iter_mut() {
-            c.sort_unstable();
-            c.dedup();
-            row_idx.extend_from_slice(c);
-            col_ptr.push(row_idx.len());
+        for a in adj.iter_mut() {
+            a.sort_unstable();
+            a.dedup();
+            for _ in 0..2 {
+                row_idx.extend(a.iter().flat_map(|&m| [2 * m, 2 * m + 1]));
+                col_ptr.push(row_idx.len());
+            }
         }
         let sym = SymbolicSparseColMat::new_checked(n, n, col_ptr, None, row_idx);
         Ok(Pattern { n, sym })

@@ -104,7 +104,7 @@ impl Default for Stepping {
 
 /// The force a Dirichlet tag's supports exert on the body, `Σ_{a ∈ tag} (f_int,a − f_ext,a)`
 /// (the internal force `∫ P ∇₀N_a` where no load acts on the tag's nodes): negative y on a top
-/// platen that compresses the body.
+/// platen that compresses the body. A node on two tags (a corner) counts in both.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Reaction {
     /// The Dirichlet tag.
@@ -227,7 +227,7 @@ impl Solver {
         if let Some(d) = used.iter().position(|&u| !u) {
             return Err(Error::input(mesh.source(), "nodes", d / 2, "belongs to no cell"));
         }
-        let pattern = Pattern::from_groups(ndof, cell_dofs.iter().map(|v| v.as_slice()))?;
+        let pattern = Pattern::from_cells(mesh.n_nodes(), (0..mesh.n_cells()).map(|e| mesh.cell(e)))?;
         let mut scatter = Vec::with_capacity(mesh.n_cells() * nde * nde);
         for dofs in &cell_dofs {
             for &r in dofs {
