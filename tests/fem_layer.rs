@@ -14,7 +14,13 @@ fn fem_imports_only_material_math_and_error() {
             continue;
         }
         files += 1;
-        let text = std::fs::read_to_string(&path).unwrap();
+        // Code only: doc examples use the crate from outside (`femxdem::…`).
+        let text: String = std::fs::read_to_string(&path)
+            .unwrap()
+            .lines()
+            .filter(|l| !l.trim_start().starts_with("//"))
+            .map(|l| format!("{l}\n"))
+            .collect();
         for (k, _) in text.match_indices("crate::") {
             let rest = &text[k..];
             assert!(

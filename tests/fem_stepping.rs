@@ -150,3 +150,15 @@ fn a_run_resumes_from_a_checkpoint() {
     assert_eq!(nominal.iter().map(|n| n.0).collect::<Vec<_>>(), [0.75, 1.0]);
     assert!(s2.displacement().iter().zip(&u_ref).all(|(a, b)| a.to_bits() == b.to_bits()));
 }
+
+/// A body without supports has a singular tangent (rigid-body modes): the run ends with a
+/// typed error once the cut-back is exhausted, at once, not with a panic or a hang.
+#[test]
+fn a_body_without_supports_fails_with_a_typed_error() {
+    let mesh = rect(ElementKind::Q4, [1.0, 1.0], [3, 3]);
+    let pressure = vec![femxdem::fem::Pressure { tag: "top".into(), p: 0.1, follower: false, ramp: true }];
+    let mut s = Solver::new(mesh, Loads { pressure, ..Default::default() }, None).unwrap();
+    let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; s.n_points()]);
+    let e = s.run(&mut batch as &mut dyn MaterialBatch, &Stepping::default(), |_, _, _| Ok(())).unwrap_err();
+    assert!(matches!(e, Error::Runtime(_)) && e.to_string().contains("load step 1 of 1"), "{e}");
+}
