@@ -17,8 +17,9 @@ pub struct BoundaryTag {
 }
 
 /// A 2D mesh: reference node coordinates, cells of one [`ElementKind`] (local node order of
-/// [`super::element`], counter-clockwise), and boundary tags.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// [`super::element`], counter-clockwise), and boundary tags. Made only by the checked
+/// constructors (it serialises for outputs, but does not deserialise unchecked).
+#[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Mesh {
     kind: ElementKind,
     nodes: Vec<[f64; 2]>,
