@@ -11,6 +11,7 @@
 pub mod app;
 pub mod dem;
 pub mod error;
+pub mod fem;
 pub mod io;
 pub mod material;
 pub mod math;

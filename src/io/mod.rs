@@ -1,11 +1,14 @@
-//! Input and output: scenes (JSON, validated), packings, checkpoints, result tables (CSV),
-//! VTU fields; files that readers take as finished are written atomically.
+//! Input and output: scenes and FE² problems (JSON, validated), packings, meshes (Gmsh MSH
+//! 4.1), checkpoints, result tables (CSV), VTU fields; files that readers take as finished are
+//! written atomically.
 
 pub mod atomic;
 pub mod checkpoint;
 pub mod csv;
+pub mod gmsh;
 pub mod json;
 pub mod packing;
+pub mod problem;
 pub mod scene;
 pub mod snapshot;
 pub mod vtu;
