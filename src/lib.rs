@@ -3,7 +3,8 @@
 //! through the [`material`] seam.
 //!
 //! Layers, from the ground up (each imports only from the layers below it; `tests/layers.rs`
-//! enforces it): `math`, `error`, `progress` → `dem` → `material` → `rev` → `io` → `app`.
+//! enforces it): `math`, `error`, `progress` → `dem` → `material` → `rev` → `fem` → `fe2` →
+//! `io` → `app`.
 
 // `!(x > 0.0)` is deliberate throughout: a NaN must fail every range check.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
@@ -11,6 +12,7 @@
 pub mod app;
 pub mod dem;
 pub mod error;
+pub mod fe2;
 pub mod fem;
 pub mod io;
 pub mod material;

@@ -122,6 +122,26 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Solve an FE² (or plain FE) problem: a mesh, loads, load steps, and one material point per
+    /// Gauss point (neo-Hookean, linear elastic, or a DEM REV). Writes DIR/reaction.csv,
+    /// DIR/gauss.csv, DIR/step_<k>.vtu and a checkpoint after every converged step.
+    Fe2 {
+        /// Problem file (JSON).
+        problem: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Continue an interrupted run from DIR/checkpoint.bin (bit for bit).
+        #[arg(long)]
+        resume: bool,
+        /// Threads for the Gauss points (default: RAYON_NUM_THREADS, else all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Stop with a checkpoint (exit code 1) once this many load steps are done, to run in
+        /// chunks; continue with --resume.
+        #[arg(long = "max-steps")]
+        max_steps: Option<usize>,
+    },
     /// Cost per particle-step, one thread, of the preparation, a strain-controlled and a
     /// stress-controlled path, with the stage breakdown and the memory of one REV; with
     /// --material, the cost of a batch of REV material points on RAYON_NUM_THREADS threads.
@@ -212,6 +232,15 @@ fn run(cli: Cli) -> Result<()> {
             let res = run_ensemble(&sc, &spec, &out, &b)?;
             b.finish();
             report::ensemble(res.len(), t0.elapsed().as_secs_f64(), &out);
+            Ok(())
+        }
+        Cmd::Fe2 { problem, out, resume, threads, max_steps } => {
+            femxdem::app::set_threads(threads)?;
+            let p = femxdem::io::problem::Problem::read(&problem)?;
+            let b = Bar::new();
+            let s = femxdem::app::fe2::run_problem(&p, &out, femxdem::app::fe2::Fe2Options { resume, max_steps }, &b)?;
+            b.finish();
+            report::fe2(&s, &out);
             Ok(())
         }
         Cmd::Bench { json, sizes, steps, material } => match material {

@@ -12,6 +12,13 @@ pub trait Progress: Sync {
     /// A notice that the user should see and the outputs should record (e.g. a tangent written
     /// as NaN); the application prints it.
     fn warn(&self, _m: &str) {}
+    /// A line of the run's log (one per FE² step, say); the application prints it.
+    fn note(&self, _m: &str) {}
+    /// A printer of log lines that outlives the borrow of `self` (for observers that a solver
+    /// keeps); by default it prints nothing.
+    fn printer(&self) -> std::sync::Arc<dyn Fn(&str) + Send + Sync> {
+        std::sync::Arc::new(|_| {})
+    }
 }
 
 /// Progress that goes nowhere.

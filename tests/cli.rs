@@ -44,7 +44,7 @@ fn every_bad_scene_exits_2_naming_the_field() {
     let mut files: Vec<String> = std::fs::read_dir(&dir)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|f| f.ends_with(".json"))
+        .filter(|f| f.ends_with(".json") && !f.starts_with("fe2_"))
         .collect();
     files.sort();
     let listed: Vec<String> = BAD.iter().map(|(f, _)| f.to_string()).collect();

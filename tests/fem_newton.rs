@@ -16,6 +16,7 @@ fn tight() -> NewtonSettings {
         residual_atol: 1e-14,
         increment_rtol: 1e-15,
         modified: false,
+        ..NewtonSettings::default()
     }
 }
 

@@ -42,4 +42,11 @@ impl Progress for Bar {
     fn warn(&self, m: &str) {
         self.0.suspend(|| eprintln!("femxdem: warning: {m}"));
     }
+    fn note(&self, m: &str) {
+        self.0.suspend(|| eprintln!("{m}"));
+    }
+    fn printer(&self) -> std::sync::Arc<dyn Fn(&str) + Send + Sync> {
+        let b = self.0.clone();
+        std::sync::Arc::new(move |m| b.suspend(|| eprintln!("{m}")))
+    }
 }

@@ -52,6 +52,35 @@ pub fn run(s: &RunSummary, out: &Path) {
     );
 }
 
+/// The summary of `femxdem fe2`.
+pub fn fe2(s: &crate::app::fe2::Fe2Summary, out: &Path) {
+    if let Some(k) = s.resumed_at_step {
+        println!("resumed from the checkpoint after step {k}");
+    }
+    let iters: Vec<String> = s.newton_iterations.iter().map(|k| k.to_string()).collect();
+    println!(
+        "fe2: {} cells, {} Gauss points, {} steps in {:.1} s; Newton iterations per step: {}; {} material-point evaluations ({:.1}/s)",
+        s.cells,
+        s.points,
+        s.steps,
+        s.wall_seconds,
+        iters.join(" "),
+        s.evaluations,
+        s.evaluations_per_second
+    );
+    for (tag, f) in &s.reactions {
+        println!("reaction on {tag}: ({:.6e}, {:.6e})", f[0], f[1]);
+    }
+    match &s.first_loss {
+        Some(f) => println!(
+            "det Q <= 0 first at step {} (load {:.4}), Gauss point {} at ({:.4}, {:.4}): det Q = {:.4e}, theta = {:.3}",
+            f.step, f.load, f.point, f.x, f.y, f.detq_min, f.theta_crit
+        ),
+        None => println!("det Q > 0 at every Gauss point and step (or no tangent was computed)"),
+    }
+    println!("wrote {}/reaction.csv, {}/gauss.csv, {}/step_*.vtu", out.display(), out.display(), out.display());
+}
+
 /// The summary of `femxdem ensemble`.
 pub fn ensemble(runs: usize, seconds: f64, out: &Path) {
     println!(

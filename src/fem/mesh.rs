@@ -328,6 +328,24 @@ impl Mesh {
         &self.tags
     }
     /// The boundary tag `name`; an unknown name is an input error listing the known ones.
+    /// Adds a tag of one node: the node of tag `of` nearest to `x` (for a point support, such as
+    /// the middle of a smooth bottom platen). It has no facets, so no pressure acts on it.
+    /// Returns the node.
+    pub fn add_point_tag(&mut self, name: &str, of: &str, x: [f64; 2]) -> Result<usize> {
+        if self.tags.contains_key(name) {
+            return Err(Error::input(&self.source, "tag", name, "exists already"));
+        }
+        let nodes = &self.tag(of)?.nodes;
+        let d2 = |n: usize| (self.nodes[n][0] - x[0]).powi(2) + (self.nodes[n][1] - x[1]).powi(2);
+        let node = nodes
+            .iter()
+            .copied()
+            .min_by(|&a, &b| d2(a).total_cmp(&d2(b)).then(a.cmp(&b)))
+            .ok_or_else(|| Error::input(&self.source, "tag", of, "has no nodes"))?;
+        self.tags.insert(name.to_string(), BoundaryTag { nodes: vec![node], facets: Vec::new() });
+        Ok(node)
+    }
+
     pub fn tag(&self, name: &str) -> Result<&BoundaryTag> {
         self.tags.get(name).ok_or_else(|| {
             let known: Vec<&str> = self.tags.keys().map(|s| s.as_str()).collect();

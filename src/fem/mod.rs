@@ -43,5 +43,8 @@ pub use bc::{BodyForce, Dirichlet, DirichletSpec, Loads, Prescribed, Pressure, V
 pub use element::ElementKind;
 pub use mesh::{BoundaryTag, Diagonal, Mesh, Rectangle};
 pub use norms::error_norms;
-pub use solver::{AcceptedStep, Criterion, NewtonReport, NewtonSettings, Reaction, Solver, State, Stepping};
+pub use solver::{
+    AcceptedStep, Criterion, Event, Iteration, NewtonReport, NewtonSettings, Observer, Reaction, Solver, State,
+    Stepping,
+};
 pub use space::Space;

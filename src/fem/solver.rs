@@ -41,6 +41,18 @@ pub struct NewtonSettings {
     /// Modified Newton: keep the LU factors of the step's first tangent; later iterations only
     /// ask the material for stresses (`Want::Stress`). Default false.
     pub modified: bool,
+    /// Aitken (Irons–Tuck) relaxation of the corrections from the second iteration on:
+    /// `u ← u + ω_k δ_k`, `ω_k = −ω_{k−1} δ_{k−1}·(δ_k − δ_{k−1}) / |δ_k − δ_{k−1}|²`, clamped
+    /// to [0.1, 10]. It turns the linear convergence of a tangent that is too stiff (an REV's
+    /// perturbation tangent against its plastic response) into a much faster one. Default false.
+    #[serde(default)]
+    pub aitken: bool,
+    /// Trust region: from the second iteration on, a correction that would take the
+    /// deformation gradient of some Gauss point farther than this from its converged value
+    /// (max |ΔF_iJ|) is scaled down to reach it exactly (0: off). It keeps an iterate from driving a softening material point through a
+    /// strain it could not follow quasi-statically. Default 0.
+    #[serde(default)]
+    pub max_strain_increment: f64,
 }
 
 impl Default for NewtonSettings {
@@ -51,6 +63,8 @@ impl Default for NewtonSettings {
             residual_atol: 1e-12,
             increment_rtol: 1e-10,
             modified: false,
+            aitken: false,
+            max_strain_increment: 0.0,
         }
     }
 }
@@ -162,8 +176,37 @@ struct PressureFacets {
     scatter: Vec<Vec<usize>>,
 }
 
+/// One Newton iteration, as an observer sees it (for progress reports).
+#[derive(Clone, Copy, Debug)]
+pub struct Iteration {
+    /// The load factor being solved for.
+    pub lambda: f64,
+    /// Linear solves so far in this increment.
+    pub iteration: usize,
+    /// `‖R_k‖` over the free dofs, and the first residual of the increment.
+    pub residual: f64,
+    pub first_residual: f64,
+    /// `‖δu_k‖`.
+    pub increment: f64,
+    /// Wall seconds of the iteration (material evaluation, assembly and solve).
+    pub seconds: f64,
+}
+
+/// What an observer is told.
+#[derive(Clone, Debug)]
+pub enum Event {
+    /// A Newton iteration.
+    Iteration(Iteration),
+    /// An increment from `from` towards `to` failed and is cut back: why.
+    CutBack { from: f64, to: f64, reason: String },
+}
+
+/// A function told of every Newton iteration and cut-back.
+pub type Observer = Box<dyn FnMut(&Event) + Send>;
+
 /// The solver of one problem: mesh, quadrature, loads, sparse pattern and LU, and the state.
 pub struct Solver {
+    observer: Option<Observer>,
     mesh: Mesh,
     space: Space,
     loads: Loads,
@@ -189,6 +232,8 @@ pub struct Solver {
     fext_const: Vec<f64>,
     rhs: Vec<f64>,
     ubar: Vec<f64>,
+    /// The last unrelaxed correction (Aitken).
+    prev_du: Vec<f64>,
     // State.
     u: Vec<f64>,
     u_conv: Vec<f64>,
@@ -272,6 +317,7 @@ impl Solver {
         let nbc = cons.dofs.len();
         let id = [1.0, 0.0, 0.0, 1.0];
         let mut s = Solver {
+            observer: None,
             mesh,
             space,
             loads,
@@ -294,6 +340,7 @@ impl Solver {
             fext_const: vec![0.0; ndof],
             rhs: vec![0.0; ndof],
             ubar: vec![0.0; nbc],
+            prev_du: Vec::new(),
             u: vec![0.0; ndof],
             u_conv: vec![0.0; ndof],
             f_conv: vec![id; ng],
@@ -308,6 +355,14 @@ impl Solver {
         Ok(s)
     }
 
+    /// Tells `f` of every Newton iteration and cut-back from now on.
+    pub fn observe(&mut self, f: Observer) {
+        self.observer = Some(f);
+    }
+    /// Nominal steps completed.
+    pub fn step(&self) -> usize {
+        self.step
+    }
     /// The mesh.
     pub fn mesh(&self) -> &Mesh {
         &self.mesh
@@ -572,15 +627,28 @@ impl Solver {
         }
         self.apply_bc();
         self.lu.factor(&self.pattern, &self.values)?;
+        let mut omega = 1.0;
         for it in 1..=s.max_iterations {
+            let t_it = std::time::Instant::now();
             self.lu.solve_in_place(&mut self.rhs)?;
-            for (u, du) in self.u.iter_mut().zip(&self.rhs) {
-                *u += du;
+            if s.aitken {
+                omega = self.aitken_factor(it, omega);
+            }
+            // The first correction carries the prescribed increment and goes in full.
+            let scale = if s.max_strain_increment > 0.0 && it > 1 {
+                self.trust_scale(omega, s.max_strain_increment)
+            } else {
+                1.0
+            };
+            for (i, (u, du)) in self.u.iter_mut().zip(&self.rhs).enumerate() {
+                *u += if self.is_bc[i] { omega * du } else { scale * omega * du };
             }
             for (k, &d) in self.cons.dofs.iter().enumerate() {
                 self.u[d] = self.ubar[k];
             }
-            let du = norm(self.rhs.iter().copied());
+            // The increment test looks at the correction Newton asked for, not at what the trust
+            // region let through.
+            let du = omega.abs() * norm(self.rhs.iter().copied());
             rep.increments.push(du);
             rep.iterations = it;
             let tangent = !s.modified;
@@ -588,6 +656,16 @@ impl Solver {
             rep.tangents += tangent as usize;
             let r = self.residual();
             rep.residuals.push(r);
+            if let Some(obs) = self.observer.as_mut() {
+                obs(&Event::Iteration(Iteration {
+                    lambda,
+                    iteration: it,
+                    residual: r,
+                    first_residual: r0,
+                    increment: du,
+                    seconds: t_it.elapsed().as_secs_f64(),
+                }));
+            }
             if !r.is_finite() {
                 return Err(Error::NonFinite(format!("Newton at λ = {lambda}: non-finite residual at iteration {it}")));
             }
@@ -611,6 +689,69 @@ impl Solver {
         )))
     }
 
+    /// The factor s ∈ (0, 1] of the free part of the correction `omega·rhs` for which no Gauss
+    /// point's F moves farther than `cap` (max-norm) from its converged value; the prescribed
+    /// part is applied in full. The largest s that keeps every point within the cap.
+    fn trust_scale(&self, omega: f64, cap: f64) -> f64 {
+        let nq = self.space.points_per_cell();
+        let mut s = 1.0f64;
+        for e in 0..self.mesh.n_cells() {
+            let cell = self.mesh.cell(e);
+            for q in 0..nq {
+                let gr = self.space.gradients(e * nq + q);
+                // ΔF = a + s·b: a from the current offset and the prescribed part, b from the free part.
+                let (mut a, mut b) = ([0.0; 4], [0.0; 4]);
+                for (k, &n) in cell.iter().enumerate() {
+                    for c in 0..2 {
+                        let d = 2 * n + c;
+                        let (base, free) = if self.is_bc[d] {
+                            (self.u[d] + omega * self.rhs[d] - self.u_conv[d], 0.0)
+                        } else {
+                            (self.u[d] - self.u_conv[d], omega * self.rhs[d])
+                        };
+                        for j in 0..2 {
+                            a[2 * c + j] += base * gr[k][j];
+                            b[2 * c + j] += free * gr[k][j];
+                        }
+                    }
+                }
+                for c in 0..4 {
+                    // |a + s b| ≤ cap on the segment s ∈ [0, current s].
+                    if (a[c] + s * b[c]).abs() > cap && b[c] != 0.0 {
+                        let lim = if b[c] > 0.0 { (cap - a[c]) / b[c] } else { (-cap - a[c]) / b[c] };
+                        s = s.min(lim.max(0.0));
+                    }
+                }
+            }
+        }
+        s
+    }
+
+    /// The Aitken factor of iteration `it` for the correction in `rhs` (1 at the first, which
+    /// carries the prescribed increment), remembering the correction for the next.
+    fn aitken_factor(&mut self, it: usize, omega: f64) -> f64 {
+        let prev = &mut self.prev_du;
+        let w = if it == 1 || prev.len() != self.rhs.len() {
+            1.0
+        } else {
+            let (mut num, mut den) = (0.0, 0.0);
+            for (i, (&d, &p)) in self.rhs.iter().zip(prev.iter()).enumerate() {
+                if !self.is_bc[i] {
+                    num += p * (d - p);
+                    den += (d - p) * (d - p);
+                }
+            }
+            if den > 0.0 && num.is_finite() {
+                (-omega * num / den).clamp(0.1, 10.0)
+            } else {
+                omega
+            }
+        };
+        prev.clear();
+        prev.extend_from_slice(&self.rhs);
+        w
+    }
+
     /// Accepts the last converged trial at `lambda`: commits the batch, stores u, F, P and
     /// the reactions.
     pub fn accept(&mut self, batch: &mut dyn MaterialBatch, lambda: f64) {
@@ -629,6 +770,22 @@ impl Solver {
             }
             r.force = f;
         }
+    }
+
+    /// The initial state at u = 0, λ = 0, for the outputs of step 0: the material's stresses
+    /// at F = I (`Want::Stress`), the internal forces and the reactions, accepted and committed.
+    /// No Newton solve: a material whose initial stresses do not balance the loads at λ = 0
+    /// starts as it is, and the first step takes it to equilibrium.
+    pub fn initial(&mut self, batch: &mut dyn MaterialBatch) -> Result<()> {
+        self.check_batch(batch)?;
+        if self.step != 0 || self.lambda != 0.0 {
+            return Err(Error::Runtime("the initial state is evaluated before the first step only".into()));
+        }
+        self.u.copy_from_slice(&self.u_conv);
+        self.constant_loads(0.0);
+        self.assemble(batch, 0.0, false)?;
+        self.accept(batch, 0.0);
+        Ok(())
     }
 
     /// Discards a trial: rolls the batch back, returns to the converged displacement.
@@ -706,6 +863,9 @@ impl Solver {
                 Err(e) if e.is_recoverable() => {
                     self.reject(batch);
                     cutbacks += 1;
+                    if let Some(obs) = self.observer.as_mut() {
+                        obs(&Event::CutBack { from: self.lambda, to: target, reason: e.to_string() });
+                    }
                     let tried = target - self.lambda;
                     self.dlambda = 0.5 * tried;
                     if self.dlambda < st.min_fraction * h * (1.0 - 1e-9) {
@@ -755,7 +915,12 @@ impl Solver {
                 &format!("this problem has {nd} dofs and {ng} Gauss points"),
             ));
         }
-        if state.step > state.steps || !(state.lambda >= 0.0 && state.lambda <= 1.0) || !(state.dlambda > 0.0) {
+        // A state saved before the first step has no steps and no increment yet.
+        let before_run = state.steps == 0 && state.step == 0 && state.dlambda == 0.0;
+        if state.step > state.steps
+            || !(state.lambda >= 0.0 && state.lambda <= 1.0)
+            || !(state.dlambda > 0.0 || before_run)
+        {
             return Err(Error::input("(state)", "step", state.step, "inconsistent step, λ or increment"));
         }
         batch.restore(&state.batch)?;

@@ -1,4 +1,5 @@
-//! `path.csv`: one row per output, flushed as it is written so that nothing is lost.
+//! Result tables (`path.csv`, and the FE² tables): rows flushed as they are written so that
+//! nothing is lost, complete tables renamed into place.
 
 use crate::dem::{Measure, Simulation};
 use crate::error::{Error, Result};
@@ -21,26 +22,37 @@ pub const COLUMNS: &[&str] = &[
     "B2111", "B2112", "B2121", "B2122", "B2211", "B2212", "B2221", "B2222",
 ];
 
-/// Writes `path.csv` row by row, each row flushed. While the run goes on the table is
-/// `path.csv.part`; [`PathWriter::finish`] renames it, so that a `path.csv` is always complete.
-pub struct PathWriter {
+/// A table written row by row, each row flushed. While the run goes on it is `NAME.part`;
+/// [`Table::finish`] renames it, so that `NAME` is always complete.
+pub struct Table {
     out: std::io::BufWriter<std::fs::File>,
     part: PathBuf,
     path: PathBuf,
 }
 
-/// The name of the table while it is being written.
+/// The name of a table while it is being written.
 pub fn part_path(path: &Path) -> PathBuf {
     let mut name = path.file_name().map(|s| s.to_os_string()).unwrap_or_default();
     name.push(".part");
     path.with_file_name(name)
 }
 
-impl PathWriter {
+impl Table {
+    /// Starts a new table with its header (a complete table left by an earlier run is removed
+    /// first).
+    pub fn create(path: &Path, header: &str) -> Result<Self> {
+        remove_if_present(path)?;
+        let part = part_path(path);
+        let f = std::fs::File::create(&part).map_err(|e| Error::io(&part, e))?;
+        let mut w = Table { out: std::io::BufWriter::new(f), part, path: path.to_path_buf() };
+        w.line(header)?;
+        Ok(w)
+    }
+
     /// Re-opens a table for a resumed run, keeping the header and the first `keep` rows (the
     /// file is cut there, never rewritten, so a kill at any instant leaves it resumable);
-    /// returns the writer and the kept rows' `q_over_p` values.
-    pub fn resume(path: &Path, keep: usize) -> Result<(Self, Vec<f64>)> {
+    /// returns the writer and the kept rows.
+    pub fn resume(path: &Path, header: &str, keep: usize) -> Result<(Self, Vec<String>)> {
         let part = part_path(path);
         if !part.is_file() && path.is_file() {
             // Killed after the final rename but before the run was marked finished.
@@ -48,13 +60,12 @@ impl PathWriter {
         }
         let text = std::fs::read_to_string(&part).map_err(|e| Error::io(&part, e))?;
         let mut lines = text.split_inclusive('\n');
-        let header = lines.next().unwrap_or_default();
-        if header.trim_end() != COLUMNS.join(",") {
+        let head = lines.next().unwrap_or_default();
+        if head.trim_end() != header {
             return Err(Error::Runtime(format!("{}: header differs from this version's columns", part.display())));
         }
-        let mut len = header.len();
-        let mut qp = Vec::with_capacity(keep);
-        let qp_col = COLUMNS.iter().position(|c| *c == "q_over_p").unwrap_or(0);
+        let mut len = head.len();
+        let mut kept = Vec::with_capacity(keep);
         for k in 0..keep {
             let row = match lines.next() {
                 Some(r) if r.ends_with('\n') => r,
@@ -66,35 +77,59 @@ impl PathWriter {
                 }
             };
             len += row.len();
-            qp.push(row.trim_end().split(',').nth(qp_col).and_then(|x| x.parse().ok()).unwrap_or(f64::NAN));
+            kept.push(row.trim_end().to_string());
         }
         let f = std::fs::OpenOptions::new().write(true).open(&part).map_err(|e| Error::io(&part, e))?;
         f.set_len(len as u64).map_err(|e| Error::io(&part, e))?;
         drop(f);
         let f = std::fs::OpenOptions::new().append(true).open(&part).map_err(|e| Error::io(&part, e))?;
-        Ok((PathWriter { out: std::io::BufWriter::new(f), part, path: path.to_path_buf() }, qp))
+        Ok((Table { out: std::io::BufWriter::new(f), part, path: path.to_path_buf() }, kept))
     }
 
-    /// Starts a new table (a `path.csv` left by an earlier run is removed first).
-    pub fn create(path: &Path) -> Result<Self> {
-        remove_if_present(path)?;
-        let part = part_path(path);
-        let f = std::fs::File::create(&part).map_err(|e| Error::io(&part, e))?;
-        let mut w = PathWriter { out: std::io::BufWriter::new(f), part, path: path.to_path_buf() };
-        w.line(&COLUMNS.join(","))?;
-        Ok(w)
-    }
-    fn line(&mut self, s: &str) -> Result<()> {
+    /// One line, flushed.
+    pub fn line(&mut self, s: &str) -> Result<()> {
         writeln!(self.out, "{s}").and_then(|_| self.out.flush()).map_err(|e| Error::io(&self.part, e))
     }
+
+    /// Several lines, flushed once.
+    pub fn lines(&mut self, rows: &[String]) -> Result<()> {
+        for s in rows {
+            writeln!(self.out, "{s}").map_err(|e| Error::io(&self.part, e))?;
+        }
+        self.out.flush().map_err(|e| Error::io(&self.part, e))
+    }
+
+    /// The table is complete: it takes its name.
+    pub fn finish(self) -> Result<()> {
+        let Table { out, part, path } = self;
+        out.into_inner().map_err(|e| Error::io(&part, e.into_error()))?;
+        crate::io::atomic::commit(&part, &path)
+    }
+}
+
+/// Writes `path.csv`, a [`Table`] of [`COLUMNS`].
+pub struct PathWriter(Table);
+
+impl PathWriter {
+    /// Re-opens `path.csv` for a resumed run with its first `keep` rows; returns the writer and
+    /// the kept rows' `q_over_p` values.
+    pub fn resume(path: &Path, keep: usize) -> Result<(Self, Vec<f64>)> {
+        let (t, rows) = Table::resume(path, &COLUMNS.join(","), keep)?;
+        let qp_col = COLUMNS.iter().position(|c| *c == "q_over_p").unwrap_or(0);
+        let qp =
+            rows.iter().map(|r| r.split(',').nth(qp_col).and_then(|x| x.parse().ok()).unwrap_or(f64::NAN)).collect();
+        Ok((PathWriter(t), qp))
+    }
+    /// Starts a new `path.csv`.
+    pub fn create(path: &Path) -> Result<Self> {
+        Ok(PathWriter(Table::create(path, &COLUMNS.join(","))?))
+    }
     pub fn row(&mut self, sim: &Simulation, m: &Measure, t: Option<&TangentRow>) -> Result<()> {
-        self.line(&row_fields(sim, m, t).join(","))
+        self.0.line(&row_fields(sim, m, t).join(","))
     }
     /// The table is complete: it becomes `path.csv`.
     pub fn finish(self) -> Result<()> {
-        let PathWriter { out, part, path } = self;
-        out.into_inner().map_err(|e| Error::io(&part, e.into_error()))?;
-        crate::io::atomic::commit(&part, &path)
+        self.0.finish()
     }
 }
 

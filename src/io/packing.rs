@@ -152,13 +152,23 @@ pub fn write(path: &Path, file: &PackingFile) -> Result<()> {
 
 /// Reads a packing and checks it, returning the state with its cell rebased (F = I).
 pub fn read(path: &Path) -> Result<(Simulation, Summary)> {
-    let name = path.display().to_string();
     let file: PackingFile = crate::io::json::read(path, "packing")?;
+    checked(file, &path.display().to_string())
+}
+
+/// A packing given inline (a JSON object in another file), checked as [`read`] checks one.
+pub fn from_value(v: &serde_json::Value, name: &str) -> Result<(Simulation, Summary)> {
+    let text = v.to_string();
+    let file: PackingFile = crate::io::json::parse(&text, name)?;
+    checked(file, name)
+}
+
+fn checked(file: PackingFile, name: &str) -> Result<(Simulation, Summary)> {
     if file.format != FORMAT {
-        return Err(Error::input(&name, "format", &file.format, &format!("expected \"{FORMAT}\"")));
+        return Err(Error::input(name, "format", &file.format, &format!("expected \"{FORMAT}\"")));
     }
     let mut sim = file.state;
-    validate_state(&sim, &name)?;
+    validate_state(&sim, name)?;
     sim.after_load();
     sim.cell.rebase();
     sim.control = crate::dem::Control::hold(sim.cell.f);

@@ -7,11 +7,20 @@ use crate::dem::equilibrium::Equilibrium;
 use crate::dem::{Control, Simulation, Workspace};
 use crate::error::{Error, Result};
 use crate::material::{check_admissible, Material, Response, Want};
-use crate::math::Mat2;
+use crate::math::{Mat2, Tensor4};
 use crate::rev::drive::{drive_in_steps, piola_of, settle};
 use crate::rev::tangent::{perturbation_tangent, TangentKind, TangentSpec};
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+
+static FALLBACKS: AtomicU64 = AtomicU64::new(0);
+
+/// Perturbation tangents that could not settle and were replaced by the committed tangent (or
+/// the contact-stiffness operator) since the process started.
+pub fn tangent_fallbacks() -> u64 {
+    FALLBACKS.load(Ordering::Relaxed)
+}
 
 /// How an evaluation takes the REV from its committed F to the trial F.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
@@ -55,13 +64,31 @@ impl Default for RevSettings {
     }
 }
 
-/// One REV as a material point: its committed state, the last trial, and settings shared by
-/// all the points of a batch.
+/// One REV as a material point: its committed state, the tangent of the committed state (when
+/// its last evaluation computed one there), the increment that led to it, the last trial, and
+/// settings shared by all the points of a batch.
 #[derive(Clone, Debug)]
 pub struct RevMaterial {
     committed: Simulation,
-    trial: Option<Simulation>,
+    committed_b: Option<Tensor4>,
+    last_increment: Mat2,
+    trial: Option<Trial>,
     pub settings: Arc<RevSettings>,
+}
+
+/// A trial: the settled state and, when it was computed there, its tangent.
+#[derive(Clone, Debug)]
+struct Trial {
+    sim: Simulation,
+    b: Option<Tensor4>,
+}
+
+/// The saved form of a point.
+#[derive(Serialize, Deserialize)]
+struct Saved {
+    state: Simulation,
+    tangent: Option<Tensor4>,
+    last_increment: Mat2,
 }
 
 impl RevMaterial {
@@ -69,7 +96,7 @@ impl RevMaterial {
     pub fn new(mut sim: Simulation, settings: Arc<RevSettings>) -> Self {
         sim.cell.rebase();
         sim.control = Control::hold(sim.cell.f);
-        RevMaterial { committed: sim, trial: None, settings }
+        RevMaterial { committed: sim, committed_b: None, last_increment: Mat2::zeros(), trial: None, settings }
     }
     /// The committed state.
     pub fn state(&self) -> &Simulation {
@@ -77,62 +104,102 @@ impl RevMaterial {
     }
     /// The last trial state, if any.
     pub fn trial(&self) -> Option<&Simulation> {
-        self.trial.as_ref()
+        self.trial.as_ref().map(|t| &t.sim)
     }
     /// The committed deformation gradient.
     pub fn f(&self) -> Mat2 {
         self.committed.cell.f
+    }
+
+    /// The tangent of a settled state `sim` whose increment from the committed state is
+    /// `increment` (the direction of the paper's main step). When the perturbation runs cannot
+    /// settle within their budget (an REV that flows after the main step), the Newton solve still
+    /// needs a matrix: the committed tangent serves, else the contact-stiffness operator; the
+    /// converged solution does not depend on it, and [`tangent_fallbacks`] counts these.
+    fn tangent_of(&self, sim: &Simulation, increment: &Mat2) -> Result<Tensor4> {
+        let s = &*self.settings;
+        Ok(match s.tangent.kind {
+            TangentKind::ContactStiffness => sim.contact_stiffness(s.tangent.sliding),
+            TangentKind::Perturbation => {
+                let eq = s.tangent.run_equilibrium(&s.equilibrium);
+                match perturbation_tangent(sim, increment, &s.tangent, &eq, s.sigma0, s.parallel_perturbations) {
+                    Ok(d) => d.b,
+                    Err(Error::NotSettled(_)) => {
+                        FALLBACKS.fetch_add(1, Ordering::Relaxed);
+                        self.committed_b.unwrap_or_else(|| sim.contact_stiffness(s.tangent.sliding))
+                    }
+                    Err(e) => return Err(e),
+                }
+            }
+        })
     }
 }
 
 impl Material for RevMaterial {
     type Scratch = Workspace;
 
+    /// At the committed F itself the committed state answers as it is, without a DEM step. Its
+    /// tangent (the first Newton iteration of a step wants it) is the one computed at that
+    /// state by the evaluation that was committed, when there is one (full Newton); else it is
+    /// computed there, with the main step along the last committed increment — the loading
+    /// branch (the tangent of modified Newton).
     fn evaluate(&mut self, f: &Mat2, want: Want, ws: &mut Workspace) -> Result<Response> {
         check_admissible(f)?;
         let s = &*self.settings;
         let mut sim = self.committed.clone();
         let increment = f - sim.cell.f;
-        match s.protocol {
-            Protocol::Equilibrium => {
-                settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0)?;
-            }
-            Protocol::FixedSteps { steps } => {
-                drive_in_steps(&mut sim, ws, f, steps)?;
-            }
+        if increment == Mat2::zeros() {
+            let b = match (want, self.committed_b) {
+                (Want::Stress, _) => None,
+                (Want::StressAndTangent, Some(b)) => Some(b),
+                (Want::StressAndTangent, None) => Some(self.tangent_of(&sim, &self.last_increment)?),
+            };
+            self.trial = Some(Trial { sim, b: b.or(self.committed_b) });
+            return Ok(Response { p: piola_of(&self.committed), b });
         }
-        let b = match (want, s.tangent.kind) {
-            (Want::Stress, _) => None,
-            (Want::StressAndTangent, TangentKind::ContactStiffness) => Some(sim.contact_stiffness(s.tangent.sliding)),
-            (Want::StressAndTangent, TangentKind::Perturbation) => {
-                let eq = s.tangent.run_equilibrium(&s.equilibrium);
-                let d = perturbation_tangent(&sim, &increment, &s.tangent, &eq, s.sigma0, s.parallel_perturbations)?;
-                Some(d.b)
-            }
+        let driven = match s.protocol {
+            Protocol::Equilibrium => settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0).map(|_| ()),
+            Protocol::FixedSteps { steps } => drive_in_steps(&mut sim, ws, f, steps).map(|_| ()),
+        };
+        let size = increment.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        driven.map_err(|e| e.context(&format!("at an increment max|dF| = {size:.3e} from the committed F")))?;
+        let b = match want {
+            Want::Stress => None,
+            Want::StressAndTangent => Some(self.tangent_of(&sim, &increment)?),
         };
         let p = piola_of(&sim);
         if !p.iter().all(|v| v.is_finite()) {
             return Err(Error::NonFinite(format!("REV stress P = {:?} at step {}", crate::math::flat(&p), sim.step)));
         }
-        self.trial = Some(sim);
+        self.trial = Some(Trial { sim, b });
         Ok(Response { p, b })
     }
+    /// The trial becomes the history; its tangent is kept only if it was computed at the trial
+    /// state itself.
     fn commit(&mut self) {
         if let Some(t) = self.trial.take() {
-            self.committed = t;
+            let inc = t.sim.cell.f - self.committed.cell.f;
+            if inc != Mat2::zeros() {
+                self.last_increment = inc;
+            }
+            self.committed = t.sim;
+            self.committed_b = t.b;
         }
     }
     fn rollback(&mut self) {
         self.trial = None;
     }
     fn save(&self) -> Result<Vec<u8>> {
-        bincode::serialize(&self.committed).map_err(|e| Error::Runtime(format!("serialising an REV: {e}")))
+        let s = Saved { state: self.committed.clone(), tangent: self.committed_b, last_increment: self.last_increment };
+        bincode::serialize(&s).map_err(|e| Error::Runtime(format!("serialising an REV: {e}")))
     }
     fn restore(&mut self, bytes: &[u8]) -> Result<()> {
-        let mut sim: Simulation = bincode::deserialize(bytes)
+        let mut s: Saved = bincode::deserialize(bytes)
             .map_err(|e| Error::input("(REV state)", "state", "", &format!("not an REV state: {e}")))?;
-        sim.after_load();
-        self.committed = sim;
+        s.state.after_load();
+        self.committed = s.state;
+        self.committed_b = s.tangent;
+        self.last_increment = s.last_increment;
         self.trial = None;
         Ok(())
     }

@@ -1,0 +1,460 @@
+//! `femxdem fe2`: a macro problem solved with one material point per Gauss point (an analytic
+//! law, or a DEM REV), with its outputs — `reaction.csv`, `gauss.csv`, `step_<k>.vtu` — a
+//! checkpoint after every converged step, and `--resume`.
+
+use crate::app::run::apply_scene;
+use crate::dem::prepare::prepare;
+use crate::dem::Simulation;
+use crate::error::{Error, Result};
+use crate::fe2::maps::{cauchy, cell_maps, p_q};
+use crate::fe2::plan::{plan, Source};
+use crate::fem::{AcceptedStep, Event, Solver, State};
+use crate::io::csv::{fmt, remove_if_present, Table};
+use crate::io::packing;
+use crate::io::problem::{MaterialSpec, PackingRef, Problem, RevSpec};
+use crate::io::vtu::{write_mesh, Field};
+use crate::material::{Batch, LinearElastic, MaterialBatch, NeoHookean};
+use crate::progress::{Progress, Silent};
+use crate::rev::material::RevMaterial;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Header of `reaction.csv`: one row per converged step and Dirichlet tag (step 0 = λ = 0).
+pub const REACTION_HEADER: &str = "step,load,tag,reaction_x,reaction_y,newton_iters,wall_s";
+/// Header of `gauss.csv`: one row per Gauss point and converged step; x, y are reference
+/// coordinates; p, q of the Cauchy stress σ = P Fᵀ/J.
+pub const GAUSS_HEADER: &str = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit";
+
+const CHECKPOINT: &str = "checkpoint.bin";
+const FORMAT: &str = "femxdem-fe2-checkpoint-1";
+
+/// Options of a run.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Fe2Options {
+    /// Continue from `DIR/checkpoint.bin` (bit for bit), if there is one.
+    pub resume: bool,
+    /// Stop with a checkpoint (`Error::Stopped`) once this many nominal steps are done: runs
+    /// in chunks.
+    pub max_steps: Option<usize>,
+}
+
+/// Where det Q first reached ≤ 0.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct FirstLoss {
+    pub step: usize,
+    pub load: f64,
+    pub point: usize,
+    pub x: f64,
+    pub y: f64,
+    pub detq_min: f64,
+    pub theta_crit: f64,
+}
+
+/// What a run reports (and writes to `DIR/summary.json`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Fe2Summary {
+    pub points: usize,
+    pub cells: usize,
+    pub steps: usize,
+    /// Newton iterations of each nominal step (all its sub-steps).
+    pub newton_iterations: Vec<usize>,
+    /// Cut-backs of each nominal step.
+    pub cutbacks: Vec<usize>,
+    pub wall_seconds: f64,
+    /// Material-point evaluations in this run (not counting a resumed run's earlier part), per second.
+    pub evaluations: u64,
+    pub evaluations_per_second: f64,
+    pub first_loss: Option<FirstLoss>,
+    /// REV perturbation tangents that could not settle and were replaced (see
+    /// `rev::material::tangent_fallbacks`); they change the Newton path, not the solution.
+    pub tangent_fallbacks: u64,
+    pub resumed_at_step: Option<usize>,
+    /// The last step's reactions, per Dirichlet tag.
+    pub reactions: Vec<(String, [f64; 2])>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct Checkpoint {
+    format: String,
+    /// The problem, as JSON: a checkpoint of another problem is refused.
+    problem: String,
+    state: State,
+    reaction_rows: usize,
+    gauss_rows: usize,
+    newton_iterations: Vec<usize>,
+    cutbacks: Vec<usize>,
+    first_loss: Option<FirstLoss>,
+}
+
+/// A run's tables, their row counts, and what the summary gathers.
+struct Outputs {
+    reaction: Table,
+    gauss: Table,
+    reaction_rows: usize,
+    gauss_rows: usize,
+    newton_iterations: Vec<usize>,
+    cutbacks: Vec<usize>,
+    first_loss: Option<FirstLoss>,
+}
+
+/// Checks that `out` can be written before any work is done.
+pub fn check_writable(out: &Path) -> Result<()> {
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let probe = out.join(".femxdem-write-test");
+    std::fs::write(&probe, b"").map_err(|e| Error::io(&probe, e))?;
+    remove_if_present(&probe)
+}
+
+/// The problem's material, one point per Gauss point at reference positions `x`; REV packings
+/// are prepared (in parallel) or read, and prepared ones cached in `cache` when given.
+pub fn material_batch(
+    material: &MaterialSpec,
+    x: &[[f64; 2]],
+    cache: Option<&Path>,
+    progress: &dyn Progress,
+) -> Result<Box<dyn MaterialBatch>> {
+    let n = x.len();
+    Ok(match material {
+        MaterialSpec::NeoHookean { mu, lambda } => {
+            Box::new(Batch::new(vec![NeoHookean { mu: *mu, lambda: *lambda }; n]))
+        }
+        MaterialSpec::LinearElastic { young, poisson } => {
+            Box::new(Batch::new(vec![LinearElastic::from_young(*young, *poisson); n]))
+        }
+        MaterialSpec::Rev(r) => {
+            let points: Vec<usize> = (0..n).collect();
+            Box::new(rev_batch(r, &points, x, cache, progress)?)
+        }
+    })
+}
+
+/// The REV batch of Gauss points `points` (global indices) at reference positions `x`: the
+/// packings the assignment names are prepared from their seeds (or read), each point copies
+/// its own, weak zones change friction or packing.
+pub fn rev_batch(
+    r: &RevSpec,
+    points: &[usize],
+    x: &[[f64; 2]],
+    cache: Option<&Path>,
+    progress: &dyn Progress,
+) -> Result<Batch<RevMaterial>> {
+    // Given packings: the pool's files, then the "same" packing, then the zones' files.
+    let mut given: Vec<PackingRef> = r.pool_packings.iter().cloned().map(PackingRef::File).collect();
+    let base = match &r.packing {
+        Some(p) => {
+            given.push(p.clone());
+            Source::Given(given.len() - 1)
+        }
+        None => Source::Seed(r.sample.seed),
+    };
+    let zones: Vec<_> = r
+        .weak_zones
+        .iter()
+        .map(|z| {
+            let src = match (&z.packing, z.seed) {
+                (Some(f), _) => {
+                    given.push(PackingRef::File(f.clone()));
+                    Some(Source::Given(given.len() - 1))
+                }
+                (None, Some(s)) => Some(Source::Seed(s)),
+                (None, None) => None,
+            };
+            (z.region.clone(), z.mu, src)
+        })
+        .collect();
+    let pool_given = (!r.pool_packings.is_empty()).then_some(r.pool_packings.len());
+    let pl = plan(&r.assign, base, r.sample.seed, pool_given, &zones, points, x)?;
+    let scene = r.scene();
+    let seeds = pl.sources.iter().filter(|s| matches!(s, Source::Seed(_))).count();
+    if seeds > 0 {
+        progress.note(&format!("fe2: {seeds} REV packing(s) of {} discs to prepare or reuse", r.sample.n));
+    }
+    let states: Vec<Simulation> = pl
+        .sources
+        .par_iter()
+        .map(|src| -> Result<Simulation> {
+            let mut sim = match src {
+                Source::Seed(s) => prepared(&scene, *s, cache)?,
+                Source::Given(k) => match &given[*k] {
+                    PackingRef::File(f) => packing::read(f)?.0,
+                    PackingRef::Inline(v) => packing::from_value(v, "(inline packing)")?.0,
+                },
+            };
+            apply_scene(&mut sim, &scene);
+            Ok(sim)
+        })
+        .collect::<Result<_>>()?;
+    crate::fe2::rev_batch::build(&states, &pl, Arc::new(r.settings()))
+}
+
+/// The packing of `scene` with seed `seed`: from `cache/seed_<seed>.json` when its recorded
+/// scene is this one, else prepared (and cached).
+fn prepared(scene: &crate::io::scene::Scene, seed: u64, cache: Option<&Path>) -> Result<Simulation> {
+    let mut sc = scene.clone();
+    sc.sample.seed = seed;
+    let key = serde_json::to_string(&sc).map_err(|e| Error::Runtime(format!("serialising a scene: {e}")))?;
+    let files = cache.map(|d| (d.join(format!("seed_{seed}.json")), d.join(format!("seed_{seed}.scene.json"))));
+    if let Some((pf, sf)) = &files {
+        if std::fs::read_to_string(sf).is_ok_and(|s| s == key) && pf.is_file() {
+            return Ok(packing::read(pf)?.0);
+        }
+    }
+    let (sim, _) = prepare(&sc.recipe(), &Silent)?;
+    if let Some((pf, sf)) = &files {
+        std::fs::create_dir_all(pf.parent().unwrap_or(Path::new("."))).map_err(|e| Error::io(pf, e))?;
+        // The packing first, then the scene that makes it valid.
+        packing::write(pf, &packing::to_file(&sim, sc.preparation.sigma0, &format!("FE² REV, seed {seed}")))?;
+        crate::io::atomic::write(sf, key.as_bytes())?;
+    }
+    Ok(sim)
+}
+
+fn problem_key(p: &Problem) -> Result<String> {
+    serde_json::to_string(p).map_err(|e| Error::Runtime(format!("serialising the problem: {e}")))
+}
+
+fn read_checkpoint(out: &Path, key: &str) -> Result<Option<Checkpoint>> {
+    let f = out.join(CHECKPOINT);
+    if !f.is_file() {
+        return Ok(None);
+    }
+    let name = f.display().to_string();
+    let bytes = std::fs::read(&f).map_err(|e| Error::io(&f, e))?;
+    let ck: Checkpoint = bincode::deserialize(&bytes)
+        .map_err(|e| Error::input(&name, "checkpoint", "", &format!("not an FE² checkpoint of this version: {e}")))?;
+    if ck.format != FORMAT {
+        return Err(Error::input(&name, "format", &ck.format, &format!("expected {FORMAT}")));
+    }
+    if ck.problem != key {
+        return Err(Error::input(&name, "problem", "", "the checkpoint was written for a different problem"));
+    }
+    Ok(Some(ck))
+}
+
+/// Files a run writes; a fresh run removes those an earlier run left.
+fn clear_outputs(out: &Path) -> Result<()> {
+    for f in ["reaction.csv", "gauss.csv", "summary.json", CHECKPOINT] {
+        remove_if_present(&out.join(f))?;
+    }
+    for e in std::fs::read_dir(out).map_err(|e| Error::io(out, e))?.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("step_") && name.ends_with(".vtu") {
+            remove_if_present(&e.path())?;
+        }
+    }
+    Ok(())
+}
+
+impl Outputs {
+    fn create(out: &Path) -> Result<Self> {
+        Ok(Outputs {
+            reaction: Table::create(&out.join("reaction.csv"), REACTION_HEADER)?,
+            gauss: Table::create(&out.join("gauss.csv"), GAUSS_HEADER)?,
+            reaction_rows: 0,
+            gauss_rows: 0,
+            newton_iterations: Vec::new(),
+            cutbacks: Vec::new(),
+            first_loss: None,
+        })
+    }
+
+    fn resume(out: &Path, ck: &Checkpoint) -> Result<Self> {
+        let (reaction, _) = Table::resume(&out.join("reaction.csv"), REACTION_HEADER, ck.reaction_rows)?;
+        let (gauss, _) = Table::resume(&out.join("gauss.csv"), GAUSS_HEADER, ck.gauss_rows)?;
+        Ok(Outputs {
+            reaction,
+            gauss,
+            reaction_rows: ck.reaction_rows,
+            gauss_rows: ck.gauss_rows,
+            newton_iterations: ck.newton_iterations.clone(),
+            cutbacks: ck.cutbacks.clone(),
+            first_loss: ck.first_loss.clone(),
+        })
+    }
+
+    /// The rows of nominal step `step` (λ = `load`), and the first loss of ellipticity.
+    fn record(&mut self, s: &Solver, batch: &dyn MaterialBatch, step: usize, newton: usize, wall: f64) -> Result<()> {
+        let load = s.lambda();
+        let rows: Vec<String> = s
+            .reactions()
+            .iter()
+            .map(|r| {
+                format!("{step},{},{},{},{},{newton},{wall:.6}", fmt(load), r.tag, fmt(r.force[0]), fmt(r.force[1]))
+            })
+            .collect();
+        self.reaction.lines(&rows)?;
+        self.reaction_rows += rows.len();
+        let (x, f, p, dq) = (s.gauss_points(), s.deformation_gradients(), s.stresses(), batch.det_q());
+        let mut rows = Vec::with_capacity(x.len());
+        for g in 0..x.len() {
+            let (pp, q) = p_q(&cauchy(&f[g], &p[g]));
+            let mut v = vec![step.to_string(), g.to_string(), fmt(x[g][0]), fmt(x[g][1])];
+            v.extend(f[g].iter().chain(&p[g]).map(|c| fmt(*c)));
+            v.extend([pp, q, dq[g].0, dq[g].1].iter().map(|c| fmt(*c)));
+            rows.push(v.join(","));
+            if self.first_loss.is_none() && dq[g].0 <= 0.0 {
+                let fl =
+                    FirstLoss { step, load, point: g, x: x[g][0], y: x[g][1], detq_min: dq[g].0, theta_crit: dq[g].1 };
+                self.first_loss = Some(fl);
+            }
+        }
+        self.gauss.lines(&rows)?;
+        self.gauss_rows += rows.len();
+        Ok(())
+    }
+
+    fn checkpoint(&self, out: &Path, key: &str, s: &Solver, batch: &dyn MaterialBatch) -> Result<()> {
+        let ck = Checkpoint {
+            format: FORMAT.into(),
+            problem: key.into(),
+            state: s.state(batch)?,
+            reaction_rows: self.reaction_rows,
+            gauss_rows: self.gauss_rows,
+            newton_iterations: self.newton_iterations.clone(),
+            cutbacks: self.cutbacks.clone(),
+            first_loss: self.first_loss.clone(),
+        };
+        let bytes = bincode::serialize(&ck).map_err(|e| Error::Runtime(format!("serialising the checkpoint: {e}")))?;
+        crate::io::atomic::write(&out.join(CHECKPOINT), &bytes)
+    }
+}
+
+/// `step_<k>.vtu`: displacement at the nodes; per cell the Gauss-point averages of P, σ, p,
+/// q/p, the smallest det Q and its sign.
+fn write_vtu(out: &Path, step: usize, s: &Solver, batch: &dyn MaterialBatch) -> Result<()> {
+    let per_cell = s.space().points_per_cell();
+    let m = cell_maps(per_cell, s.deformation_gradients(), s.stresses(), &batch.det_q());
+    let u: Vec<f64> = s.displacement().chunks(2).flat_map(|d| [d[0], d[1], 0.0]).collect();
+    let flat = |v: &[[f64; 4]]| v.iter().flatten().copied().collect::<Vec<f64>>();
+    let (pf, sf) = (flat(&m.piola), flat(&m.sigma));
+    write_mesh(
+        &out.join(format!("step_{step:04}.vtu")),
+        s.mesh(),
+        &[Field { name: "displacement", components: 3, values: &u }],
+        &[
+            Field { name: "P", components: 4, values: &pf },
+            Field { name: "sigma", components: 4, values: &sf },
+            Field { name: "p", components: 1, values: &m.p },
+            Field { name: "q_over_p", components: 1, values: &m.q_over_p },
+            Field { name: "detq_min", components: 1, values: &m.detq_min },
+            Field { name: "detq_sign", components: 1, values: &m.detq_sign },
+        ],
+    )
+}
+
+/// Runs a problem into `out`.
+pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &dyn Progress) -> Result<Fe2Summary> {
+    check_writable(out)?;
+    let t0 = Instant::now();
+    let key = problem_key(problem)?;
+    let mesh = problem.build_mesh().map_err(|e| problem.relabel(e))?;
+    let mut solver = Solver::new(mesh, problem.loads(), problem.quadrature_degree).map_err(|e| problem.relabel(e))?;
+    let cache: PathBuf = out.join("packings");
+    let mut batch = material_batch(&problem.material, solver.gauss_points(), Some(&cache), progress)?;
+    let resumed = if opts.resume { read_checkpoint(out, &key)? } else { None };
+    let (mut outputs, resumed_at) = match resumed {
+        Some(ck) => {
+            solver.restore(&ck.state, batch.as_mut())?;
+            let at = ck.state.step;
+            (Outputs::resume(out, &ck)?, Some(at))
+        }
+        None => {
+            clear_outputs(out)?;
+            let mut o = Outputs::create(out)?;
+            solver.initial(batch.as_mut())?;
+            o.record(&solver, batch.as_ref(), 0, 0, t0.elapsed().as_secs_f64())?;
+            if problem.output_every > 0 {
+                write_vtu(out, 0, &solver, batch.as_ref())?;
+            }
+            o.checkpoint(out, &key, &solver, batch.as_ref())?;
+            (o, None)
+        }
+    };
+    let print = progress.printer();
+    solver.observe(Box::new(move |ev| match ev {
+        Event::Iteration(it) => print(&format!(
+            "fe2:   load {:.4} iteration {}: residual {:.3e} ({:.2e} of the first), correction {:.3e}, {:.1} s",
+            it.lambda,
+            it.iteration,
+            it.residual,
+            it.residual / it.first_residual.max(f64::MIN_POSITIVE),
+            it.increment,
+            it.seconds
+        )),
+        Event::CutBack { from, to, reason } => {
+            print(&format!("fe2:   cut back: the increment {from:.6} -> {to:.6} failed: {reason}"))
+        }
+    }));
+    let stepping = problem.stepping();
+    let n = stepping.steps;
+    progress.set_length(n as u64);
+    progress.set_position(solver.step() as u64);
+    let evals0 = batch.evaluations();
+    let fallbacks0 = crate::rev::material::tangent_fallbacks();
+    let t_run = Instant::now();
+    let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
+    solver.run(batch.as_mut(), &stepping, |s, b, a: &AcceptedStep| {
+        iters += a.newton.iterations;
+        cuts += a.cutbacks;
+        let Some(k) = a.nominal else { return Ok(()) };
+        let wall = since.elapsed().as_secs_f64();
+        outputs.newton_iterations.push(iters);
+        outputs.cutbacks.push(cuts);
+        outputs.record(s, b, k, iters, wall)?;
+        if problem.output_every > 0 && (k % problem.output_every == 0 || k == n) {
+            write_vtu(out, k, s, b)?;
+        }
+        outputs.checkpoint(out, &key, s, b)?;
+        if opts.max_steps.is_some_and(|m| k >= m) && k < n {
+            return Err(Error::Stopped(format!("stopped after step {k} of {n}; continue with --resume")));
+        }
+        let evals = b.evaluations() - evals0;
+        let rate = evals as f64 / t_run.elapsed().as_secs_f64().max(1e-9);
+        let res = &a.newton.residuals;
+        progress.note(&format!(
+            "fe2: step {k}/{n} load {:.4} newton {iters} (residual {:.2e} -> {:.2e}){} {:.1} s, {:.1} evaluations/s{}{}",
+            a.lambda,
+            res.first().copied().unwrap_or(0.0),
+            res.last().copied().unwrap_or(0.0),
+            if cuts > 0 { format!(", {cuts} cut-back(s)") } else { String::new() },
+            wall,
+            rate,
+            match crate::rev::material::tangent_fallbacks() - fallbacks0 {
+                0 => String::new(),
+                k => format!(", {k} tangent fallback(s) so far"),
+            },
+            outputs.first_loss.as_ref().filter(|f| f.step == k).map_or(String::new(), |f| format!(
+                ", det Q <= 0 first at point {} ({:.4}, {:.4})",
+                f.point, f.x, f.y
+            ))
+        ));
+        progress.set_position(k as u64);
+        (since, iters, cuts) = (Instant::now(), 0, 0);
+        Ok(())
+    })?;
+    let evaluations = batch.evaluations() - evals0;
+    let Outputs { reaction, gauss, newton_iterations, cutbacks, first_loss, .. } = outputs;
+    reaction.finish()?;
+    gauss.finish()?;
+    let summary = Fe2Summary {
+        points: solver.n_points(),
+        cells: solver.mesh().n_cells(),
+        steps: n,
+        newton_iterations,
+        cutbacks,
+        wall_seconds: t0.elapsed().as_secs_f64(),
+        evaluations,
+        evaluations_per_second: evaluations as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
+        first_loss,
+        tangent_fallbacks: crate::rev::material::tangent_fallbacks() - fallbacks0,
+        resumed_at_step: resumed_at,
+        reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
+    };
+    let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
+    crate::io::atomic::write(&out.join("summary.json"), text.as_bytes())?;
+    remove_if_present(&out.join(CHECKPOINT))?;
+    Ok(summary)
+}

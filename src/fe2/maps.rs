@@ -1,0 +1,65 @@
+//! Per-cell maps of the Gauss-point fields: averages of P, σ, p and q/p, and the smallest
+//! det Q of the cell with its sign (the localisation map).
+
+use crate::math::{deviator, flat, pressure, unflat};
+
+/// Cauchy stress `σ = P Fᵀ / J` from F and P (flat, row-major).
+pub fn cauchy(f: &[f64; 4], p: &[f64; 4]) -> [f64; 4] {
+    let (fm, pm) = (unflat(f), unflat(p));
+    flat(&(pm * fm.transpose() / fm.determinant()))
+}
+
+/// `p = −(σxx+σyy)/2` and `q = (σxx−σyy)/2` of a Cauchy stress.
+pub fn p_q(sigma: &[f64; 4]) -> (f64, f64) {
+    let s = unflat(sigma);
+    // + 0.0: an unloaded point reports p = 0, not −0.
+    (pressure(&s) + 0.0, deviator(&s) + 0.0)
+}
+
+/// Cell fields: the mean over the cell's Gauss points of P, σ, p and q/p (of the mean σ), and
+/// the smallest det Q with its sign (+1 elliptic, −1 det Q ≤ 0 somewhere in the cell, NaN
+/// before any tangent).
+#[derive(Clone, Debug, Default)]
+pub struct CellMaps {
+    pub piola: Vec<[f64; 4]>,
+    pub sigma: Vec<[f64; 4]>,
+    pub p: Vec<f64>,
+    pub q_over_p: Vec<f64>,
+    pub detq_min: Vec<f64>,
+    pub detq_sign: Vec<f64>,
+}
+
+/// The maps of cells of `per_cell` consecutive Gauss points each.
+pub fn cell_maps(per_cell: usize, f: &[[f64; 4]], p: &[[f64; 4]], detq: &[(f64, f64)]) -> CellMaps {
+    let n = f.len() / per_cell.max(1);
+    let mut m = CellMaps::default();
+    for e in 0..n {
+        let r = e * per_cell..(e + 1) * per_cell;
+        let mean = |v: &[[f64; 4]]| {
+            let mut a = [0.0; 4];
+            for x in v {
+                for c in 0..4 {
+                    a[c] += x[c] / per_cell as f64;
+                }
+            }
+            a
+        };
+        let sig: Vec<[f64; 4]> = r.clone().map(|g| cauchy(&f[g], &p[g])).collect();
+        let s = mean(&sig);
+        let (pp, q) = p_q(&s);
+        let dq = detq[r].iter().map(|d| d.0).fold(f64::NAN, |a: f64, b| if a.is_nan() || b < a { b } else { a });
+        m.piola.push(mean(&p[e * per_cell..(e + 1) * per_cell]));
+        m.sigma.push(s);
+        m.p.push(pp);
+        m.q_over_p.push(if pp != 0.0 { q / pp } else { f64::NAN });
+        m.detq_min.push(dq);
+        m.detq_sign.push(if dq.is_nan() {
+            f64::NAN
+        } else if dq > 0.0 {
+            1.0
+        } else {
+            -1.0
+        });
+    }
+    m
+}

@@ -1,0 +1,604 @@
+//! FE² problems: JSON read with serde (`deny_unknown_fields`), every value checked, errors
+//! naming the file, the field and the value (exit code 2). The sections turn into the core's
+//! mesh, loads, stepping and material.
+
+use crate::dem::{Boundary, Equilibrium};
+use crate::error::{Error, Result};
+use crate::fe2::plan::{Assign, Region};
+use crate::fem::{
+    BodyForce, Diagonal, Dirichlet, ElementKind, Loads, Mesh, NewtonSettings, Pressure, Rectangle, Stepping,
+};
+use crate::io::scene::{check_equilibrium, validate_tangent, LawSpec, Numerics, PrepSpec, SampleSpec, Scene};
+use crate::rev::material::{Protocol, RevSettings};
+use crate::rev::tangent::TangentSpec;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// `"mesh"`: a structured rectangle or a Gmsh file.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum MeshSpec {
+    Rectangle(RectangleSpec),
+    /// An MSH 4.1 file (relative to the problem's folder); physical lines are the tags.
+    Gmsh(PathBuf),
+}
+
+/// `{"size": [lx, ly], "cells": [nx, ny], "element": "t3"|"t6"|"q4"|"q8"|"q9", "diagonal": "right"|"left"}`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RectangleSpec {
+    pub size: [f64; 2],
+    pub cells: [usize; 2],
+    pub element: ElementKind,
+    /// Triangles only (default `"right"`: bottom-left → top-right, dolfinx's default).
+    #[serde(default)]
+    pub diagonal: Diagonal,
+}
+
+/// `{"on": TAG, "ux": v, "uy": v}` (either may be left out) or `{"on": TAG, "grad": H}`
+/// (u = λ·H·X); values are reached at λ = 1, ramped linearly. With `"at": [x, y]` only the
+/// tag's node nearest to that point is constrained (a point support).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DirichletSpec {
+    pub on: String,
+    #[serde(default)]
+    pub at: Option<[f64; 2]>,
+    #[serde(default)]
+    pub ux: Option<f64>,
+    #[serde(default)]
+    pub uy: Option<f64>,
+    #[serde(default)]
+    pub grad: Option<[[f64; 2]; 2]>,
+}
+
+/// `{"on": TAG, "value": p, "follower": true|false, "ramp": false}`: a normal pressure,
+/// positive inward, held from step 0 unless `ramp`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PressureSpec {
+    pub on: String,
+    pub value: f64,
+    /// Follows the deformed normal (with its load stiffness), or stays a dead load.
+    pub follower: bool,
+    #[serde(default)]
+    pub ramp: bool,
+}
+
+/// `{"value": [bx, by], "ramp": true}`: a body force per unit reference area.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct BodyForceSpec {
+    pub value: [f64; 2],
+    #[serde(default)]
+    pub ramp: bool,
+}
+
+/// `"material"`.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum MaterialSpec {
+    NeoHookean { mu: f64, lambda: f64 },
+    LinearElastic { young: f64, poisson: f64 },
+    Rev(Box<RevSpec>),
+}
+
+/// A packing: a file (relative to the problem's folder) or the packing object itself.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum PackingRef {
+    File(PathBuf),
+    Inline(Box<serde_json::Value>),
+}
+
+/// A weak zone: the Gauss points inside `region` get friction `mu` and/or the packing prepared
+/// from `seed` (or the file `packing`).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WeakZoneSpec {
+    pub region: Region,
+    #[serde(default)]
+    pub mu: Option<f64>,
+    #[serde(default)]
+    pub seed: Option<u64>,
+    #[serde(default)]
+    pub packing: Option<PathBuf>,
+}
+
+/// `"material": {"rev": {...}}`: the DEM REV, described by the sections of a `femxdem rev`
+/// scene (sample, contact, preparation, numerics, boundary, packing) and how it answers as a
+/// Gauss point.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RevSpec {
+    pub sample: SampleSpec,
+    pub contact: LawSpec,
+    pub preparation: PrepSpec,
+    pub numerics: Numerics,
+    pub boundary: Boundary,
+    /// The packing of `"same"` (default: prepared from `sample.seed`).
+    pub packing: Option<PackingRef>,
+    /// Packing files of a pool (`"assign": {"pool": {"size": K, ...}}` takes the first K).
+    pub pool_packings: Vec<PathBuf>,
+    pub assign: Assign,
+    /// `"equilibrium"` (the paper's) or `{"fixed_steps": {"steps": n}}` (YADE FEMxDEM's).
+    pub protocol: Protocol,
+    /// Inertial number of an evaluation's increment (equilibrium protocol).
+    pub inertial_number: f64,
+    pub equilibrium: Equilibrium,
+    /// The tangent: `"kind": "perturbation"|"contact_stiffness"`, `df`, `eps`, `scheme`,
+    /// `inertial`, `sliding`, `unbalanced` (`every` and `bisect` are a path's, not allowed).
+    pub tangent: TangentSpec,
+    pub parallel_perturbations: bool,
+    pub weak_zones: Vec<WeakZoneSpec>,
+}
+
+impl Default for RevSpec {
+    fn default() -> Self {
+        let s = RevSettings::default();
+        RevSpec {
+            sample: SampleSpec::default(),
+            contact: LawSpec::default(),
+            preparation: PrepSpec::default(),
+            numerics: Numerics::default(),
+            boundary: Boundary::Periodic,
+            packing: None,
+            pool_packings: Vec::new(),
+            assign: Assign::Same,
+            protocol: s.protocol,
+            inertial_number: s.inertial,
+            equilibrium: s.equilibrium,
+            tangent: s.tangent,
+            parallel_perturbations: s.parallel_perturbations,
+            weak_zones: Vec::new(),
+        }
+    }
+}
+
+impl RevSpec {
+    /// The REV as a `femxdem rev` scene (for preparation and the loading-time law).
+    pub fn scene(&self) -> Scene {
+        Scene {
+            sample: self.sample.clone(),
+            contact: self.contact.clone(),
+            preparation: self.preparation.clone(),
+            numerics: self.numerics.clone(),
+            boundary: self.boundary,
+            ..Scene::default()
+        }
+    }
+    /// How the REV answers as a material point.
+    pub fn settings(&self) -> RevSettings {
+        RevSettings {
+            sigma0: self.preparation.sigma0,
+            inertial: self.inertial_number,
+            equilibrium: self.equilibrium.clone(),
+            protocol: self.protocol,
+            tangent: self.tangent.clone(),
+            parallel_perturbations: self.parallel_perturbations,
+        }
+    }
+}
+
+fn one() -> usize {
+    1
+}
+
+fn min_fraction() -> f64 {
+    Stepping::default().min_fraction
+}
+
+/// A whole FE² problem.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Problem {
+    #[serde(default)]
+    pub description: String,
+    pub mesh: MeshSpec,
+    /// Gauss rule degree (default: the element's).
+    #[serde(default)]
+    pub quadrature_degree: Option<usize>,
+    pub material: MaterialSpec,
+    #[serde(default)]
+    pub dirichlet: Vec<DirichletSpec>,
+    #[serde(default)]
+    pub pressure: Vec<PressureSpec>,
+    #[serde(default)]
+    pub body_force: Option<BodyForceSpec>,
+    /// Equal increments of the load factor λ from 0 to 1.
+    #[serde(default = "one")]
+    pub steps: usize,
+    /// A cut-back halves the step, down to this fraction of a nominal step.
+    #[serde(default = "min_fraction")]
+    pub min_fraction: f64,
+    #[serde(default)]
+    pub newton: NewtonSettings,
+    /// `step_<k>.vtu` every this many nominal steps (0: none).
+    #[serde(default = "one")]
+    pub output_every: usize,
+    /// The file it was read from (for messages; not part of the problem).
+    #[serde(skip)]
+    pub file: String,
+}
+
+fn check(file: &str, field: &str, v: f64, ok: bool, what: &str) -> Result<()> {
+    if v.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(Error::input_num(file, field, v, what))
+    }
+}
+
+impl Problem {
+    /// Reads and validates a problem file; relative paths are resolved from its folder.
+    pub fn read(path: &Path) -> Result<Problem> {
+        let name = path.display().to_string();
+        let text =
+            std::fs::read_to_string(path).map_err(|e| Error::input(&name, "(file)", "(unreadable)", &e.to_string()))?;
+        let mut p: Problem = crate::io::json::parse(&text, &name)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let resolve = |f: &mut PathBuf| {
+            if f.is_relative() {
+                *f = dir.join(&*f);
+            }
+        };
+        if let MeshSpec::Gmsh(f) = &mut p.mesh {
+            resolve(f);
+        }
+        if let MaterialSpec::Rev(r) = &mut p.material {
+            if let Some(PackingRef::File(f)) = &mut r.packing {
+                resolve(f);
+            }
+            r.pool_packings.iter_mut().for_each(resolve);
+            for z in &mut r.weak_zones {
+                if let Some(f) = &mut z.packing {
+                    resolve(f);
+                }
+            }
+        }
+        p.validate(&name)?;
+        p.file = name;
+        Ok(p)
+    }
+
+    /// Checks every value.
+    pub fn validate(&self, file: &str) -> Result<()> {
+        self.validate_mesh(file)?;
+        self.validate_loads(file)?;
+        self.validate_stepping(file)?;
+        match &self.material {
+            MaterialSpec::NeoHookean { mu, lambda } => {
+                check(file, "material.neo_hookean.mu", *mu, *mu > 0.0 && *mu <= 1e12, "must be in (0, 1e12]")?;
+                check(
+                    file,
+                    "material.neo_hookean.lambda",
+                    *lambda,
+                    *lambda > -*mu && lambda.abs() <= 1e12,
+                    "must be > -mu",
+                )
+            }
+            MaterialSpec::LinearElastic { young, poisson } => {
+                check(
+                    file,
+                    "material.linear_elastic.young",
+                    *young,
+                    *young > 0.0 && *young <= 1e12,
+                    "must be in (0, 1e12]",
+                )?;
+                check(
+                    file,
+                    "material.linear_elastic.poisson",
+                    *poisson,
+                    *poisson > -1.0 && *poisson < 0.5,
+                    "must be in (-1, 0.5)",
+                )
+            }
+            MaterialSpec::Rev(r) => validate_rev(r, file),
+        }
+    }
+
+    fn validate_mesh(&self, file: &str) -> Result<()> {
+        match &self.mesh {
+            MeshSpec::Rectangle(r) => {
+                for c in 0..2 {
+                    check(
+                        file,
+                        &format!("mesh.rectangle.size[{c}]"),
+                        r.size[c],
+                        r.size[c] > 0.0 && r.size[c] <= 1e9,
+                        "must be in (0, 1e9]",
+                    )?;
+                    if !(1..=2000).contains(&r.cells[c]) {
+                        return Err(Error::input(
+                            file,
+                            &format!("mesh.rectangle.cells[{c}]"),
+                            r.cells[c],
+                            "must be in [1, 2000]",
+                        ));
+                    }
+                }
+                if r.cells[0] * r.cells[1] > 1_000_000 {
+                    return Err(Error::input(
+                        file,
+                        "mesh.rectangle.cells",
+                        format!("{:?}", r.cells),
+                        "more than 1e6 cells",
+                    ));
+                }
+            }
+            MeshSpec::Gmsh(f) => {
+                if !f.is_file() {
+                    return Err(Error::input(file, "mesh.gmsh", f.display(), "no such mesh file"));
+                }
+            }
+        }
+        if let Some(q) = self.quadrature_degree {
+            if !(1..=6).contains(&q) {
+                return Err(Error::input(file, "quadrature_degree", q, "must be in [1, 6]"));
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_loads(&self, file: &str) -> Result<()> {
+        for (k, d) in self.dirichlet.iter().enumerate() {
+            let at = format!("dirichlet[{k}]");
+            if d.on.is_empty() {
+                return Err(Error::input(file, &format!("{at}.on"), "\"\"", "must name a boundary tag"));
+            }
+            let comps = d.ux.is_some() || d.uy.is_some();
+            match (comps, d.grad) {
+                (true, Some(_)) => return Err(Error::input(file, &at, "", "give ux/uy or grad, not both")),
+                (false, None) => return Err(Error::input(file, &at, "", "prescribes nothing: give ux, uy or grad")),
+                _ => {}
+            }
+            if let Some(x) = d.at {
+                for (c, v) in x.iter().enumerate() {
+                    check(file, &format!("{at}.at[{c}]"), *v, true, "must be finite")?;
+                }
+            }
+            for (f, v) in [("ux", d.ux), ("uy", d.uy)] {
+                if let Some(v) = v {
+                    check(file, &format!("{at}.{f}"), v, v.abs() <= 1e9, "must be finite, |v| <= 1e9")?;
+                }
+            }
+            if let Some(h) = d.grad {
+                for (i, row) in h.iter().enumerate() {
+                    for (j, v) in row.iter().enumerate() {
+                        check(
+                            file,
+                            &format!("{at}.grad[{i}][{j}]"),
+                            *v,
+                            v.abs() <= 100.0,
+                            "must be finite, |H| <= 100",
+                        )?;
+                    }
+                }
+            }
+        }
+        for (k, p) in self.pressure.iter().enumerate() {
+            if p.on.is_empty() {
+                return Err(Error::input(file, &format!("pressure[{k}].on"), "\"\"", "must name a boundary tag"));
+            }
+            check(
+                file,
+                &format!("pressure[{k}].value"),
+                p.value,
+                p.value.abs() <= 1e12,
+                "must be finite, |p| <= 1e12",
+            )?;
+        }
+        if let Some(b) = &self.body_force {
+            for c in 0..2 {
+                check(file, &format!("body_force.value[{c}]"), b.value[c], b.value[c].abs() <= 1e12, "must be finite")?;
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_stepping(&self, file: &str) -> Result<()> {
+        if !(1..=1_000_000).contains(&self.steps) {
+            return Err(Error::input(file, "steps", self.steps, "must be in [1, 1000000]"));
+        }
+        check(
+            file,
+            "min_fraction",
+            self.min_fraction,
+            self.min_fraction > 0.0 && self.min_fraction <= 1.0,
+            "must be in (0, 1]",
+        )?;
+        let n = &self.newton;
+        if !(1..=1000).contains(&n.max_iterations) {
+            return Err(Error::input(file, "newton.max_iterations", n.max_iterations, "must be in [1, 1000]"));
+        }
+        for (f, v) in [
+            ("residual_rtol", n.residual_rtol),
+            ("residual_atol", n.residual_atol),
+            ("increment_rtol", n.increment_rtol),
+        ] {
+            check(file, &format!("newton.{f}"), v, (0.0..1.0).contains(&v), "must be in [0, 1)")?;
+        }
+        if self.output_every > 1_000_000 {
+            return Err(Error::input(file, "output_every", self.output_every, "must be in [0, 1000000]"));
+        }
+        Ok(())
+    }
+
+    /// An input error found while building the mesh or the loads names this problem's file.
+    pub fn relabel(&self, e: Error) -> Error {
+        match e {
+            Error::Input { file, field, value, reason } if file.starts_with('(') && !self.file.is_empty() => {
+                Error::Input { file: format!("{} {file}", self.file), field, value, reason }
+            }
+            e => e,
+        }
+    }
+
+    /// The mesh (built and checked: inverted or degenerate elements are input errors), with
+    /// the point tags that `"at"` supports name.
+    pub fn build_mesh(&self) -> Result<Mesh> {
+        let mut mesh = match &self.mesh {
+            MeshSpec::Rectangle(r) => Mesh::rectangle(&Rectangle {
+                size: r.size,
+                cells: r.cells,
+                element: r.element,
+                diagonal: r.diagonal,
+                origin: [0.0, 0.0],
+            })?,
+            MeshSpec::Gmsh(f) => crate::io::gmsh::read(f)?,
+        };
+        for d in &self.dirichlet {
+            if let Some(x) = d.at {
+                let name = point_tag(&d.on, x);
+                if mesh.tag(&name).is_err() {
+                    mesh.add_point_tag(&name, &d.on, x)?;
+                }
+            }
+        }
+        Ok(mesh)
+    }
+
+    /// The loads in the solver's form.
+    pub fn loads(&self) -> Loads {
+        let dirichlet = self
+            .dirichlet
+            .iter()
+            .map(|d| {
+                let tag = d.at.map_or_else(|| d.on.clone(), |x| point_tag(&d.on, x));
+                match d.grad {
+                    Some(h) => Dirichlet::grad(&tag, h),
+                    None => Dirichlet::components(&tag, d.ux, d.uy),
+                }
+            })
+            .collect();
+        let pressure = self
+            .pressure
+            .iter()
+            .map(|p| Pressure { tag: p.on.clone(), p: p.value, follower: p.follower, ramp: p.ramp })
+            .collect();
+        let body = self.body_force.as_ref().map(|b| BodyForce::Constant { b: b.value, ramp: b.ramp });
+        Loads { dirichlet, pressure, body }
+    }
+
+    /// Load stepping and Newton.
+    pub fn stepping(&self) -> Stepping {
+        Stepping { steps: self.steps, min_fraction: self.min_fraction, newton: self.newton.clone() }
+    }
+}
+
+/// The name of the point tag of a support `"at": x` on tag `on`.
+fn point_tag(on: &str, x: [f64; 2]) -> String {
+    format!("{on}@({},{})", x[0], x[1])
+}
+
+fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
+    let scene = r.scene();
+    scene.validate(file).map_err(|e| match e {
+        Error::Input { file, field, value, reason } => {
+            Error::Input { file, field: format!("material.rev.{field}"), value, reason }
+        }
+        e => e,
+    })?;
+    check(
+        file,
+        "material.rev.inertial_number",
+        r.inertial_number,
+        r.inertial_number > 0.0 && r.inertial_number <= 0.1,
+        "must be in (0, 0.1]",
+    )?;
+    check_equilibrium(&r.equilibrium, "material.rev.equilibrium", file)?;
+    validate_tangent(&r.tangent, "material.rev.tangent", file)?;
+    if r.tangent.every != 0 || r.tangent.bisect != 0 {
+        return Err(Error::input(
+            file,
+            "material.rev.tangent",
+            "",
+            "`every` and `bisect` schedule tangents along a path; a Gauss point has none",
+        ));
+    }
+    if let Protocol::FixedSteps { steps } = r.protocol {
+        if !(1..=100_000_000).contains(&steps) {
+            return Err(Error::input(file, "material.rev.protocol.fixed_steps.steps", steps, "must be in [1, 1e8]"));
+        }
+    }
+    match &r.assign {
+        Assign::Pool { size, .. } => {
+            if !(1..=100_000).contains(size) {
+                return Err(Error::input(file, "material.rev.assign.pool.size", size, "must be in [1, 100000]"));
+            }
+            if !r.pool_packings.is_empty() && r.pool_packings.len() < *size {
+                return Err(Error::input(
+                    file,
+                    "material.rev.pool_packings",
+                    r.pool_packings.len(),
+                    &format!("names fewer packings than the pool's size {size}"),
+                ));
+            }
+            if r.packing.is_some() {
+                return Err(Error::input(
+                    file,
+                    "material.rev.packing",
+                    "",
+                    "a pool takes its packings from pool_packings or prepares them",
+                ));
+            }
+        }
+        Assign::PerPoint if r.packing.is_some() || !r.pool_packings.is_empty() => {
+            return Err(Error::input(
+                file,
+                "material.rev.assign",
+                "per_point",
+                "prepares one packing per point; it takes no packing files",
+            ));
+        }
+        _ => {}
+    }
+    let files = r.packing.iter().filter_map(|p| match p {
+        PackingRef::File(f) => Some(f),
+        PackingRef::Inline(_) => None,
+    });
+    for (k, f) in
+        files.chain(&r.pool_packings).chain(r.weak_zones.iter().filter_map(|z| z.packing.as_ref())).enumerate()
+    {
+        if !f.is_file() {
+            return Err(Error::input(
+                file,
+                &format!("material.rev (packing {k})"),
+                f.display(),
+                "no such packing file",
+            ));
+        }
+    }
+    for (k, z) in r.weak_zones.iter().enumerate() {
+        let at = format!("material.rev.weak_zones[{k}]");
+        if let Some(mu) = z.mu {
+            check(file, &format!("{at}.mu"), mu, (0.0..=100.0).contains(&mu), "must be in [0, 100]")?;
+        }
+        if z.seed.is_some() && z.packing.is_some() {
+            return Err(Error::input(file, &at, "", "give seed or packing, not both"));
+        }
+        if z.mu.is_none() && z.seed.is_none() && z.packing.is_none() {
+            return Err(Error::input(file, &at, "", "changes nothing: give mu, seed or packing"));
+        }
+        match z.region {
+            Region::Disc { center, radius } => {
+                check(file, &format!("{at}.region.disc.radius"), radius, radius > 0.0, "must be > 0")?;
+                for c in center {
+                    check(file, &format!("{at}.region.disc.center"), c, true, "must be finite")?;
+                }
+            }
+            Region::Rect { min, max } => {
+                for c in 0..2 {
+                    check(
+                        file,
+                        &format!("{at}.region.rect.max[{c}]"),
+                        max[c],
+                        min[c].is_finite() && max[c] > min[c],
+                        "must be finite and above min",
+                    )?;
+                }
+            }
+        }
+    }
+    Ok(())
+}

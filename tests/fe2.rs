@@ -1,0 +1,204 @@
+//! FE² end to end through the CLI: a homogeneous patch of REV Gauss points answers exactly as
+//! the standalone REV driven through the same F; the files do not depend on the thread count;
+//! a run stopped (or killed) after a step and resumed gives the same files; bad problems are
+//! refused naming the field.
+
+use femxdem::material::{Material, Want};
+use femxdem::math::unflat;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_femxdem"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("femxdem-fe2-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A small REV problem: 100-disc REVs, all copies of one packing.
+fn rev_problem(dir: &Path, name: &str, edit: impl Fn(&mut serde_json::Value)) -> PathBuf {
+    let mut v = serde_json::json!({
+        "mesh": { "rectangle": { "size": [1.0, 1.0], "cells": [2, 1], "element": "q4" } },
+        "material": { "rev": {
+            "sample": { "n": 100, "seed": 3 },
+            "tangent": { "kind": "contact_stiffness" },
+            "equilibrium": { "unbalanced": 1e-3, "stress": 1e-3, "check_every": 100, "max_steps": 200000 }
+        } },
+        "dirichlet": [ { "on": "bottom", "ux": 0.0, "uy": 0.0 }, { "on": "top", "ux": 0.0, "uy": -0.004 } ],
+        "pressure": [ { "on": "left", "value": 1.0, "follower": true }, { "on": "right", "value": 1.0, "follower": true } ],
+        "steps": 3,
+        "newton": { "max_iterations": 20, "residual_rtol": 1e-2, "residual_atol": 1e-9, "increment_rtol": 1e-3, "modified": true },
+        "output_every": 1
+    });
+    edit(&mut v);
+    let f = dir.join(name);
+    std::fs::write(&f, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    f
+}
+
+fn fe2(problem: &Path, out: &Path, extra: &[&str]) -> Output {
+    bin().arg("fe2").arg(problem).arg("--out").arg(out).args(extra).output().unwrap()
+}
+
+/// `reaction.csv` without its wall-time column, and `gauss.csv`.
+fn results(out: &Path) -> (String, String) {
+    let r = std::fs::read_to_string(out.join("reaction.csv")).unwrap();
+    let r: Vec<String> = r.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect();
+    (r.join("\n"), std::fs::read_to_string(out.join("gauss.csv")).unwrap())
+}
+
+fn gauss_rows(out: &Path) -> Vec<Vec<f64>> {
+    let t = std::fs::read_to_string(out.join("gauss.csv")).unwrap();
+    t.lines().skip(1).map(|l| l.split(',').map(|x| x.parse::<f64>().unwrap_or(f64::NAN)).collect()).collect()
+}
+
+/// The patch test of the REV: F = I + λH imposed on every node of one Q4 cell, all Gauss points
+/// copies of one packing. Each Gauss point must give the P of the standalone REV driven
+/// through the same sequence of F (read back from gauss.csv): the same code path, so equal
+/// bit for bit.
+#[test]
+fn a_homogeneous_rev_patch_answers_as_the_standalone_rev() {
+    let dir = tmp("patch");
+    let p = rev_problem(&dir, "patch.json", |v| {
+        v["mesh"]["rectangle"]["cells"] = serde_json::json!([1, 1]);
+        v["dirichlet"] = serde_json::json!([
+            { "on": "bottom", "grad": [[0.002, 0.001], [0.0, -0.003]] },
+            { "on": "top", "grad": [[0.002, 0.001], [0.0, -0.003]] },
+            { "on": "left", "grad": [[0.002, 0.001], [0.0, -0.003]] },
+            { "on": "right", "grad": [[0.002, 0.001], [0.0, -0.003]] }
+        ]);
+        v["pressure"] = serde_json::json!([]);
+    });
+    let out = dir.join("out");
+    let o = fe2(&p, &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = gauss_rows(&out);
+    let problem = femxdem::io::problem::Problem::read(&p).unwrap();
+    let femxdem::io::problem::MaterialSpec::Rev(spec) = &problem.material else { panic!() };
+    let (mut sim, _) = femxdem::io::packing::read(&out.join("packings/seed_3.json")).unwrap();
+    femxdem::app::run::apply_scene(&mut sim, &spec.scene());
+    for point in 0..4 {
+        let mut rev = femxdem::rev::material::RevMaterial::new(sim.clone(), std::sync::Arc::new(spec.settings()));
+        let mut ws = femxdem::dem::Workspace::default();
+        for step in 1..=3 {
+            let row = rows.iter().find(|r| r[0] == step as f64 && r[1] == point as f64).unwrap();
+            let f = [row[4], row[5], row[6], row[7]];
+            let r = rev.evaluate(&unflat(&f), Want::StressAndTangent, &mut ws).unwrap();
+            rev.commit();
+            let p = femxdem::math::flat(&r.p);
+            assert_eq!(p, [row[8], row[9], row[10], row[11]], "step {step}, point {point}");
+        }
+    }
+}
+
+/// 1 and 2 threads give the same files, bit for bit (wall times aside).
+#[test]
+fn the_files_do_not_depend_on_the_thread_count() {
+    let dir = tmp("threads");
+    let p = rev_problem(&dir, "p.json", |_| {});
+    let (a, b) = (dir.join("t1"), dir.join("t2"));
+    let o = fe2(&p, &a, &["--threads", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = fe2(&p, &b, &["--threads", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(results(&a), results(&b));
+    assert_eq!(std::fs::read(a.join("step_0003.vtu")).unwrap(), std::fs::read(b.join("step_0003.vtu")).unwrap());
+}
+
+/// Stopped after a step (`--max-steps`) and resumed, or killed after a checkpoint and resumed,
+/// a run gives the files of an uninterrupted one.
+#[test]
+fn a_stopped_or_killed_run_resumes_to_the_same_files() {
+    let dir = tmp("resume");
+    let p = rev_problem(&dir, "p.json", |v| v["steps"] = 4.into());
+    let full = dir.join("full");
+    assert!(fe2(&p, &full, &[]).status.success());
+    let want = results(&full);
+    let part = dir.join("part");
+    let o = fe2(&p, &part, &["--max-steps", "2"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(part.join("checkpoint.bin").is_file() && !part.join("reaction.csv").exists());
+    let o = fe2(&p, &part, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("resumed"));
+    assert_eq!(results(&part), want);
+    assert!(!part.join("checkpoint.bin").exists());
+    // Killed once the table holds step 1, resumed.
+    let kill = dir.join("kill");
+    let mut child = bin()
+        .arg("fe2")
+        .arg(&p)
+        .arg("--out")
+        .arg(&kill)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    let rows = |d: &Path| std::fs::read_to_string(d.join("reaction.csv.part")).map(|t| t.lines().count()).unwrap_or(0);
+    while rows(&kill) < 5 && t0.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let o = fe2(&p, &kill, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(results(&kill), want);
+    // Another problem's checkpoint is refused.
+    assert_eq!(fe2(&p, &part, &["--max-steps", "1"]).status.code(), Some(1));
+    let q = rev_problem(&dir, "q.json", |v| v["steps"] = 5.into());
+    let o = fe2(&q, &part, &["--resume"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+/// Each file in examples/bad that holds a mesh is an FE² problem refused with exit 2, naming
+/// the field (or the tag, or the element).
+#[test]
+fn bad_problems_exit_2_naming_the_field() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/bad");
+    let out = tmp("bad");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let f = e.unwrap().path();
+        let text = std::fs::read_to_string(&f).unwrap_or_default();
+        if !text.contains("\"mesh\"") {
+            continue;
+        }
+        n += 1;
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+        let names = v["description"].as_str().unwrap_or("").split("names: ").nth(1).unwrap_or("").to_string();
+        let o = bin().arg("fe2").arg(&f).arg("--out").arg(&out).output().unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{}: {err}", f.display());
+        assert!(!err.contains("panicked"), "{}: {err}", f.display());
+        assert!(
+            !names.is_empty() && err.contains(names.trim_end_matches('.')),
+            "{}: must name `{names}`: {err}",
+            f.display()
+        );
+    }
+    assert!(n >= 8, "only {n} bad FE² problems");
+}
+
+/// The analytic example: every step converges in a few Newton iterations, and the top
+/// platen's reaction is minus the bottom one's.
+#[test]
+fn the_neo_hookean_example_runs() {
+    let out = tmp("neo");
+    let ex = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fe_neohookean.json");
+    let o = fe2(&ex, &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = std::fs::read_to_string(out.join("reaction.csv")).unwrap();
+    let last: Vec<Vec<&str>> = t.lines().rev().take(2).map(|l| l.split(',').collect()).collect();
+    let (a, b): (f64, f64) = (last[0][4].parse().unwrap(), last[1][4].parse().unwrap());
+    assert!((a + b).abs() < 1e-9 * a.abs(), "{a} {b}");
+    assert!(last.iter().all(|r| r[5].parse::<usize>().unwrap() <= 5));
+}
