@@ -71,6 +71,8 @@ pub struct Fe2Summary {
     /// REV perturbation tangents that could not settle and were replaced (see
     /// `rev::material::tangent_fallbacks`); they change the Newton path, not the solution.
     pub tangent_fallbacks: u64,
+    /// REV evaluations answered from a state that had not settled (`accept_unsettled`).
+    pub unsettled_evaluations: u64,
     pub resumed_at_step: Option<usize>,
     /// The last step's reactions, per Dirichlet tag.
     pub reactions: Vec<(String, [f64; 2])>,
@@ -394,6 +396,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     progress.set_position(solver.step() as u64);
     let evals0 = batch.evaluations();
     let fallbacks0 = crate::rev::material::tangent_fallbacks();
+    let unsettled0 = crate::rev::material::unsettled_evaluations();
     let t_run = Instant::now();
     let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
     solver.run(batch.as_mut(), &stepping, |s, b, a: &AcceptedStep| {
@@ -422,9 +425,12 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             if cuts > 0 { format!(", {cuts} cut-back(s)") } else { String::new() },
             wall,
             rate,
-            match crate::rev::material::tangent_fallbacks() - fallbacks0 {
-                0 => String::new(),
-                k => format!(", {k} tangent fallback(s) so far"),
+            match (
+                crate::rev::material::tangent_fallbacks() - fallbacks0,
+                crate::rev::material::unsettled_evaluations() - unsettled0
+            ) {
+                (0, 0) => String::new(),
+                (f, u) => format!(", so far {f} tangent fallback(s) and {u} unsettled evaluation(s)"),
             },
             outputs.first_loss.as_ref().filter(|f| f.step == k).map_or(String::new(), |f| format!(
                 ", det Q <= 0 first at point {} ({:.4}, {:.4})",
@@ -450,6 +456,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         evaluations_per_second: evaluations as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
         first_loss,
         tangent_fallbacks: crate::rev::material::tangent_fallbacks() - fallbacks0,
+        unsettled_evaluations: crate::rev::material::unsettled_evaluations() - unsettled0,
         resumed_at_step: resumed_at,
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
     };

@@ -784,6 +784,7 @@ impl Solver {
         self.u.copy_from_slice(&self.u_conv);
         self.constant_loads(0.0);
         self.assemble(batch, 0.0, false)?;
+        batch.analyze()?;
         self.accept(batch, 0.0);
         Ok(())
     }
@@ -838,6 +839,13 @@ impl Solver {
             }
             match self.solve_increment(batch, target, &st.newton) {
                 Ok(newton) => {
+                    // The material's analysis (det Q maps) at the nominal steps only.
+                    if target == boundary {
+                        if let Err(e) = batch.analyze() {
+                            self.reject(batch);
+                            return Err(e);
+                        }
+                    }
                     let dl = target - self.lambda;
                     self.accept(batch, target);
                     let nominal = if target == boundary {

@@ -129,6 +129,12 @@ pub struct RevSpec {
     /// The tangent: `"kind": "perturbation"|"contact_stiffness"`, `df`, `eps`, `scheme`,
     /// `inertial`, `sliding`, `unbalanced` (`every` and `bisect` are a path's, not allowed).
     pub tangent: TangentSpec,
+    /// The tangent of the det Q maps when it is not Newton's (e.g. Newton on the contact
+    /// stiffness, det Q from the paper's perturbation tangent), computed once per load step.
+    pub detq_tangent: Option<TangentSpec>,
+    /// Answer from the state reached when a relaxation does not settle within
+    /// `equilibrium.max_steps` (counted and reported), instead of cutting the step back.
+    pub accept_unsettled: bool,
     pub parallel_perturbations: bool,
     pub weak_zones: Vec<WeakZoneSpec>,
 }
@@ -149,6 +155,8 @@ impl Default for RevSpec {
             inertial_number: s.inertial,
             equilibrium: s.equilibrium,
             tangent: s.tangent,
+            detq_tangent: None,
+            accept_unsettled: false,
             parallel_perturbations: s.parallel_perturbations,
             weak_zones: Vec::new(),
         }
@@ -175,6 +183,8 @@ impl RevSpec {
             equilibrium: self.equilibrium.clone(),
             protocol: self.protocol,
             tangent: self.tangent.clone(),
+            analysis: self.detq_tangent.clone(),
+            accept_unsettled: self.accept_unsettled,
             parallel_perturbations: self.parallel_perturbations,
         }
     }
@@ -507,14 +517,18 @@ fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
         "must be in (0, 0.1]",
     )?;
     check_equilibrium(&r.equilibrium, "material.rev.equilibrium", file)?;
-    validate_tangent(&r.tangent, "material.rev.tangent", file)?;
-    if r.tangent.every != 0 || r.tangent.bisect != 0 {
-        return Err(Error::input(
-            file,
-            "material.rev.tangent",
-            "",
-            "`every` and `bisect` schedule tangents along a path; a Gauss point has none",
-        ));
+    let tangents = std::iter::once(("material.rev.tangent", &r.tangent))
+        .chain(r.detq_tangent.iter().map(|t| ("material.rev.detq_tangent", t)));
+    for (at, t) in tangents {
+        validate_tangent(t, at, file)?;
+        if t.every != 0 || t.bisect != 0 {
+            return Err(Error::input(
+                file,
+                at,
+                "",
+                "`every` and `bisect` schedule tangents along a path; a Gauss point has none",
+            ));
+        }
     }
     if let Protocol::FixedSteps { steps } = r.protocol {
         if !(1..=100_000_000).contains(&steps) {

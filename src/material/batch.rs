@@ -26,6 +26,9 @@ pub trait MaterialBatch: Send {
         p: &mut [[f64; 4]],
         b: &mut [Tensor4],
     ) -> Result<()>;
+    /// Computes every trial point's analysis tangent (see `Material::analysis_tangent`), in
+    /// parallel; the det Q maps use it once committed.
+    fn analyze(&mut self) -> Result<()>;
     /// Accepts every point's last trial.
     fn commit(&mut self);
     /// Discards every point's last trial.
@@ -40,13 +43,14 @@ pub trait MaterialBatch: Send {
     fn restore(&mut self, bytes: &[u8]) -> Result<()>;
 }
 
-const FORMAT: &str = "femxdem-batch-1";
+const FORMAT: &str = "femxdem-batch-2";
 
 #[derive(Serialize, Deserialize)]
 struct Saved {
     format: String,
     points: Vec<Vec<u8>>,
     tangents: Vec<Option<Tensor4>>,
+    analysis: Vec<Option<Tensor4>>,
 }
 
 /// A batch of points of one material type.
@@ -55,13 +59,23 @@ pub struct Batch<M: Material> {
     /// Last tangent computed per point in the current trial, and at the last commit.
     trial_b: Vec<Option<Tensor4>>,
     committed_b: Vec<Option<Tensor4>>,
+    /// Analysis tangents of the trial and at the last commit (preferred for det Q).
+    trial_a: Vec<Option<Tensor4>>,
+    committed_a: Vec<Option<Tensor4>>,
     evaluations: u64,
 }
 
 impl<M: Material> Batch<M> {
     pub fn new(points: Vec<M>) -> Self {
         let n = points.len();
-        Batch { points, trial_b: vec![None; n], committed_b: vec![None; n], evaluations: 0 }
+        Batch {
+            points,
+            trial_b: vec![None; n],
+            committed_b: vec![None; n],
+            trial_a: vec![None; n],
+            committed_a: vec![None; n],
+            evaluations: 0,
+        }
     }
     pub fn points(&self) -> &[M] {
         &self.points
@@ -149,18 +163,42 @@ impl<M: Material> MaterialBatch for Batch<M> {
         first_err.map_or(Ok(()), Err)
     }
 
+    fn analyze(&mut self) -> Result<()> {
+        let answers: Vec<Result<Option<Tensor4>>> =
+            self.points.par_iter_mut().map_init(M::Scratch::default, |s, m| m.analysis_tangent(s)).collect();
+        for (i, a) in answers.into_iter().enumerate() {
+            match a {
+                Ok(Some(b)) => self.trial_a[i] = Some(b),
+                Ok(None) => {}
+                Err(e) => return Err(Error::AtPoint { point: i, source: Box::new(e) }),
+            }
+        }
+        Ok(())
+    }
+
     fn commit(&mut self) {
         self.points.iter_mut().for_each(|m| m.commit());
         self.committed_b.clone_from(&self.trial_b);
+        self.committed_a.clone_from(&self.trial_a);
     }
 
     fn rollback(&mut self) {
         self.points.iter_mut().for_each(|m| m.rollback());
         self.trial_b.clone_from(&self.committed_b);
+        self.trial_a.clone_from(&self.committed_a);
     }
 
+    /// From the analysis tangent when the point has one, else from its Newton tangent; NaN
+    /// when neither exists or the tangent has NaN entries.
     fn det_q(&self) -> Vec<(f64, f64)> {
-        self.committed_b.iter().map(|b| b.as_ref().map_or((f64::NAN, f64::NAN), super::min_det_q)).collect()
+        self.committed_a
+            .iter()
+            .zip(&self.committed_b)
+            .map(|(a, b)| match a.as_ref().or(b.as_ref()) {
+                Some(t) if t.iter().all(|v| v.is_finite()) => super::min_det_q(t),
+                _ => (f64::NAN, f64::NAN),
+            })
+            .collect()
     }
 
     fn evaluations(&self) -> u64 {
@@ -169,7 +207,12 @@ impl<M: Material> MaterialBatch for Batch<M> {
 
     fn save(&self) -> Result<Vec<u8>> {
         let points = self.points.iter().map(|m| m.save()).collect::<Result<Vec<_>>>()?;
-        let s = Saved { format: FORMAT.into(), points, tangents: self.committed_b.clone() };
+        let s = Saved {
+            format: FORMAT.into(),
+            points,
+            tangents: self.committed_b.clone(),
+            analysis: self.committed_a.clone(),
+        };
         bincode::serialize(&s).map_err(|e| Error::Runtime(format!("serialising a batch: {e}")))
     }
 
@@ -180,7 +223,7 @@ impl<M: Material> MaterialBatch for Batch<M> {
             return Err(Error::input("(batch state)", "format", &s.format, &format!("expected {FORMAT}")));
         }
         let n = self.points.len();
-        if s.points.len() != n || s.tangents.len() != n {
+        if s.points.len() != n || s.tangents.len() != n || s.analysis.len() != n {
             return Err(Error::input("(batch state)", "points", s.points.len(), &format!("this batch has {n}")));
         }
         for (k, (m, bytes)) in self.points.iter_mut().zip(&s.points).enumerate() {
@@ -188,6 +231,8 @@ impl<M: Material> MaterialBatch for Batch<M> {
         }
         self.committed_b = s.tangents;
         self.trial_b.clone_from(&self.committed_b);
+        self.committed_a = s.analysis;
+        self.trial_a.clone_from(&self.committed_a);
         Ok(())
     }
 }

@@ -51,6 +51,13 @@ pub trait Material: Send {
     fn commit(&mut self);
     /// Discards the last trial state.
     fn rollback(&mut self);
+    /// A tangent of the last trial state for analysis — the loss of ellipticity, det Q — when
+    /// the material computes it apart from the tangent it gives Newton (an REV whose Newton
+    /// matrix is the contact stiffness and whose det Q maps come from the paper's perturbation
+    /// tangent); `None` when it does not. NaN entries mark a tangent that could not be had.
+    fn analysis_tangent(&mut self, _scratch: &mut Self::Scratch) -> Result<Option<Tensor4>> {
+        Ok(None)
+    }
     /// The committed state, serialised (empty for a law without history).
     fn save(&self) -> Result<Vec<u8>>;
     /// Restores a committed state written by [`Material::save`]; the trial is discarded.

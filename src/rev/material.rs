@@ -15,6 +15,13 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 static FALLBACKS: AtomicU64 = AtomicU64::new(0);
+static UNSETTLED: AtomicU64 = AtomicU64::new(0);
+
+/// Evaluations answered from a state that had not settled (settings `accept_unsettled`) since
+/// the process started.
+pub fn unsettled_evaluations() -> u64 {
+    UNSETTLED.load(Ordering::Relaxed)
+}
 
 /// Perturbation tangents that could not settle and were replaced by the committed tangent (or
 /// the contact-stiffness operator) since the process started.
@@ -46,6 +53,13 @@ pub struct RevSettings {
     pub protocol: Protocol,
     /// The tangent; its perturbation runs relax to `tangent.unbalanced`.
     pub tangent: TangentSpec,
+    /// The tangent of the det Q maps, computed once per converged load step at the converged
+    /// state, when it differs from the Newton tangent (`None`: det Q from `tangent`).
+    pub analysis: Option<TangentSpec>,
+    /// An evaluation whose relaxation does not reach the criterion within `equilibrium.max_steps`
+    /// answers with the state it reached (a point that flows, as in YADE FEMxDEM's fixed-step
+    /// protocol) instead of failing; [`unsettled_evaluations`] counts these.
+    pub accept_unsettled: bool,
     /// Run the perturbations of one point in parallel (best when few points are evaluated at
     /// once; a parallel batch of many points is better served by serial perturbations).
     pub parallel_perturbations: bool,
@@ -59,6 +73,8 @@ impl Default for RevSettings {
             equilibrium: Equilibrium { unbalanced: 1e-3, stress: 1e-3, check_every: 100, max_steps: 2_000_000 },
             protocol: Protocol::Equilibrium,
             tangent: TangentSpec::default(),
+            analysis: None,
+            accept_unsettled: false,
             parallel_perturbations: true,
         }
     }
@@ -158,7 +174,13 @@ impl Material for RevMaterial {
             return Ok(Response { p: piola_of(&self.committed), b });
         }
         let driven = match s.protocol {
-            Protocol::Equilibrium => settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0).map(|_| ()),
+            Protocol::Equilibrium => match settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0) {
+                Err(Error::NotSettled(_)) if s.accept_unsettled => {
+                    UNSETTLED.fetch_add(1, Ordering::Relaxed);
+                    Ok(())
+                }
+                r => r.map(|_| ()),
+            },
             Protocol::FixedSteps { steps } => drive_in_steps(&mut sim, ws, f, steps).map(|_| ()),
         };
         let size = increment.iter().fold(0.0f64, |a, x| a.max(x.abs()));
@@ -185,6 +207,25 @@ impl Material for RevMaterial {
             self.committed = t.sim;
             self.committed_b = t.b;
         }
+    }
+    /// The analysis tangent (settings `analysis`) of the trial state, with the main step along
+    /// its increment; NaN entries when its runs cannot settle (as on a path's tangent rows).
+    fn analysis_tangent(&mut self, _: &mut Workspace) -> Result<Option<Tensor4>> {
+        let s = &*self.settings;
+        let (Some(spec), Some(t)) = (&s.analysis, &self.trial) else { return Ok(None) };
+        let increment = t.sim.cell.f - self.committed.cell.f;
+        let b = match spec.kind {
+            TangentKind::ContactStiffness => t.sim.contact_stiffness(spec.sliding),
+            TangentKind::Perturbation => {
+                let eq = spec.run_equilibrium(&s.equilibrium);
+                match perturbation_tangent(&t.sim, &increment, spec, &eq, s.sigma0, s.parallel_perturbations) {
+                    Ok(d) => d.b,
+                    Err(Error::NotSettled(_)) => [f64::NAN; 16],
+                    Err(e) => return Err(e),
+                }
+            }
+        };
+        Ok(Some(b))
     }
     fn rollback(&mut self) {
         self.trial = None;

@@ -1,0 +1,113 @@
+#!/usr/bin/env python3
+"""Plots of a `femxdem fe2` run: the load–displacement curve of each Dirichlet tag, and maps on the
+deformed mesh of det Q (its sign), q/p and the deviatoric strain, at the last VTU step, with the first
+Gauss point where det Q <= 0 marked.
+
+    python3 validation/plot_fe2.py DIR [OUT_DIR]
+
+Reads DIR/reaction.csv, DIR/gauss.csv, DIR/summary.json and the last DIR/step_<k>.vtu (meshio);
+writes OUT_DIR/fe2_load.png and OUT_DIR/fe2_maps.png (OUT_DIR defaults to DIR).
+"""
+import glob
+import json
+import math
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.tri as mtri  # noqa: E402
+import meshio  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import common  # noqa: E402
+
+
+def deviatoric_strain(f):
+    """sqrt(2 e':e') of the Green-Lagrange strain E = (F^T F - I)/2, e' its deviator (2D)."""
+    F = np.array(f).reshape(2, 2)
+    E = 0.5 * (F.T @ F - np.eye(2))
+    d = E - 0.5 * np.trace(E) * np.eye(2)
+    return math.sqrt(2.0 * np.sum(d * d))
+
+
+def corners(cells):
+    """The corner nodes of each cell (the first 3 of a triangle, 4 of a quadrilateral)."""
+    return [c[:3] if len(c) in (3, 6) else c[:4] for c in cells]
+
+
+def main():
+    if len(sys.argv) < 2:
+        print(__doc__)
+        sys.exit(2)
+    d = sys.argv[1]
+    out = sys.argv[2] if len(sys.argv) > 2 else d
+    os.makedirs(out, exist_ok=True)
+    react = common.read_csv(os.path.join(d, "reaction.csv"))
+    gauss = common.read_csv(os.path.join(d, "gauss.csv"))
+    summary = json.load(open(os.path.join(d, "summary.json"))) if os.path.isfile(os.path.join(d, "summary.json")) else {}
+    vtus = sorted(glob.glob(os.path.join(d, "step_*.vtu")))
+    if not vtus:
+        print("plot_fe2: no step_*.vtu in %s" % d)
+        sys.exit(1)
+    # Load-displacement: each tag's reaction against the load factor.
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for tag in sorted({r["tag"] for r in react}):
+        rows = [r for r in react if r["tag"] == tag]
+        lam = [common.num(r, "load") for r in rows]
+        ax.plot(lam, [common.num(r, "reaction_y") for r in rows], "-o", ms=3, label="%s: reaction y" % tag)
+        ax.plot(lam, [common.num(r, "reaction_x") for r in rows], "--", lw=1, label="%s: reaction x" % tag)
+    fl = summary.get("first_loss")
+    if fl:
+        ax.axvline(fl["load"], color="k", lw=0.8, ls=":", label="det Q <= 0 first (step %d)" % fl["step"])
+    ax.set_xlabel("load factor lambda")
+    ax.set_ylabel("reaction (force per unit thickness)")
+    ax.legend(fontsize=7)
+    ax.set_title(os.path.basename(os.path.normpath(d)))
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "fe2_load.png"), dpi=130)
+    plt.close(fig)
+    # Maps at the last VTU step, on the deformed mesh.
+    m = meshio.read(vtus[-1])
+    step = int(os.path.basename(vtus[-1])[5:9])
+    pts = m.points[:, :2] + m.point_data["displacement"][:, :2]
+    cells = [c for block in m.cells for c in block.data.tolist()]
+    cd = {k: np.concatenate([np.asarray(b).reshape(len(b), -1) for b in v]) for k, v in m.cell_data.items()}
+    cd = {k: (v[:, 0] if v.shape[1] == 1 else v) for k, v in cd.items()}
+    rows = [r for r in gauss if int(r["step"]) == step]
+    per_cell = max(1, len(rows) // max(1, len(cells)))
+    shear = [deviatoric_strain([common.num(r, c) for c in ("F11", "F12", "F21", "F22")]) for r in rows]
+    dev = [np.mean(shear[k * per_cell:(k + 1) * per_cell]) for k in range(len(cells))]
+    tris, owner = [], []
+    for k, c in enumerate(corners(cells)):
+        for j in range(1, len(c) - 1):
+            tris.append([c[0], c[j], c[j + 1]])
+            owner.append(k)
+    tri = mtri.Triangulation(pts[:, 0], pts[:, 1], tris)
+    fields = [("det Q sign (-1: det Q <= 0)", cd.get("detq_sign"), "coolwarm"),
+              ("q/p", cd.get("q_over_p"), "viridis"), ("deviatoric strain", np.array(dev), "magma")]
+    fig, axes = plt.subplots(1, 3, figsize=(11, 5))
+    for ax, (name, val, cmap) in zip(axes, fields):
+        if val is None:
+            ax.set_axis_off()
+            continue
+        v = np.array([val[k] for k in owner], dtype=float)
+        lim = dict(vmin=-1.0, vmax=1.0) if name.startswith("det Q") else {}
+        pc = ax.tripcolor(tri, facecolors=np.nan_to_num(v, nan=0.0), cmap=cmap, edgecolors="none", **lim)
+        fig.colorbar(pc, ax=ax, shrink=0.7)
+        ax.set_aspect("equal")
+        ax.set_title("%s, step %d" % (name, step), fontsize=9)
+        if fl:
+            ax.plot([fl["x"]], [fl["y"]], "k*", ms=12, label="first det Q <= 0 (step %d)" % fl["step"])
+            ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "fe2_maps.png"), dpi=130)
+    plt.close(fig)
+    print("wrote %s and %s" % (os.path.join(out, "fe2_load.png"), os.path.join(out, "fe2_maps.png")))
+
+
+if __name__ == "__main__":
+    main()
