@@ -18,6 +18,9 @@ pub mod io;
 pub mod material;
 pub mod math;
 pub mod progress;
+/// The Python module (feature "python"): a thin shell over `app::points`.
+#[cfg(feature = "python")]
+mod python;
 pub mod rev;
 
 pub use error::{Error, Result};

@@ -169,6 +169,19 @@ pub fn rev_batch(
         .collect();
     let pool_given = (!r.pool_packings.is_empty()).then_some(r.pool_packings.len());
     let pl = plan(&r.assign, base, r.sample.seed, pool_given, &zones, points, x)?;
+    batch_from_plan(r, &pl, &given, cache, progress)
+}
+
+/// The REV batch of a plan: its packings prepared from their seeds (in parallel, cached in
+/// `cache` when given) or read from `given` (indexed by [`Source::Given`]), each with the
+/// REV's loading-time law applied, one point per planned Gauss point.
+pub fn batch_from_plan(
+    r: &RevSpec,
+    pl: &crate::fe2::plan::Plan,
+    given: &[PackingRef],
+    cache: Option<&Path>,
+    progress: &dyn Progress,
+) -> Result<Batch<RevMaterial>> {
     let scene = r.scene();
     let seeds = pl.sources.iter().filter(|s| matches!(s, Source::Seed(_))).count();
     if seeds > 0 {
@@ -189,7 +202,7 @@ pub fn rev_batch(
             Ok(sim)
         })
         .collect::<Result<_>>()?;
-    crate::fe2::rev_batch::build(&states, &pl, Arc::new(r.settings()))
+    crate::fe2::rev_batch::build(&states, pl, Arc::new(r.settings()))
 }
 
 /// The packing of `scene` with seed `seed`: from `cache/seed_<seed>.json` when its recorded

@@ -9,6 +9,7 @@ pub mod gmsh;
 pub mod json;
 pub mod packing;
 pub mod problem;
+pub mod rev_spec;
 pub mod scene;
 pub mod snapshot;
 pub mod vtu;

@@ -175,6 +175,23 @@ impl RevSpec {
             ..Scene::default()
         }
     }
+    /// Makes the relative packing paths relative to `dir` (the folder of the file read).
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        let resolve = |f: &mut PathBuf| {
+            if f.is_relative() {
+                *f = dir.join(&*f);
+            }
+        };
+        if let Some(PackingRef::File(f)) = &mut self.packing {
+            resolve(f);
+        }
+        self.pool_packings.iter_mut().for_each(resolve);
+        for z in &mut self.weak_zones {
+            if let Some(f) = &mut z.packing {
+                resolve(f);
+            }
+        }
+    }
     /// How the REV answers as a material point.
     pub fn settings(&self) -> RevSettings {
         RevSettings {
@@ -256,15 +273,7 @@ impl Problem {
             resolve(f);
         }
         if let MaterialSpec::Rev(r) = &mut p.material {
-            if let Some(PackingRef::File(f)) = &mut r.packing {
-                resolve(f);
-            }
-            r.pool_packings.iter_mut().for_each(resolve);
-            for z in &mut r.weak_zones {
-                if let Some(f) = &mut z.packing {
-                    resolve(f);
-                }
-            }
+            r.resolve_paths(dir);
         }
         p.validate(&name)?;
         p.file = name;
@@ -501,7 +510,8 @@ fn point_tag(on: &str, x: [f64; 2]) -> String {
     format!("{on}@({},{})", x[0], x[1])
 }
 
-fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
+/// Checks every value of an `"rev"` material section (field names under `material.rev.`).
+pub fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
     let scene = r.scene();
     scene.validate(file).map_err(|e| match e {
         Error::Input { file, field, value, reason } => {

@@ -1,0 +1,9 @@
+# The compiled core; see femxdem/__init__.pyi for the documented API.
+from . import Batch as Batch, LinearElasticBatch as LinearElasticBatch, NeoHookeanBatch as NeoHookeanBatch
+from . import RevBatch as RevBatch, gauss_points as gauss_points
+
+__version__: str
+
+def _run_rev(scene: object, out: str) -> str: ...
+def _prepare(scene: object, out: str) -> str: ...
+def _panic() -> None: ...

@@ -1,0 +1,323 @@
+//! Material points for a caller that runs its own finite elements (the Python module and its
+//! dolfinx coupling): batches built from a scene (the `"rev"` section of an FE² problem) or from
+//! an analytic law, with every argument checked and named in errors, and the flat-array calls
+//! on a batch. The Python shell (`src/python.rs`) only converts arguments and arrays.
+
+use crate::error::{Error, Result};
+use crate::fe2::plan::{Assign, Plan, Source};
+use crate::io::problem::{PackingRef, Problem, RevSpec};
+use crate::material::{Batch, LinearElastic, MaterialBatch, NeoHookean, Want};
+use crate::progress::Silent;
+use std::path::{Path, PathBuf};
+
+/// Errors in a call's arguments name this "file".
+const ARG: &str = "(argument)";
+
+/// A JSON document: a file, or text from the caller (a Python dict) labelled `name`.
+#[derive(Clone, Debug)]
+pub enum Doc {
+    File(PathBuf),
+    Text { json: String, name: String },
+}
+
+impl Doc {
+    /// The document's text, its label in errors, and the folder relative paths start from.
+    fn load(&self) -> Result<(String, String, PathBuf)> {
+        match self {
+            Doc::File(p) => {
+                let name = p.display().to_string();
+                let text = std::fs::read_to_string(p)
+                    .map_err(|e| Error::input(&name, "(file)", "(unreadable)", &e.to_string()))?;
+                Ok((text, name, p.parent().unwrap_or(Path::new(".")).to_path_buf()))
+            }
+            Doc::Text { json, name } => Ok((json.clone(), name.clone(), PathBuf::from("."))),
+        }
+    }
+}
+
+/// How the points of a [`RevPoints`] get their packings.
+#[derive(Clone, Debug)]
+pub struct RevPoints {
+    /// Number of material points.
+    pub n: usize,
+    /// An explicit seed per point (each packing prepared from its seed).
+    pub seeds: Option<Vec<u64>>,
+    /// Packings: one for `"same"`, the pool for `"pool"`, one per point for `"per_point"`.
+    pub packings: Vec<Doc>,
+    /// `"same"`, `"pool"` or `"per_point"`.
+    pub assign: String,
+    /// Pool size (default: the number of pool packings, else min(n, 8)).
+    pub pool_size: Option<usize>,
+    /// Seed of the pool draw (default: the scene's `sample.seed`).
+    pub pool_seed: Option<u64>,
+    /// Global Gauss-point indices of the points (default 0..n): the seeds of `"per_point"` and
+    /// the pool draw depend on them only, so a subset gets the serial run's packings.
+    pub points: Option<Vec<usize>>,
+    /// Reference positions of the points (needed by weak zones only).
+    pub x: Option<Vec<[f64; 2]>>,
+    /// Folder for prepared packings (`seed_<s>.json`), reused when their scene matches.
+    pub cache: Option<PathBuf>,
+}
+
+/// The REV section of a scene document (the section, or a problem with an REV material).
+pub fn rev_spec(scene: &Doc) -> Result<RevSpec> {
+    match scene {
+        Doc::File(p) => crate::io::rev_spec::read(p),
+        d => {
+            let (text, name, dir) = d.load()?;
+            crate::io::rev_spec::parse(&text, &name, &dir)
+        }
+    }
+}
+
+fn packing_ref(d: &Doc) -> Result<PackingRef> {
+    Ok(match d {
+        Doc::File(p) => PackingRef::File(p.clone()),
+        Doc::Text { json, name } => PackingRef::Inline(Box::new(crate::io::json::parse(json, name)?)),
+    })
+}
+
+/// A batch of REV material points, as [`RevPoints`] says.
+pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
+    let mut r = rev_spec(scene)?;
+    let n = a.n;
+    if n == 0 {
+        return Err(Error::input(ARG, "n", n, "must be >= 1"));
+    }
+    let points: Vec<usize> = match &a.points {
+        Some(p) if p.len() != n => {
+            return Err(Error::input(ARG, "points", format!("{} indices", p.len()), &format!("expected n = {n}")))
+        }
+        Some(p) => p.clone(),
+        None => (0..n).collect(),
+    };
+    let x: Vec<[f64; 2]> = match &a.x {
+        Some(x) if x.len() != n => {
+            return Err(Error::input(ARG, "x", format!("{} positions", x.len()), &format!("expected n = {n}")))
+        }
+        Some(x) => x.clone(),
+        None if !r.weak_zones.is_empty() => {
+            return Err(Error::input(ARG, "x", "None", "the scene has weak zones: give the points' positions"))
+        }
+        None => vec![[0.0; 2]; n],
+    };
+    let given: Vec<PackingRef> = a.packings.iter().map(packing_ref).collect::<Result<_>>()?;
+    let cache = a.cache.as_deref();
+    if let Some(seeds) = &a.seeds {
+        if seeds.len() != n {
+            return Err(Error::input(ARG, "seeds", format!("{} seeds", seeds.len()), &format!("expected n = {n}")));
+        }
+        if !given.is_empty() || a.assign != "same" || !r.weak_zones.is_empty() {
+            return Err(Error::input(
+                ARG,
+                "seeds",
+                format!("{} seeds", seeds.len()),
+                "explicit seeds take no packings, no assign other than \"same\", and no weak zones",
+            ));
+        }
+        return Ok(Box::new(crate::app::fe2::batch_from_plan(&r, &explicit_plan(seeds), &[], cache, &Silent)?));
+    }
+    match a.assign.as_str() {
+        "same" => {
+            r.assign = Assign::Same;
+            match given.len() {
+                0 => {}
+                1 => r.packing = given.into_iter().next(),
+                k => return Err(Error::input(ARG, "packings", format!("{k} packings"), "\"same\" takes one packing")),
+            }
+        }
+        "pool" => {
+            let mut files = Vec::new();
+            for p in given {
+                match p {
+                    PackingRef::File(f) => files.push(f),
+                    PackingRef::Inline(_) => {
+                        return Err(Error::input(ARG, "packings", "(a dict)", "a pool takes packing files"))
+                    }
+                }
+            }
+            let size = a.pool_size.unwrap_or(if files.is_empty() { n.min(8) } else { files.len() });
+            if size == 0 || (!files.is_empty() && size > files.len()) {
+                return Err(Error::input(
+                    ARG,
+                    "pool_size",
+                    size,
+                    &format!("must be in [1, {}]", if files.is_empty() { 100_000 } else { files.len() }),
+                ));
+            }
+            r.packing = None;
+            r.pool_packings = files;
+            r.assign = Assign::Pool { size, seed: a.pool_seed.unwrap_or(r.sample.seed) };
+        }
+        "per_point" => {
+            if !given.is_empty() {
+                // One given packing per point.
+                if given.len() != n {
+                    return Err(Error::input(
+                        ARG,
+                        "packings",
+                        format!("{} packings", given.len()),
+                        &format!("\"per_point\" takes one per point (n = {n})"),
+                    ));
+                }
+                let pl = Plan {
+                    sources: (0..n).map(Source::Given).collect(),
+                    point_source: (0..n).collect(),
+                    point_mu: vec![None; n],
+                };
+                return Ok(Box::new(crate::app::fe2::batch_from_plan(&r, &pl, &given, cache, &Silent)?));
+            }
+            r.packing = None;
+            r.pool_packings.clear();
+            r.assign = Assign::PerPoint;
+        }
+        other => {
+            return Err(Error::input(
+                ARG,
+                "assign",
+                format!("{other:?}"),
+                "must be \"same\", \"pool\" or \"per_point\"",
+            ))
+        }
+    }
+    if a.pool_size.is_some() && !matches!(r.assign, Assign::Pool { .. }) {
+        return Err(Error::input(ARG, "pool_size", a.pool_size.unwrap_or(0), "only with assign=\"pool\""));
+    }
+    crate::io::problem::validate_rev(&r, ARG)?;
+    Ok(Box::new(crate::app::fe2::rev_batch(&r, &points, &x, cache, &Silent)?))
+}
+
+/// Point k prepared from `seeds[k]` (one packing per distinct seed).
+fn explicit_plan(seeds: &[u64]) -> Plan {
+    let mut sources: Vec<Source> = Vec::new();
+    let point_source = seeds
+        .iter()
+        .map(|&s| match sources.iter().position(|t| *t == Source::Seed(s)) {
+            Some(k) => k,
+            None => {
+                sources.push(Source::Seed(s));
+                sources.len() - 1
+            }
+        })
+        .collect();
+    Plan { sources, point_source, point_mu: vec![None; seeds.len()] }
+}
+
+fn check_n(n: usize) -> Result<()> {
+    if (1..=100_000_000).contains(&n) {
+        Ok(())
+    } else {
+        Err(Error::input(ARG, "n", n, "must be in [1, 1e8]"))
+    }
+}
+
+fn check_arg(field: &str, v: f64, ok: bool, what: &str) -> Result<()> {
+    if v.is_finite() && ok {
+        Ok(())
+    } else {
+        Err(Error::input_num(ARG, field, v, what))
+    }
+}
+
+/// `n` compressible neo-Hookean points (`mu`, `lmbda`: Lamé's constants, as in
+/// [`NeoHookean`]).
+pub fn neo_hookean_batch(n: usize, mu: f64, lmbda: f64) -> Result<Box<dyn MaterialBatch>> {
+    check_n(n)?;
+    check_arg("mu", mu, mu > 0.0 && mu <= 1e12, "must be in (0, 1e12]")?;
+    check_arg("lmbda", lmbda, lmbda > -mu && lmbda.abs() <= 1e12, "must be > -mu")?;
+    Ok(Box::new(Batch::new(vec![NeoHookean { mu, lambda: lmbda }; n])))
+}
+
+/// `n` small-strain isotropic linear elastic points (plane strain).
+pub fn linear_elastic_batch(n: usize, young: f64, poisson: f64) -> Result<Box<dyn MaterialBatch>> {
+    check_n(n)?;
+    check_arg("young", young, young > 0.0 && young <= 1e12, "must be in (0, 1e12]")?;
+    check_arg("poisson", poisson, poisson > -1.0 && poisson < 0.5, "must be in (-1, 0.5)")?;
+    Ok(Box::new(Batch::new(vec![LinearElastic::from_young(young, poisson); n])))
+}
+
+/// One evaluation of `batch` at the flat deformation gradients `f` (4 per point, row-major) of
+/// the points `points` (all when `None`): P (4 per point) and, with `tangent`, B (16 per point,
+/// at 8i + 4J + 2k + L).
+pub fn evaluate(
+    batch: &mut dyn MaterialBatch,
+    points: Option<&[usize]>,
+    f: &[f64],
+    tangent: bool,
+) -> Result<(Vec<f64>, Option<Vec<f64>>)> {
+    let (ft, rest) = f.as_chunks::<4>();
+    if !rest.is_empty() {
+        return Err(Error::input(ARG, "F", format!("{} numbers", f.len()), "expected 4 per point"));
+    }
+    let m = ft.len();
+    let mut p = vec![[0.0; 4]; m];
+    let mut b = if tangent { vec![[0.0; 16]; m] } else { Vec::new() };
+    let want = if tangent { Want::StressAndTangent } else { Want::Stress };
+    batch.evaluate(points, ft, want, &mut p, &mut b)?;
+    Ok((p.into_flattened(), tangent.then(|| b.into_flattened())))
+}
+
+/// `(min det Q, θ*)` of every point's committed tangent, as two columns.
+pub fn det_q(batch: &dyn MaterialBatch) -> (Vec<f64>, Vec<f64>) {
+    batch.det_q().into_iter().unzip()
+}
+
+/// Writes the batch's committed states to `path` (atomically).
+pub fn save(batch: &dyn MaterialBatch, path: &Path) -> Result<()> {
+    crate::io::atomic::write(path, &batch.save()?)
+}
+
+/// Restores committed states written by [`save`]; the batch must have as many points.
+pub fn load(batch: &mut dyn MaterialBatch, path: &Path) -> Result<()> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    batch.restore(&bytes).map_err(|e| match e {
+        Error::Input { field, value, reason, .. } => {
+            Error::Input { file: path.display().to_string(), field, value, reason }
+        }
+        e => e,
+    })
+}
+
+/// A problem document, read and checked.
+pub fn problem(doc: &Doc) -> Result<Problem> {
+    match doc {
+        Doc::File(p) => Problem::read(p),
+        d => {
+            let (text, name, dir) = d.load()?;
+            crate::io::rev_spec::parse_problem(&text, &name, &dir)
+        }
+    }
+}
+
+/// The reference positions of a problem's Gauss points, in `femxdem fe2`'s order (the order of
+/// its batch and of `gauss.csv`).
+pub fn gauss_points(doc: &Doc) -> Result<Vec<[f64; 2]>> {
+    let p = problem(doc)?;
+    let mesh = p.build_mesh().map_err(|e| p.relabel(e))?;
+    Ok(crate::fem::Space::new(&mesh, p.quadrature_degree)?.points().to_vec())
+}
+
+/// A `femxdem rev` scene from a document.
+pub fn scene(doc: &Doc) -> Result<crate::io::scene::Scene> {
+    match doc {
+        Doc::File(p) => crate::io::scene::Scene::read(p),
+        d => {
+            let (text, name, _) = d.load()?;
+            crate::io::scene::Scene::parse(&text, &name)
+        }
+    }
+}
+
+/// `femxdem rev SCENE --out DIR`: runs the scene's path into `out` (`path.csv`, `final.json`).
+pub fn run_rev(doc: &Doc, out: &Path) -> Result<crate::app::run::RunSummary> {
+    let sc = scene(doc)?;
+    crate::app::run::run_scene(&sc, out, crate::app::run::RunOptions::default(), &Silent)
+}
+
+/// `femxdem prepare`: prepares the scene's packing (sample, contact, preparation, numerics,
+/// boundary) and writes it to `out`.
+pub fn prepare(doc: &Doc, out: &Path) -> Result<crate::dem::prepare::PrepReport> {
+    let sc = scene(doc)?;
+    let note = format!("prepared: n={} seed={}", sc.sample.n, sc.sample.seed);
+    crate::app::run::prepare_packing(&sc, out, &note, &Silent)
+}

@@ -1,0 +1,48 @@
+//! The `"rev"` material section read on its own (the scene of the Python module's `RevBatch`):
+//! a JSON document that is the section itself, or a whole FE² problem whose material is an REV.
+//! Relative packing paths are resolved from the folder of the file (or the caller's folder for
+//! a document that comes from no file); every value is checked as `femxdem fe2` checks it.
+
+use crate::error::{Error, Result};
+use crate::io::problem::{validate_rev, MaterialSpec, Problem, RevSpec};
+use std::path::Path;
+
+/// Parses an REV section, or the REV material of a problem, from `text` (labelled `name`).
+pub fn parse(text: &str, name: &str, dir: &Path) -> Result<RevSpec> {
+    let v: serde_json::Value = crate::io::json::parse(text, name)?;
+    let section = match v.get("material") {
+        Some(m) => m
+            .get("rev")
+            .cloned()
+            .ok_or_else(|| Error::input(name, "material", "", "is not an REV material (\"rev\")"))?,
+        None => v,
+    };
+    let mut r: RevSpec = crate::io::json::parse(&section.to_string(), name)?;
+    r.resolve_paths(dir);
+    validate_rev(&r, name)?;
+    Ok(r)
+}
+
+/// Reads an REV section (or a problem with an REV material) from a file.
+pub fn read(path: &Path) -> Result<RevSpec> {
+    let name = path.display().to_string();
+    let text =
+        std::fs::read_to_string(path).map_err(|e| Error::input(&name, "(file)", "(unreadable)", &e.to_string()))?;
+    parse(&text, &name, path.parent().unwrap_or(Path::new(".")))
+}
+
+/// Parses and validates a problem given as text (relative paths from `dir`).
+pub fn parse_problem(text: &str, name: &str, dir: &Path) -> Result<Problem> {
+    let mut p: Problem = crate::io::json::parse(text, name)?;
+    if let crate::io::problem::MeshSpec::Gmsh(f) = &mut p.mesh {
+        if f.is_relative() {
+            *f = dir.join(&*f);
+        }
+    }
+    if let MaterialSpec::Rev(r) = &mut p.material {
+        r.resolve_paths(dir);
+    }
+    p.validate(name)?;
+    p.file = name.into();
+    Ok(p)
+}
