@@ -221,15 +221,16 @@ impl PyBatch {
     }
 }
 
-/// RevBatch(scene, n, seeds=None, packings=None, assign="same", *, points=None, cache=None,
-/// pool_size=None, pool_seed=None, x=None): n DEM REV material points.
+/// RevBatch(scene, n, seeds=None, packings=None, assign=None, *, points=None, cache=None,
+/// pool_size=None, pool_seed=None, x=None): n DEM REV material points (assign None: the
+/// scene's, by default "same").
 #[pyclass(extends = PyBatch, module = "femxdem._femxdem", name = "RevBatch")]
 pub struct PyRevBatch {}
 
 #[pymethods]
 impl PyRevBatch {
     #[new]
-    #[pyo3(signature = (scene, n, seeds=None, packings=None, assign="same", *, points=None, cache=None,
+    #[pyo3(signature = (scene, n, seeds=None, packings=None, assign=None, *, points=None, cache=None,
                         pool_size=None, pool_seed=None, x=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
@@ -238,7 +239,7 @@ impl PyRevBatch {
         n: i64,
         seeds: Option<Vec<i64>>,
         packings: Option<Vec<Bound<'_, PyAny>>>,
-        assign: &str,
+        assign: Option<String>,
         points: Option<Vec<i64>>,
         cache: Option<PathBuf>,
         pool_size: Option<i64>,
@@ -263,7 +264,7 @@ impl PyRevBatch {
                 .map(|s| naturals(py, s, "seeds").map(|v| v.into_iter().map(|s| s as u64).collect()))
                 .transpose()?,
             packings: packings.unwrap_or_default().iter().map(|p| doc(py, p, "packings")).collect::<PyResult<_>>()?,
-            assign: assign.to_string(),
+            assign,
             pool_size: pool_size.map(|s| natural(py, s, "pool_size")).transpose()?,
             pool_seed: pool_seed.map(|s| natural(py, s, "pool_seed").map(|s| s as u64)).transpose()?,
             points: points.map(|p| naturals(py, p, "points")).transpose()?,

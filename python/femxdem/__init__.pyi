@@ -59,7 +59,7 @@ class RevBatch(Batch):
     """n DEM REV material points from a scene: the "rev" material section of an FE² problem
     (a dict or a JSON file; a whole problem file works too).
 
-    assign: "same" (every point copies one packing: the scene's, or packings[0]), "pool"
+    assign: None (the scene's "assign", by default "same"), "same" (every point copies one packing: the scene's, or packings[0]), "pool"
     (pool_size packings, prepared from seeds derived from the scene's sample.seed or taken
     from the files in packings, drawn per point with pool_seed), "per_point" (a packing per
     point, prepared from a seed derived from its global index, or packings[k] for point k).
@@ -75,7 +75,7 @@ class RevBatch(Batch):
         n: int,
         seeds: Optional[Sequence[int]] = None,
         packings: Optional[Sequence[Document]] = None,
-        assign: str = "same",
+        assign: Optional[str] = None,
         *,
         points: Optional[Sequence[int]] = None,
         cache: Optional[PathLike] = None,

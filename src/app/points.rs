@@ -44,8 +44,8 @@ pub struct RevPoints {
     pub seeds: Option<Vec<u64>>,
     /// Packings: one for `"same"`, the pool for `"pool"`, one per point for `"per_point"`.
     pub packings: Vec<Doc>,
-    /// `"same"`, `"pool"` or `"per_point"`.
-    pub assign: String,
+    /// `"same"`, `"pool"` or `"per_point"` (None: the scene's `assign`, by default "same").
+    pub assign: Option<String>,
     /// Pool size (default: the number of pool packings, else min(n, 8)).
     pub pool_size: Option<usize>,
     /// Seed of the pool draw (default: the scene's `sample.seed`).
@@ -102,12 +102,24 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
         None => vec![[0.0; 2]; n],
     };
     let given: Vec<PackingRef> = a.packings.iter().map(packing_ref).collect::<Result<_>>()?;
+    let scene_pool = match r.assign {
+        Assign::Pool { size, seed } => Some((size, seed)),
+        _ => None,
+    };
+    let assign = a.assign.clone().unwrap_or_else(|| {
+        match r.assign {
+            Assign::Same => "same",
+            Assign::Pool { .. } => "pool",
+            Assign::PerPoint => "per_point",
+        }
+        .to_string()
+    });
     let cache = a.cache.as_deref();
     if let Some(seeds) = &a.seeds {
         if seeds.len() != n {
             return Err(Error::input(ARG, "seeds", format!("{} seeds", seeds.len()), &format!("expected n = {n}")));
         }
-        if !given.is_empty() || a.assign != "same" || !r.weak_zones.is_empty() {
+        if !given.is_empty() || assign != "same" || !r.weak_zones.is_empty() {
             return Err(Error::input(
                 ARG,
                 "seeds",
@@ -117,7 +129,7 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
         }
         return Ok(Box::new(crate::app::fe2::batch_from_plan(&r, &explicit_plan(seeds), &[], cache, &Silent)?));
     }
-    match a.assign.as_str() {
+    match assign.as_str() {
         "same" => {
             r.assign = Assign::Same;
             match given.len() {
@@ -127,7 +139,7 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
             }
         }
         "pool" => {
-            let mut files = Vec::new();
+            let mut files = if given.is_empty() { std::mem::take(&mut r.pool_packings) } else { Vec::new() };
             for p in given {
                 match p {
                     PackingRef::File(f) => files.push(f),
@@ -136,7 +148,11 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
                     }
                 }
             }
-            let size = a.pool_size.unwrap_or(if files.is_empty() { n.min(8) } else { files.len() });
+            let size = a.pool_size.or(scene_pool.map(|p| p.0)).unwrap_or(if files.is_empty() {
+                n.min(8)
+            } else {
+                files.len()
+            });
             if size == 0 || (!files.is_empty() && size > files.len()) {
                 return Err(Error::input(
                     ARG,
@@ -147,7 +163,8 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
             }
             r.packing = None;
             r.pool_packings = files;
-            r.assign = Assign::Pool { size, seed: a.pool_seed.unwrap_or(r.sample.seed) };
+            let seed = a.pool_seed.or(scene_pool.map(|p| p.1)).unwrap_or(r.sample.seed);
+            r.assign = Assign::Pool { size, seed };
         }
         "per_point" => {
             if !given.is_empty() {
