@@ -51,8 +51,13 @@ NEWTON_DEFAULTS = dict(max_iterations=25, residual_rtol=1e-10, residual_atol=1e-
 
 
 def fmt(x):
-    """Shortest round-trip form of a float, as femxdem writes it."""
-    return repr(float(x))
+    """Shortest round-trip form of a float, as femxdem writes it (NaN, inf)."""
+    x = float(x)
+    if np.isnan(x):
+        return "NaN"
+    if np.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return repr(x)
 
 
 def owned_cells(msh):

@@ -391,13 +391,18 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let print = progress.printer();
     solver.observe(Box::new(move |ev| match ev {
         Event::Iteration(it) => print(&format!(
-            "fe2:   load {:.4} iteration {}: residual {:.3e} ({:.2e} of the first), correction {:.3e}, {:.1} s",
+            "fe2:   load {:.4} iteration {}: residual {:.3e} ({:.2e} of the first), correction {:.3e}, {:.1} s \
+             (material {:.3e} s, F and assembly {:.3e} s, LU factor {:.3e} s + solve {:.3e} s)",
             it.lambda,
             it.iteration,
             it.residual,
             it.residual / it.first_residual.max(f64::MIN_POSITIVE),
             it.increment,
-            it.seconds
+            it.seconds,
+            it.material_seconds,
+            it.seconds - it.material_seconds - it.solve_seconds,
+            it.factor_seconds,
+            it.solve_seconds
         )),
         Event::CutBack { from, to, reason } => {
             print(&format!("fe2:   cut back: the increment {from:.6} -> {to:.6} failed: {reason}"))

@@ -188,8 +188,13 @@ pub struct Iteration {
     pub first_residual: f64,
     /// `‖δu_k‖`.
     pub increment: f64,
-    /// Wall seconds of the iteration (material evaluation, assembly and solve).
+    /// Wall seconds of the iteration (the solve, then material evaluation and assembly).
     pub seconds: f64,
+    /// Of which the material evaluation, and the triangular solves.
+    pub material_seconds: f64,
+    pub solve_seconds: f64,
+    /// The numeric LU factorisation that this iteration's solve used (done before it).
+    pub factor_seconds: f64,
 }
 
 /// What an observer is told.
@@ -244,6 +249,8 @@ pub struct Solver {
     steps: usize,
     dlambda: f64,
     reactions: Vec<Reaction>,
+    /// Seconds of material evaluation since the last Newton iteration (for [`Iteration`]).
+    material_seconds: f64,
 }
 
 fn norm(v: impl Iterator<Item = f64>) -> f64 {
@@ -350,6 +357,7 @@ impl Solver {
             steps: 0,
             dlambda: 0.0,
             reactions: Vec::new(),
+            material_seconds: 0.0,
         };
         s.reactions = s.reaction_tags().into_iter().map(|tag| Reaction { tag, force: [0.0; 2] }).collect();
         Ok(s)
@@ -481,7 +489,9 @@ impl Solver {
             }
         });
         let want = if tangent { Want::StressAndTangent } else { Want::Stress };
+        let t_mat = std::time::Instant::now();
         batch.evaluate(None, &self.f, want, &mut self.p, &mut self.b)?;
+        self.material_seconds += t_mat.elapsed().as_secs_f64();
         if let Some(g) = self.p.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(Error::AtPoint { point: g, source: Box::new(Error::NonFinite("P is not finite".into())) });
         }
@@ -626,11 +636,15 @@ impl Solver {
             self.rhs[d] = self.ubar[k] - self.u[d];
         }
         self.apply_bc();
+        let t_fac = std::time::Instant::now();
         self.lu.factor(&self.pattern, &self.values)?;
+        let mut factor_s = t_fac.elapsed().as_secs_f64();
         let mut omega = 1.0;
         for it in 1..=s.max_iterations {
             let t_it = std::time::Instant::now();
             self.lu.solve_in_place(&mut self.rhs)?;
+            let solve_s = t_it.elapsed().as_secs_f64();
+            self.material_seconds = 0.0;
             if s.aitken {
                 omega = self.aitken_factor(it, omega);
             }
@@ -664,6 +678,9 @@ impl Solver {
                     first_residual: r0,
                     increment: du,
                     seconds: t_it.elapsed().as_secs_f64(),
+                    material_seconds: self.material_seconds,
+                    solve_seconds: solve_s,
+                    factor_seconds: if s.modified && it > 1 { 0.0 } else { factor_s },
                 }));
             }
             if !r.is_finite() {
@@ -679,7 +696,9 @@ impl Solver {
             }
             if tangent && it < s.max_iterations {
                 self.apply_bc();
+                let t_fac = std::time::Instant::now();
                 self.lu.factor(&self.pattern, &self.values)?;
+                factor_s = t_fac.elapsed().as_secs_f64();
             }
         }
         Err(Error::NotSettled(format!(
