@@ -6,11 +6,17 @@ bash scripts/install_deps.sh
 # One release build serves the CLI and the tests, so neither rebuilds the other.
 cargo build --release --locked
 cargo test --release --locked
+# The Python module femxdem (feature "python") into .venv, from the same target/ (only the crate
+# itself is compiled again, with the feature; a no-op when nothing changed).
+.venv/bin/maturin develop --release --locked -q
 # Quick forms of the validation studies (the full ones are documented commands).
 bash validation/rev_study.sh quick
 bash validation/stability_study.sh quick
 # The YADE cross-validation, quick form (N = 400, 2 seeds, 2 % strain, elastic and dt checks).
 .venv/bin/python validation/compare_yade.py --quick
+# The dolfinx cross-validation, quick form (native FE/FE² against dolfinx with femxdem's material
+# points, serial and under mpirun -n 2).
+.venv/bin/python validation/compare_dolfinx.py --quick
 if compgen -G "tests/python/test_*.py" >/dev/null; then
   .venv/bin/python -m pytest -q tests/python
 fi

@@ -80,8 +80,9 @@ def run_rev(scene, out=None):
 def prepare(scene=None, out=None, **sample):
     """Prepares a packing (``femxdem prepare``) and returns it as a dict (the packing file's
     JSON: ``format``, ``summary``, ``lab``, ``state``), which ``RevBatch(..., packings=[p])``
-    takes as it is. ``scene`` is a ``femxdem rev`` scene (a path or a dict), or None for the
-    defaults; keyword arguments set its ``sample`` section (``n=100, seed=3``). With ``out``
+    takes as it is. ``scene`` is a ``femxdem rev`` scene or the ``"rev"`` section of an FE²
+    problem (a path or a dict), or None for the defaults; keyword arguments set its ``sample``
+    section (``n=100, seed=3``). With ``out``
     the packing is also written to that file.
     """
     if scene is None:

@@ -331,10 +331,14 @@ pub fn run_rev(doc: &Doc, out: &Path) -> Result<crate::app::run::RunSummary> {
     crate::app::run::run_scene(&sc, out, crate::app::run::RunOptions::default(), &Silent)
 }
 
-/// `femxdem prepare`: prepares the scene's packing (sample, contact, preparation, numerics,
-/// boundary) and writes it to `out`.
+/// `femxdem prepare`: prepares the packing of a scene — a `femxdem rev` scene, or else the
+/// `"rev"` section of an FE² problem (its sample, contact, preparation, numerics, boundary) —
+/// and writes it to `out`.
 pub fn prepare(doc: &Doc, out: &Path) -> Result<crate::dem::prepare::PrepReport> {
-    let sc = scene(doc)?;
+    let sc = match scene(doc) {
+        Ok(sc) => sc,
+        Err(e) => rev_spec(doc).map_err(|_| e)?.scene(),
+    };
     let note = format!("prepared: n={} seed={}", sc.sample.n, sc.sample.seed);
     crate::app::run::prepare_packing(&sc, out, &note, &Silent)
 }
