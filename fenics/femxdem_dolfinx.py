@@ -127,11 +127,12 @@ class Fe2Solver:
             ``"at": [x, y]`` (only the tag's node at that point); reached at λ = 1.
         pressure: ``{"on": name, "value": p, "follower": bool, "ramp": bool}`` (positive
             inward; held from λ = 0 unless ramp).
+        body: ``{"value": [bx, by], "ramp": bool}``, a body force per unit reference area.
         gauss_index: the global femxdem index of each local point (for gauss.csv).
     """
 
     def __init__(self, msh, V, q, batch=None, stress=None, facet_tags=None, tag_ids=None, dirichlet=(),
-                 pressure=(), gauss_index=None, comm=None):
+                 pressure=(), body=None, gauss_index=None, comm=None):
         if (batch is None) == (stress is None):
             raise ValueError("give either a femxdem batch or a UFL stress law")
         self.msh, self.V, self.q, self.batch = msh, V, q, batch
@@ -179,8 +180,14 @@ class Fe2Solver:
             nda = cof * N if pl["follower"] else N
             r_ext.append(c * ufl.inner(nda, v) * ds(tag_ids[pl["on"]]))
             self.pressure.append((pl, c))
+        if body is not None:
+            self.body = (body, fem.Constant(msh, np.zeros(2)))
+            r_ext.append(-ufl.inner(self.body[1], v) * dx)
+        else:
+            self.body = None
         r = r_int + sum(r_ext) if r_ext else r_int
-        jac = j_int + sum(ufl.derivative(t, self.u, du) for t in r_ext if t is not None) if r_ext else j_int
+        follower = [t for t, (pl, _) in zip(r_ext, self.pressure) if pl["follower"]]
+        jac = j_int + sum(ufl.derivative(t, self.u, du) for t in follower) if follower else j_int
         self.R_form, self.J_form = fem.form(r), fem.form(jac)
         # Supports: per (tag, component) a bc with a value function in the collapsed space.
         fdim = msh.topology.dim - 1
@@ -254,6 +261,9 @@ class Fe2Solver:
     def _set_loads(self, lam):
         for pl, c in self.pressure:
             c.value = lam * pl["value"] if pl.get("ramp", False) else pl["value"]
+        if self.body is not None:
+            b, c = self.body
+            c.value = np.asarray(b["value"], float) * (lam if b.get("ramp", False) else 1.0)
         for g, val in self.bc_values:
             g.interpolate(val(lam))
             g.x.scatter_forward()
@@ -577,7 +587,8 @@ def solve_problem(problem, out, material="femxdem", comm=MPI.COMM_WORLD, cache=N
     else:
         raise ValueError(f"material {kind!r}")
     s = Fe2Solver(msh, V, q, batch=batch, stress=stress, facet_tags=tags, tag_ids=ids,
-                  dirichlet=p.get("dirichlet", []), pressure=p.get("pressure", []), gauss_index=gidx, comm=comm)
+                  dirichlet=p.get("dirichlet", []), pressure=p.get("pressure", []), body=p.get("body_force"),
+                  gauss_index=gidx, comm=comm)
     if comm.rank == 0:
         os.makedirs(out, exist_ok=True)
     comm.barrier()

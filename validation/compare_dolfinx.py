@@ -151,6 +151,11 @@ def event_analysis(problem, nat, dx, k, cache, rep):
     rep.text(f"- First step where the reactions part by more than {TOL_FE2:g}: step {k}; the Gauss point whose P "
              f"differs most is {g} at {gn['x'][g].tolist()} (|ΔP| = {dP[g]:.3e}, "
              f"|ΔF| = {np.abs(gd['F'][k][g] - gn['F'][k][g]).max():.3e}).")
+    with open(os.path.join(nat, "summary.json")) as fh:
+        cut = sum(json.load(fh)["cutbacks"][: k - 1])
+    if cut:
+        rep.text(f"- (The native run cut {cut} step(s) back before step {k}: its REVs committed sub-steps that "
+                 "gauss.csv does not hold, so the replay below follows the nominal steps only.)")
     b = femxdem.RevBatch(problem, 1, points=[g], cache=cache)
     for j in range(1, k):
         b.evaluate(gn["F"][j][g].reshape(1, 2, 2))
@@ -166,7 +171,7 @@ def event_analysis(problem, nat, dx, k, cache, rep):
              f"against a tangent of norm {stiff:.3e} (the replay reproduces the native P to {replay:.1e}).")
     event = jump > 10 * stiff
     seeds = [1000 + s for s in range(8)]
-    pool = femxdem.RevBatch(problem, len(seeds), seeds=seeds, cache=cache)
+    pool = femxdem.RevBatch(problem, len(seeds), seeds=seeds, assign="same", cache=cache)
     for j in range(1, k + 1):
         pool.evaluate(np.repeat(gn["F"][j][g].reshape(1, 2, 2), len(seeds), 0))
         pool.commit()

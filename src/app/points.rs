@@ -40,7 +40,8 @@ impl Doc {
 pub struct RevPoints {
     /// Number of material points.
     pub n: usize,
-    /// An explicit seed per point (each packing prepared from its seed).
+    /// An explicit seed per point (each packing prepared from its seed; the scene's `assign` is
+    /// then ignored).
     pub seeds: Option<Vec<u64>>,
     /// Packings: one for `"same"`, the pool for `"pool"`, one per point for `"per_point"`.
     pub packings: Vec<Doc>,
@@ -119,7 +120,7 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
         if seeds.len() != n {
             return Err(Error::input(ARG, "seeds", format!("{} seeds", seeds.len()), &format!("expected n = {n}")));
         }
-        if !given.is_empty() || assign != "same" || !r.weak_zones.is_empty() {
+        if !given.is_empty() || a.assign.as_deref().is_some_and(|s| s != "same") || !r.weak_zones.is_empty() {
             return Err(Error::input(
                 ARG,
                 "seeds",
