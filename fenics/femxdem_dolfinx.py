@@ -348,7 +348,11 @@ class Fe2Solver:
         self._set_loads(lam)
         self._assemble(True)
         self.b.scale(-1.0)
-        # Lifting: −K_fd g on the free rows; g = ū − u on the constrained ones.
+        # Lifting: −K_fd g on the free rows; g = ū − u on the constrained ones. The ghost entries
+        # hold contributions already summed into their owners: cleared, so that only the
+        # lifting's own ghost contributions are summed now.
+        with self.b.localForm() as bl:
+            bl.array[self.n_owned:] = 0.0
         fem.petsc.apply_lifting(self.b, [self.J_form], bcs=[self.bcs], x0=[u.vector], scale=1.0)
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         r0 = self._free_norm(self.b)

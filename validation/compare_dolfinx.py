@@ -73,11 +73,11 @@ def native(problem, out):
     return run([BIN, "fe2", problem, "--out", out], label=f"femxdem fe2 {os.path.basename(problem)}")
 
 
-def dolfinx(problem, out, material="femxdem", ranks=1, cache=None):
+def dolfinx(problem, out, material="femxdem", ranks=1, cache=None, threads=None):
     cmd = [PY, os.path.join(FENICS, "femxdem_problem.py"), problem, "--out", out, "--material", material]
     if cache:
         cmd += ["--cache", cache]
-    env = {}
+    env = {} if threads is None else {"RAYON_NUM_THREADS": str(threads)}
     if ranks > 1:
         cmd = ["mpirun", "-n", str(ranks)] + cmd
         env = MPI_ENV
@@ -196,6 +196,7 @@ def main():
         raise SystemExit(f"compare_dolfinx: no {BIN} (cargo build --release)")
     rep = Report()
     t_start = time.perf_counter()
+    load0 = os.getloadavg()[0]
     log(f"compare_dolfinx ({mode}): tolerances: analytic {TOL_ANALYTIC:g}, FE² {TOL_FE2:g}, MPI {TOL_MPI:g}")
 
     # (i) analytic material ------------------------------------------------------------------
@@ -286,21 +287,31 @@ def main():
     rep.text("Each rank evaluates the Gauss points of the cells it owns (its RevBatch is built with "
              "`points=` their global indices, so every REV is the serial run's); one rayon thread per rank.")
     rep.text()
-    rep.text("| problem | max relative reaction difference | wall serial | wall 2 ranks |")
-    rep.text("|---|---|---|---|")
+    rep.text("| problem | max relative reaction difference | wall serial, 1 thread | wall serial, 2 rayon threads | "
+             "wall 2 ranks × 1 thread | Newton iterations serial / 2 ranks |")
+    rep.text("|---|---|---|---|---|---|")
     mpi_cases = [("neo-Hookean T6", os.path.join(out, "neohookean_t6.json"), os.path.join(out, "neohookean_t6_batch"), None),
                  ("biaxial FE²", os.path.join(out, "fe2_biaxial.json"), os.path.join(out, "fe2_biaxial_dolfinx"),
                   os.path.join(out, "fe2_biaxial_native", "packings"))]
+    if not a.quick:
+        mpi_cases.append(("biaxial 2 × 4 FE²", os.path.join(out, "fe2_biaxial_2_×_4.json"),
+                          os.path.join(out, "fe2_biaxial_2_×_4_dolfinx"),
+                          os.path.join(out, "fe2_biaxial_2_×_4_native", "packings")))
     for name, prob, d_serial, cache in mpi_cases:
-        w1, _ = dolfinx(prob, d_serial + "_rerun", cache=cache)
+        w1, _ = dolfinx(prob, d_serial + "_1thread", cache=cache, threads=1)
+        w0, _ = dolfinx(prob, d_serial + "_2threads", cache=cache, threads=2)
         d2 = d_serial + "_mpi2"
         w2, _ = dolfinx(prob, d2, ranks=2, cache=cache)
         e = compare_reactions(reactions(d_serial), reactions(d2))[1].max()
         rep.check(f"(iii) {name}: mpirun -n 2 vs serial", e, TOL_MPI)
-        rep.text(f"| {name} | {e:.2e} | {w1:.2f} s | {w2:.2f} s |")
+        its = [sum(v for (s, t), v in _iters(d).items() if t == 0) for d in (d_serial, d2)]
+        rep.text(f"| {name} | {e:.2e} | {w1:.2f} s | {w0:.2f} s | {w2:.2f} s | {its[0]} / {its[1]} |")
     rep.text()
-    rep.text("Wall times are whole processes (Python start-up, JIT-cached forms, REV preparation read from the "
-             "cache); on problems this small two ranks cost more than one.")
+    rep.text("Wall times are whole processes (Python start-up, JIT-cached forms, REV packings read from the "
+             "native run's cache) on this 2-core machine. A serial run already evaluates its batch on both cores "
+             "(rayon), so two ranks of one thread each use the same cores; they also partition the assembly and "
+             "the solve, and their round-off (a different summation order) can change the Aitken iterates and so "
+             "the iteration count, not the converged solution.")
     rep.text()
 
     # (iv) overhead --------------------------------------------------------------------------------
@@ -368,8 +379,8 @@ def main():
         rep.text(f"FE² {name}: per Newton iteration native {tot * 1e3:.2f} ms (REVs {mat * 1e3:.2f} ms, outside "
                  f"REVs and solve {asm * 1e3:.3f} ms), dolfinx "
                  f"{tj['run_s'] / max(tj['iterations'], 1) * 1e3:.2f} ms (whole loop; REVs "
-                 f"{tj['material'] / max(tj['iterations'], 1) * 1e3:.2f} ms); whole runs {w_nat:.2f} s and "
-                 f"{w_dx:.2f} s.")
+                 f"{tj['material'] / max(tj['iterations'], 1) * 1e3:.2f} ms); whole runs {w_nat:.2f} s (preparing "
+                 f"the packings) and {w_dx:.2f} s (reading them from the native run's cache).")
     rep.text()
 
     # Report ---------------------------------------------------------------------------------------
@@ -378,7 +389,9 @@ def main():
             f"Written by `validation/compare_dolfinx.py{' --quick' if a.quick else ''}` in "
             f"{time.perf_counter() - t_start:.0f} s. Tolerances, fixed before the runs: analytic material "
             f"{TOL_ANALYTIC:g}, FE² {TOL_FE2:g} at every step, MPI {TOL_MPI:g} (relative reaction differences). "
-            f"Raw runs: `validation/out/dolfinx_{mode}/`.", "",
+            f"Raw runs: `validation/out/dolfinx_{mode}/`. Machine: {os.cpu_count()} cores, load average "
+            f"{load0:.1f} at the start and {os.getloadavg()[0]:.1f} at the end (timings include whatever else ran).",
+            "",
             f"**{sum(c[3] for c in rep.checks)} of {len(rep.checks)} checks pass.**", "",
             "| check | value | tolerance | |", "|---|---|---|---|"]
     head += [f"| {n} | {v:.2e} | {t:.0e} | {'ok' if o else 'FAIL'} |" for n, v, t, o, _ in rep.checks]

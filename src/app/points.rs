@@ -302,7 +302,7 @@ pub fn problem(doc: &Doc) -> Result<Problem> {
         Doc::File(p) => Problem::read(p),
         d => {
             let (text, name, dir) = d.load()?;
-            crate::io::rev_spec::parse_problem(&text, &name, &dir)
+            Problem::parse(&text, &name, &dir)
         }
     }
 }
@@ -342,4 +342,60 @@ pub fn prepare(doc: &Doc, out: &Path) -> Result<crate::dem::prepare::PrepReport>
     };
     let note = format!("prepared: n={} seed={}", sc.sample.n, sc.sample.seed);
     crate::app::run::prepare_packing(&sc, out, &note, &Silent)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field(e: Error) -> String {
+        match e {
+            Error::Input { field, .. } => field,
+            e => panic!("not an input error: {e}"),
+        }
+    }
+
+    #[test]
+    fn bad_arguments_are_named() {
+        assert_eq!(field(neo_hookean_batch(2, -1.0, 1.0).err().unwrap()), "mu");
+        assert_eq!(field(neo_hookean_batch(0, 1.0, 1.0).err().unwrap()), "n");
+        assert_eq!(field(linear_elastic_batch(2, 1.0, 0.7).err().unwrap()), "poisson");
+        let mut b = neo_hookean_batch(2, 1.0, 2.0).unwrap();
+        assert_eq!(field(evaluate(b.as_mut(), None, &[1.0; 7], true).unwrap_err()), "F");
+        let scene = Doc::Text { json: r#"{"sample": {"n": 30, "seed": 2}}"#.into(), name: "(test)".into() };
+        let args = RevPoints {
+            n: 2,
+            seeds: None,
+            packings: Vec::new(),
+            assign: Some("often".into()),
+            pool_size: None,
+            pool_seed: None,
+            points: None,
+            x: None,
+            cache: None,
+        };
+        assert_eq!(field(rev_batch(&scene, &args).err().unwrap()), "assign");
+        let args = RevPoints { assign: None, points: Some(vec![1]), ..args };
+        assert_eq!(field(rev_batch(&scene, &args).err().unwrap()), "points");
+    }
+
+    #[test]
+    fn flat_arrays_in_and_out() {
+        let mut b = neo_hookean_batch(2, 1.0, 2.0).unwrap();
+        let f = [1.1, 0.0, 0.0, 0.9, 1.0, 0.1, 0.0, 1.0];
+        let (p, a) = evaluate(b.as_mut(), None, &f, true).unwrap();
+        let nh = NeoHookean { mu: 1.0, lambda: 2.0 };
+        assert_eq!(&p[4..], &crate::math::flat(&nh.stress(&crate::math::unflat(&[1.0, 0.1, 0.0, 1.0]))));
+        assert_eq!(a.unwrap().len(), 32);
+        let (p1, a1) = evaluate(b.as_mut(), Some(&[1]), &f[4..], false).unwrap();
+        assert_eq!(p1, p[4..].to_vec());
+        assert!(a1.is_none());
+    }
+
+    #[test]
+    fn explicit_seeds_share_packings() {
+        let pl = explicit_plan(&[5, 3, 5]);
+        assert_eq!(pl.sources, vec![Source::Seed(5), Source::Seed(3)]);
+        assert_eq!(pl.point_source, vec![0, 1, 0]);
+    }
 }

@@ -262,8 +262,13 @@ impl Problem {
         let name = path.display().to_string();
         let text =
             std::fs::read_to_string(path).map_err(|e| Error::input(&name, "(file)", "(unreadable)", &e.to_string()))?;
-        let mut p: Problem = crate::io::json::parse(&text, &name)?;
-        let dir = path.parent().unwrap_or(Path::new("."));
+        Self::parse(&text, &name, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    /// Parses and validates problem text (labelled `name` in errors); relative paths are
+    /// resolved from `dir`.
+    pub fn parse(text: &str, name: &str, dir: &Path) -> Result<Problem> {
+        let mut p: Problem = crate::io::json::parse(text, name)?;
         let resolve = |f: &mut PathBuf| {
             if f.is_relative() {
                 *f = dir.join(&*f);
@@ -275,8 +280,8 @@ impl Problem {
         if let MaterialSpec::Rev(r) = &mut p.material {
             r.resolve_paths(dir);
         }
-        p.validate(&name)?;
-        p.file = name;
+        p.validate(name)?;
+        p.file = name.into();
         Ok(p)
     }
 

@@ -4,7 +4,7 @@
 //! a document that comes from no file); every value is checked as `femxdem fe2` checks it.
 
 use crate::error::{Error, Result};
-use crate::io::problem::{validate_rev, MaterialSpec, Problem, RevSpec};
+use crate::io::problem::{validate_rev, RevSpec};
 use std::path::Path;
 
 /// Parses an REV section, or the REV material of a problem, from `text` (labelled `name`).
@@ -29,20 +29,4 @@ pub fn read(path: &Path) -> Result<RevSpec> {
     let text =
         std::fs::read_to_string(path).map_err(|e| Error::input(&name, "(file)", "(unreadable)", &e.to_string()))?;
     parse(&text, &name, path.parent().unwrap_or(Path::new(".")))
-}
-
-/// Parses and validates a problem given as text (relative paths from `dir`).
-pub fn parse_problem(text: &str, name: &str, dir: &Path) -> Result<Problem> {
-    let mut p: Problem = crate::io::json::parse(text, name)?;
-    if let crate::io::problem::MeshSpec::Gmsh(f) = &mut p.mesh {
-        if f.is_relative() {
-            *f = dir.join(&*f);
-        }
-    }
-    if let MaterialSpec::Rev(r) = &mut p.material {
-        r.resolve_paths(dir);
-    }
-    p.validate(name)?;
-    p.file = name.into();
-    Ok(p)
 }
