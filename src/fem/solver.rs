@@ -190,8 +190,9 @@ pub struct Iteration {
     pub increment: f64,
     /// Wall seconds of the iteration (the solve, then material evaluation and assembly).
     pub seconds: f64,
-    /// Of which the material evaluation, and the triangular solves.
+    /// Of which the material evaluation.
     pub material_seconds: f64,
+    /// Of which the triangular solves.
     pub solve_seconds: f64,
     /// The numeric LU factorisation that this iteration's solve used (done before it).
     pub factor_seconds: f64,
