@@ -379,8 +379,9 @@ def main():
         rep.text(f"FE² {name}: per Newton iteration native {tot * 1e3:.2f} ms (REVs {mat * 1e3:.2f} ms, outside "
                  f"REVs and solve {asm * 1e3:.3f} ms), dolfinx "
                  f"{tj['run_s'] / max(tj['iterations'], 1) * 1e3:.2f} ms (whole loop; REVs "
-                 f"{tj['material'] / max(tj['iterations'], 1) * 1e3:.2f} ms); whole runs {w_nat:.2f} s (preparing "
-                 f"the packings) and {w_dx:.2f} s (reading them from the native run's cache).")
+                 f"{tj['material'] / max(tj['iterations'], 1) * 1e3:.2f} ms, the batch call as Python sees it); whole "
+                 f"runs {w_nat:.2f} s native (packings prepared, or read from its cache when an earlier run left "
+                 f"them) and {w_dx:.2f} s dolfinx (packings read from the native run's cache).")
     rep.text()
 
     # Report ---------------------------------------------------------------------------------------
