@@ -56,13 +56,23 @@ def main():
     out = os.path.join(ROOT, "validation", "out", "fe2_newton_quick" if quick else "fe2_newton")
     os.makedirs(out, exist_ok=True)
     steps, strain, n = (3, 0.0075, 100) if quick else (8, 0.02, 100)
+    limit = 300 if quick else 900
     rows = []
     for name, tangent, newton in VARIANTS:
         d = os.path.join(out, name.replace(" ", "_").replace(",", "").replace("+", "p"))
         f = d + ".json"
         common.write_scene(problem(tangent, newton, steps, strain, n), f)
         t0 = time.time()
-        r = subprocess.run([BIN, "fe2", f, "--out", d], capture_output=True, text=True)
+        try:
+            r = subprocess.run([BIN, "fe2", f, "--out", d], capture_output=True, text=True, timeout=limit)
+        except subprocess.TimeoutExpired:
+            wall = time.time() - t0
+            part = os.path.join(d, "reaction.csv.part")
+            done = [x for x in common.read_csv(part) if x["tag"] == "top"] if os.path.isfile(part) else []
+            its = " ".join(x["newton_iters"] for x in done[1:])
+            rows.append((name, "%s — not finished in %d s (step %d of %d)" % (its, limit, len(done) - 1, steps), "", "", wall, ""))
+            print("%-36s timed out after %d s at step %d" % (name, limit, len(done) - 1))
+            continue
         wall = time.time() - t0
         if r.returncode != 0:
             rows.append((name, "failed: " + (r.stderr.strip().splitlines() or ["?"])[-1][:120], "", "", wall, ""))
