@@ -158,6 +158,9 @@ enum Cmd {
         /// Time a batch of this many REV material points instead (of the first size).
         #[arg(long)]
         material: Option<usize>,
+        /// Time the paths from these packing files instead of fresh samples (comma-separated).
+        #[arg(long, value_delimiter = ',', conflicts_with = "material")]
+        packing: Vec<PathBuf>,
     },
 }
 
@@ -243,9 +246,9 @@ fn run(cli: Cli) -> Result<()> {
             report::fe2(&s, &out);
             Ok(())
         }
-        Cmd::Bench { json, sizes, steps, material } => match material {
+        Cmd::Bench { json, sizes, steps, material, packing } => match material {
             Some(points) => femxdem::app::bench::run_material(sizes.first().copied().unwrap_or(400), points, json),
-            None => femxdem::app::bench::run(&sizes, steps, json),
+            None => femxdem::app::bench::run(&sizes, &packing, steps, json),
         },
     }
 }

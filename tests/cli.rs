@@ -98,6 +98,15 @@ fn bad_command_line_values_exit_2() {
         let o = bin().args(&args).arg(out.join("p.json")).output().unwrap();
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
     }
+    // The bench on packing files: a missing file or a file that is not a packing is an input error.
+    let bad = out.join("not_a_packing.json");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(&bad, "{\"cell\": 1}").unwrap();
+    for pk in [out.join("missing.json"), bad] {
+        let o = bin().args(["bench", "--steps", "10", "--packing"]).arg(&pk).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{pk:?}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(String::from_utf8_lossy(&o.stderr).contains("packing"), "{}", String::from_utf8_lossy(&o.stderr));
+    }
 }
 
 #[test]

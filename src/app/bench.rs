@@ -102,6 +102,18 @@ pub fn measure(sizes: &[u32], steps: u64) -> Result<Vec<BenchRow>> {
     Ok(rows)
 }
 
+/// Times `steps` steps of the strain- and the stress-controlled biaxial path from each packing
+/// file (the same REVs another code can load: `validation/bench_vs_yade.py`).
+pub fn measure_packings(packings: &[std::path::PathBuf], steps: u64) -> Result<Vec<BenchRow>> {
+    let mut rows = Vec::new();
+    for path in packings {
+        let (sim, _) = crate::io::packing::read(path)?;
+        rows.push(time_path(&sim, &path_scene(false), steps, "strain")?);
+        rows.push(time_path(&sim, &path_scene(true), steps, "stress")?);
+    }
+    Ok(rows)
+}
+
 fn check_args(sizes: &[u32], steps: u64) -> Result<()> {
     if steps == 0 {
         return Err(crate::Error::input("(command line)", "--steps", steps, "must be >= 1"));
@@ -112,10 +124,16 @@ fn check_args(sizes: &[u32], steps: u64) -> Result<()> {
     Ok(())
 }
 
-/// The bench as a table (or JSON) on stdout.
-pub fn run(sizes: &[u32], steps: u64, json: bool) -> Result<()> {
+/// The bench as a table (or JSON) on stdout: on fresh samples of each size, or on the given
+/// packing files.
+pub fn run(sizes: &[u32], packings: &[std::path::PathBuf], steps: u64, json: bool) -> Result<()> {
     check_args(sizes, steps)?;
-    let rows = measure(sizes, steps)?;
+    for p in packings {
+        if !p.is_file() {
+            return Err(crate::Error::input("(command line)", "--packing", p.display(), "no such file"));
+        }
+    }
+    let rows = if packings.is_empty() { measure(sizes, steps)? } else { measure_packings(packings, steps)? };
     if json {
         println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
         return Ok(());

@@ -7,7 +7,8 @@ use super::particles::{NetForces, Particles};
 use super::workspace::Workspace;
 use crate::math::{perp, Mat2, Vec2};
 
-/// Lab kinematics from the reduced state.
+/// Lab kinematics `x = P s`, `v = Ṗ s + P ṡ` (after a neighbour rebuild has wrapped `s`; the
+/// predictor computes them otherwise).
 pub fn lab_kinematics(p: &Particles, h: &Mat2, hdot: &Mat2, ws: &mut Workspace) {
     for i in 0..p.len() {
         ws.x[i] = h * p.s[i];
@@ -71,12 +72,4 @@ pub fn contact_forces<const CLIP: bool, const PERIODIC: bool>(
         syy -= fj.y * d.y;
     }
     Mat2::new(sxx, sxy, syx, syy)
-}
-
-/// Accelerations for the corrector: `s̈ = P⁻¹ f/m`, `θ̈ = τ/I`.
-pub fn accelerations(p: &Particles, hinv: &Mat2, net: &NetForces, ws: &mut Workspace) {
-    for i in 0..p.len() {
-        ws.acc_s[i] = hinv * net.force[i] / p.mass[i];
-        ws.acc_th[i] = net.torque[i] / p.inertia[i];
-    }
 }

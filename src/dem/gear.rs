@@ -4,8 +4,8 @@
 //! Predictor: the Taylor series to third order. Corrector, with `Δa = a(r_p) − r̈_p`:
 //! `r += c0·Δa·dt²/2`, `ṙ += c1·Δa·dt/2`, `r̈ += c2·Δa`, `r⃛ += 3c3·Δa/dt`.
 
-use super::particles::Particles;
-use crate::math::Vec2;
+use super::particles::{NetForces, Particles};
+use crate::math::{Mat2, Vec2};
 
 pub const C0: f64 = 1.0 / 6.0;
 pub const C1: f64 = 5.0 / 6.0;
@@ -23,34 +23,47 @@ where
     *r2 = *r2 + r3 * dt;
 }
 
-/// Predictor stage for all discs.
-pub fn predict(p: &mut Particles, dt: f64) {
-    for i in 0..p.len() {
-        predict1(&mut p.s[i], &mut p.s1[i], &mut p.s2[i], p.s3[i], dt);
-        predict1(&mut p.th[i], &mut p.th1[i], &mut p.th2[i], p.th3[i], dt);
+/// Predictor stage for all discs, fused with the lab kinematics of the predicted state
+/// (`x = P s`, `v = Ṗ s + P ṡ` into `x`, `v`): one pass over the columns instead of two.
+pub fn predict(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, x: &mut [Vec2], v: &mut [Vec2]) {
+    let n = p.len();
+    let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
+    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &p.th3[..n]);
+    let (x, v) = (&mut x[..n], &mut v[..n]);
+    for i in 0..n {
+        predict1(&mut s[i], &mut s1[i], &mut s2[i], s3[i], dt);
+        predict1(&mut th[i], &mut th1[i], &mut th2[i], th3[i], dt);
+        x[i] = frame * s[i];
+        v[i] = frame_dot * s[i] + frame * s1[i];
     }
 }
 
-/// Corrector stage. `acc_s[i]` is the reduced acceleration `H⁻¹f/m` and `acc_th[i] = τ/I`
-/// evaluated at the predicted state. Returns the largest squared reduced displacement from
-/// `s_ref` (for the Verlet-skin test), NaN if the state is not finite.
-pub fn correct(p: &mut Particles, acc_s: &[Vec2], acc_th: &[f64], dt: f64, s_ref: &[Vec2]) -> f64 {
+/// Corrector stage, fused with the accelerations at the predicted state: the reduced
+/// acceleration `s̈ = P⁻¹f/m` (`finv = P⁻¹`) and `θ̈ = τ/I` from the net forces. Returns the
+/// largest squared reduced displacement from `s_ref` (for the Verlet-skin test), NaN if the
+/// state is not finite.
+pub fn correct(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
     let (k0, k1, k3) = (C0 * dt * dt * 0.5, C1 * dt * 0.5, 3.0 * C3 / dt);
+    let n = p.len();
+    let (force, torque, s_ref) = (&net.force[..n], &net.torque[..n], &s_ref[..n]);
+    let (mass, inertia) = (&p.mass[..n], &p.inertia[..n]);
+    let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &mut p.s3[..n]);
+    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &mut p.th3[..n]);
     let mut max_d2 = 0.0f64;
     let mut finite = true;
-    for i in 0..p.len() {
-        let da = acc_s[i] - p.s2[i];
-        p.s[i] += da * k0;
-        p.s1[i] += da * k1;
-        p.s2[i] += da * C2;
-        p.s3[i] += da * k3;
-        let dw = acc_th[i] - p.th2[i];
-        p.th[i] += dw * k0;
-        p.th1[i] += dw * k1;
-        p.th2[i] += dw * C2;
-        p.th3[i] += dw * k3;
-        let d2 = (p.s[i] - s_ref[i]).norm_squared();
-        finite &= d2.is_finite() && p.th1[i].is_finite();
+    for i in 0..n {
+        let da = finv * force[i] / mass[i] - s2[i];
+        s[i] += da * k0;
+        s1[i] += da * k1;
+        s2[i] += da * C2;
+        s3[i] += da * k3;
+        let dw = torque[i] / inertia[i] - th2[i];
+        th[i] += dw * k0;
+        th1[i] += dw * k1;
+        th2[i] += dw * C2;
+        th3[i] += dw * k3;
+        let d2 = (s[i] - s_ref[i]).norm_squared();
+        finite &= d2.is_finite() && th1[i].is_finite();
         max_d2 = max_d2.max(d2);
     }
     if finite {

@@ -6,7 +6,7 @@
 
 use super::cell::{Cell, Control};
 use super::contact::ContactLaw;
-use super::forces::{accelerations, contact_forces, lab_kinematics};
+use super::forces::{contact_forces, lab_kinematics};
 use super::gear;
 use super::neighbours::NeighbourList;
 use super::particles::{NetForces, Particles};
@@ -225,13 +225,13 @@ impl Simulation {
     pub fn step_to(&mut self, ws: &mut Workspace, alpha_new: f64) -> Result<()> {
         ws.fit(self.n());
         let mut clock = Clock::start(ws.timers.is_some());
-        self.predict(alpha_new);
+        self.predict(ws, alpha_new);
         clock.lap(&mut ws.timers, |t| &mut t.predict);
         self.update_neighbours(ws)?;
         clock.lap(&mut ws.timers, |t| &mut t.neighbours);
         self.forces(ws);
         clock.lap(&mut ws.timers, |t| &mut t.forces);
-        self.correct(ws)?;
+        self.correct()?;
         clock.lap(&mut ws.timers, |t| &mut t.correct);
         self.control_stage();
         clock.lap(&mut ws.timers, |t| &mut t.control);
@@ -244,10 +244,12 @@ impl Simulation {
         self.step_to(ws, a)
     }
 
-    /// Predict: Gear for the discs, the control law for the cell.
-    fn predict(&mut self, alpha_new: f64) {
-        gear::predict(&mut self.particles, self.dt);
+    /// Predict: the control law for the cell, then Gear for the discs with their lab
+    /// kinematics in the predicted frame.
+    fn predict(&mut self, ws: &mut Workspace, alpha_new: f64) {
         self.control.advance(&mut self.cell, self.dt, alpha_new);
+        let (frame, frame_dot) = self.frame();
+        gear::predict(&mut self.particles, self.dt, &frame, &frame_dot, &mut ws.x, &mut ws.v);
     }
 
     /// Rebuilds the neighbour list when the Verlet bound says it may be stale.
@@ -264,6 +266,9 @@ impl Simulation {
         }
         .map_err(|e| e.at_step(self.step))?;
         self.max_ds2 = 0.0;
+        // The rebuild wrapped s by whole periods: the predictor's lab positions follow.
+        let (frame, frame_dot) = self.frame();
+        lab_kinematics(&self.particles, &frame, &frame_dot, ws);
         Ok(())
     }
 
@@ -271,8 +276,6 @@ impl Simulation {
     /// Static dispatch, once per step: what a scene leaves off costs nothing in the loops.
     fn forces(&mut self, ws: &mut Workspace) {
         let (h, hdot) = (self.cell.h(), self.cell.hdot());
-        let (frame, frame_dot) = self.frame();
-        lab_kinematics(&self.particles, &frame, &frame_dot, ws);
         let (law, pairs, p, net, dt) = (&self.law, &mut self.nlist.pairs, &self.particles, &mut self.net, self.dt);
         let area = h.determinant().abs();
         match (self.boundary, law.clip_tension) {
@@ -302,13 +305,12 @@ impl Simulation {
 
     /// Correct: accelerations from the net forces, the Gear corrector, and the chokepoint
     /// check for non-finite values.
-    fn correct(&mut self, ws: &mut Workspace) -> Result<()> {
+    fn correct(&mut self) -> Result<()> {
         let (frame, _) = self.frame();
         let finv = frame
             .try_inverse()
             .ok_or_else(|| Error::NonFinite(format!("singular cell at step {} (det H = 0)", self.step)))?;
-        accelerations(&self.particles, &finv, &self.net, ws);
-        self.max_ds2 = gear::correct(&mut self.particles, &ws.acc_s, &ws.acc_th, self.dt, &self.nlist.s_ref);
+        self.max_ds2 = gear::correct(&mut self.particles, &finv, &self.net, self.dt, &self.nlist.s_ref);
         if !self.max_ds2.is_finite() {
             let bad = self.particles.s.iter().position(|s| !(s.x.is_finite() && s.y.is_finite())).unwrap_or(0);
             return Err(Error::NonFinite(format!(

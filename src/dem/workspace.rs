@@ -1,4 +1,4 @@
-//! Scratch of a step: lab kinematics, accelerations, neighbour-search buffers, and the optional
+//! Scratch of a step: lab kinematics, neighbour-search buffers, and the optional
 //! stage timers. Holds no persistent meaning; one per thread serves any number of REVs.
 
 use super::neighbours::BinScratch;
@@ -26,9 +26,6 @@ pub struct Workspace {
     /// Lab positions `x = P s` and velocities `v = Ṗ s + P ṡ` at the predicted state.
     pub x: Vec<Vec2>,
     pub v: Vec<Vec2>,
-    /// Integrated and angular accelerations handed to the corrector.
-    pub acc_s: Vec<Vec2>,
-    pub acc_th: Vec<f64>,
     pub bins: BinScratch,
     /// Stage timers, when asked for (`femxdem bench`): off, they cost nothing.
     pub timers: Option<StageTimers>,
@@ -45,8 +42,6 @@ impl Workspace {
         if self.x.len() != n {
             self.x.resize(n, Vec2::zeros());
             self.v.resize(n, Vec2::zeros());
-            self.acc_s.resize(n, Vec2::zeros());
-            self.acc_th.resize(n, 0.0);
         }
     }
 }
