@@ -167,7 +167,8 @@ pub struct MaterialRow {
     pub n: usize,
     pub points: usize,
     pub threads: usize,
-    /// "stress", "tangent (parallel perturbations)" or "tangent (serial perturbations)".
+    /// "stress", "tangent (parallel perturbations)", "tangent (serial perturbations)" or
+    /// "tangent (contact stiffness)".
     pub what: String,
     /// Wall seconds of one batch evaluation, and material-point evaluations per second.
     pub seconds: f64,
@@ -176,8 +177,9 @@ pub struct MaterialRow {
 
 /// The cost of a batch of `points` REVs of `n` discs (all copies of one prepared packing) on
 /// the current thread pool: one evaluation at a small biaxial increment (the paper's
-/// equilibrium protocol), stress only, and with the perturbation tangent nested two ways — the
-/// perturbations of each point in parallel, or serial inside a parallel batch.
+/// equilibrium protocol), stress only, with the perturbation tangent nested two ways — the
+/// perturbations of each point in parallel, or serial inside a parallel batch — and with the
+/// contact-stiffness tangent.
 pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     use crate::material::{Batch, MaterialBatch, Want};
     use crate::rev::material::{RevMaterial, RevSettings};
@@ -185,12 +187,16 @@ pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     let f = vec![[1.0005, 0.0, 0.0, 0.9995]; points];
     let (mut p, mut b) = (vec![[0.0; 4]; points], vec![[0.0; 16]; points]);
     let mut rows = Vec::new();
-    for (what, want, parallel) in [
-        ("stress", Want::Stress, false),
-        ("tangent (parallel perturbations)", Want::StressAndTangent, true),
-        ("tangent (serial perturbations)", Want::StressAndTangent, false),
+    use crate::rev::tangent::{TangentKind, TangentSpec};
+    let contact = TangentSpec { kind: TangentKind::ContactStiffness, ..TangentSpec::default() };
+    for (what, want, parallel, tangent) in [
+        ("stress", Want::Stress, false, TangentSpec::default()),
+        ("tangent (parallel perturbations)", Want::StressAndTangent, true, TangentSpec::default()),
+        ("tangent (serial perturbations)", Want::StressAndTangent, false, TangentSpec::default()),
+        ("tangent (contact stiffness)", Want::StressAndTangent, false, contact.clone()),
     ] {
-        let settings = std::sync::Arc::new(RevSettings { parallel_perturbations: parallel, ..RevSettings::default() });
+        let settings =
+            std::sync::Arc::new(RevSettings { parallel_perturbations: parallel, tangent, ..RevSettings::default() });
         let mut batch = Batch::new(vec![RevMaterial::new(sim.clone(), settings); points]);
         let t0 = Instant::now();
         batch.evaluate(None, &f, want, &mut p, &mut b)?;

@@ -53,6 +53,19 @@ pub struct FirstLoss {
     pub theta_crit: f64,
 }
 
+/// Wall seconds of the Newton iterations of a run, by stage: the material-point evaluations
+/// (the REVs), the deformation gradients and the assembly (with the residual), the numeric LU
+/// factorisations (not part of an iteration's `seconds`: done after it, for the next one) and the
+/// triangular solves; `iterations` counts them.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct TimeSplit {
+    pub iterations: u64,
+    pub material: f64,
+    pub assembly: f64,
+    pub factor: f64,
+    pub solve: f64,
+}
+
 /// What a run reports (and writes to `DIR/summary.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Fe2Summary {
@@ -73,6 +86,9 @@ pub struct Fe2Summary {
     pub tangent_fallbacks: u64,
     /// REV evaluations answered from a state that had not settled (`accept_unsettled`).
     pub unsettled_evaluations: u64,
+    /// Where the Newton iterations of this run spent their time, summed over iterations.
+    #[serde(default)]
+    pub time_split: TimeSplit,
     pub resumed_at_step: Option<usize>,
     /// The last step's reactions, per Dirichlet tag.
     pub reactions: Vec<(String, [f64; 2])>,
@@ -389,21 +405,32 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         }
     };
     let print = progress.printer();
+    let split = std::sync::Arc::new(std::sync::Mutex::new(TimeSplit::default()));
+    let split_obs = split.clone();
     solver.observe(Box::new(move |ev| match ev {
-        Event::Iteration(it) => print(&format!(
-            "fe2:   load {:.4} iteration {}: residual {:.3e} ({:.2e} of the first), correction {:.3e}, {:.1} s \
+        Event::Iteration(it) => {
+            if let Ok(mut t) = split_obs.lock() {
+                t.iterations += 1;
+                t.material += it.material_seconds;
+                t.assembly += it.seconds - it.material_seconds - it.solve_seconds;
+                t.factor += it.factor_seconds;
+                t.solve += it.solve_seconds;
+            }
+            print(&format!(
+                "fe2:   load {:.4} iteration {}: residual {:.3e} ({:.2e} of the first), correction {:.3e}, {:.1} s \
              (material {:.3e} s, F and assembly {:.3e} s, LU factor {:.3e} s + solve {:.3e} s)",
-            it.lambda,
-            it.iteration,
-            it.residual,
-            it.residual / it.first_residual.max(f64::MIN_POSITIVE),
-            it.increment,
-            it.seconds,
-            it.material_seconds,
-            it.seconds - it.material_seconds - it.solve_seconds,
-            it.factor_seconds,
-            it.solve_seconds
-        )),
+                it.lambda,
+                it.iteration,
+                it.residual,
+                it.residual / it.first_residual.max(f64::MIN_POSITIVE),
+                it.increment,
+                it.seconds,
+                it.material_seconds,
+                it.seconds - it.material_seconds - it.solve_seconds,
+                it.factor_seconds,
+                it.solve_seconds
+            ))
+        }
         Event::CutBack { from, to, reason } => {
             print(&format!("fe2:   cut back: the increment {from:.6} -> {to:.6} failed: {reason}"))
         }
@@ -475,6 +502,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         first_loss,
         tangent_fallbacks: crate::rev::material::tangent_fallbacks() - fallbacks0,
         unsettled_evaluations: crate::rev::material::unsettled_evaluations() - unsettled0,
+        time_split: split.lock().map(|t| *t).unwrap_or_default(),
         resumed_at_step: resumed_at,
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
     };
