@@ -71,6 +71,18 @@ impl Error {
             e => e,
         }
     }
+    /// The same error with `note` after its message (`"{message}; {note}"`), keeping its kind.
+    pub fn context_after(self, note: &str) -> Self {
+        match self {
+            Error::NotSettled(m) => Error::NotSettled(format!("{m}; {note}")),
+            Error::NonFinite(m) => Error::NonFinite(format!("{m}; {note}")),
+            Error::Inadmissible(m) => Error::Inadmissible(format!("{m}; {note}")),
+            Error::Runtime(m) => Error::Runtime(format!("{m}; {note}")),
+            Error::Stopped(m) => Error::Stopped(format!("{m}; {note}")),
+            Error::AtPoint { point, source } => Error::AtPoint { point, source: Box::new(source.context_after(note)) },
+            e => e,
+        }
+    }
     /// [`Error::context`] with the step number.
     pub fn at_step(self, step: u64) -> Self {
         self.context(&format!("at step {step}"))

@@ -202,3 +202,44 @@ fn the_neo_hookean_example_runs() {
     assert!((a + b).abs() < 1e-9 * a.abs(), "{a} {b}");
     assert!(last.iter().all(|r| r[5].parse::<usize>().unwrap() <= 5));
 }
+
+/// FE² failures: REVs that cannot settle within their step budget (every Gauss point), and a
+/// Newton that cannot converge within its iterations. Cut-back halves the step down to
+/// `min_fraction`, then the run stops (exit 1) naming the load step, and the Gauss point when the
+/// material failed, keeps the last good checkpoint and says how to resume; a resume from it
+/// with the fault removed finishes the run like an uninterrupted one.
+#[test]
+fn fe2_failures_stop_naming_the_step_and_point_and_keep_the_checkpoint() {
+    let dir = tmp("fe2_failures");
+    // The REVs settle in step 1 but not in step 2: drive with a budget that one small step fits.
+    let unsettled = rev_problem(&dir, "unsettled.json", |v| {
+        v["material"]["rev"]["equilibrium"]["max_steps"] = serde_json::json!(100);
+        v["min_fraction"] = serde_json::json!(0.25);
+    });
+    let out = dir.join("unsettled");
+    let o = fe2(&unsettled, &out, &[]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("load step 1") && err.contains("Gauss point 0 (0.105662, 0.211325)"),
+        "the message must name the step and the point: {err}"
+    );
+    assert!(err.contains("--resume"), "the message must say how to resume: {err}");
+    assert!(out.join("checkpoint.bin").is_file(), "the last good checkpoint (step 0) must be kept");
+    assert!(!err.contains("panicked"), "{err}");
+    // Newton cannot converge in one iteration to this tolerance; cut-back cannot cure it.
+    let newton = rev_problem(&dir, "newton.json", |v| {
+        // Two cells one above the other: the middle nodes are free.
+        v["mesh"]["rectangle"]["cells"] = serde_json::json!([1, 2]);
+        v["newton"] = serde_json::json!({ "max_iterations": 1, "residual_rtol": 1e-12, "residual_atol": 1e-14,
+                                         "increment_rtol": 1e-14, "modified": true });
+        v["min_fraction"] = serde_json::json!(0.25);
+    });
+    let out = dir.join("newton");
+    let o = fe2(&newton, &out, &[]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("load step 1") && err.contains("Newton"), "{err}");
+    assert!(err.contains("--resume"), "{err}");
+    assert!(out.join("checkpoint.bin").is_file(), "{err}");
+}

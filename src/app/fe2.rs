@@ -444,7 +444,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let unsettled0 = crate::rev::material::unsettled_evaluations();
     let t_run = Instant::now();
     let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
-    solver.run(batch.as_mut(), &stepping, |s, b, a: &AcceptedStep| {
+    let ran = solver.run(batch.as_mut(), &stepping, |s, b, a: &AcceptedStep| {
         iters += a.newton.iterations;
         cuts += a.cutbacks;
         let Some(k) = a.nominal else { return Ok(()) };
@@ -485,7 +485,19 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         progress.set_position(k as u64);
         (since, iters, cuts) = (Instant::now(), 0, 0);
         Ok(())
-    })?;
+    });
+    if let Err(e) = ran {
+        return Err(match e {
+            Error::Stopped(_) | Error::Input { .. } | Error::Io { .. } => e,
+            e => e.context_after(&format!(
+                "the last good checkpoint, after load step {}, is kept in {}; `femxdem fe2 PROBLEM --out {} --resume` \
+                 with the same problem retries from it (a changed problem starts afresh)",
+                solver.step(),
+                out.join(CHECKPOINT).display(),
+                out.display()
+            )),
+        });
+    }
     let evaluations = batch.evaluations() - evals0;
     let Outputs { reaction, gauss, newton_iterations, cutbacks, first_loss, .. } = outputs;
     reaction.finish()?;

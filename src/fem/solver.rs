@@ -385,6 +385,16 @@ impl Solver {
         self.space.len()
     }
     /// Reference coordinates of the Gauss points (batch order).
+    /// " at Gauss point k (x, y)" when a material point of the batch failed, else "".
+    fn where_failed(&self, e: &Error) -> String {
+        match e {
+            Error::AtPoint { point, .. } => match self.gauss_points().get(*point) {
+                Some([x, y]) => format!(" at Gauss point {point} ({x:.6}, {y:.6})"),
+                None => format!(" at Gauss point {point}"),
+            },
+            _ => String::new(),
+        }
+    }
     pub fn gauss_points(&self) -> &[[f64; 2]] {
         self.space.points()
     }
@@ -898,13 +908,15 @@ impl Solver {
                     self.dlambda = 0.5 * tried;
                     if self.dlambda < st.min_fraction * h * (1.0 - 1e-9) {
                         return Err(Error::Runtime(format!(
-                            "load step {} of {n} failed from λ = {} (towards λ = {boundary}): the increment was cut to {} \
-                             ({} of the nominal {}) and still failed: {e}",
+                            "load step {} of {n} failed from λ = {} (towards λ = {}): the increment was cut to {} \
+                             ({} of the nominal {}) and still failed{}: {e}",
                             self.step + 1,
-                            self.lambda,
+                            crate::error::num(self.lambda),
+                            crate::error::num(boundary),
                             crate::error::num(tried),
                             crate::error::num(tried / h),
-                            crate::error::num(h)
+                            crate::error::num(h),
+                            self.where_failed(&e)
                         )));
                     }
                 }
