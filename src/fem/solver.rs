@@ -713,9 +713,10 @@ impl Solver {
             }
         }
         Err(Error::NotSettled(format!(
-            "Newton at λ = {lambda}: no convergence in {} iterations (residuals {:?})",
+            "Newton at λ = {lambda:.6}: no convergence in {} iteration(s) (residuals {}; asked for {:.3e})",
             s.max_iterations,
-            rep.residuals.iter().map(|r| crate::error::num(*r)).collect::<Vec<_>>()
+            rep.residuals.iter().map(|r| format!("{r:.3e}")).collect::<Vec<_>>().join(", "),
+            (s.residual_rtol * r0).max(s.residual_atol)
         )))
     }
 
@@ -908,14 +909,14 @@ impl Solver {
                     self.dlambda = 0.5 * tried;
                     if self.dlambda < st.min_fraction * h * (1.0 - 1e-9) {
                         return Err(Error::Runtime(format!(
-                            "load step {} of {n} failed from λ = {} (towards λ = {}): the increment was cut to {} \
-                             ({} of the nominal {}) and still failed{}: {e}",
+                            "load step {} of {n} failed from λ = {:.6} (towards λ = {:.6}): the increment was cut to \
+                             {:.6} ({} of the nominal {:.6}) and still failed{}: {e}",
                             self.step + 1,
-                            crate::error::num(self.lambda),
-                            crate::error::num(boundary),
-                            crate::error::num(tried),
+                            self.lambda,
+                            boundary,
+                            tried,
                             crate::error::num(tried / h),
-                            crate::error::num(h),
+                            h,
                             self.where_failed(&e)
                         )));
                     }
