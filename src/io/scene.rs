@@ -6,7 +6,7 @@ use crate::dem::cell::{Comp, PathKind};
 use crate::dem::contact::{ContactLaw, TorqueArm};
 use crate::dem::prepare::{dt_factor_limit, Gas, Recipe};
 use crate::dem::{Boundary, Equilibrium};
-use crate::error::{Error, Result};
+use crate::error::{num, Error, Result};
 use crate::math::Mat2;
 use crate::rev::drive::strain_rate_per_alpha;
 use crate::rev::path::PathSpec;
@@ -205,6 +205,40 @@ struct PackingSummaryHead {
 }
 
 /// A range check: `v` finite and in `[lo, hi]` (`(lo, hi]` when `lo_open`).
+/// Steps one path may take (about 10 h for 400 discs at 35 ns per particle-step).
+pub const PATH_STEP_BUDGET: f64 = 1e9;
+/// Rows one path.csv may hold.
+pub const MAX_OUTPUT_ROWS: f64 = 1e6;
+
+/// `loading.output_every` must leave at least one step between rows (else the run would slow the
+/// loading to one step per row) and at most [`MAX_OUTPUT_ROWS`] rows.
+pub fn check_output_rows(file: &str, alpha_end: f64, output_every: f64, steps: f64) -> Result<()> {
+    let rows = (alpha_end / output_every).round();
+    if rows > MAX_OUTPUT_ROWS {
+        return Err(Error::input_num(
+            file,
+            "loading.output_every",
+            output_every,
+            &format!("asks for {rows:.2e} rows of path.csv (at most {MAX_OUTPUT_ROWS:.0e} allowed)"),
+        ));
+    }
+    if rows > steps.ceil() {
+        return Err(Error::input_num(
+            file,
+            "loading.output_every",
+            output_every,
+            &format!(
+                "asks for {rows:.2e} rows but the path takes about {:.2e} steps: one step per row would lower \
+                 the loading rate {:.1}x; use output_every >= {:.3e}",
+                steps.ceil(),
+                rows / steps,
+                alpha_end / steps.floor().max(1.0)
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn check_range(file: &str, field: &str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<()> {
     let ok = v.is_finite() && (if lo_open { v > lo } else { v >= lo }) && v <= hi;
     if ok {
@@ -280,7 +314,77 @@ impl Scene {
         self.validate_numerics(file)?;
         self.validate_loading(file)?;
         self.validate_tangent(file)?;
-        self.validate_path_shape(file)
+        self.validate_path_shape(file)?;
+        self.validate_budget(file)
+    }
+
+    /// Up-front cost checks, for what would otherwise hang, flood the disc or silently change
+    /// the rate: from the sample's radii (uniform in [Rmin, Rmax], ⟨d⟩ = Rmin + Rmax) and
+    /// density, `dt = c·sqrt(m_min/kn)` and the inertial time `t = sqrt(⟨m⟩/σ0)`,
+    /// - the gas compaction needs about `(1 − sqrt(φ0/0.84))·t/(I_prep·dt)` steps, which must fit
+    ///   in `preparation.equilibrium.max_steps`, and an undamped preparation cannot settle;
+    /// - the path needs about `α_end·ε̇'·t/(I·dt)` steps (ε̇' the strain rate per unit α), at
+    ///   most [`PATH_STEP_BUDGET`], and no more output rows than steps (one step per row would
+    ///   lower the loading rate) nor more than [`MAX_OUTPUT_ROWS`].
+    /// A scene with a packing skips the preparation checks (the path's are made on the packing
+    /// by the run, see `rev::path::path_steps`).
+    fn validate_budget(&self, file: &str) -> Result<()> {
+        let s = &self.sample;
+        let rmin = s.mean_diameter / (1.0 + s.radius_ratio);
+        let rmax = rmin * s.radius_ratio;
+        let r2 = if rmax > rmin { (rmax.powi(3) - rmin.powi(3)) / (3.0 * (rmax - rmin)) } else { rmin * rmin };
+        let pi = std::f64::consts::PI;
+        let (m_min, m_mean) = (s.density * pi * rmin * rmin, s.density * pi * r2);
+        let s0 = self.preparation.sigma0;
+        let dt = self.numerics.dt_factor * (m_min / (self.contact.kappa * s0)).sqrt();
+        let t_ref = (m_mean / s0).sqrt();
+        if self.packing.is_some() {
+            return Ok(());
+        }
+        let p = &self.preparation;
+        if self.contact.damping_ratio == 0.0 {
+            return Err(Error::input_num(
+                file,
+                "contact.damping_ratio",
+                0.0,
+                "an undamped preparation keeps its kinetic energy and can never meet the equilibrium criterion: \
+                 use a damping ratio > 0 (0.7 is the paper's), or load a prepared packing",
+            ));
+        }
+        let gas = (1.0 - (s.initial_solid_fraction / 0.84).min(1.0).sqrt()) * t_ref / (p.inertial * dt);
+        if !(gas <= p.equilibrium.max_steps as f64) {
+            return Err(Error::input(
+                file,
+                "preparation.inertial, numerics.dt_factor",
+                format!("{}, {}", num(p.inertial), num(self.numerics.dt_factor)),
+                &format!(
+                    "the gas compaction alone would need about {gas:.2e} steps, beyond \
+                     preparation.equilibrium.max_steps = {}: raise the inertial number or the dt factor",
+                    p.equilibrium.max_steps
+                ),
+            ));
+        }
+        let l = &self.loading;
+        let spec = self.path_spec();
+        let per_alpha = strain_rate_per_alpha(&spec.g0, &spec.comps);
+        if per_alpha > 0.0 {
+            let steps = l.alpha_end * per_alpha * t_ref / (l.inertial_number * dt);
+            if !(steps <= PATH_STEP_BUDGET) {
+                return Err(Error::input_num(
+                    file,
+                    "loading.inertial_number",
+                    l.inertial_number,
+                    &format!(
+                        "the path to alpha_end = {} would need about {steps:.2e} steps, beyond the budget of {:.0e} \
+                         steps per path: raise the inertial number or shorten the path",
+                        num(l.alpha_end),
+                        PATH_STEP_BUDGET
+                    ),
+                ));
+            }
+            check_output_rows(file, l.alpha_end, l.output_every, steps)?;
+        }
+        Ok(())
     }
 
     fn validate_sample(&self, file: &str) -> Result<()> {

@@ -50,6 +50,14 @@ pub fn path_steps(sim: &Simulation, spec: &PathSpec) -> Result<(u64, u64, f64)> 
     if !(steps.is_finite() && steps <= 1e12) {
         return Err(Error::Runtime(format!("the path needs {steps:e} steps")));
     }
+    if (spec.alpha_end / spec.output_every).round() > steps {
+        return Err(Error::input(
+            "(scene)",
+            "loading.output_every",
+            crate::error::num(spec.output_every),
+            &format!("asks for more rows than the path's {steps} steps: one step per row would lower the loading rate"),
+        ));
+    }
     // Outputs every α_end/n_out exactly: the step count is a multiple of n_out.
     let n_out = ((spec.alpha_end / spec.output_every).round() as u64).max(1);
     let every = ((steps / n_out as f64).ceil() as u64).max(1);
