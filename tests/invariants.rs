@@ -333,3 +333,64 @@ fn wall_box_search_matches_brute_force() {
         }
     }
 }
+
+/// Renumbering the discs along space (`sort_spatially`) keeps every contact and spring: the
+/// measured state is the same at once, and after 300 steps of a biaxial path the stress agrees
+/// to round-off (only the order of the force sums differs), disc by disc through the permutation.
+#[test]
+fn spatial_renumbering_changes_nothing_but_the_order() {
+    let mut a = dense(300, 9);
+    let mut c = a.clone();
+    // Shuffle first (prepare already returns a sorted packing).
+    let mut order: Vec<usize> = (0..a.n()).collect();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    for k in (1..order.len()).rev() {
+        order.swap(k, rng.gen_range(0..=k));
+    }
+    let mut new_index = vec![0u32; a.n()];
+    for (new, &old) in order.iter().enumerate() {
+        new_index[old] = new as u32;
+    }
+    a.particles.permute(&order);
+    a.net.permute(&order);
+    a.nlist.renumber(&new_index);
+    let g0 = Mat2::new(0.2, 0.0, 0.0, -0.2);
+    a.set_control(femxdem::dem::Control::hold(a.cell.f).along(g0, Default::default(), 5e-3));
+    c.set_control(femxdem::dem::Control::hold(c.cell.f).along(g0, Default::default(), 5e-3));
+    let mut b = a.clone();
+    b.sort_spatially();
+    let (ma, mb) = (femxdem::dem::measure::measure(&a), femxdem::dem::measure::measure(&b));
+    assert_eq!((ma.n_contacts, ma.z), (mb.n_contacts, mb.z));
+    assert!((ma.p - mb.p).abs() < 1e-12 && (ma.q - mb.q).abs() < 1e-12, "{} {} / {} {}", ma.p, ma.q, mb.p, mb.q);
+    let (mut wa, mut wb) = (femxdem::dem::Workspace::default(), femxdem::dem::Workspace::default());
+    for _ in 0..300 {
+        a.step(&mut wa).unwrap();
+        b.step(&mut wb).unwrap();
+    }
+    let mut wc = femxdem::dem::Workspace::default();
+    for _ in 0..300 {
+        c.step(&mut wc).unwrap();
+    }
+    for (x, what) in [(&b, "sorted"), (&c, "unshuffled")] {
+        let d = (a.stress - x.stress).norm() / a.stress.norm();
+        assert!(d < 1e-9, "{what}: stress differs by {d:e}");
+        assert_eq!(a.n_contacts(), x.n_contacts());
+    }
+    assert_eq!(a.n_contacts(), b.n_contacts());
+    // The same discs, matched by their radius and position.
+    let mut ka: Vec<(u64, u64)> = (0..a.n()).map(|i| (a.particles.radius[i].to_bits(), 0)).collect();
+    let mut kb: Vec<(u64, u64)> = (0..b.n()).map(|i| (b.particles.radius[i].to_bits(), 0)).collect();
+    ka.sort();
+    kb.sort();
+    assert_eq!(ka, kb);
+    let order_ok = (0..b.n()).all(|k| {
+        let i = (0..a.n()).find(|&i| a.particles.radius[i] == b.particles.radius[k]).unwrap();
+        let dx = (a.cell.h() * (a.particles.s[i] - b.particles.s[k])).norm();
+        dx < 1e-9
+            || (0..a.n()).any(|j| {
+                a.particles.radius[j] == b.particles.radius[k]
+                    && (a.cell.h() * (a.particles.s[j] - b.particles.s[k])).norm() < 1e-9
+            })
+    });
+    assert!(order_ok, "a disc moved differently after renumbering");
+}

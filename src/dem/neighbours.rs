@@ -113,6 +113,28 @@ impl NeighbourList {
         NeighbourList { skin, ..Default::default() }
     }
 
+    /// Renumbers the discs of the persistent pairs (`new_index[old] = new`), keeping their
+    /// springs: a pair whose discs swap order becomes `(j, i, −image)` with the same `fn` and `ft`
+    /// (the normal and the tangent both flip, and so does the force on the second disc). The
+    /// list is marked stale: the next step rebuilds it and carries the springs over by key.
+    pub fn renumber(&mut self, new_index: &[u32]) {
+        for pr in self.pairs.iter_mut() {
+            let (i, j) = (new_index[pr.i as usize], new_index[pr.j as usize]);
+            if i <= j {
+                (pr.i, pr.j) = (i, j);
+            } else {
+                (pr.i, pr.j, pr.image) = (j, i, [-pr.image[0], -pr.image[1]]);
+            }
+        }
+        self.pairs.sort_unstable_by_key(|p| p.key());
+        for w in self.walls.iter_mut() {
+            w.i = new_index[w.i as usize];
+        }
+        self.walls.sort_unstable_by_key(|w| (w.i, w.wall));
+        self.s_ref.clear();
+        self.stale = true;
+    }
+
     /// Whether the list may have gone stale. Pairs: one farther than `r_i + r_j + skin` at
     /// the build may now touch only if `‖P − P_b‖/σ_min(P_b)·(2R_max + skin) + 2‖P‖·max|δs| ≥
     /// skin`. Walls: a disc–wall distance changes by at most `‖P‖·max|δs| + 1.5‖H − H_b‖`

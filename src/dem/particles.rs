@@ -69,6 +69,21 @@ impl Particles {
     pub fn max_radius(&self) -> f64 {
         self.radius.iter().cloned().fold(0.0, f64::max)
     }
+    /// Renumbers the discs: disc `k` becomes the old disc `order[k]` (a permutation of 0..n).
+    pub fn permute(&mut self, order: &[usize]) {
+        fn take<T: Copy>(v: &mut Vec<T>, order: &[usize]) {
+            *v = order.iter().map(|&k| v[k]).collect();
+        }
+        take(&mut self.radius, order);
+        take(&mut self.mass, order);
+        take(&mut self.inertia, order);
+        for c in [&mut self.s, &mut self.s1, &mut self.s2, &mut self.s3] {
+            take(c, order);
+        }
+        for c in [&mut self.th, &mut self.th1, &mut self.th2, &mut self.th3] {
+            take(c, order);
+        }
+    }
     /// Total disc area `Σ πR²`.
     pub fn solid_area(&self) -> f64 {
         self.radius.iter().map(|r| std::f64::consts::PI * r * r).sum()
@@ -83,4 +98,14 @@ impl Particles {
 pub struct NetForces {
     pub force: Vec<Vec2>,
     pub torque: Vec<f64>,
+}
+
+impl NetForces {
+    /// As [`Particles::permute`].
+    pub fn permute(&mut self, order: &[usize]) {
+        if self.force.len() == order.len() && self.torque.len() == order.len() {
+            self.force = order.iter().map(|&k| self.force[k]).collect();
+            self.torque = order.iter().map(|&k| self.torque[k]).collect();
+        }
+    }
 }

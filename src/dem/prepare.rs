@@ -157,6 +157,9 @@ pub fn prepare(recipe: &Recipe, progress: &dyn Progress) -> Result<(Simulation, 
     let mut ws = Workspace::default();
     let rate = recipe.inertial / t_ref;
     compact_gas(&mut sim, &mut ws, recipe, rate, progress)?;
+    // The gas has moved its discs far from where they were drawn: renumber them along space for
+    // the servo stage (and again at the end, for what loads the packing).
+    sim.sort_spatially();
     // Stage 2: isotropic stress servo to σ0, with the shear stress taken to 0 in a periodic
     // cell (F12 = F21); a wall box keeps its rectangle (its walls cannot shear in YADE either).
     let s0 = -recipe.sigma0;
@@ -174,6 +177,7 @@ pub fn prepare(recipe: &Recipe, progress: &dyn Progress) -> Result<(Simulation, 
     sim.cell.rebase();
     sim.control = Control::hold(Mat2::identity());
     sim.law.mu = recipe.law.mu;
+    sim.sort_spatially();
     sim.invalidate_neighbours();
     let report = PrepReport {
         steps: sim.step,

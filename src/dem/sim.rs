@@ -215,6 +215,33 @@ impl Simulation {
         self.max_ds2 = (self.max_ds2.sqrt() + grow).powi(2);
     }
 
+    /// Renumbers the discs along a Z-order (Morton) curve of their positions in the box, so that
+    /// discs close in space are close in memory: the contact loop's reads and writes then hit
+    /// the cache (at N = 40 000 the unsorted columns far exceed it). Contacts and their springs
+    /// are kept; the physics is unchanged (only the order of the force sums, to round-off).
+    pub fn sort_spatially(&mut self) {
+        let n = self.n();
+        let (frame, _) = self.frame();
+        let to_u = match self.cell.h().try_inverse() {
+            Some(hinv) => hinv * frame,
+            None => return,
+        };
+        let key = |s: &Vec2| {
+            let u = to_u * s;
+            let q = |x: f64| ((x - x.floor()) * 65536.0).min(65535.0) as u32;
+            morton(q(u.x)) | (morton(q(u.y)) << 1)
+        };
+        let mut order: Vec<usize> = (0..n).collect();
+        order.sort_by_key(|&k| (key(&self.particles.s[k]), k));
+        let mut new_index = vec![0u32; n];
+        for (new, &old) in order.iter().enumerate() {
+            new_index[old] = new as u32;
+        }
+        self.particles.permute(&order);
+        self.net.permute(&order);
+        self.nlist.renumber(&new_index);
+    }
+
     /// Forces the neighbour list to be rebuilt at the next step.
     pub fn invalidate_neighbours(&mut self) {
         self.nlist.stale = true;
@@ -376,4 +403,13 @@ impl Clock {
             *t0 = now;
         }
     }
+}
+
+/// The bits of a 16-bit integer spread to the even bits of a 32-bit one (for Morton keys).
+fn morton(x: u32) -> u32 {
+    let mut x = x & 0xffff;
+    x = (x | (x << 8)) & 0x00ff_00ff;
+    x = (x | (x << 4)) & 0x0f0f_0f0f;
+    x = (x | (x << 2)) & 0x3333_3333;
+    (x | (x << 1)) & 0x5555_5555
 }
