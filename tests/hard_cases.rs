@@ -108,14 +108,21 @@ fn wide_polydispersity_misses_no_contact() {
     );
 }
 
-/// Periodic simple shear F = I + γ e1⊗e2 to γ = 2 at I = 1e-2 (N = 100): the skewed cell's
-/// neighbour search (bins from the perpendicular widths) keeps finding every contact, and the
-/// stress stays finite and compressive.
+/// Periodic simple shear to γ = F12 = 2 at I = 1e-2 (N = 100) with σyy held at −σ0 (the shipped
+/// `shear_400` control): the skewed cell's neighbour search (bins from the perpendicular
+/// widths) keeps finding every contact, and the stress stays finite and compressive, near σ0.
 #[test]
 fn periodic_shear_to_gamma_two() {
     let mut sim = dense(100, 3);
-    let g0 = Mat2::new(0.0, 1.0, 0.0, 0.0);
-    sim.set_control(Control::hold(sim.cell.f).along(g0, Default::default(), alpha_rate(&sim, &g0, 1e-2)));
+    let mut scene: femxdem::io::scene::Scene = femxdem::io::scene::Scene::parse(
+        &std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/examples/shear_400.json")).unwrap(),
+        "shear_400.json",
+    )
+    .unwrap();
+    scene.loading.g0 = [[0.0, 1.0], [0.0, 0.0]];
+    scene.loading.alpha_end = 2.0;
+    scene.loading.inertial_number = 1e-2;
+    femxdem::rev::path::start_path(&mut sim, &scene.path_spec()).unwrap();
     let mut ws = Workspace::default();
     for (k, gamma) in [0.5, 1.0, 1.5, 2.0].into_iter().enumerate() {
         run_to(&mut sim, &mut ws, gamma);
@@ -124,9 +131,17 @@ fn periodic_shear_to_gamma_two() {
         assert_eq!(listed_touching(&sim), brute_touching(&sim), "γ = {gamma} (check {k})");
     }
     let f12 = sim.cell.f[(0, 1)];
-    assert!((f12 - sim.control.alpha).abs() < 1e-9 && f12 >= 2.0, "F12 = {f12}");
+    assert!(f12 >= 2.0 - 1e-9, "F12 = {f12}");
     let m = measure(&sim);
-    eprintln!("shear to γ = {f12:.3}: q/p = {:.3}, p = {:.3}, z = {:.2}", m.q_over_p, m.p, m.z);
+    assert!((0.5..2.0).contains(&-sim.stress[(1, 1)]), "σyy = {} (held at −1)", sim.stress[(1, 1)]);
+    eprintln!(
+        "shear to γ = {f12:.3}: q/p = {:.3}, p = {:.3}, σyy = {:.3}, z = {:.2}, F22 = {:.3}",
+        m.q_over_p,
+        m.p,
+        sim.stress[(1, 1)],
+        m.z,
+        sim.cell.f[(1, 1)]
+    );
 }
 
 /// The same packing along the biaxial path to 5 % axial strain at μ = 0, 0.5 and 10: at μ = 0
