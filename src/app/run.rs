@@ -103,7 +103,7 @@ fn write_fluctuation_map(out: &Path, row: usize, sim: &Simulation, field: &[crat
 /// Files a run writes; a fresh run removes those an earlier run left in the same folder, so
 /// that nothing stale can pass for its result.
 fn clear_outputs(out: &Path) -> Result<()> {
-    for f in ["final.json", "onset.json", "prepared.json", checkpoint::FILE, "path.csv"] {
+    for f in ["final.json", "onset.json", "prepared.json", checkpoint::FILE, "path.csv", "warnings.txt"] {
         remove_if_present(&out.join(f))?;
     }
     let entries = std::fs::read_dir(out).map_err(|e| Error::io(out, e))?;
@@ -328,5 +328,56 @@ pub fn run_scene_from(
         None => Run::start(scene, given, out, &spec, progress)?,
     };
     let (steps, secs) = run.advance(scene, &spec, out, opts, progress)?;
+    let warnings = unreached_targets(&spec, &run.sim.stress, scene.preparation.sigma0);
+    for w in &warnings {
+        progress.warn(w);
+    }
+    let warn_file = out.join("warnings.txt");
+    if warnings.is_empty() {
+        remove_if_present(&warn_file)?;
+    } else {
+        crate::io::atomic::write(&warn_file, (warnings.join("\n") + "\n").as_bytes())?;
+    }
     run.finish(scene, &spec, out, steps, secs)
+}
+
+/// The stress-controlled components whose final stress misses the target by more than 5 % of
+/// max(|target|, σ0): the servo could not follow (e.g. behind its rate cap), and the run says so
+/// on stderr and in `DIR/warnings.txt` rather than exiting 0 in silence.
+pub fn unreached_targets(spec: &PathSpec, stress: &crate::math::Mat2, sigma0: f64) -> Vec<String> {
+    let mut out = Vec::new();
+    for (c, comp) in spec.comps.iter().enumerate() {
+        if let crate::dem::cell::Comp::Stress(target) = comp {
+            let (i, j) = (c / 2, c % 2);
+            let got = stress[(i, j)];
+            if (got - target).abs() > 0.05 * target.abs().max(sigma0) {
+                out.push(format!(
+                    "warning: the stress target loading.stress[{i}][{j}] = {} was not reached: the path ended at \
+                     {got:.4} (the servo follows at most servo_cap times the loading rate; an unreachable target stalls)",
+                    crate::error::num(*target)
+                ));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::io::scene::CompKind;
+    use crate::math::Mat2;
+
+    #[test]
+    fn an_unreached_stress_target_is_reported() {
+        let mut scene = Scene::default();
+        scene.loading.control[0][0] = CompKind::Stress;
+        scene.loading.stress[0][0] = -1000.0;
+        let spec = scene.path_spec();
+        let w = unreached_targets(&spec, &Mat2::new(-35.0, 0.0, 0.0, -1.0), 1.0);
+        assert_eq!(w.len(), 1);
+        assert!(w[0].contains("loading.stress[0][0] = -1000") && w[0].contains("-35.0000"), "{}", w[0]);
+        assert!(unreached_targets(&spec, &Mat2::new(-990.0, 0.0, 0.0, -1.0), 1.0).is_empty());
+        assert!(unreached_targets(&Scene::default().path_spec(), &Mat2::zeros(), 1.0).is_empty());
+    }
 }

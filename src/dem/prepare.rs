@@ -118,10 +118,16 @@ pub fn random_gas(spec: &Gas, walls: bool) -> Result<(Particles, Cell)> {
             }
         }
         if !placed {
-            return Err(Error::Runtime(format!(
-                "could not place disc {i} without overlap at solid fraction {}",
-                spec.initial_solid_fraction
-            )));
+            return Err(Error::input(
+                "(scene)",
+                "sample.initial_solid_fraction",
+                crate::error::num(spec.initial_solid_fraction),
+                &format!(
+                    "random placement could not fit disc {i} of {} without overlap: use a lower initial solid \
+                     fraction (random sequential placement jams near 0.55 for equal discs; 0.4 is the default)",
+                    spec.n
+                ),
+            ));
         }
     }
     // Periodic cells integrate reduced coordinates, wall boxes lab ones (`Simulation::frame`).

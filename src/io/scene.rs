@@ -393,8 +393,9 @@ impl Scene {
             return Err(Error::input(file, "sample.n", s.n, "must be in [10, 2000000]"));
         }
         check_range(file, "sample.radius_ratio", s.radius_ratio, 1.0, 10.0, false)?;
-        check_range(file, "sample.mean_diameter", s.mean_diameter, 0.0, 1e6, true)?;
-        check_range(file, "sample.density", s.density, 0.0, 1e9, true)?;
+        // Lower bounds keep m = ρπR² and dt = c·sqrt(m/kn) far from underflow.
+        check_range(file, "sample.mean_diameter", s.mean_diameter, 1e-6, 1e6, false)?;
+        check_range(file, "sample.density", s.density, 1e-6, 1e9, false)?;
         check_range(file, "sample.initial_solid_fraction", s.initial_solid_fraction, 0.0, 0.6, true)
     }
 
@@ -443,6 +444,17 @@ impl Scene {
             for j in 0..2 {
                 check_range(file, &format!("loading.g0[{i}][{j}]"), l.g0[i][j], -10.0, 10.0, false)?;
                 check_range(file, &format!("loading.stress[{i}][{j}]"), l.stress[i][j], -1e3 * s0, 1e3 * s0, false)?;
+            }
+        }
+        for i in 0..2 {
+            if l.control[i][i] == CompKind::Stress && l.stress[i][i] >= 0.0 {
+                return Err(Error::input_num(
+                    file,
+                    &format!("loading.stress[{i}][{i}]"),
+                    l.stress[i][i],
+                    "a stress-controlled normal component must be compressive (< 0): a cohesionless packing \
+                     cannot carry tension, and the servo would pull it apart into a gas",
+                ));
             }
         }
         check_range(file, "loading.inertial_number", l.inertial_number, 0.0, 0.1, true)?;
