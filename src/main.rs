@@ -176,6 +176,7 @@ fn run(cli: Cli) -> Result<()> {
                 ..Scene::default()
             };
             scene.validate("(command line)")?;
+            femxdem::io::atomic::check_output_file(&out, "--out")?;
             let b = Bar::new();
             let rep = prepare_packing(&scene, &out, &format!("prepared: n={n} seed={seed}"), &b)?;
             b.finish();
@@ -184,14 +185,6 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Rev { scene, out, resume, checkpoint_seconds, max_rows } => {
             let sc = Scene::read(&scene)?;
-            if !(checkpoint_seconds.is_finite() && checkpoint_seconds >= 0.0) {
-                return Err(femxdem::Error::input(
-                    "(command line)",
-                    "--checkpoint-seconds",
-                    checkpoint_seconds,
-                    "must be >= 0",
-                ));
-            }
             let b = Bar::new();
             let s = run_scene(&sc, &out, RunOptions { resume, checkpoint_seconds, max_rows }, &b)?;
             b.finish();

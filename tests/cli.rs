@@ -107,6 +107,30 @@ fn bad_command_line_values_exit_2() {
         let o = bin().args(&args).arg(out.join("p.json")).output().unwrap();
         assert_eq!(o.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&o.stderr));
     }
+    // An output that cannot be written is refused before any work (exit 2), for every command.
+    let scene = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/biaxial_isochoric_400.json");
+    let neo = concat!(env!("CARGO_MANIFEST_DIR"), "/examples/fe_neohookean.json");
+    for args in [
+        vec!["prepare", "--n", "3025", "--out", "/proc/femxdem/p.json"],
+        vec!["rev", scene, "--out", "/proc/femxdem"],
+        vec!["ensemble", scene, "--sizes", "100", "--samples", "1", "--out", "/proc/femxdem"],
+        vec!["fe2", neo, "--out", "/proc/femxdem"],
+        vec!["demo", "--out", "/proc/femxdem"],
+        vec!["rev", scene, "--max-rows", "1", "--out"],
+        vec!["rev", scene, "--checkpoint-seconds", "inf", "--out"],
+    ] {
+        let t0 = std::time::Instant::now();
+        let mut c = bin();
+        c.args(&args);
+        if args.last() == Some(&"--out") {
+            c.arg(out.join("o"));
+        }
+        let o = c.output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(t0.elapsed().as_secs_f64() < 5.0, "{args:?} did work before refusing");
+        assert!(err.contains("--out") || err.contains("--max-rows") || err.contains("--checkpoint-seconds"), "{err}");
+    }
     // The bench on packing files: a missing file or a file that is not a packing is an input error.
     let bad = out.join("not_a_packing.json");
     std::fs::create_dir_all(&out).unwrap();

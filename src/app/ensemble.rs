@@ -178,7 +178,7 @@ pub fn run_ensemble(
     if let Some(v) = &spec.inertial {
         check_unique(v, "--inertial")?;
     }
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    crate::io::atomic::check_output_dir(out, "--out")?;
     // Largest first, so that two threads finish together.
     let mut jobs: Vec<(u32, u32)> = spec.sizes.iter().flat_map(|&n| (0..spec.samples).map(move |k| (n, k))).collect();
     jobs.sort_by_key(|&(n, k)| (std::cmp::Reverse(n), k));

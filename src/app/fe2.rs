@@ -120,10 +120,7 @@ struct Outputs {
 
 /// Checks that `out` can be written before any work is done.
 pub fn check_writable(out: &Path) -> Result<()> {
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let probe = out.join(".femxdem-write-test");
-    std::fs::write(&probe, b"").map_err(|e| Error::io(&probe, e))?;
-    remove_if_present(&probe)
+    crate::io::atomic::check_output_dir(out, "--out")
 }
 
 /// The problem's material, one point per Gauss point at reference positions `x`; REV packings

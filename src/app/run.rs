@@ -49,6 +49,30 @@ impl Default for RunOptions {
     }
 }
 
+impl RunOptions {
+    /// `--checkpoint-seconds` a finite number ≥ 0; `--max-rows` ≥ 2 (row 0, the start of the
+    /// path, is written before the first step, so a stop can come only after row 1).
+    pub fn validate(&self) -> Result<()> {
+        if !(self.checkpoint_seconds.is_finite() && self.checkpoint_seconds >= 0.0) {
+            return Err(Error::input_num(
+                "(command line)",
+                "--checkpoint-seconds",
+                self.checkpoint_seconds,
+                "must be a finite number of seconds >= 0",
+            ));
+        }
+        if let Some(m) = self.max_rows.filter(|&m| m < 2) {
+            return Err(Error::input(
+                "(command line)",
+                "--max-rows",
+                m,
+                "must be >= 2: row 0 (the start of the path) is written before the first step",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// `femxdem prepare`: prepares the scene's packing and writes it to `out`.
 pub fn prepare_packing(scene: &Scene, out: &Path, note: &str, progress: &dyn Progress) -> Result<PrepReport> {
     let (sim, rep) = prepare(&scene.recipe(), progress)?;
@@ -320,7 +344,8 @@ pub fn run_scene_from(
     opts: RunOptions,
     progress: &dyn Progress,
 ) -> Result<RunSummary> {
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    opts.validate()?;
+    crate::io::atomic::check_output_dir(out, "--out")?;
     let spec = scene.path_spec();
     let resumed = if opts.resume { checkpoint::read(out, scene)? } else { None };
     let mut run = match resumed {

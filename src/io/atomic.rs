@@ -30,3 +30,30 @@ pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
 pub fn tmp_path(path: &Path) -> PathBuf {
     tmp_of(path)
 }
+
+/// Checks, before any work, that the folder `dir` can be created and written (exit 2 naming
+/// the option otherwise): a long run must not fail at its first output.
+pub fn check_output_dir(dir: &Path, option: &str) -> Result<()> {
+    let refuse =
+        |e: std::io::Error| Error::input("(command line)", option, dir.display(), &format!("cannot be written: {e}"));
+    std::fs::create_dir_all(dir).map_err(refuse)?;
+    let probe = dir.join(".femxdem-write-test");
+    std::fs::write(&probe, b"").map_err(refuse)?;
+    std::fs::remove_file(&probe).map_err(refuse)
+}
+
+/// As [`check_output_dir`] for the folder of an output file.
+pub fn check_output_file(path: &Path, option: &str) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    check_output_dir(dir, option).map_err(|_| {
+        Error::input(
+            "(command line)",
+            option,
+            path.display(),
+            &format!("its folder {} cannot be written", dir.display()),
+        )
+    })
+}
