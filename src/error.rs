@@ -58,30 +58,27 @@ impl Error {
             e => e,
         }
     }
-    /// The same error with `ctx` in front of its message (`"{ctx}: {message}"`), keeping its
-    /// kind and never repeating a prefix.
-    pub fn context(self, ctx: &str) -> Self {
+    /// The same error with its message mapped by `f`, keeping its kind (through
+    /// [`Error::AtPoint`]); input and I/O errors are kept as they are.
+    fn map_message(self, f: &dyn Fn(String) -> String) -> Self {
         match self {
-            Error::NotSettled(m) => Error::NotSettled(format!("{ctx}: {m}")),
-            Error::NonFinite(m) => Error::NonFinite(format!("{ctx}: {m}")),
-            Error::Inadmissible(m) => Error::Inadmissible(format!("{ctx}: {m}")),
-            Error::Runtime(m) => Error::Runtime(format!("{ctx}: {m}")),
-            Error::Stopped(m) => Error::Stopped(format!("{ctx}: {m}")),
-            Error::AtPoint { point, source } => Error::AtPoint { point, source: Box::new(source.context(ctx)) },
+            Error::NotSettled(m) => Error::NotSettled(f(m)),
+            Error::NonFinite(m) => Error::NonFinite(f(m)),
+            Error::Inadmissible(m) => Error::Inadmissible(f(m)),
+            Error::Runtime(m) => Error::Runtime(f(m)),
+            Error::Stopped(m) => Error::Stopped(f(m)),
+            Error::AtPoint { point, source } => Error::AtPoint { point, source: Box::new(source.map_message(f)) },
             e => e,
         }
     }
+    /// The same error with `ctx` in front of its message (`"{ctx}: {message}"`), keeping its
+    /// kind and never repeating a prefix.
+    pub fn context(self, ctx: &str) -> Self {
+        self.map_message(&|m| format!("{ctx}: {m}"))
+    }
     /// The same error with `note` after its message (`"{message}; {note}"`), keeping its kind.
     pub fn context_after(self, note: &str) -> Self {
-        match self {
-            Error::NotSettled(m) => Error::NotSettled(format!("{m}; {note}")),
-            Error::NonFinite(m) => Error::NonFinite(format!("{m}; {note}")),
-            Error::Inadmissible(m) => Error::Inadmissible(format!("{m}; {note}")),
-            Error::Runtime(m) => Error::Runtime(format!("{m}; {note}")),
-            Error::Stopped(m) => Error::Stopped(format!("{m}; {note}")),
-            Error::AtPoint { point, source } => Error::AtPoint { point, source: Box::new(source.context_after(note)) },
-            e => e,
-        }
+        self.map_message(&|m| format!("{m}; {note}"))
     }
     /// [`Error::context`] with the step number.
     pub fn at_step(self, step: u64) -> Self {

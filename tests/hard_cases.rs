@@ -12,50 +12,6 @@ use femxdem::dem::{Control, Simulation, Workspace};
 use femxdem::math::{Mat2, Vec2};
 use rand::{Rng, SeedableRng};
 
-/// Every touching (i, j, image) by brute force over images −4..4 (enough for |F12| ≤ 2).
-fn brute_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
-    let h = sim.cell.h();
-    let p = &sim.particles;
-    let mut out = Vec::new();
-    for i in 0..p.len() {
-        for j in i..p.len() {
-            for kx in -4..=4 {
-                for ky in -4..=4 {
-                    if i == j && (ky, kx) <= (0, 0) {
-                        continue;
-                    }
-                    let d = h * (p.s[j] + Vec2::new(kx as f64, ky as f64) - p.s[i]);
-                    if d.norm() < p.radius[i] + p.radius[j] {
-                        out.push((i as u32, j as u32, [kx, ky]));
-                    }
-                }
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
-/// The pairs of the neighbour list that touch at the current positions (the list is keyed by
-/// images relative to the wrapped positions, which `brute_touching` also uses).
-fn listed_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
-    let h = sim.cell.h();
-    let p = &sim.particles;
-    let mut out: Vec<_> = sim
-        .nlist
-        .pairs
-        .iter()
-        .filter(|pr| {
-            let (i, j) = (pr.i as usize, pr.j as usize);
-            let d = h * (p.s[j] + Vec2::new(pr.image[0] as f64, pr.image[1] as f64) - p.s[i]);
-            d.norm() < p.radius[i] + p.radius[j]
-        })
-        .map(|pr| (pr.i, pr.j, pr.image))
-        .collect();
-    out.sort();
-    out
-}
-
 /// Rate of α for a path `g0` at inertial number `i`: `|ε̇| = I·sqrt(σ0/⟨m⟩)` on the largest
 /// component (σ0 = 1).
 fn alpha_rate(sim: &Simulation, g0: &Mat2, i: f64) -> f64 {

@@ -165,47 +165,6 @@ fn jiggle(sim: &mut Simulation, rng: &mut rand_chacha::ChaCha8Rng, amp: f64) -> 
     sim.particles.s.iter().zip(&sim.nlist.s_ref).map(|(a, b)| (a - b).norm_squared()).fold(0.0, f64::max)
 }
 
-/// Touching pairs by brute force over all pairs and images |k| ≤ 3.
-fn brute_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
-    let h = sim.cell.h();
-    let p = &sim.particles;
-    let mut out = Vec::new();
-    for i in 0..p.len() {
-        for j in i..p.len() {
-            for kx in -3..=3 {
-                for ky in -3..=3 {
-                    if i == j && (ky, kx) <= (0, 0) {
-                        continue;
-                    }
-                    let d = h * (p.s[j] + Vec2::new(kx as f64, ky as f64) - p.s[i]);
-                    if d.norm() < p.radius[i] + p.radius[j] {
-                        out.push((i as u32, j as u32, [kx, ky]));
-                    }
-                }
-            }
-        }
-    }
-    out.sort();
-    out
-}
-
-fn listed_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
-    let h = sim.cell.h();
-    let p = &sim.particles;
-    let mut out: Vec<_> = sim
-        .nlist
-        .pairs
-        .iter()
-        .filter(|q| {
-            let d = h * (p.s[q.j as usize] + Vec2::new(q.image[0] as f64, q.image[1] as f64) - p.s[q.i as usize]);
-            d.norm() < p.radius[q.i as usize] + p.radius[q.j as usize]
-        })
-        .map(|q| (q.i, q.j, q.image))
-        .collect();
-    out.sort();
-    out
-}
-
 /// The cell-list search finds exactly the touching pairs of a brute-force O(N²) search, for
 /// shear up to γ = 1.5, stretch, and radius ratios up to 10 (the largest a scene allows); and
 /// between rebuilds the Verlet criterion never lets a touching pair be missed.

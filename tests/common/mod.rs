@@ -78,3 +78,46 @@ pub fn dense_walls(n: u32, seed: u64) -> Simulation {
     r.boundary = femxdem::dem::Boundary::Walls { mu: 0.0 };
     femxdem::dem::prepare::prepare(&r, &femxdem::progress::Silent).expect("preparation").0
 }
+
+/// Every touching (i, j, image) of a periodic cell by brute force over all pairs and images
+/// |k| ≤ 4 (enough for |F12| ≤ 2), sorted.
+pub fn brute_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
+    let h = sim.cell.h();
+    let p = &sim.particles;
+    let mut out = Vec::new();
+    for i in 0..p.len() {
+        for j in i..p.len() {
+            for kx in -4..=4 {
+                for ky in -4..=4 {
+                    if i == j && (ky, kx) <= (0, 0) {
+                        continue;
+                    }
+                    let d = h * (p.s[j] + Vec2::new(kx as f64, ky as f64) - p.s[i]);
+                    if d.norm() < p.radius[i] + p.radius[j] {
+                        out.push((i as u32, j as u32, [kx, ky]));
+                    }
+                }
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// The listed pairs that touch at the current positions, as (i, j, image), sorted.
+pub fn listed_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
+    let h = sim.cell.h();
+    let p = &sim.particles;
+    let mut out: Vec<_> = sim
+        .nlist
+        .pairs
+        .iter()
+        .filter(|q| {
+            let d = h * (p.s[q.j as usize] + Vec2::new(q.image[0] as f64, q.image[1] as f64) - p.s[q.i as usize]);
+            d.norm() < p.radius[q.i as usize] + p.radius[q.j as usize]
+        })
+        .map(|q| (q.i, q.j, q.image))
+        .collect();
+    out.sort();
+    out
+}
