@@ -326,6 +326,7 @@ impl Scene {
     /// - the path needs about `α_end·ε̇'·t/(I·dt)` steps (ε̇' the strain rate per unit α), at
     ///   most [`PATH_STEP_BUDGET`], and no more output rows than steps (one step per row would
     ///   lower the loading rate) nor more than [`MAX_OUTPUT_ROWS`].
+    ///
     /// A scene with a packing skips the preparation checks (the path's are made on the packing
     /// by the run, see `rev::path::path_steps`).
     fn validate_budget(&self, file: &str) -> Result<()> {
