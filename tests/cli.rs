@@ -43,6 +43,7 @@ const BAD: &[(&str, &str)] = &[
     ("not_an_object.json", "must be a JSON object"),
     ("number_out_of_range.json", "contact.kappa"),
     ("output_beyond_end.json", "loading.output_every"),
+    ("packing_wall_contact_beyond_discs.json", "state.nlist.walls[0]"),
     ("radius_ratio_below_one.json", "sample.radius_ratio"),
     ("rows_beyond_steps.json", "loading.output_every"),
     ("servo_cap_below_one.json", "loading.servo_cap"),

@@ -49,6 +49,7 @@ pub fn read(out: &Path, scene: &Scene) -> Result<Option<RevCheckpoint>> {
     if &ck.scene != scene {
         return Err(Error::input(&name, "scene", "", "the checkpoint was written for a different scene"));
     }
+    crate::io::packing::validate_state(&ck.state, &name)?;
     ck.state.after_load();
     Ok(Some(ck))
 }

@@ -176,7 +176,11 @@ fn checked(file: PackingFile, name: &str) -> Result<(Simulation, Summary)> {
     Ok((sim, file.summary))
 }
 
-fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
+/// Checks a deserialised state before anything indexes it: every per-disc column as long as
+/// `radius`, finite positive sizes, finite kinematics, a finite non-singular cell, a valid law,
+/// and contacts (disc–disc and disc–wall) that name existing discs and walls. Packings,
+/// `femxdem rev` checkpoints and REV states saved in FE² checkpoints are all checked by it.
+pub fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
     let p = &sim.particles;
     let n = p.len();
     let cols: [(&str, usize); 10] = [
@@ -269,6 +273,25 @@ fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
                 "index out of range or non-finite",
             ));
         }
+    }
+    for (k, w) in sim.nlist.walls.iter().enumerate() {
+        if w.i as usize >= n || w.wall >= 4 || !w.ft.is_finite() || !w.fnorm.is_finite() || !w.cn.is_finite() {
+            return Err(Error::input(
+                file,
+                &format!("state.nlist.walls[{k}]"),
+                format!("{w:?}"),
+                "disc or wall index out of range, or non-finite",
+            ));
+        }
+    }
+    let s_ref = &sim.nlist.s_ref;
+    if !(s_ref.is_empty() || s_ref.len() == n) || !s_ref.iter().all(|s| s.x.is_finite() && s.y.is_finite()) {
+        return Err(Error::input(
+            file,
+            "state.nlist.s_ref",
+            format!("length {}", s_ref.len()),
+            &format!("must be empty or have {n} finite entries"),
+        ));
     }
     Ok(())
 }
