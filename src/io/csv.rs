@@ -65,7 +65,8 @@ impl Table {
             return Err(Error::Runtime(format!("{}: header differs from this version's columns", part.display())));
         }
         let mut len = head.len();
-        let mut kept = Vec::with_capacity(keep);
+        // `keep` comes from a checkpoint: not an allocation size before the rows are seen.
+        let mut kept = Vec::with_capacity(keep.min(1 << 16));
         for k in 0..keep {
             let row = match lines.next() {
                 Some(r) if r.ends_with('\n') => r,
