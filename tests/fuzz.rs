@@ -1492,6 +1492,18 @@ fn regression_rev_checkpoint_short_column() {
     assert_input_error(&e, "state.particles.s2");
 }
 
+/// A `femxdem rev` checkpoint whose cursor outputs every 0 steps (it divided by zero on
+/// resume): the cursor must be the schedule of the scene's path on the checkpoint's state.
+#[test]
+fn regression_rev_checkpoint_zero_output_every() {
+    let fx = rev_fixture();
+    let dir = work_dir("regression-rev-every");
+    fresh(&dir);
+    std::fs::copy(bad_fuzz("rev_checkpoint_zero_output_every.json"), dir.join("checkpoint.json")).unwrap();
+    let e = femxdem::io::checkpoint::read(&dir, &fx.scene).err().expect("refused");
+    assert_input_error(&e, "cursor");
+}
+
 /// A checkpoint claiming 2^60 rows of its table (a capacity overflow when resuming the
 /// table): refused as a table shorter than the checkpoint says, `femxdem rev` and `fe2` alike.
 #[test]

@@ -51,5 +51,19 @@ pub fn read(out: &Path, scene: &Scene) -> Result<Option<RevCheckpoint>> {
     }
     crate::io::packing::validate_state(&ck.state, &name)?;
     ck.state.after_load();
+    // The cursor is the path's schedule for this scene and state (a corrupted one divided by
+    // zero, or would run a path of another length).
+    let c = ck.cursor;
+    let fits = |(steps, every, _): (u64, u64, f64)| {
+        c.steps == steps && c.every == every && c.k <= steps && c.alpha_end == scene.loading.alpha_end
+    };
+    if !crate::rev::path::path_steps(&ck.state, &scene.path_spec()).is_ok_and(fits) {
+        return Err(Error::input(
+            &name,
+            "cursor",
+            format!("{c:?}"),
+            "is not the schedule of this scene's path on the checkpoint's state",
+        ));
+    }
     Ok(Some(ck))
 }
