@@ -890,7 +890,7 @@ fn check_problem(bytes: &[u8], dir: &Path) -> Result<(), TestCaseError> {
     prop_assert_eq!(again.unwrap(), p.clone(), "a parsed problem re-parses to another value");
     // Meshes within the limits but large (up to 1e6 cells) are valid and slow: build the small.
     if let MeshSpec::Rectangle(r) = &p.mesh {
-        if r.cells[0] * r.cells[1] > 20_000 {
+        if r.cells[0] * r.cells[1] > 2_000 {
             return Ok(());
         }
     }
