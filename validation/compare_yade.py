@@ -138,6 +138,8 @@ def scene(path, packing, boundary, alpha_end, tangent=None, dt_factor=None, outp
     fields = {
         "description": "cross-validation against YADE: " + d["description"],
         "packing": packing,
+        # The example states sample.n = 400; femxdem refuses a packing of another size against it.
+        "sample.n": load_scene(packing)["summary"]["n"],
         # YADE's CundallStrackVisco: no clipping (|ft| <= mu|fn|), torque arm r - delta/2.
         "contact.clip_tension": False,
         "contact.torque_arm": "contact_point",
