@@ -26,8 +26,8 @@ stdout line is `speed_vs_error PASS <summary>` (every run finished and the repor
 import argparse
 import hashlib
 import json
-import math
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -112,6 +112,13 @@ PERT_NEWTON = {"kind": "perturbation", "df": 0.1, "eps": 2e-6, "inertial": 1e-4,
 CS_NEWTON = {"kind": "contact_stiffness", "sliding": "keep_kt"}
 
 
+def child_cpu():
+    """CPU seconds (user + system) of the finished child processes so far: the difference around one run is that
+    run's CPU time, which does not depend on the load of the machine (the runs go one at a time)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def log(msg):
     print("speed_vs_error: " + msg, file=sys.stderr, flush=True)
 
@@ -177,11 +184,12 @@ class Runs:
             return path, json.load(open(done))["seconds"]
         os.makedirs(d, exist_ok=True)
         log("prepare N = %d seed %d" % (n, seed))
+        cpu0 = child_cpu()
         rc, secs = cy.run_cmd([BIN, "prepare", "--n", str(n), "--seed", str(seed), "--out", path],
                               os.path.join(d, "prepare.log"))
         if rc != 0:
             raise RuntimeError("femxdem prepare --n %d --seed %d failed (exit %d): see %s/prepare.log" % (n, seed, rc, d))
-        json.dump({"seconds": secs}, open(done, "w"))
+        json.dump({"seconds": secs, "cpu": child_cpu() - cpu0}, open(done, "w"))
         self._count(False, k)
         return path, secs
 
@@ -192,18 +200,26 @@ class Runs:
         k = key_of(payload)
         d = os.path.join(self.dir, "%s_%s" % ("rev" if code == "femxdem" else "yade", k))
         sc = write_scene(scene, d + ".json")
-        cached = os.path.isfile(os.path.join(d, "DONE.json"))
+        timing = d + ".timing.json"
+        cached = os.path.isfile(os.path.join(d, "DONE.json")) and os.path.isfile(timing)
         if not cached:
             log("run %s (%s)" % (label, code))
+            if os.path.isfile(os.path.join(d, "DONE.json")):
+                os.remove(os.path.join(d, "DONE.json"))  # finished without its CPU time: run again
+        load = os.getloadavg()[0]
+        cpu0 = child_cpu()
         try:
             info = cy.Job(label, code, sc, d, "periodic").run()
         except RuntimeError as e:
             self.failed.append("%s: %s" % (label, e))
             log("FAILED %s: %s" % (label, e))
             return None
+        if not cached:
+            json.dump({"cpu": child_cpu() - cpu0, "load": load}, open(timing, "w"))
+        tm = json.load(open(timing))
         self._count(cached and k not in self._seen, k)
         rows = read_csv(os.path.join(d, "path.csv"))
-        r = {"label": label, "dir": d, "seconds": info["seconds"], "rows": rows,
+        r = {"label": label, "dir": d, "seconds": info["seconds"], "cpu": tm["cpu"], "load": tm["load"], "rows": rows,
              "steps": int(rows[-1]["step"]) - int(rows[0]["step"]), "cached": cached}
         if code == "yade":
             r["yade_timing"] = json.load(open(os.path.join(d, "yade_timing.json")))
@@ -218,7 +234,7 @@ class Runs:
         pf = write_scene(problem, d + ".json")
         done = os.path.join(d, "DONE.json")
         text = open(pf).read()
-        if os.path.isfile(done) and json.load(open(done)).get("problem") == text:
+        if os.path.isfile(done) and json.load(open(done)).get("problem") == text and "cpu" in json.load(open(done)):
             info = json.load(open(done))
             self._count(k not in self._seen, k)
         else:
@@ -229,6 +245,8 @@ class Runs:
             for f in os.listdir(packings):
                 shutil.copy2(os.path.join(packings, f), os.path.join(d, "packings", f))
             logf = os.path.join(d + ".log")
+            load = os.getloadavg()[0]
+            cpu0 = child_cpu()
             try:
                 with open(logf, "w") as fh:
                     rc, secs = run_timed([BIN, "fe2", pf, "--out", d, "--max-steps", "1", "--threads", str(threads)],
@@ -250,7 +268,8 @@ class Runs:
                 return None
             rx = os.path.join(d, "reaction.csv")
             rows = read_csv(rx if rc == 0 else rx + ".part")
-            info = {"problem": text, "rc": rc, "seconds": secs, "rows": rows, "why": "" if rc == 0 else tail[0][:400]}
+            info = {"problem": text, "rc": rc, "seconds": secs, "cpu": child_cpu() - cpu0, "load": load, "rows": rows,
+                    "why": "" if rc == 0 else tail[0][:400]}
             if rc == 0:
                 s = json.load(open(os.path.join(d, "summary.json")))
                 info.update(newton=s["newton_iterations"], cutbacks=s["cutbacks"], evaluations=s["evaluations"],
@@ -260,6 +279,7 @@ class Runs:
         rows = info["rows"]
         top = {int(r["step"]): r for r in rows if r["tag"] == "top"}
         res = {"label": label, "dir": d, "converged": info["rc"] == 0, "why": info["why"], "seconds": info["seconds"],
+               "cpu": info["cpu"], "load": info["load"],
                "prep_seconds": num(top[0], "wall_s"), "ry0": num(top[0], "reaction_y")}
         if res["converged"]:
             res.update(ry=num(top[1], "reaction_y"), step_seconds=num(top[1], "wall_s"), iters=info["newton"][0],
@@ -414,6 +434,7 @@ def study_onset(runs, cfg, rev_cfg):
     res = {"variants": [], "extension": []}
     plain = runs.rev("onset path without tangents", rev_scene(pk, n, pcfg, BASE))
     res["path_seconds"] = plain["seconds"] if plain else float("nan")
+    res["path_cpu"] = plain["cpu"] if plain else float("nan")
     ref = runs.rev("onset reference", rev_scene(pk, n, pcfg, BASE, tangent=tan(cfg["ref"])))
     if ref is None:
         raise RuntimeError("the onset reference failed")
@@ -435,7 +456,7 @@ def study_onset(runs, cfg, rev_cfg):
         a, failed = onset_of(r)
         e, e_strain, lower = onset_error(a, a_ref, cfg["alpha_end"])
         r.update(name=label, tangent=t, onset=a, tangent_failed=failed, err=e, err_strain=e_strain, lower=lower,
-                 detq_err=detq_error(r, ref), tangent_seconds=r["seconds"] - res["path_seconds"])
+                 detq_err=detq_error(r, ref), tangent_seconds=r["cpu"] - res["path_cpu"])
         res["variants"].append(r)
     ext = cfg.get("extension")
     if ext:
@@ -838,7 +859,9 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
       "this invocation, %d reused from the cache in `%s`, whose keys hash the whole scene or problem JSON, the "
       "femxdem binary (sha256 %s…) and the packing). Every number below is measured by these runs; wall times are "
       "those of each run, on a %d-core machine shared with other jobs (load average %.2f at the start, %.2f at the "
-      "end), one run at a time: they are noisy, compare them within this report only."
+      "end; each run's own is in the tables), one run at a time: they are noisy, compare them within this report only. "
+      "Each run's CPU time (user + system of its process) is given beside its wall time: for the one-thread REV runs "
+      "it is the load-independent cost."
       % (" --quick" if mode == "quick" else "", wall, runs.executed, runs.cached,
          os.path.relpath(runs.dir, ROOT), runs.bin_sha[:12], os.cpu_count(), load[0], load[1]))
     if runs.failed:
@@ -898,7 +921,8 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
         cells = []
         for lv in LEVELS:
             b = cheapest(cand, lv, key + "_e")
-            cells.append("%s: %.1f s, error %s" % (setting_label(b["setting"]), b["seconds"], pct(b["err"][key]))
+            cells.append("%s: %.1f s (CPU %.1f s), error %s" % (setting_label(b["setting"]), b["seconds"], b["cpu"],
+                                                                 pct(b["err"][key]))
                          if b else "none of the measured settings")
         rows_.append("| %s (N = %d) | %s | %s |" % (name, rc["n"], cells[0], cells[1]))
     sz = {}
@@ -916,7 +940,7 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
         cells = []
         for lv in LEVELS:
             b = cheapest(same_op if key == "err" else ons["variants"], lv, key)
-            cells.append("%s: %.1f s, error %s" % (b["name"], b["seconds"], pct(b[key])) if b else
+            cells.append("%s: %.1f s (CPU %.1f s), error %s" % (b["name"], b["seconds"], b["cpu"], pct(b[key])) if b else
                          "none of the measured tangents")
         rows_.append("| %s | %s | %s |" % (name, cells[0], cells[1]))
     fcands = [r for r in fe2["runs"] if r["converged"]]
@@ -955,13 +979,14 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
       "ratio of its (relaxed) rows %.2g. \"mean unbalanced\" is the mean over a run's output rows after α = 0.\n"
       % (setting_label(rc["ref"]), ref["seconds"], ref["steps"], qr.max(), ar_[int(np.argmax(qr))], qr[-1], pr[-1],
          float(np.mean(series(ref["rows"], "unbalanced")[1][1:]))))
-    w("| knob | setting | wall (s) | steps | ns/particle-step | mean unbalanced | e(q/p) | e(q/p, α ≤ %g) | e(p) | "
-      "e(peak) |" % rc["early"])
-    w("|---|---|---|---|---|---|---|---|---|---|")
+    w("| knob | setting | wall (s) | CPU (s) | load | steps | ns/particle-step (CPU) | mean unbalanced | e(q/p) | "
+      "e(q/p, α ≤ %g) | e(p) | e(peak) |" % rc["early"])
+    w("|---|---|---|---|---|---|---|---|---|---|---|---|")
 
     def line(knob, lab, r, n):
-        w("| %s | %s | %.2f | %d | %.0f | %.2g | %s | %s | %s | %s |" % (
-            knob, lab, r["seconds"], r["steps"], 1e9 * r["seconds"] / max(r["steps"] * n, 1), r["err"]["unbalanced"],
+        w("| %s | %s | %.2f | %.2f | %.1f | %d | %.0f | %.2g | %s | %s | %s | %s |" % (
+            knob, lab, r["seconds"], r["cpu"], r["load"], r["steps"], 1e9 * r["cpu"] / max(r["steps"] * n, 1),
+            r["err"]["unbalanced"],
             pct(r["err"]["q_over_p"]), pct(r["err"]["early"]), pct(r["err"]["p"]), pct(r["err"]["peak"])))
     for r in rev["checks"]:
         line("reference check", setting_label(r["setting"]), r, rc["n"])
@@ -975,14 +1000,14 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
     w("The reference is itself one sample: e(N) does not tend to 0 as N grows, it tends to the reference sample's "
       "own distance from the mean behaviour (and the other samples of N = %d measure the sample-to-sample scatter "
       "at that size).\n" % rc["n"])
-    w("| N | seeds | path wall (s, mean) | preparation (s, mean) | e(q/p) mean (min–max) | e(q/p, α ≤ %g) mean | e(p) mean | e(peak) mean (min–max) |" % rc["early"])
-    w("|---|---|---|---|---|---|---|---|")
+    w("| N | seeds | path wall (s, mean) | path CPU (s, mean) | preparation (s, mean) | e(q/p) mean (min–max) | e(q/p, α ≤ %g) mean | e(p) mean | e(peak) mean (min–max) |" % rc["early"])
+    w("|---|---|---|---|---|---|---|---|---|")
     for m, rs in sorted(sz.items()):
         eq = [r["err"]["q_over_p"] for r in rs]
         ep = [r["err"]["p"] for r in rs]
         ek = [r["err"]["peak"] for r in rs]
-        w("| %d | %s | %.2f | %.1f | %s (%s–%s) | %s | %s | %s (%s–%s) |" % (
-            m, ",".join(str(r["seed"]) for r in rs), np.mean([r["seconds"] for r in rs]),
+        w("| %d | %s | %.2f | %.2f | %.1f | %s (%s–%s) | %s | %s | %s (%s–%s) |" % (
+            m, ",".join(str(r["seed"]) for r in rs), np.mean([r["seconds"] for r in rs]), np.mean([r["cpu"] for r in rs]),
             np.mean([r["prep_seconds"] for r in rs]), pct(np.mean(eq)), pct(min(eq)), pct(max(eq)),
             pct(np.mean([r["err"]["early"] for r in rs])), pct(np.mean(ep)), pct(np.mean(ek)), pct(min(ek)), pct(max(ek))))
     w("\n### YADE on the same packing (YADE's contact law)\n")
@@ -992,16 +1017,18 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
           "%s (peak): the effect of the two laws' differences (clipping, torque arm).\n"
           % (setting_label(rc["ref"]), yl["ref"]["seconds"], pct(yl["ref_err_vs_default_law"]["q_over_p"]),
              pct(yl["ref_err_vs_default_law"]["p"]), pct(yl["ref_err_vs_default_law"]["peak"])))
-        w("| code | setting | wall (s) | ns/particle-step | e(q/p) | e(q/p, α ≤ %g) | e(p) | e(peak) | YADE path loop (s) |"
-          % rc["early"])
-        w("|---|---|---|---|---|---|---|---|---|")
+        w("| code | setting | wall (s) | CPU (s) | load | ns/particle-step (CPU) | e(q/p) | e(q/p, α ≤ %g) | e(p) | e(peak) | "
+          "YADE path loop (s) |" % rc["early"])
+        w("|---|---|---|---|---|---|---|---|---|---|---|")
         for c, f, y in rev["yade"]:
             for code, r in (("femxdem", f), ("YADE", y)):
-                w("| %s | %s | %.2f | %.0f | %s | %s | %s | %s | %s |" % (
-                    code, setting_label(r["setting"]), r["seconds"], 1e9 * r["seconds"] / max(r["steps"] * rc["n"], 1),
+                w("| %s | %s | %.2f | %.2f | %.1f | %.0f | %s | %s | %s | %s | %s |" % (
+                    code, setting_label(r["setting"]), r["seconds"], r["cpu"], r["load"],
+                    1e9 * r["cpu"] / max(r["steps"] * rc["n"], 1),
                     pct(r["err"]["q_over_p"]), pct(r["err"]["early"]), pct(r["err"]["p"]), pct(r["err"]["peak"]),
                     "%.2f" % r["yade_timing"]["path_seconds_incl_outputs"] if code == "YADE" else ""))
-        sp = ["%.1f× at c = %g" % (y["seconds"] / f["seconds"], c) for c, f, y in rev["yade"]]
+        sp = ["%.1f× (CPU %.1f×) at c = %g" % (y["seconds"] / f["seconds"], y["cpu"] / f["cpu"], c)
+              for c, f, y in rev["yade"]]
         w("\nYADE's wall time over femxdem's at the same setting and law: %s." % ", ".join(sp))
     else:
         w("Not run (no YADE points in this mode or yade missing).")
@@ -1015,13 +1042,14 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
       % ("perturbation, δf 0.1, ε 2e-6, unbalanced %s" % fmt_g(oc["ref"]["unbalanced"]), oref["seconds"],
          ("α = %g (strain %.2f %%)" % (a_ref, 100 * STRAIN_PER_ALPHA * a_ref)) if a_ref == a_ref else
          "none up to α = %g" % oc["alpha_end"], min(dref), np.mean(np.abs(dref)), len(dref)))
-    w("Tangent part: the run's wall time less the path's alone (a difference of two wall times, shown ≥ 0).\n")
-    w("| tangent | wall (s) | tangent part (s) | onset α | onset error (relative) | onset error (strain) | det Q error | min det Q | rows with det Q ≤ 0 |")
-    w("|---|---|---|---|---|---|---|---|---|")
+    w("Tangent part: the run's CPU time less the path's alone (%.1f s CPU; a difference of two times, shown ≥ 0). "
+      "Load: the machine's 1-minute load average when the run started.\n" % ons["path_cpu"])
+    w("| tangent | wall (s) | CPU (s) | load | tangent part (s) | onset α | onset error (relative) | onset error (strain) | det Q error | min det Q | rows with det Q ≤ 0 |")
+    w("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in ons["variants"]:
         d = [x for _, x in tangent_rows(r)]
-        w("| %s | %.1f | %.1f | %s | %s%s | %s%.3f %% | %s | %.3g | %d of %d%s |" % (
-            r["name"], r["seconds"], max(r["tangent_seconds"], 0.0), ("%g" % r["onset"]) if r["onset"] == r["onset"] else "none",
+        w("| %s | %.1f | %.1f | %.1f | %.1f | %s | %s%s | %s%.3f %% | %s | %.3g | %d of %d%s |" % (
+            r["name"], r["seconds"], r["cpu"], r["load"], max(r["tangent_seconds"], 0.0), ("%g" % r["onset"]) if r["onset"] == r["onset"] else "none",
             "≥ " if r["lower"] else "", pct(r["err"]), "≥ " if r["lower"] else "", 100 * r["err_strain"],
             pct(r["detq_err"]), np.nanmin(d), sum(1 for x in d if x <= 0), len(d),
             " (NaN rows)" if r["tangent_failed"] else ""))
@@ -1029,10 +1057,10 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
         ext = oc["extension"]
         w("\n### The onset on longer paths and other seeds (to α = %g, tangent every Δα = %g, N = %d)\n"
           % (ext["alpha_end"], ext["every"] * rc["output_every"], oc["n"]))
-        w("| seed | perturbations relaxed to | wall (s) | onset α | tangent rows with det Q ≤ 0 | median det Q |")
-        w("|---|---|---|---|---|---|")
+        w("| seed | perturbations relaxed to | wall (s) | CPU (s) | onset α | tangent rows with det Q ≤ 0 | median det Q |")
+        w("|---|---|---|---|---|---|---|")
         for r in ons["extension"]:
-            w("| %d | %s | %.1f | %s | %d of %d | %.4g |" % (r["seed"], fmt_g(r["unbalanced"]), r["seconds"],
+            w("| %d | %s | %.1f | %.1f | %s | %d of %d | %.4g |" % (r["seed"], fmt_g(r["unbalanced"]), r["seconds"], r["cpu"],
                                                            ("%g" % r["onset"]) if r["onset"] == r["onset"] else "none",
                                                            r["negatives"], r["rows_t"], r["detq_median"]))
 
@@ -1041,19 +1069,21 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
     fr = fe2["ref"]
     w("Reference: %s; contact stiffness + Aitken — step %.1f s, %d Newton iterations, R_top,y = %.6f.\n"
       % (protocol_label(fc["ref"]), fr["step_seconds"], fr["iters"], fr["ry"]))
-    w("| protocol | Newton tangent | step wall (s) | Newton iterations | evaluations | R_top,y | error | increment error |")
-    w("|---|---|---|---|---|---|---|---|")
+    w("CPU: the whole process (%d threads, preparation from the shared packing cache included: a copy); load: the "
+      "1-minute load average when the run started.\n" % fe2["threads"])
+    w("| protocol | Newton tangent | step wall (s) | process CPU (s) | load | Newton iterations | evaluations | R_top,y | error | increment error |")
+    w("|---|---|---|---|---|---|---|---|---|---|")
     for r in fe2["checks"] + fe2["runs"]:
         tn = "%s%s" % (r["tangent"], " + Aitken" if r["aitken"] else "")
         if r in fe2["checks"]:
             tn += " (reference check)"
         if r["converged"]:
-            w("| %s | %s | %.2f | %d | %d | %.5f | %s | %s |" % (protocol_label(r["protocol"]), tn, r["step_seconds"],
-                                                               r["iters"], r["evaluations"], r["ry"], pct(r["err"]),
-                                                               pct(r["err_inc"])))
+            w("| %s | %s | %.2f | %.1f | %.1f | %d | %d | %.5f | %s | %s |" % (
+                protocol_label(r["protocol"]), tn, r["step_seconds"], r["cpu"], r["load"], r["iters"], r["evaluations"],
+                r["ry"], pct(r["err"]), pct(r["err_inc"])))
         else:
-            w("| %s | %s | %.2f (failed) | no convergence | — | — | — | — |" % (protocol_label(r["protocol"]), tn,
-                                                                          r["step_seconds"]))
+            w("| %s | %s | %.2f (failed) | %.1f | %.1f | no convergence | — | — | — | — |" % (
+                protocol_label(r["protocol"]), tn, r["step_seconds"], r["cpu"], r["load"]))
     bad = [r for r in fe2["runs"] if not r["converged"]]
     if bad:
         w("\nNot converged (%d): %s" % (len(bad), "; ".join("%s, %s: %s" % (protocol_label(r["protocol"]), r["tangent"],
