@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# Installs what the tests need, idempotently: Debian packages (YADE, dolfinx 0.5.2, meshio,
+# Installs what the tests need, idempotently: Debian packages (YADE, escript 5.6 for YADE's FEMxDEM, dolfinx 0.5.2, meshio,
 # matplotlib, h5py, OpenMPI's mpirun) and a git-ignored venv at .venv that sees them, with maturin
 # and pytest (the module femxdem is built into it by scripts/test_all.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-APT_PKGS="yade python3-dolfinx-real python3-meshio python3-matplotlib python3-h5py python3-venv openmpi-bin"
+APT_PKGS="yade python3-escript python3-dolfinx-real python3-meshio python3-matplotlib python3-h5py python3-venv openmpi-bin"
 missing=""
 for p in $APT_PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
