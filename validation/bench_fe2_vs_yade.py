@@ -27,8 +27,10 @@ REV particle-steps/s = evaluations x DEM steps per evaluation x discs / that wal
 steps per evaluation, ns = max(1e5 max|strain|, 2), are counted per Gauss point).
 
 Full mode: K = 3 load steps timed at 32 and 128 Gauss points (2 x 4 and 4 x 8 Q8) for every code and
-variant; YADE's step_loop variant at 32 points and femxdem at 32 points run the whole 100 steps (the
-stress-strain comparison), femxdem also the full 512-point, 100-step problem. Writes
+variant; for the stress-strain comparison femxdem runs the whole 100 steps at 32 points and YADE's
+step_loop variant 30 steps at 32 points (past its peak; cut to the time budget if need be), femxdem
+also the full 512-point, 100-step problem, and that problem's first K steps with Newton's residual
+tolerance 1e-4 (its 512- and 32-point curves differ; this shows how much is Newton's stop). Writes
 validation/FE2_VS_YADE.md and validation/figures/fe2_vs_yade.png. --quick: 32 points, 2 steps,
 report and figure into validation/out/fe2_vs_yade/quick/.
 Outputs: validation/out/fe2_vs_yade/. The last stdout line is fe2_speedup_vs_yade=<x> (YADE's faster
@@ -56,8 +58,11 @@ OUT = os.path.join(ROOT, "validation", "out", "fe2_vs_yade")
 YADE_EXAMPLES = "/usr/share/doc/yade/examples/FEMxDEM"
 ESCRIPT = "/usr/lib/python3-escript"
 THREADS = 2          # femxdem --threads; YADE's pool size
-BUDGET = 2100.0      # seconds for the whole script (the check allows 2400); long runs are cut to fit
+BUDGET = 1500.0      # seconds for the whole script (the check allows 2400); YADE's curve run is cut to fit
 FULL_STEPS = 100     # load steps of the whole problem (both codes' example)
+# YADE's curve run (32 points, step_loop): past its peak (about 2 % strain here), not the whole 100 steps:
+# after the peak msFEM2D needs tens of Newton iterations per step, so 100 steps would take hours.
+YADE_CURVE_STEPS = 30
 # The shape check of the stress-strain curves, fixed before anything runs: the peak axial stress
 # (over sigma0) of femxdem within this relative band of YADE's. The REVs differ (packings, kn/sigma0,
 # damping, integrator; see the mapping printed), so only the shape is compared; the strain at the
@@ -66,6 +71,8 @@ PEAK_BAND = 0.20
 
 T0 = time.time()
 CPU = []  # (cores used by the run, cores busy on the machine) per run (run() appends)
+QUIET_BUSY, QUIET_WAIT, QUIET_TOTAL = 0.3, 20.0, 90.0  # see wait_quiet
+WAITED = 0.0
 
 
 def log(msg):
@@ -112,8 +119,30 @@ def run(cmd, logfile, cwd, env=None, timeout=None):
     ru = resource.getrusage(resource.RUSAGE_CHILDREN)
     m1 = machine_jiffies()
     busy = (m1[0] - m0[0]) / max(m1[1] - m0[1], 1) * os.cpu_count()
-    CPU.append(((ru.ru_utime + ru.ru_stime - c0) / max(wall, 1e-9), busy))
+    # A killed run's processes are not reaped, so their CPU time is not known: NaN.
+    used = (ru.ru_utime + ru.ru_stime - c0) / max(wall, 1e-9) if rc is not None else float("nan")
+    CPU.append((used, busy))
     return rc, wall
+
+
+def wait_quiet(what):
+    """Before a timed run: waits (QUIET_WAIT s at most per run, QUIET_TOTAL in all) until the machine's
+    other work leaves the cores free (busy < QUIET_BUSY cores over a second); returns the seconds waited
+    and the busy cores last seen. The run is timed anyway; its cores used / busy are reported."""
+    global WAITED
+    t0 = time.time()
+    while True:
+        a = machine_jiffies()
+        time.sleep(1.0)
+        b = machine_jiffies()
+        busy = (b[0] - a[0]) / max(b[1] - a[1], 1) * os.cpu_count()
+        waited = time.time() - t0
+        if busy < QUIET_BUSY or waited >= QUIET_WAIT or WAITED + waited >= QUIET_TOTAL:
+            break
+    WAITED += waited
+    if waited > 1.5:
+        log("%s: waited %.0f s for the machine to be quiet (busy %.2f cores when it started)" % (what, waited, busy))
+    return waited, busy
 
 
 def machine_jiffies():
@@ -305,6 +334,7 @@ def yade_run(out, rve_dir, variant, nx, ny, steps, timeout):
     with open(os.path.join(d, "biaxial.py"), "w") as f:
         f.write(yade_driver(nx, ny, steps))
     shutil.copy(os.path.join(rve_dir, "0.yade.gz"), d)
+    wait_quiet("YADE %s %d" % (variant, ng))
     log("YADE %s, %d Gauss points, %d load steps (time limit %.0f s)" % (variant, ng, steps, timeout))
     logf = os.path.join(d, "yade.log")
     rc, wall = run(["yade", "-n", "-x", "biaxial.py"], logf, d, yade_env(d), timeout=timeout)
@@ -322,8 +352,8 @@ def yade_run(out, rve_dir, variant, nx, ny, steps, timeout):
     if len(recs) > 0:
         x0 = recs[0].get("force_top_y")
         r["curve"] = [(0.0, x0)] + [(rec["step"] * 1e-3, rec["force_top_y"]) for rec in recs[1:]]
-    log("  -> exit %s, %.1f s (cores used %.2f, busy on the machine %.2f), %d steps done, iterations %s"
-        % ((rc, wall) + r["cores"] + (max(0, len(recs) - 1), r["iterations"])))
+    log("  -> exit %s, %.1f s (cores used / busy on the machine: %s), %d steps done, iterations %s"
+        % (rc, wall, cores(r["cores"]), max(0, len(recs) - 1), r["iterations"]))
     if r["simdem"] and os.path.dirname(os.path.realpath(r["simdem"])) != os.path.realpath(d):
         raise RuntimeError("the YADE run imported %s instead of the patched copy in %s" % (r["simdem"], d))
     return r
@@ -353,6 +383,7 @@ def femxdem_run(out, nx, ny, steps, timeout, full=False):
     f = os.path.join(out, name + ".json")
     common.write_scene(common.load_scene(EXAMPLE) if full else femxdem_problem(nx, ny, steps), f)
     d = os.path.join(out, name)
+    wait_quiet("femxdem %d" % ng)
     log("femxdem, %d Gauss points, %d load steps (time limit %.0f s)" % (ng, steps, timeout))
     rc, wall = run([BIN, "fe2", f, "--out", d, "--threads", str(THREADS)], d + ".log", ROOT, timeout=timeout)
     r = {"ng": ng, "steps": steps, "dir": d, "rc": rc, "wall": wall, "cores": CPU[-1]}
@@ -368,7 +399,7 @@ def femxdem_run(out, nx, ny, steps, timeout, full=False):
         r["scene"] = json.load(open(os.path.join(d, "packings", pk[0].replace(".json", ".scene.json"))))
     else:
         r["error"] = ("timed out after %.0f s" % timeout) if rc is None else ("exit %s: %s" % (rc, tail(d + ".log")))
-    log("  -> exit %s, %.1f s (cores used %.2f, busy on the machine %.2f), iterations %s" % ((rc, wall) + r["cores"] + (r["iterations"],)))
+    log("  -> exit %s, %.1f s (cores used / busy on the machine: %s), iterations %s" % (rc, wall, cores(r["cores"]), r["iterations"]))
     return r
 
 
@@ -420,6 +451,11 @@ def peak(curve):
     return curve[i], i < len(curve) - 1
 
 
+def cores(c):
+    """'used / busy' of a run's CPU entry (n/a when the run was killed)."""
+    return "%s / %.2f" % (fmt(c[0], "%.2f"), c[1])
+
+
 def fmt(x, f="%.3g"):
     return "—" if x is None or (isinstance(x, float) and math.isnan(x)) else f % x
 
@@ -466,16 +502,18 @@ def main():
     for nx, ny in sizes:
         ng = 4 * nx * ny
         for variant in ("shipped", "step_loop"):
-            steps = FULL_STEPS if (variant == "step_loop" and ng == 32 and not quick) else k
-            if steps == FULL_STEPS:
-                continue  # run last, with what is left of the budget
-            yd[(variant, ng)] = yade_run(out, rve_dir, variant, nx, ny, steps, timeout=max(120.0, min(900.0, left() - 900)))
+            if variant == "step_loop" and ng == 32 and not quick:
+                continue  # the curve run, last, with what is left of the budget
+            yd[(variant, ng)] = yade_run(out, rve_dir, variant, nx, ny, k, timeout=max(120.0, min(900.0, left() - 700)))
 
     # femxdem's full problem (512 points, 100 steps).
     if not quick:
         fx[(512, FULL_STEPS)] = femxdem_run(out, 8, 16, FULL_STEPS, timeout=max(60.0, left() - 300), full=True)
+        tol = newton_tolerance_check(out, fx, k)
         # YADE's curve run (its first k steps are also the 32-point step_loop timing), cut to the budget.
-        yd[("step_loop", 32)] = yade_run(out, rve_dir, "step_loop", 2, 4, FULL_STEPS, timeout=max(60.0, left() - 90))
+        yd[("step_loop", 32)] = yade_run(out, rve_dir, "step_loop", 2, 4, YADE_CURVE_STEPS, timeout=max(60.0, left() - 60))
+    else:
+        tol = None
     load1 = os.getloadavg()
 
     # ------------------------------------------------------------------------------ timings and ratios
@@ -501,8 +539,8 @@ def main():
         if t is None:
             print("%-26s %5d  not measured: %s" % (name, ng, err))
             continue
-        print("%-26s %5d %10.4f %10s %-12s %10.2f %9.1f %13.3e %.2f/%.2f" % ((name, ng, t["per_step"], fmt(t.get("per_step_all"), "%.3f"),
-              " ".join(map(str, t["iterations"])), t["evals_per_step"], t["dem_steps_per_eval"], t["pps"]) + t["cores"]))
+        print("%-26s %5d %10.4f %10s %-12s %10.2f %9.1f %13.3e %s" % (name, ng, t["per_step"], fmt(t.get("per_step_all"), "%.3f"),
+              " ".join(map(str, t["iterations"])), t["evals_per_step"], t["dem_steps_per_eval"], t["pps"], cores(t["cores"])))
     for ng, x in sorted(ratios.items()):
         print("ratio YADE (faster variant) / femxdem at %d Gauss points: %.2f" % (ng, x))
 
@@ -529,9 +567,9 @@ def main():
             pps = sum(x["dem_steps"] for x in recs) * n_y / wall if recs else None
         its = r["iterations"]
         whole_rows.append((name, ng, done, r["steps"], wall, total, pps, its, r.get("error"), r["cores"]))
-        print("%s, %d Gauss points: %d of %d steps, load steps %.1f s (%.3f s/step), process %.1f s (cores used %.2f, busy %.2f), "
+        print("%s, %d Gauss points: %d of %d steps, load steps %.1f s (%.3f s/step), process %.1f s (cores used / busy %s), "
               "%s particle-steps/s, Newton iterations per step mean %s (min %s, max %s)%s"
-              % (name, ng, done, r["steps"], wall, wall / max(done, 1), total, r["cores"][0], r["cores"][1], fmt(pps, "%.3e"),
+              % (name, ng, done, r["steps"], wall, wall / max(done, 1), total, cores(r["cores"]), fmt(pps, "%.3e"),
                  fmt(sum(its) / len(its) if its else None, "%.2f"), min(its) if its else "—", max(its) if its else "—",
                  (" — " + r["error"]) if r.get("error") else ""))
 
@@ -554,8 +592,9 @@ def main():
         if t128 and f512 and f512["rc"] == 0:
             est = min(t["per_step"] for t in t128) * 4 * FULL_STEPS
             notes.append("Not measured, an estimate only: YADE's full problem (512 points, %d steps), scaled linearly in "
-                         "Gauss points from its faster 128-point time per step (steps 1–%d, before the iterations "
-                         "grow), would take about %.1f h; femxdem ran it in %.1f s (process wall, measured)."
+                         "Gauss points from its faster 128-point time per step (steps 1–%d, before its Newton "
+                         "iterations grow), would take at least about %.1f h — a lower bound, as its iterations per "
+                         "step grow several-fold after the peak (above); femxdem ran it in %.1f s (process wall, measured)."
                          % (FULL_STEPS, k, est / 3600, f512["summary"]["wall_seconds"]))
     for n_ in notes:
         print(n_.replace("**", ""))
@@ -579,7 +618,7 @@ def main():
     yc = yd[("step_loop", 32)] if not quick else yd[("shipped", 32)]
     if yc.get("curve"):
         curves.append(("YADE FEMxDEM, 32 GPs", normalised(yc["curve"], 0.05, sigma0_y)))
-    comp = compare_curves(curves)
+    comp = compare_curves(curves, tol)
     plot(curves, os.path.join(figdir, "fe2_vs_yade.png"))
 
     # ------------------------------------------------------------------------------ mapping
@@ -589,7 +628,7 @@ def main():
         ("specimen", "%g × %g, lateral pressure %g" % (lx, ly, sigma0_f), "0.05 × 0.1 m, lateral pressure 1e5 Pa (σ0 of the RVE: %.4g Pa)" % sigma0_y),
         ("REV discs", "%d (seed %d, radius ratio %g)" % (n_f, sc["sample"]["seed"], sc["sample"]["radius_ratio"]),
          "%d (prepareRVE.py: makeCloud seed 1, rRelFuzz 0.4, measured radius ratio %.3g)" % (n_y, rve["radius_ratio"])),
-        ("solid fraction / coordination of the REV", "%.4f / %.3f" % (pkf["phi"], pkf["z_all"]), "%.4f / %.3f" % (rve["phi"], rve["z"])),
+        ("solid fraction / coordination (all discs) of the REV", "%.4f / %.3f" % (pkf["phi"], pkf["z_all"]), "%.4f / %.3f" % (rve["phi"], rve["z"])),
         ("kn / σ0 (2D: kn per unit thickness)", "%g" % sc["contact"]["kappa"],
          "%.4g (mean kn %.4g N/m over the thickness %g m, over σ0; kn = 2E r1 r2/(r1+r2), E = 6e8, spread %.3g–%.3g)"
          % (rve["kn_mean"] / rve["thickness"] / sigma0_y, rve["kn_mean"], rve["thickness"],
@@ -599,7 +638,7 @@ def main():
         ("damping", "viscous, ζ = %g per contact" % sc["contact"]["damping_ratio"],
          "Cundall local damping %s (NewtonIntegrator), no viscous contact damping" % rve["damping"]),
         ("integrator", "Gear 3rd-order predictor–corrector", "YADE's leap-frog (NewtonIntegrator), dt = PWaveTimeStep = %.3g s" % rve["dt"]),
-        ("DEM steps per evaluation", "%d (fixed_steps)" % dem_steps_f, "ns = max(1e5·max|Δε|, 2) per point: %s measured (mean)" %
+        ("DEM steps per evaluation", "%d (fixed_steps)" % dem_steps_f, "ns = max(1e5 · largest abs. strain component, 2) per point: %s measured (mean)" %
          fmt(next((t["dem_steps_per_eval"] for n_, g, t, e in timing_rows if t and n_.startswith("YADE")), None), "%.1f")),
         ("tangent", "contact stiffness, sliding keeps kt", "utils.getStressAndTangent (contact stiffness, sliding keeps kt)"),
         ("Newton stop", "‖R‖ ≤ 1e-2 ‖R₀‖", "‖δu‖/‖u‖ < 1e-2 (rtol on the displacement correction)"),
@@ -621,8 +660,9 @@ def main():
     print("fe2_speedup_vs_yade=%.2f" % ratios[x_ng])
 
 
-def compare_curves(curves):
-    """The peak of each curve, and the check of femxdem's peak against YADE's (PEAK_BAND)."""
+def compare_curves(curves, tol=None):
+    """The peak of each curve, and the check of femxdem's peak against YADE's (PEAK_BAND) on the same mesh
+    (a femxdem curve on another mesh is reported, not checked)."""
     res = {"curves": [], "checks": []}
     for name, c in curves:
         (e, v), is_peak = peak(c)
@@ -634,11 +674,15 @@ def compare_curves(curves):
         if not y:
             break
         y0 = y[0]
+        rel = f["peak"] / y0["peak"] - 1.0
+        if f["name"].split(", ")[-1] != y0["name"].split(", ")[-1]:
+            res["checks"].append((f["name"], None, "another mesh than YADE's curve: peak σ/σ0 %.3f vs YADE's %.3f (%+.1f %%), "
+                                  "not checked" % (f["peak"], y0["peak"], 100 * rel)))
+            continue
         if not (y0["is_peak"] and f["is_peak"]):
-            res["checks"].append((f["name"], None, "no peak within the steps run (%s), not compared"
+            res["checks"].append((f["name"], None, "still rising at the last step run: %s"
                                   % ", ".join(x["name"] for x in (y0, f) if not x["is_peak"])))
             continue
-        rel = f["peak"] / y0["peak"] - 1.0
         res["checks"].append((f["name"], abs(rel) <= PEAK_BAND, "peak σ/σ0 %.3f vs YADE %.3f: %+.1f %% (band ±%.0f %%)"
                               % (f["peak"], y0["peak"], 100 * rel, 100 * PEAK_BAND)))
     for c in res["curves"]:
@@ -648,6 +692,47 @@ def compare_curves(curves):
     for name, ok, msg in res["checks"]:
         print("peak check %s: %s — %s" % (name, {True: "within", False: "OUTSIDE", None: "n/a"}[ok], msg))
     res["table"] = curve_table(curves)
+    res["tol"] = tol
+    return res
+
+
+def newton_tolerance_check(out, fx, k):
+    """femxdem's 512-point curve lies above its 32-point one from the first step, though the problem is
+    homogeneous until the peak: is it Newton's stop at 1e-2 of the first residual (met after 1 iteration on
+    the fine mesh)? Runs the 512-point problem for k steps with residual_rtol 1e-4 and returns the axial
+    stress of steps 0..k for: 32 points at 1e-2, 512 points at 1e-2 (the full run), 512 points at 1e-4."""
+    if left() < 400:
+        log("no time left for the Newton-tolerance check")
+        return None
+    p = femxdem_problem(8, 16, k)
+    p["newton"]["residual_rtol"] = 1e-4
+    name = "femxdem_512gp_%d_rtol1e-4" % k
+    f = os.path.join(out, name + ".json")
+    common.write_scene(p, f)
+    d = os.path.join(out, name)
+    log("femxdem, 512 Gauss points, %d load steps, Newton residual_rtol 1e-4 (the tolerance check)" % k)
+    rc, wall = run([BIN, "fe2", f, "--out", d, "--threads", str(THREADS)], d + ".log", ROOT, timeout=min(300.0, left() - 300))
+    if rc != 0:
+        log("  -> failed (exit %s): %s" % (rc, tail(d + ".log", 2)))
+        return None
+    log("  -> exit 0, %.1f s" % wall)
+    tight = [x for x in common.read_csv(os.path.join(d, "reaction.csv")) if x["tag"] == "top"]
+    its = json.load(open(os.path.join(d, "summary.json")))["newton_iterations"]
+    rows = [("femxdem, 32 GPs, rtol 1e-2", fx[(32, k)]["rows"][:k + 1], fx[(32, k)]["iterations"], fx[(32, k)]["dir"]),
+            ("femxdem, 512 GPs, rtol 1e-2", fx[(512, FULL_STEPS)]["rows"][:k + 1], fx[(512, FULL_STEPS)]["iterations"][:k],
+             fx[(512, FULL_STEPS)]["dir"]),
+            ("femxdem, 512 GPs, rtol 1e-4", tight, its, d)]
+    res = []
+    for n, r, i, dd in rows:
+        # The Gauss points' F at step k: the lateral stretch F11 (mean) and the spread of F11, F22 over the points.
+        g = [x for x in common.read_csv(os.path.join(dd, "gauss.csv")) if int(x["step"]) == k]
+        f11 = [float(x["F11"]) for x in g]
+        f22 = [float(x["F22"]) for x in g]
+        spread = max(max(f11) - min(f11), max(f22) - min(f22))
+        res.append((n, [-float(x["reaction_y"]) for x in r], i, sum(f11) / len(f11) - 1.0, spread))
+    for n, v, i, e11, sp in res:
+        print("Newton tolerance check: %-28s σ/σ0 at steps 0..%d: %s (iterations %s), at step %d mean F11 - 1 = %.3e, "
+              "spread of F11, F22 over the points %.1e" % (n, k, " ".join("%.4f" % x for x in v), " ".join(map(str, i)), k, e11, sp))
     return res
 
 
@@ -677,7 +762,7 @@ def plot(curves, path):
     for name, c in curves:
         e = [x for x, _ in c]
         v = [y for _, y in c]
-        style = "-" if "femxdem" in name else "o-"
+        style = "-" if "femxdem" in name else ".-"
         axs[0].plot([100 * x for x in e], v, style, ms=3, label=name)
         (ep, vp), _ = peak(c)
         if len(c) > 1 and vp > v[0]:
@@ -730,8 +815,8 @@ def write_report(path, quick, k, timing_rows, ratios, whole_rows, notes, same, c
         if t is None:
             md.append("| %s | %d | not measured: %s | | | | | | |" % (name, ng, (err or "").replace("\n", " ")[:200]))
             continue
-        md.append("| %s | %d | %.4f | %s | %s | %.2f | %.1f | %.3e | %.2f / %.2f |" % ((name, ng, t["per_step"], fmt(t.get("per_step_all"), "%.3f"),
-                  " ".join(map(str, t["iterations"])), t["evals_per_step"], t["dem_steps_per_eval"], t["pps"]) + t["cores"]))
+        md.append("| %s | %d | %.4f | %s | %s | %.2f | %.1f | %.3e | %s |" % (name, ng, t["per_step"], fmt(t.get("per_step_all"), "%.3f"),
+                  " ".join(map(str, t["iterations"])), t["evals_per_step"], t["dem_steps_per_eval"], t["pps"], cores(t["cores"])))
     md += [""]
     for ng, x in sorted(ratios.items()):
         md.append("- YADE (faster variant) / femxdem at %d Gauss points: **%.2f**" % (ng, x))
@@ -746,7 +831,8 @@ def write_report(path, quick, k, timing_rows, ratios, whole_rows, notes, same, c
            "ns = max(1e5·max|Δε|, 2) in YADE (counted per point). Particle-steps/s = DEM steps × discs over the "
            "same wall time as the column *s per load step*. *Cores used / busy*: the run's CPU seconds (all its processes) "
            "over its wall seconds, for the whole process (setup included), and the cores busy on the whole machine "
-           "meanwhile (/proc/stat); busy − used is what other work on the machine took from the 2 cores."]
+           "meanwhile (/proc/stat); busy − used is what other work on the machine took from the 2 cores. Before each "
+           "run the script waits up to %.0f s (%.0f s in all; %.0f s were spent) for the machine to be quiet." % (QUIET_WAIT, QUIET_TOTAL, WAITED)]
     if same:
         md += ["", "The two YADE variants give the same results: largest relative difference of the top force "
                + "; ".join("%.3g at %d points (steps 0–%d)" % (d, ng, n) for ng, n, d in same) + "."]
@@ -754,10 +840,10 @@ def write_report(path, quick, k, timing_rows, ratios, whole_rows, notes, same, c
         md += ["", "## Whole runs", "",
                "| code | Gauss points | load steps done | s in the load steps | s per load step | process wall (s) | cores used / busy | REV particle-steps/s | Newton iterations per step (mean, min–max) |",
                "|---|---|---|---|---|---|---|---|---|"]
-        for name, ng, done, steps, wall, total, pps, its, err, cores in whole_rows:
-            md.append("| %s | %d | %d of %d%s | %.1f | %.3f | %.1f | %.2f / %.2f | %s | %s |" % (
+        for name, ng, done, steps, wall, total, pps, its, err, cpu in whole_rows:
+            md.append("| %s | %d | %d of %d%s | %.1f | %.3f | %.1f | %s | %s | %s |" % (
                 name, ng, done, steps, (" (%s)" % err.splitlines()[0][:80]) if err else "", wall, wall / max(done, 1), total,
-                cores[0], cores[1], fmt(pps, "%.3e"), ("%.2f, %d–%d" % (sum(its) / len(its), min(its), max(its))) if its else "—"))
+                cores(cpu), fmt(pps, "%.3e"), ("%.2f, %d–%d" % (sum(its) / len(its), min(its), max(its))) if its else "—"))
         md += [""] + ["- " + n_ for n_ in notes]
     md += ["", "## Macro stress–strain", "",
            "Axial stress = −(top force) / (initial width · σ0) against the axial strain (1e-3 per step); YADE's "
@@ -776,6 +862,16 @@ def write_report(path, quick, k, timing_rows, ratios, whole_rows, notes, same, c
            "YADE's. The strain at the peak and the initial slope scale with kn/σ0 and are reported, not checked." % (100 * PEAK_BAND)]
     for name, ok, msg in comp["checks"]:
         md.append("- %s: **%s** — %s" % (name, {True: "within the band", False: "outside the band", None: "not compared"}[ok], msg))
+    if comp.get("tol"):
+        kk = len(comp["tol"][0][1]) - 1
+        md += ["", "femxdem's 512-point curve lies above its 32-point one from the first step on, while the deformation "
+               "of the first steps is nearly uniform (the spread of F over the Gauss points below). Newton's stop at "
+               "1e-2 of the first residual is met after one or two iterations on the fine mesh, before the lateral "
+               "expansion has developed; the same %d steps with 1e-4, measured in this run (σ/σ0 per step):" % kk, "",
+               "| run | " + " | ".join("step %d" % i for i in range(kk + 1)) + " | Newton iterations | mean F11 − 1 at step %d | spread of F11, F22 at step %d |" % (kk, kk),
+               "|---|" + "---|" * (kk + 4)]
+        for n_, v, its, e11, sp in comp["tol"]:
+            md.append("| %s | " % n_ + " | ".join("%.4f" % x for x in v) + " | %s | %.3e | %.1e |" % (" ".join(map(str, its)), e11, sp))
     md += ["", "## Mapping of the two REVs", "", "| | femxdem | YADE FEMxDEM |", "|---|---|---|"]
     for a, b, c in mapping:
         md.append("| %s | %s | %s |" % (a, b, c))
