@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Installs what the tests need, idempotently: Debian packages (YADE, escript 5.6 for YADE's FEMxDEM, dolfinx 0.5.2, meshio,
-# matplotlib, h5py, OpenMPI's mpirun) and a git-ignored venv at .venv that sees them, with maturin
-# and pytest (the module femxdem is built into it by scripts/test_all.sh).
+# Installs what the tests need, idempotently: Debian packages (YADE, escript 5.6 for YADE's
+# FEMxDEM, dolfinx 0.5.2, meshio, matplotlib, h5py, OpenMPI's mpirun) and a git-ignored venv at
+# .venv that sees them, with maturin and pytest (the module femxdem is built into it by
+# scripts/test_all.sh).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 APT_PKGS="yade python3-escript python3-dolfinx-real python3-meshio python3-matplotlib python3-h5py python3-venv openmpi-bin"

@@ -58,7 +58,7 @@ OUT = os.path.join(ROOT, "validation", "out", "fe2_vs_yade")
 YADE_EXAMPLES = "/usr/share/doc/yade/examples/FEMxDEM"
 ESCRIPT = "/usr/lib/python3-escript"
 THREADS = 2          # femxdem --threads; YADE's pool size
-BUDGET = 1500.0      # seconds for the whole script (the check allows 2400); YADE's curve run is cut to fit
+BUDGET = 1650.0      # seconds for the whole script (the check allows 2400); YADE's curve run is cut to fit
 FULL_STEPS = 100     # load steps of the whole problem (both codes' example)
 # YADE's curve run (32 points, step_loop): past its peak (about 2 % strain here), not the whole 100 steps:
 # after the peak msFEM2D needs tens of Newton iterations per step, so 100 steps would take hours.
@@ -509,9 +509,9 @@ def main():
     # femxdem's full problem (512 points, 100 steps).
     if not quick:
         fx[(512, FULL_STEPS)] = femxdem_run(out, 8, 16, FULL_STEPS, timeout=max(60.0, left() - 300), full=True)
-        tol = newton_tolerance_check(out, fx, k)
         # YADE's curve run (its first k steps are also the 32-point step_loop timing), cut to the budget.
-        yd[("step_loop", 32)] = yade_run(out, rve_dir, "step_loop", 2, 4, YADE_CURVE_STEPS, timeout=max(60.0, left() - 60))
+        yd[("step_loop", 32)] = yade_run(out, rve_dir, "step_loop", 2, 4, YADE_CURVE_STEPS, timeout=max(60.0, left() - 120))
+        tol = newton_tolerance_check(out, fx, k)
     else:
         tol = None
     load1 = os.getloadavg()
@@ -701,8 +701,8 @@ def newton_tolerance_check(out, fx, k):
     homogeneous until the peak: is it Newton's stop at 1e-2 of the first residual (met after 1 iteration on
     the fine mesh)? Runs the 512-point problem for k steps with residual_rtol 1e-4 and returns the axial
     stress of steps 0..k for: 32 points at 1e-2, 512 points at 1e-2 (the full run), 512 points at 1e-4."""
-    if left() < 400:
-        log("no time left for the Newton-tolerance check")
+    if left() < 90 or fx[(512, FULL_STEPS)]["rc"] != 0:
+        log("Newton-tolerance check skipped (%s)" % ("no time left" if left() < 90 else "the 512-point run failed"))
         return None
     p = femxdem_problem(8, 16, k)
     p["newton"]["residual_rtol"] = 1e-4
@@ -711,7 +711,7 @@ def newton_tolerance_check(out, fx, k):
     common.write_scene(p, f)
     d = os.path.join(out, name)
     log("femxdem, 512 Gauss points, %d load steps, Newton residual_rtol 1e-4 (the tolerance check)" % k)
-    rc, wall = run([BIN, "fe2", f, "--out", d, "--threads", str(THREADS)], d + ".log", ROOT, timeout=min(300.0, left() - 300))
+    rc, wall = run([BIN, "fe2", f, "--out", d, "--threads", str(THREADS)], d + ".log", ROOT, timeout=min(300.0, left() - 20))
     if rc != 0:
         log("  -> failed (exit %s): %s" % (rc, tail(d + ".log", 2)))
         return None
