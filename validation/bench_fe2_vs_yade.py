@@ -28,7 +28,8 @@ steps per evaluation, ns = max(1e5 max|strain|, 2), are counted per Gauss point)
 
 Full mode: K = 3 load steps timed at 32 and 128 Gauss points (2 x 4 and 4 x 8 Q8) for every code and
 variant; for the stress-strain comparison femxdem runs the whole 100 steps at 32 points and YADE's
-step_loop variant 30 steps at 32 points (past its peak; cut to the time budget if need be), femxdem
+step_loop variant 30 steps at 32 points (past its peak; cut to the time budget if need be; the timed
+runs are separate and run size by size, femxdem then YADE, so that the runs compared are close in time), femxdem
 also the full 512-point, 100-step problem, and that problem's first K steps with Newton's residual
 tolerance 1e-4 (its 512- and 32-point curves differ; this shows how much is Newton's stop). Writes
 validation/FE2_VS_YADE.md and validation/figures/fe2_vs_yade.png. --quick: 32 points, 2 steps,
@@ -485,35 +486,30 @@ def main():
     n_y = rve["n"]
     sigma0_y = -0.5 * (rve["sxx"] + rve["syy"])
 
-    # femxdem: the timed short runs (cheap), then the 32-point curve.
-    fx = {}
-    for nx, ny in sizes:
-        fx[(4 * nx * ny, k)] = femxdem_run(out, nx, ny, k, timeout=600)
-    if not quick:
-        fx[(32, FULL_STEPS)] = femxdem_run(out, 2, 4, FULL_STEPS, timeout=900)
-    first = next(iter(fx.values()))
-    if first["rc"] != 0:
-        sys.exit("bench_fe2_vs_yade: femxdem failed: %s" % first["error"])
-    n_f = first["packing"]["n"]
-    dem_steps_f = ex["material"]["rev"]["protocol"]["fixed_steps"]["steps"]
-
-    # YADE: both variants at each size for k steps; the step_loop variant at 32 points for the curve.
-    yd = {}
+    # The timed runs, size by size and code after code, so that the runs compared are close in time (the
+    # machine may be shared): femxdem, YADE shipped, YADE step_loop, for k load steps each.
+    fx, yd = {}, {}
     for nx, ny in sizes:
         ng = 4 * nx * ny
+        fx[(ng, k)] = femxdem_run(out, nx, ny, k, timeout=600)
+        if fx[(ng, k)]["rc"] != 0:
+            sys.exit("bench_fe2_vs_yade: femxdem failed: %s" % fx[(ng, k)]["error"])
         for variant in ("shipped", "step_loop"):
-            if variant == "step_loop" and ng == 32 and not quick:
-                continue  # the curve run, last, with what is left of the budget
             yd[(variant, ng)] = yade_run(out, rve_dir, variant, nx, ny, k, timeout=max(120.0, min(900.0, left() - 700)))
+    first = fx[(4 * sizes[0][0] * sizes[0][1], k)]
+    n_f = first["packing"]["n"]
+    dem_steps_f = ex["material"]["rev"]["protocol"]["fixed_steps"]["steps"]
+    if not quick:
+        fx[(32, FULL_STEPS)] = femxdem_run(out, 2, 4, FULL_STEPS, timeout=900)
 
     # femxdem's full problem (512 points, 100 steps).
     if not quick:
         fx[(512, FULL_STEPS)] = femxdem_run(out, 8, 16, FULL_STEPS, timeout=max(60.0, left() - 300), full=True)
-        # YADE's curve run (its first k steps are also the 32-point step_loop timing), cut to the budget.
-        yd[("step_loop", 32)] = yade_run(out, rve_dir, "step_loop", 2, 4, YADE_CURVE_STEPS, timeout=max(60.0, left() - 120))
+        # YADE's curve run (32 points, step_loop), cut to the budget.
+        ycurve = yade_run(out, rve_dir, "step_loop", 2, 4, YADE_CURVE_STEPS, timeout=max(60.0, left() - 120))
         tol = newton_tolerance_check(out, fx, k)
     else:
-        tol = None
+        tol, ycurve = None, None
     load1 = os.getloadavg()
 
     # ------------------------------------------------------------------------------ timings and ratios
@@ -549,8 +545,8 @@ def main():
     for (ng, steps), r in sorted(fx.items()):
         if steps == FULL_STEPS:
             whole.append(("femxdem fe2", ng, r))
-    if not quick and ("step_loop", 32) in yd:
-        whole.append(("YADE FEMxDEM, step_loop", 32, yd[("step_loop", 32)]))
+    if ycurve:
+        whole.append(("YADE FEMxDEM, step_loop", 32, ycurve))
     whole_rows = []
     for name, ng, r in whole:
         if name.startswith("femxdem"):
@@ -576,7 +572,7 @@ def main():
     # The whole-run ratio at 32 points (over the load steps both ran), and what YADE's full problem would take.
     notes = []
     if not quick:
-        y, f = yd[("step_loop", 32)], fx[(32, FULL_STEPS)]
+        y, f = ycurve, fx[(32, FULL_STEPS)]
         ys = {x["step"]: x["solve_s"] for x in y["records"][1:]}
         fs = {int(x["step"]): float(x["wall_s"]) for x in f["rows"][1:]}
         both = sorted(set(ys) & set(fs))
@@ -615,7 +611,7 @@ def main():
     for (ng, steps), r in sorted(fx.items()):
         if (quick or steps == FULL_STEPS) and r["curve"]:
             curves.append(("femxdem, %d GPs" % ng, normalised(r["curve"], lx, sigma0_f)))
-    yc = yd[("step_loop", 32)] if not quick else yd[("shipped", 32)]
+    yc = ycurve or yd[("step_loop", 32)]
     if yc.get("curve"):
         curves.append(("YADE FEMxDEM, 32 GPs", normalised(yc["curve"], 0.05, sigma0_y)))
     comp = compare_curves(curves, tol)
