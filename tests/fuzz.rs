@@ -42,7 +42,9 @@
 //! long run (else it is drawn from the clock, and printed). A case that takes longer than
 //! `FEMXDEM_FUZZ_HANG_SECONDS` (default 60) is a hang: its input is written to
 //! `target/fuzz/<target>-hang.*` and the process aborts. A failing case is shrunk and written to
-//! `target/fuzz/<target>-fail.*`. Crash inputs that were found and fixed are kept in
+//! `target/fuzz/<target>-fail-<k>.*` (with the case's operations in `.case.txt`); a long run goes
+//! on after it and fails at the end. `FEMXDEM_FUZZ_REPLAY=FILE` runs the selected target once on
+//! that input (with `--exact TARGET`). Crash inputs that were found and fixed are kept in
 //! `examples/bad/` and replayed by the regression tests at the end of this file
 //! (`validation/FUZZ.md` has the record).
 
@@ -152,6 +154,13 @@ fn drive<S>(
     S: Strategy,
     S::Value: Debug,
 {
+    if let Ok(f) = std::env::var("FEMXDEM_FUZZ_REPLAY") {
+        let bytes = std::fs::read(&f).unwrap();
+        let t = Instant::now();
+        let r = test(&bytes);
+        println!("fuzz {target}: replayed {f} in {:.2} s: {r:?}", t.elapsed().as_secs_f64());
+        return;
+    }
     let seconds = env_f64("FEMXDEM_FUZZ_SECONDS");
     let t0 = Instant::now();
     let mut seed: u64 = match (seconds, env_f64("FEMXDEM_FUZZ_SEED")) {
@@ -1444,9 +1453,18 @@ fn check_batch_state(bytes: &[u8], fx: &BatchFixture) -> Result<(), TestCaseErro
         return Ok(());
     }
     accept("rev_batch_state");
-    // What restores answers: det Q, then a small increment from the committed state.
+    // What restores answers: det Q, then a small increment from each committed F (as an FE²
+    // Newton step asks; a trial F far from a corrupted committed one would need as many DEM
+    // steps as that distance takes at the inertial number, up to the 1e12 that `drive` allows).
     let _ = batch.det_q();
-    let f = [[1.001, 0.0, 0.0, 0.999], [1.0, 0.0005, 0.0, 1.0]];
+    let f: Vec<[f64; 4]> = batch
+        .points()
+        .iter()
+        .map(|m| {
+            let c = m.f();
+            [c[(0, 0)] + 0.001, c[(0, 1)], c[(1, 0)] + 0.0005, c[(1, 1)] - 0.001]
+        })
+        .collect();
     let (mut p, mut b) = (vec![[0.0; 4]; 2], vec![[0.0; 16]; 2]);
     match batch.evaluate(None, &f, femxdem::material::Want::StressAndTangent, &mut p, &mut b) {
         Ok(()) => Ok(()),
@@ -1553,3 +1571,4 @@ fn regression_rev_batch_state_pair_beyond_discs() {
     let e = batch.restore(&std::fs::read(bad_fuzz("rev_batch_state_pair_beyond_discs.bin")).unwrap()).unwrap_err();
     assert_input_error(&e, "state.nlist.pairs");
 }
+
