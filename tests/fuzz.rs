@@ -1572,3 +1572,56 @@ fn regression_rev_batch_state_pair_beyond_discs() {
     assert_input_error(&e, "state.nlist.pairs");
 }
 
+
+/// A saved REV point whose cell was stretched 65536 times (F22 = 65536, a flipped byte): a
+/// valid state, restored; a trial F far from it would take ~1e10 DEM steps (the fuzz target
+/// asked for one and hung), while the small increment an FE² step asks for answers at once.
+#[test]
+fn regression_rev_batch_state_stretched_cell() {
+    use femxdem::material::MaterialBatch;
+    let fx = batch_fixture();
+    let bytes = std::fs::read(bad_fuzz("rev_batch_state_stretched_cell.bin")).unwrap();
+    let mut batch = rev_batch(&fx.spec);
+    batch.restore(&bytes).unwrap();
+    assert_eq!(batch.points()[0].f()[(1, 1)], 65536.0);
+    let t = Instant::now();
+    check_batch_state(&bytes, fx).unwrap();
+    assert!(t.elapsed().as_secs_f64() < 30.0);
+}
+
+/// How the files of `examples/bad/fuzz` were made from the fixtures (the shrunk fuzz inputs,
+/// reduced to the one change that matters); `rev_batch_state_stretched_cell.bin` is the hang
+/// input as the fuzzer wrote it.
+#[test]
+#[ignore]
+fn make_regression_files() {
+    let bad = root().join("examples/bad/fuzz");
+    std::fs::create_dir_all(&bad).unwrap();
+    // A wall-box packing whose first disc–wall contact names disc 20 of 20.
+    let mut p = packing_seeds()[1].clone();
+    p["state"]["nlist"]["walls"][0]["i"] = Value::from(20);
+    std::fs::write(bad.join("packing_wall_contact_beyond_discs.json"), serde_json::to_string(&p).unwrap()).unwrap();
+    // A rev checkpoint whose Gear accelerations are missing.
+    let fx = rev_fixture();
+    let mut c = fx.checkpoint.clone();
+    c["state"]["particles"]["s2"] = Value::Array(vec![]);
+    std::fs::write(bad.join("rev_checkpoint_short_column.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    // A rev checkpoint whose cursor outputs every 0 steps.
+    let mut c = fx.checkpoint.clone();
+    c["cursor"]["every"] = Value::from(0);
+    std::fs::write(bad.join("rev_checkpoint_zero_output_every.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    // A rev checkpoint that claims 2^60 rows of path.csv.
+    let mut c = fx.checkpoint.clone();
+    c["rows"] = Value::from(1u64 << 60);
+    std::fs::write(bad.join("rev_checkpoint_huge_rows.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    // An FE² checkpoint that claims 2^60 rows of reaction.csv.
+    let f = fe2_fixture();
+    let mut k = f.checkpoint.clone();
+    k.reaction_rows = 1 << 60;
+    std::fs::write(bad.join("fe2_checkpoint_huge_rows.bin"), bincode::serialize(&k).unwrap()).unwrap();
+    // A saved REV batch whose point 0 has a contact naming disc 20 of 20 (the byte the fuzzer
+    // flipped).
+    let b = batch_fixture();
+    let bytes = apply_text(b.saved.clone(), &[TextOp::Flip(4254901915748351704, 20)]);
+    std::fs::write(bad.join("rev_batch_state_pair_beyond_discs.bin"), bytes).unwrap();
+}
