@@ -16,6 +16,7 @@ pub mod particles;
 pub mod prepare;
 pub mod sim;
 pub mod stiffness;
+pub mod validate;
 pub mod walls;
 pub mod workspace;
 

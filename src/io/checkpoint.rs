@@ -49,7 +49,7 @@ pub fn read(out: &Path, scene: &Scene) -> Result<Option<RevCheckpoint>> {
     if &ck.scene != scene {
         return Err(Error::input(&name, "scene", "", "the checkpoint was written for a different scene"));
     }
-    crate::io::packing::validate_state(&ck.state, &name)?;
+    crate::dem::validate::validate_state(&ck.state, &name)?;
     ck.state.after_load();
     // The cursor is the path's schedule for this scene and state (a corrupted one divided by
     // zero, or would run a path of another length).

@@ -237,7 +237,7 @@ impl Material for RevMaterial {
     fn restore(&mut self, bytes: &[u8]) -> Result<()> {
         let mut s: Saved = bincode::deserialize(bytes)
             .map_err(|e| Error::input("(REV state)", "state", "", &format!("not an REV state: {e}")))?;
-        crate::io::packing::validate_state(&s.state, "(REV state)")?;
+        crate::dem::validate::validate_state(&s.state, "(REV state)")?;
         s.state.after_load();
         self.committed = s.state;
         self.committed_b = s.tangent;
