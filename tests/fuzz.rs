@@ -7,6 +7,7 @@
 //!   scenes, the bad scenes of `examples/bad` and the pinned scenes of `tests/data/pin`;
 //! - `packing`: `packing::from_value` (structured mutations) and `packing::read` (text ones) on
 //!   a periodic and a wall-box packing of 20 discs prepared here;
+//! - `snapshot`: `io::snapshot::from_json` and `from_bytes` on the states of those packings;
 //! - `problem`: `Problem::parse` on the shipped FE² problems, `examples/bad/fe2_*.json` and
 //!   `validation/problems`, then `build_mesh` and `Solver::new` on what parses;
 //! - `gmsh`: `io::gmsh::read` on `examples/meshes/plate_hole.msh` (token and line mutations);
@@ -857,6 +858,46 @@ fn packing() {
 }
 
 // ----------------------------------------------------------------------------------------------
+// Target: REV snapshots (`io::snapshot`, JSON and bincode).
+
+fn snapshot_seeds() -> &'static Vec<Value> {
+    static SEEDS: OnceLock<Vec<Value>> = OnceLock::new();
+    SEEDS.get_or_init(|| packing_seeds().iter().map(|p| p["state"].clone()).collect())
+}
+
+fn check_snapshot(bytes: &[u8]) -> Result<(), TestCaseError> {
+    use femxdem::io::snapshot;
+    // JSON text through `from_json`; the same state, when it parses, as bincode through
+    // `from_bytes`; anything else as bytes.
+    let read = match std::str::from_utf8(bytes) {
+        Ok(text) if text.starts_with('{') => {
+            let r = snapshot::from_json(text);
+            if let Ok(sim) = serde_json::from_str::<femxdem::dem::Simulation>(text) {
+                let bin = bincode::serialize(&sim).unwrap();
+                if let Err(e) = snapshot::from_bytes(&bin) {
+                    reader_error(&e, "(snapshot)")?;
+                }
+            }
+            r
+        }
+        _ => snapshot::from_bytes(bytes),
+    };
+    match read {
+        Ok(sim) => {
+            accept("snapshot");
+            exercise_state(sim, 30)
+        }
+        Err(e) => reader_error(&e, "(snapshot)"),
+    }
+}
+
+#[test]
+fn snapshot() {
+    let seeds = snapshot_seeds();
+    drive("snapshot", 400, case(seeds.len(), json_op(), JSON_CHARS), |c| render_json(seeds, c), "json", check_snapshot);
+}
+
+// ----------------------------------------------------------------------------------------------
 // Target: FE² problems.
 
 fn problem_seeds() -> Vec<(Value, PathBuf)> {
@@ -1624,4 +1665,15 @@ fn make_regression_files() {
     let b = batch_fixture();
     let bytes = apply_text(b.saved.clone(), &[TextOp::Flip(4254901915748351704, 20)]);
     std::fs::write(bad.join("rev_batch_state_pair_beyond_discs.bin"), bytes).unwrap();
+}
+
+/// An REV snapshot with a per-disc column one entry short (it panicked in the Gear predictor
+/// and in `measure`), as JSON and as bincode.
+#[test]
+fn regression_snapshot_short_column() {
+    use femxdem::io::snapshot;
+    let text = std::fs::read_to_string(bad_fuzz("snapshot_short_column.json")).unwrap();
+    assert_input_error(&snapshot::from_json(&text).unwrap_err(), "(snapshot)");
+    let sim: femxdem::dem::Simulation = serde_json::from_str(&text).unwrap();
+    assert_input_error(&snapshot::from_bytes(&bincode::serialize(&sim).unwrap()).unwrap_err(), "must have");
 }

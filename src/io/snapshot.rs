@@ -1,5 +1,5 @@
 //! Complete REV snapshots: JSON (readable, exact float round trip) and a compact binary form
-//! (bincode). Both restore bit for bit; the scratch is rebuilt on load.
+//! (bincode). Both restore bit for bit, checked as packings are; the scratch is rebuilt on load.
 
 use crate::dem::Simulation;
 use crate::error::{Error, Result};
@@ -13,6 +13,7 @@ pub fn to_json(sim: &Simulation) -> Result<String> {
 pub fn from_json(text: &str) -> Result<Simulation> {
     let mut sim: Simulation =
         serde_json::from_str(text).map_err(|e| Error::input("(snapshot)", "state", "", &e.to_string()))?;
+    crate::dem::validate::validate_state(&sim, "(snapshot)")?;
     sim.after_load();
     Ok(sim)
 }
@@ -26,6 +27,7 @@ pub fn to_bytes(sim: &Simulation) -> Result<Vec<u8>> {
 pub fn from_bytes(bytes: &[u8]) -> Result<Simulation> {
     let mut sim: Simulation =
         bincode::deserialize(bytes).map_err(|e| Error::input("(snapshot)", "state", "", &e.to_string()))?;
+    crate::dem::validate::validate_state(&sim, "(snapshot)")?;
     sim.after_load();
     Ok(sim)
 }
