@@ -7,6 +7,7 @@
 //!   scenes, the bad scenes of `examples/bad` and the pinned scenes of `tests/data/pin`;
 //! - `packing`: `packing::from_value` (structured mutations) and `packing::read` (text ones) on
 //!   a periodic and a wall-box packing of 20 discs prepared here;
+//! - `snapshot`: `io::snapshot::from_json` and `from_bytes` on the states of those packings;
 //! - `problem`: `Problem::parse` on the shipped FE² problems, `examples/bad/fe2_*.json` and
 //!   `validation/problems`, then `build_mesh` and `Solver::new` on what parses;
 //! - `gmsh`: `io::gmsh::read` on `examples/meshes/plate_hole.msh` (token and line mutations);
@@ -42,7 +43,9 @@
 //! long run (else it is drawn from the clock, and printed). A case that takes longer than
 //! `FEMXDEM_FUZZ_HANG_SECONDS` (default 60) is a hang: its input is written to
 //! `target/fuzz/<target>-hang.*` and the process aborts. A failing case is shrunk and written to
-//! `target/fuzz/<target>-fail.*`. Crash inputs that were found and fixed are kept in
+//! `target/fuzz/<target>-fail-<k>.*` (with the case's operations in `.case.txt`); a long run goes
+//! on after it and fails at the end. `FEMXDEM_FUZZ_REPLAY=FILE` runs the selected target once on
+//! that input (with `--exact TARGET`). Crash inputs that were found and fixed are kept in
 //! `examples/bad/` and replayed by the regression tests at the end of this file
 //! (`validation/FUZZ.md` has the record).
 
@@ -106,7 +109,10 @@ fn current() -> &'static Mutex<HashMap<String, (Instant, Vec<u8>, &'static str)>
                 if t0.elapsed().as_secs_f64() > hang {
                     let f = report_dir().join(format!("{target}-hang.{ext}"));
                     let _ = std::fs::write(&f, bytes);
-                    eprintln!("fuzz {target}: a case ran for more than {hang} s (a hang); its input is in {}", f.display());
+                    eprintln!(
+                        "fuzz {target}: a case ran for more than {hang} s (a hang); its input is in {}",
+                        f.display()
+                    );
                     std::process::abort();
                 }
             }
@@ -152,11 +158,20 @@ fn drive<S>(
     S: Strategy,
     S::Value: Debug,
 {
+    if let Ok(f) = std::env::var("FEMXDEM_FUZZ_REPLAY") {
+        let bytes = std::fs::read(&f).unwrap();
+        let t = Instant::now();
+        let r = test(&bytes);
+        println!("fuzz {target}: replayed {f} in {:.2} s: {r:?}", t.elapsed().as_secs_f64());
+        return;
+    }
     let seconds = env_f64("FEMXDEM_FUZZ_SECONDS");
     let t0 = Instant::now();
     let mut seed: u64 = match (seconds, env_f64("FEMXDEM_FUZZ_SEED")) {
         (_, Some(s)) => s as u64,
-        (Some(_), None) => std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64,
+        (Some(_), None) => {
+            std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64
+        }
         (None, None) => 0x5eed_f00d,
     };
     if seconds.is_some() {
@@ -383,8 +398,9 @@ enum TextOp {
     Word(u64, u64),
 }
 
-const GARBAGE: &[&str] =
-    &["{", "}", "[", "]", ",", ":", "\"", "\\", "NaN", "-", "e", "0", "\u{0}", "\u{feff}", "null", "//", "/*", " ", "\n"];
+const GARBAGE: &[&str] = &[
+    "{", "}", "[", "]", ",", ":", "\"", "\\", "NaN", "-", "e", "0", "\u{0}", "\u{feff}", "null", "//", "/*", " ", "\n",
+];
 
 fn leaf() -> impl Strategy<Value = Leaf> {
     prop_oneof![
@@ -522,7 +538,17 @@ fn node<'a>(v: &'a Value, path: &[Seg]) -> Option<&'a Value> {
 const RAW_MARK: &str = "\u{1}raw:";
 
 fn leaf_value(l: &Leaf, old: &Value) -> Value {
-    let num = |x: f64| serde_json::Number::from_f64(x).map(Value::Number).unwrap_or_else(|| raw(if x.is_nan() { "NaN" } else if x > 0.0 { "1e999" } else { "-1e999" }));
+    let num = |x: f64| {
+        serde_json::Number::from_f64(x).map(Value::Number).unwrap_or_else(|| {
+            raw(if x.is_nan() {
+                "NaN"
+            } else if x > 0.0 {
+                "1e999"
+            } else {
+                "-1e999"
+            })
+        })
+    };
     match l {
         Leaf::F(x) => num(*x),
         Leaf::Scale(k) => match old.as_f64() {
@@ -779,9 +805,14 @@ fn scene() {
     let seeds = scene_seeds();
     assert!(seeds.len() > 50, "{} seed scenes", seeds.len());
     let dir = work_dir("scene");
-    drive("scene", 2000, case(seeds.len(), json_op(), JSON_CHARS), |c| render_json(&seeds, c), "json", |b| {
-        check_scene(b, &dir)
-    });
+    drive(
+        "scene",
+        2000,
+        case(seeds.len(), json_op(), JSON_CHARS),
+        |c| render_json(&seeds, c),
+        "json",
+        |b| check_scene(b, &dir),
+    );
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -796,7 +827,8 @@ fn packing_seeds() -> &'static Vec<Value> {
             .map(|b| {
                 let mut r = femxdem::io::scene::loose_recipe(20, 7);
                 r.boundary = b;
-                let (sim, _) = femxdem::dem::prepare::prepare(&r, &femxdem::progress::Silent).expect("preparing 20 discs");
+                let (sim, _) =
+                    femxdem::dem::prepare::prepare(&r, &femxdem::progress::Silent).expect("preparing 20 discs");
                 serde_json::to_value(femxdem::io::packing::to_file(&sim, 1.0, "fuzz seed")).unwrap()
             })
             .collect()
@@ -842,9 +874,54 @@ fn check_packing(bytes: &[u8], c_structured: bool, dir: &Path) -> Result<(), Tes
 fn packing() {
     let seeds = packing_seeds();
     let dir = work_dir("packing");
-    drive("packing", 500, case(seeds.len(), json_op(), JSON_CHARS), |c| render_json(seeds, c), "json", |b| {
-        check_packing(b, b.first() == Some(&b'{'), &dir)
-    });
+    drive(
+        "packing",
+        500,
+        case(seeds.len(), json_op(), JSON_CHARS),
+        |c| render_json(seeds, c),
+        "json",
+        |b| check_packing(b, b.first() == Some(&b'{'), &dir),
+    );
+}
+
+// ----------------------------------------------------------------------------------------------
+// Target: REV snapshots (`io::snapshot`, JSON and bincode).
+
+fn snapshot_seeds() -> &'static Vec<Value> {
+    static SEEDS: OnceLock<Vec<Value>> = OnceLock::new();
+    SEEDS.get_or_init(|| packing_seeds().iter().map(|p| p["state"].clone()).collect())
+}
+
+fn check_snapshot(bytes: &[u8]) -> Result<(), TestCaseError> {
+    use femxdem::io::snapshot;
+    // JSON text through `from_json`; the same state, when it parses, as bincode through
+    // `from_bytes`; anything else as bytes.
+    let read = match std::str::from_utf8(bytes) {
+        Ok(text) if text.starts_with('{') => {
+            let r = snapshot::from_json(text);
+            if let Ok(sim) = serde_json::from_str::<femxdem::dem::Simulation>(text) {
+                let bin = bincode::serialize(&sim).unwrap();
+                if let Err(e) = snapshot::from_bytes(&bin) {
+                    reader_error(&e, "(snapshot)")?;
+                }
+            }
+            r
+        }
+        _ => snapshot::from_bytes(bytes),
+    };
+    match read {
+        Ok(sim) => {
+            accept("snapshot");
+            exercise_state(sim, 30)
+        }
+        Err(e) => reader_error(&e, "(snapshot)"),
+    }
+}
+
+#[test]
+fn snapshot() {
+    let seeds = snapshot_seeds();
+    drive("snapshot", 400, case(seeds.len(), json_op(), JSON_CHARS), |c| render_json(seeds, c), "json", check_snapshot);
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -1084,7 +1161,8 @@ fn msh_seeds() -> Vec<String> {
     let plate = std::fs::read_to_string(root().join("examples/meshes/plate_hole.msh")).unwrap();
     // A two-triangle square and a one-Q4 square, both small enough that mutations reach
     // every section.
-    let tri = "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$PhysicalNames\n2\n1 1 \"bottom\"\n2 2 \"sq\"\n$EndPhysicalNames\n\
+    let tri =
+        "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$PhysicalNames\n2\n1 1 \"bottom\"\n2 2 \"sq\"\n$EndPhysicalNames\n\
 $Entities\n0 1 1 0\n1 0 0 0 1 0 0 1 1 0\n1 0 0 0 1 1 0 1 2 0\n$EndEntities\n\
 $Nodes\n2 4 1 4\n1 1 0 2\n1\n2\n0 0 0\n1 0 0\n2 1 0 2\n3\n4\n1 1 0\n0 1 0\n$EndNodes\n\
 $Elements\n2 3 1 3\n1 1 1 1\n1 1 2\n2 1 2 2\n2 1 2 3\n3 1 3 4\n$EndElements\n";
@@ -1180,8 +1258,11 @@ fn check_rev_checkpoint(bytes: &[u8], fx: &RevFixture, dir: &Path) -> Result<(),
     };
     accept("rev_checkpoint");
     // What reads must resume: one more row.
-    let opts =
-        femxdem::app::run::RunOptions { resume: true, checkpoint_seconds: 1e9, max_rows: Some(ck.rows.saturating_add(1)) };
+    let opts = femxdem::app::run::RunOptions {
+        resume: true,
+        checkpoint_seconds: 1e9,
+        max_rows: Some(ck.rows.saturating_add(1)),
+    };
     drop(ck);
     match femxdem::app::run::run_scene(&fx.scene, dir, opts, &femxdem::progress::Silent) {
         Ok(_) | Err(Error::Stopped(_)) => Ok(()),
@@ -1194,9 +1275,14 @@ fn rev_checkpoint() {
     let fx = rev_fixture();
     let seeds = vec![fx.checkpoint.clone()];
     let dir = work_dir("rev_checkpoint");
-    drive("rev_checkpoint", 300, case(1, json_op(), JSON_CHARS), |c| render_json(&seeds, c), "json", |b| {
-        check_rev_checkpoint(b, fx, &dir)
-    });
+    drive(
+        "rev_checkpoint",
+        300,
+        case(1, json_op(), JSON_CHARS),
+        |c| render_json(&seeds, c),
+        "json",
+        |b| check_rev_checkpoint(b, fx, &dir),
+    );
 }
 
 // ----------------------------------------------------------------------------------------------
@@ -1347,7 +1433,8 @@ fn apply_ck(ck: &Fe2Checkpoint, ops: &[CkOp]) -> Fe2Checkpoint {
             CkOp::Rows(r, v) => *(if *r { &mut c.reaction_rows } else { &mut c.gauss_rows }) = *v as usize,
             CkOp::Format(f) => c.format = (*f).into(),
             CkOp::Problem(t) => {
-                c.problem = String::from_utf8_lossy(&apply_text(c.problem.clone().into_bytes(), std::slice::from_ref(t))).into()
+                c.problem =
+                    String::from_utf8_lossy(&apply_text(c.problem.clone().into_bytes(), std::slice::from_ref(t))).into()
             }
             CkOp::Batch(b) => st.batch = b.clone(),
             CkOp::FirstLoss(v, p) => {
@@ -1391,7 +1478,9 @@ fn fe2_checkpoint() {
         500,
         case(1, ck_op(), chars),
         |c| match c {
-            Case::Mutated { ops, text, .. } => apply_text(bincode::serialize(&apply_ck(&fx.checkpoint, ops)).unwrap(), text),
+            Case::Mutated { ops, text, .. } => {
+                apply_text(bincode::serialize(&apply_ck(&fx.checkpoint, ops)).unwrap(), text)
+            }
             Case::Bytes(b) => b.clone(),
             Case::Chars(c) => c.iter().collect::<String>().into_bytes(),
         },
@@ -1444,9 +1533,18 @@ fn check_batch_state(bytes: &[u8], fx: &BatchFixture) -> Result<(), TestCaseErro
         return Ok(());
     }
     accept("rev_batch_state");
-    // What restores answers: det Q, then a small increment from the committed state.
+    // What restores answers: det Q, then a small increment from each committed F (as an FE²
+    // Newton step asks; a trial F far from a corrupted committed one would need as many DEM
+    // steps as that distance takes at the inertial number, up to the 1e12 that `drive` allows).
     let _ = batch.det_q();
-    let f = [[1.001, 0.0, 0.0, 0.999], [1.0, 0.0005, 0.0, 1.0]];
+    let f: Vec<[f64; 4]> = batch
+        .points()
+        .iter()
+        .map(|m| {
+            let c = m.f();
+            [c[(0, 0)] + 0.001, c[(0, 1)], c[(1, 0)] + 0.0005, c[(1, 1)] - 0.001]
+        })
+        .collect();
     let (mut p, mut b) = (vec![[0.0; 4]; 2], vec![[0.0; 16]; 2]);
     match batch.evaluate(None, &f, femxdem::material::Want::StressAndTangent, &mut p, &mut b) {
         Ok(()) => Ok(()),
@@ -1552,4 +1650,68 @@ fn regression_rev_batch_state_pair_beyond_discs() {
     let mut batch = rev_batch(&fx.spec);
     let e = batch.restore(&std::fs::read(bad_fuzz("rev_batch_state_pair_beyond_discs.bin")).unwrap()).unwrap_err();
     assert_input_error(&e, "state.nlist.pairs");
+}
+
+/// A saved REV point whose cell was stretched 65536 times (F22 = 65536, a flipped byte): a
+/// valid state, restored; a trial F far from it would take ~1e10 DEM steps (the fuzz target
+/// asked for one and hung), while the small increment an FE² step asks for answers at once.
+#[test]
+fn regression_rev_batch_state_stretched_cell() {
+    use femxdem::material::MaterialBatch;
+    let fx = batch_fixture();
+    let bytes = std::fs::read(bad_fuzz("rev_batch_state_stretched_cell.bin")).unwrap();
+    let mut batch = rev_batch(&fx.spec);
+    batch.restore(&bytes).unwrap();
+    assert_eq!(batch.points()[0].f()[(1, 1)], 65536.0);
+    let t = Instant::now();
+    check_batch_state(&bytes, fx).unwrap();
+    assert!(t.elapsed().as_secs_f64() < 30.0);
+}
+
+/// How the files of `examples/bad/fuzz` were made from the fixtures (the shrunk fuzz inputs,
+/// reduced to the one change that matters); `rev_batch_state_stretched_cell.bin` is the hang
+/// input as the fuzzer wrote it.
+#[test]
+#[ignore]
+fn make_regression_files() {
+    let bad = root().join("examples/bad/fuzz");
+    std::fs::create_dir_all(&bad).unwrap();
+    // A wall-box packing whose first disc–wall contact names disc 20 of 20.
+    let mut p = packing_seeds()[1].clone();
+    p["state"]["nlist"]["walls"][0]["i"] = Value::from(20);
+    std::fs::write(bad.join("packing_wall_contact_beyond_discs.json"), serde_json::to_string(&p).unwrap()).unwrap();
+    // A rev checkpoint whose Gear accelerations are missing.
+    let fx = rev_fixture();
+    let mut c = fx.checkpoint.clone();
+    c["state"]["particles"]["s2"] = Value::Array(vec![]);
+    std::fs::write(bad.join("rev_checkpoint_short_column.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    // A rev checkpoint whose cursor outputs every 0 steps.
+    let mut c = fx.checkpoint.clone();
+    c["cursor"]["every"] = Value::from(0);
+    std::fs::write(bad.join("rev_checkpoint_zero_output_every.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    // A rev checkpoint that claims 2^60 rows of path.csv.
+    let mut c = fx.checkpoint.clone();
+    c["rows"] = Value::from(1u64 << 60);
+    std::fs::write(bad.join("rev_checkpoint_huge_rows.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    // An FE² checkpoint that claims 2^60 rows of reaction.csv.
+    let f = fe2_fixture();
+    let mut k = f.checkpoint.clone();
+    k.reaction_rows = 1 << 60;
+    std::fs::write(bad.join("fe2_checkpoint_huge_rows.bin"), bincode::serialize(&k).unwrap()).unwrap();
+    // A saved REV batch whose point 0 has a contact naming disc 20 of 20 (the byte the fuzzer
+    // flipped).
+    let b = batch_fixture();
+    let bytes = apply_text(b.saved.clone(), &[TextOp::Flip(4254901915748351704, 20)]);
+    std::fs::write(bad.join("rev_batch_state_pair_beyond_discs.bin"), bytes).unwrap();
+}
+
+/// An REV snapshot with a per-disc column one entry short (it panicked in the Gear predictor
+/// and in `measure`), as JSON and as bincode.
+#[test]
+fn regression_snapshot_short_column() {
+    use femxdem::io::snapshot;
+    let text = std::fs::read_to_string(bad_fuzz("snapshot_short_column.json")).unwrap();
+    assert_input_error(&snapshot::from_json(&text).unwrap_err(), "(snapshot)");
+    let sim: femxdem::dem::Simulation = serde_json::from_str(&text).unwrap();
+    assert_input_error(&snapshot::from_bytes(&bincode::serialize(&sim).unwrap()).unwrap_err(), "must have");
 }

@@ -1,8 +1,7 @@
-//! Checks of a state read from a file (a packing, a checkpoint, a saved REV batch), before
-//! anything indexes it: lengths, finiteness, ranges, and every pair's and wall contact's
-//! indices.
+//! Checks of a deserialised REV state (a packing, a `femxdem rev` checkpoint, an REV saved in
+//! an FE² checkpoint) before anything indexes it.
 
-use super::Simulation;
+use crate::dem::Simulation;
 use crate::error::{Error, Result};
 use crate::math::flat;
 

@@ -1,6 +1,7 @@
 //! Packing files: a complete REV state (`state`, reloadable bit for bit) plus a lab-frame
 //! view (`lab`) and a summary, for external readers such as the YADE scripts.
 
+use crate::dem::validate::validate_state;
 use crate::dem::{measure, Simulation};
 use crate::error::{Error, Result};
 use crate::math::{flat, Vec2};
@@ -175,5 +176,3 @@ fn checked(file: PackingFile, name: &str) -> Result<(Simulation, Summary)> {
     sim.invalidate_neighbours();
     Ok((sim, file.summary))
 }
-
-pub use crate::dem::validate::validate_state;
