@@ -1094,7 +1094,7 @@ def write_report(path, mode, cfg, rev, ons, fe2, figs, runs, wall, load):
     for r in fe2["runs"]:
         if r["converged"]:
             by.setdefault(protocol_label(r["protocol"]), []).append(r)
-    w("| protocol | converged tangents | max |ΔR| / |R_ref| between them |\n|---|---|---|")
+    w("| protocol | converged tangents | max \\|ΔR\\| / \\|R_ref\\| between them |\n|---|---|---|")
     for p, rs in by.items():
         if len(rs) > 1:
             ry = [r["ry"] for r in rs]
