@@ -1677,3 +1677,10 @@ fn regression_snapshot_short_column() {
     let sim: femxdem::dem::Simulation = serde_json::from_str(&text).unwrap();
     assert_input_error(&snapshot::from_bytes(&bincode::serialize(&sim).unwrap()).unwrap_err(), "must have");
 }
+
+/// A Gmsh file whose `$MeshFormat` data size does not fit an integer (`mshio` panicked on it).
+#[test]
+fn regression_gmsh_huge_data_size() {
+    let e = femxdem::io::gmsh::read(&bad_fuzz("gmsh_huge_data_size.msh")).unwrap_err();
+    assert_input_error(&e, "$MeshFormat");
+}

@@ -27,6 +27,22 @@ fn physical_names(text: &[u8]) -> HashMap<(i32, i32), String> {
     out
 }
 
+/// The `$MeshFormat` line, checked before `mshio` parses it (`mshio` 0.4.2 panics on a data
+/// size that does not fit its integer): `4.1`, file type 0 or 1, data size 4 or 8.
+fn check_format_line(bytes: &[u8]) -> std::result::Result<(), String> {
+    const TAG: &[u8] = b"$MeshFormat";
+    let Some(at) = bytes.windows(TAG.len()).position(|w| w == TAG) else { return Ok(()) };
+    let rest = &bytes[at + TAG.len()..];
+    let rest = String::from_utf8_lossy(&rest[..rest.len().min(200)]);
+    let line = rest.trim_start_matches(['\r', '\n', ' ']).lines().next().unwrap_or("");
+    let toks: Vec<&str> = line.split_whitespace().collect();
+    if toks.len() < 3 || !matches!(toks[1], "0" | "1") || !matches!(toks[2], "4" | "8") {
+        let shown: String = line.chars().take(40).collect();
+        return Err(format!("its $MeshFormat line `{shown}` is not `4.1 0|1 8`"));
+    }
+    Ok(())
+}
+
 fn kind_of(t: ElementType) -> Option<ElementKind> {
     match t {
         ElementType::Tri3 => Some(ElementKind::T3),
@@ -55,6 +71,7 @@ pub fn read(path: &Path) -> Result<Mesh> {
     let file = path.display().to_string();
     let bad = |field: &str, value: String, reason: &str| Error::input(&file, field, value, reason);
     let bytes = std::fs::read(path).map_err(|e| bad("file", String::new(), &format!("cannot be read: {e}")))?;
+    check_format_line(&bytes).map_err(|r| bad("file", String::new(), &format!("not a valid MSH 4.1 file: {r}")))?;
     let names = physical_names(&bytes);
     let msh = mshio::parse_msh_bytes(bytes.as_slice())
         .map_err(|e| bad("file", String::new(), &format!("not a valid MSH 4.1 file: {e}")))?;
