@@ -27,10 +27,10 @@ REV particle-steps/s = evaluations x DEM steps per evaluation x discs / that wal
 steps per evaluation, ns = max(1e5 max|strain|, 2), are counted per Gauss point).
 
 Full mode: K = 3 load steps timed at 32 and 128 Gauss points (2 x 4 and 4 x 8 Q8) for every code and
-variant; for the stress-strain comparison femxdem runs the whole 100 steps at 32 points and YADE's
-step_loop variant 30 steps at 32 points (past its peak; cut to the time budget if need be; the timed
-runs are separate and run size by size, femxdem then YADE, so that the runs compared are close in time), femxdem
-also the full 512-point, 100-step problem, and that problem's first K steps with Newton's residual
+variant, size by size and one code after the other (so that the runs compared are close in time);
+for the stress-strain comparison femxdem runs the whole 100 steps at 32 points and YADE's step_loop
+variant 30 steps at 32 points (past its peak; cut to the time budget if need be); femxdem also runs
+the full 512-point, 100-step problem, and that problem's first K steps with Newton's residual
 tolerance 1e-4 (its 512- and 32-point curves differ; this shows how much is Newton's stop). Writes
 validation/FE2_VS_YADE.md and validation/figures/fe2_vs_yade.png. --quick: 32 points, 2 steps,
 report and figure into validation/out/fe2_vs_yade/quick/.
@@ -828,7 +828,14 @@ def write_report(path, quick, k, timing_rows, ratios, whole_rows, notes, same, c
            "same wall time as the column *s per load step*. *Cores used / busy*: the run's CPU seconds (all its processes) "
            "over its wall seconds, for the whole process (setup included), and the cores busy on the whole machine "
            "meanwhile (/proc/stat); busy − used is what other work on the machine took from the 2 cores. Before each "
-           "run the script waits up to %.0f s (%.0f s in all; %.0f s were spent) for the machine to be quiet." % (QUIET_WAIT, QUIET_TOTAL, WAITED)]
+           "run the script waits up to %.0f s (about %.0f s in all; %.0f s were spent) for the machine to be quiet."
+           % (QUIET_WAIT, QUIET_TOTAL, WAITED)]
+    # Other work on the machine during the timed runs: the cores busy minus the cores the run itself used.
+    others = [t["cores"][1] - t["cores"][0] for _, _, t, _ in timing_rows if t and t["cores"][0] == t["cores"][0]]
+    if others and max(others) > 0.3:
+        md += ["", "**The machine was shared during this run**: other work took %.2f–%.2f of the 2 cores during the "
+               "timed runs, so the absolute times are longer and the rates lower than on an idle machine, and the "
+               "ratios carry that noise (both codes were slowed, not necessarily alike)." % (min(others), max(others))]
     if same:
         md += ["", "The two YADE variants give the same results: largest relative difference of the top force "
                + "; ".join("%.3g at %d points (steps 0–%d)" % (d, ng, n) for ng, n, d in same) + "."]
