@@ -116,6 +116,8 @@ struct Outputs {
     newton_iterations: Vec<usize>,
     cutbacks: Vec<usize>,
     first_loss: Option<FirstLoss>,
+    /// The load step of the last checkpoint written (for the failure message).
+    checkpointed: usize,
 }
 
 /// Checks that `out` can be written before any work is done.
@@ -286,6 +288,7 @@ impl Outputs {
             newton_iterations: Vec::new(),
             cutbacks: Vec::new(),
             first_loss: None,
+            checkpointed: 0,
         })
     }
 
@@ -300,6 +303,7 @@ impl Outputs {
             newton_iterations: ck.newton_iterations.clone(),
             cutbacks: ck.cutbacks.clone(),
             first_loss: ck.first_loss.clone(),
+            checkpointed: ck.state.step,
         })
     }
 
@@ -334,7 +338,7 @@ impl Outputs {
         Ok(())
     }
 
-    fn checkpoint(&self, out: &Path, key: &str, s: &Solver, batch: &dyn MaterialBatch) -> Result<()> {
+    fn checkpoint(&mut self, out: &Path, key: &str, s: &Solver, batch: &dyn MaterialBatch) -> Result<()> {
         let ck = Checkpoint {
             format: FORMAT.into(),
             problem: key.into(),
@@ -346,7 +350,9 @@ impl Outputs {
             first_loss: self.first_loss.clone(),
         };
         let bytes = bincode::serialize(&ck).map_err(|e| Error::Runtime(format!("serialising the checkpoint: {e}")))?;
-        crate::io::atomic::write(&out.join(CHECKPOINT), &bytes)
+        crate::io::atomic::write(&out.join(CHECKPOINT), &bytes)?;
+        self.checkpointed = s.step();
+        Ok(())
     }
 }
 
@@ -484,15 +490,18 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         Ok(())
     });
     if let Err(e) = ran {
+        let note = format!(
+            "the last good checkpoint, after load step {}, is kept in {}; `femxdem fe2 PROBLEM --out {} --resume` \
+             with the same problem retries from it (a changed problem starts afresh)",
+            outputs.checkpointed,
+            out.join(CHECKPOINT).display(),
+            out.display()
+        );
         return Err(match e {
-            Error::Stopped(_) | Error::Input { .. } | Error::Io { .. } => e,
-            e => e.context_after(&format!(
-                "the last good checkpoint, after load step {}, is kept in {}; `femxdem fe2 PROBLEM --out {} --resume` \
-                 with the same problem retries from it (a changed problem starts afresh)",
-                solver.step(),
-                out.join(CHECKPOINT).display(),
-                out.display()
-            )),
+            Error::Stopped(_) | Error::Input { .. } => e,
+            // A full disk or a lost folder mid-run: what failed, then how to go on.
+            Error::Io { .. } => Error::Runtime(format!("{e}; {note}")),
+            e => e.context_after(&note),
         });
     }
     let evaluations = batch.evaluations() - evals0;

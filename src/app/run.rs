@@ -352,7 +352,15 @@ pub fn run_scene_from(
         Some(ck) => Run::resumed(ck, out)?,
         None => Run::start(scene, given, out, &spec, progress)?,
     };
-    let (steps, secs) = run.advance(scene, &spec, out, opts, progress)?;
+    let (steps, secs) = run.advance(scene, &spec, out, opts, progress).map_err(|e| match e {
+        // A full disk or a lost folder mid-run: what was flushed and checkpointed is kept.
+        Error::Io { .. } => Error::Runtime(format!(
+            "{e}; the rows written so far and the last checkpoint, if one was written, are kept in {}: \
+             once the cause is fixed, the same command with --resume continues from it",
+            out.display()
+        )),
+        e => e,
+    })?;
     let warnings = unreached_targets(&spec, &run.sim.stress, scene.preparation.sigma0);
     for w in &warnings {
         progress.warn(w);

@@ -11,11 +11,20 @@ fn tmp_of(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
-/// Writes `bytes` to `path` atomically: temporary file, flush and sync, rename.
+/// Writes `bytes` to `path` atomically: temporary file, flush and sync, rename. A failed
+/// write (a full disk) leaves `path` as it was and removes the temporary file.
 pub fn write(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = tmp_of(path);
     let mut f = std::fs::File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    f.write_all(bytes).and_then(|_| f.sync_all()).map_err(|e| Error::io(&tmp, e))?;
+    let written = match crate::io::fault::at_write(path) {
+        None => f.write_all(bytes),
+        Some(fault) => Err(crate::io::fault::inject(fault, bytes, |b| f.write_all(b).and_then(|_| f.sync_all()))),
+    };
+    if let Err(e) = written.and_then(|_| f.sync_all()) {
+        drop(f);
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(&tmp, e));
+    }
     drop(f);
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
 }

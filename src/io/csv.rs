@@ -89,15 +89,27 @@ impl Table {
 
     /// One line, flushed.
     pub fn line(&mut self, s: &str) -> Result<()> {
+        if let Some(fault) = crate::io::fault::at_write(&self.path) {
+            return Err(self.injected(fault, format!("{s}\n").as_bytes()));
+        }
         writeln!(self.out, "{s}").and_then(|_| self.out.flush()).map_err(|e| Error::io(&self.part, e))
     }
 
     /// Several lines, flushed once.
     pub fn lines(&mut self, rows: &[String]) -> Result<()> {
+        if let Some(fault) = crate::io::fault::at_write(&self.path) {
+            return Err(self.injected(fault, rows.iter().map(|r| format!("{r}\n")).collect::<String>().as_bytes()));
+        }
         for s in rows {
             writeln!(self.out, "{s}").map_err(|e| Error::io(&self.part, e))?;
         }
         self.out.flush().map_err(|e| Error::io(&self.part, e))
+    }
+
+    /// An injected fault (`FEMXDEM_FAULT`, tests only) in the write of `bytes`.
+    fn injected(&mut self, fault: crate::io::fault::Fault, bytes: &[u8]) -> Error {
+        let out = &mut self.out;
+        Error::io(&self.part, crate::io::fault::inject(fault, bytes, |b| out.write_all(b).and_then(|_| out.flush())))
     }
 
     /// The table is complete: it takes its name.

@@ -1,0 +1,201 @@
+//! Faults mid-run (issue 13 §4): a run killed during a write — of its checkpoint, of a table's
+//! rows, of a sample's final file — resumes to the files of an uninterrupted run, bit for bit;
+//! a full disk stops it with exit 1, a message naming the file and how to resume, and the last
+//! good checkpoint kept. The faults are injected at an exact write with `FEMXDEM_FAULT`
+//! (`src/io/fault.rs`): half the bytes reach the disk, then the process aborts (`kill`) or the
+//! write fails with "No space left on device" (`enospc`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_femxdem"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("femxdem-faults-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn run(args: &[&str], out: &Path, fault: Option<&str>) -> Output {
+    let mut c = bin();
+    c.args(args).arg("--out").arg(out);
+    match fault {
+        Some(f) => c.env("FEMXDEM_FAULT", f),
+        None => c.env_remove("FEMXDEM_FAULT"),
+    };
+    c.output().unwrap()
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// The files that must not depend on an interruption, wall-time columns dropped.
+fn fe2_results(out: &Path) -> (String, String) {
+    let r = read(&out.join("reaction.csv"));
+    let r: Vec<String> = r.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect();
+    (r.join("\n"), read(&out.join("gauss.csv")))
+}
+
+/// Runs with `fault`, checks how it failed, resumes and compares with `want`.
+fn fault_then_resume<T: PartialEq + std::fmt::Debug>(
+    args: &[&str],
+    dir: &Path,
+    fault: &str,
+    checkpoint: &str,
+    results: impl Fn(&Path) -> T,
+    want: &T,
+) {
+    let out = dir.join(fault.replace(':', "_"));
+    let o = run(args, &out, Some(fault));
+    let err = stderr(&o);
+    assert!(!err.contains("panicked"), "{fault}: {err}");
+    if fault.starts_with("kill") {
+        assert_eq!(o.status.code(), None, "{fault}: the process must have aborted: {err}");
+    } else {
+        assert_eq!(o.status.code(), Some(1), "{fault}: {err}");
+        assert!(err.contains("No space left on device"), "{fault}: {err}");
+        assert!(err.contains("--resume"), "{fault}: the message must say how to resume: {err}");
+        assert!(out.join(checkpoint).is_file(), "{fault}: the last good checkpoint must be kept: {err}");
+        let tmp = out.join(format!("{checkpoint}.tmp"));
+        assert!(!tmp.exists(), "{fault}: a failed write leaves no temporary file");
+    }
+    let mut resume: Vec<&str> = args.to_vec();
+    resume.push("--resume");
+    let o = run(&resume, &out, None);
+    assert!(o.status.success(), "{fault}: resume: {}", stderr(&o));
+    assert_eq!(&results(&out), want, "{fault}: the resumed run differs from the uninterrupted one");
+}
+
+/// FE² (a neo-Hookean problem of 10 steps): killed or out of space in the first, a middle and
+/// the last checkpoint write, in the rows of either table and in a VTU field.
+#[test]
+fn fe2_faults_in_any_write_resume_to_the_same_files() {
+    let dir = tmp("fe2");
+    let problem = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fe_neohookean.json");
+    let p = problem.to_str().unwrap();
+    let args = ["fe2", p];
+    let full = dir.join("full");
+    let o = run(&args, &full, None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = fe2_results(&full);
+    let n = read(&full.join("reaction.csv")).lines().filter(|l| l.starts_with("10,")).count();
+    assert!(n > 0, "the example has 10 steps");
+    for fault in [
+        "kill:checkpoint.bin:1",
+        "kill:checkpoint.bin:4",
+        "kill:checkpoint.bin:11",
+        "kill:reaction.csv:6",
+        "kill:gauss.csv:3",
+        "kill:step_0005.vtu",
+        "enospc:checkpoint.bin:4",
+        "enospc:reaction.csv:6",
+        "enospc:gauss.csv:9",
+        "enospc:step_0010.vtu",
+    ] {
+        fault_then_resume(&args, &dir, fault, "checkpoint.bin", fe2_results, &want);
+    }
+}
+
+/// FE² with REV material points: the checkpoint carries every REV's state; killed during its
+/// write, the run resumes to the same files.
+#[test]
+fn fe2_rev_points_killed_in_a_checkpoint_write_resume_to_the_same_files() {
+    let dir = tmp("fe2rev");
+    let v = serde_json::json!({
+        "mesh": { "rectangle": { "size": [1.0, 1.0], "cells": [2, 1], "element": "q4" } },
+        "material": { "rev": {
+            "sample": { "n": 100, "seed": 3 },
+            "tangent": { "kind": "contact_stiffness" },
+            "equilibrium": { "unbalanced": 1e-3, "stress": 1e-3, "check_every": 100, "max_steps": 200000 }
+        } },
+        "dirichlet": [ { "on": "bottom", "ux": 0.0, "uy": 0.0 }, { "on": "top", "ux": 0.0, "uy": -0.004 } ],
+        "pressure": [ { "on": "left", "value": 1.0, "follower": true }, { "on": "right", "value": 1.0, "follower": true } ],
+        "steps": 3,
+        "newton": { "max_iterations": 20, "residual_rtol": 1e-2, "residual_atol": 1e-9, "increment_rtol": 1e-3, "modified": true },
+        "output_every": 0
+    });
+    let problem = dir.join("rev.json");
+    std::fs::write(&problem, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let p = problem.to_str().unwrap();
+    let args = ["fe2", p];
+    let full = dir.join("full");
+    let o = run(&args, &full, None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = fe2_results(&full);
+    for fault in ["kill:checkpoint.bin:3", "enospc:checkpoint.bin:2"] {
+        fault_then_resume(&args, &dir, fault, "checkpoint.bin", fe2_results, &want);
+    }
+}
+
+/// A 100-disc isochoric biaxial scene, a checkpoint after every row.
+fn scene(dir: &Path) -> PathBuf {
+    let mut v: serde_json::Value =
+        serde_json::from_str(include_str!("../examples/biaxial_isochoric_400.json")).unwrap();
+    v["sample"]["n"] = 100.into();
+    v["loading"]["alpha_end"] = 0.05.into();
+    v["loading"]["output_every"] = 0.005.into();
+    let f = dir.join("scene.json");
+    std::fs::write(&f, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    f
+}
+
+/// `femxdem rev`: killed in a checkpoint write or a row, out of space in either; resumed, the
+/// same `path.csv` and `final.json`.
+#[test]
+fn rev_faults_resume_to_the_same_path() {
+    let dir = tmp("rev");
+    let sc = scene(&dir);
+    let s = sc.to_str().unwrap();
+    let args = ["rev", s, "--checkpoint-seconds", "0"];
+    let full = dir.join("full");
+    let o = run(&args, &full, None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // final.json is the final state, every disc.
+    let results = |d: &Path| (read(&d.join("path.csv")), read(&d.join("final.json")));
+    let want = results(&full);
+    for fault in ["kill:checkpoint.json:4", "kill:path.csv:7", "enospc:checkpoint.json:4", "enospc:path.csv:7"] {
+        fault_then_resume(&args, &dir, fault, "checkpoint.json", results, &want);
+    }
+}
+
+/// `femxdem ensemble` (2 samples of 100 discs): killed while a sample's `final.json` or its
+/// rows are written, or out of space there; resumed, the same tables.
+#[test]
+fn ensemble_faults_resume_to_the_same_tables() {
+    let dir = tmp("ensemble");
+    let sc = scene(&dir);
+    let s = sc.to_str().unwrap();
+    let args = ["ensemble", s, "--sizes", "100", "--samples", "2"];
+    let full = dir.join("full");
+    let o = run(&args, &full, None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let results = |d: &Path| {
+        ["ensemble.csv", "N100/s0/path.csv", "N100/s1/path.csv"].map(|f| read(&d.join(f)))
+    };
+    let want = results(&full);
+    for fault in ["kill:final.json:1", "kill:path.csv:9", "kill:ensemble.csv", "enospc:path.csv:12"] {
+        let out = dir.join(fault.replace(':', "_"));
+        let o = run(&args, &out, Some(fault));
+        let err = stderr(&o);
+        assert!(!err.contains("panicked"), "{fault}: {err}");
+        if fault.starts_with("kill") {
+            assert_eq!(o.status.code(), None, "{fault}: {err}");
+        } else {
+            assert_eq!(o.status.code(), Some(1), "{fault}: {err}");
+            assert!(err.contains("No space left on device"), "{fault}: {err}");
+        }
+        let mut resume: Vec<&str> = args.to_vec();
+        resume.push("--resume");
+        let o = run(&resume, &out, None);
+        assert!(o.status.success(), "{fault}: resume: {}", stderr(&o));
+        assert_eq!(results(&out), want, "{fault}: the resumed ensemble differs");
+    }
+}
