@@ -97,8 +97,11 @@ fn report_dir() -> PathBuf {
 // The driver: proptest runners, a deadline, a watchdog for hangs.
 
 /// The input of the case running now, per target, for the watchdog.
-fn current() -> &'static Mutex<HashMap<String, (Instant, Vec<u8>, &'static str)>> {
-    static CUR: OnceLock<Mutex<HashMap<String, (Instant, Vec<u8>, &'static str)>>> = OnceLock::new();
+/// The case each target is running: its start, its input and the input's file extension.
+type Running = Mutex<HashMap<String, (Instant, Vec<u8>, &'static str)>>;
+
+fn current() -> &'static Running {
+    static CUR: OnceLock<Running> = OnceLock::new();
     CUR.get_or_init(|| {
         let hang = std::env::var("FEMXDEM_FUZZ_HANG_SECONDS").ok().and_then(|s| s.parse().ok()).unwrap_or(60.0);
         std::thread::spawn(move || loop {
