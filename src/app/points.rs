@@ -308,11 +308,13 @@ pub fn problem(doc: &Doc) -> Result<Problem> {
 }
 
 /// The reference positions of a problem's Gauss points, in `femxdem fe2`'s order (the order of
-/// its batch and of `gauss.csv`).
+/// its batch and of `gauss.csv`). The problem is checked as `femxdem fe2` checks it before any
+/// work (mesh, supports and loads: an unknown tag or conflicting Dirichlet values are refused).
 pub fn gauss_points(doc: &Doc) -> Result<Vec<[f64; 2]>> {
     let p = problem(doc)?;
     let mesh = p.build_mesh().map_err(|e| p.relabel(e))?;
-    Ok(crate::fem::Space::new(&mesh, p.quadrature_degree)?.points().to_vec())
+    let solver = crate::fem::Solver::new(mesh, p.loads(), p.quadrature_degree).map_err(|e| p.relabel(e))?;
+    Ok(solver.gauss_points().to_vec())
 }
 
 /// A `femxdem rev` scene from a document.
