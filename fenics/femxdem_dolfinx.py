@@ -28,8 +28,11 @@ matched to femxdem Gauss points by coordinates (:func:`match_points`), so each R
 seed of the native run's point.
 """
 
+import hashlib
+import io
 import json
 import os
+import signal
 import sys
 import time
 
@@ -481,6 +484,13 @@ class Fe2Solver:
         self.b.scale(-1.0)
         self.timers["assemble"] += time.perf_counter() - t0
 
+    def global_dofs(self):
+        """Global indices of this rank's dofs (owned and ghost, in local order)."""
+        im = self.V.dofmap.index_map
+        bs = self.V.dofmap.index_map_bs
+        nodes = im.local_to_global(np.arange(im.size_local + im.num_ghosts, dtype=np.int32))
+        return (nodes[:, None] * bs + np.arange(bs)).ravel()
+
     # -- outputs -------------------------------------------------------------------------------
 
     def gauss_rows(self, step):
@@ -552,6 +562,128 @@ def neo_hookean_ufl(mu, lmbda):
     return stress
 
 
+# -- checkpoints --------------------------------------------------------------------------------
+
+CHECKPOINT_FORMAT = "femxdem-dolfinx-checkpoint-1"
+
+
+def problem_key(p, material, ranks):
+    """What a checkpoint must have been written by: the problem, the material side, the ranks."""
+    text = json.dumps({"problem": p, "material": material, "ranks": ranks}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _fault(path):
+    """``FEMXDEM_FAULT=kill:FILE[:N]`` (the tests' fault injection, as in femxdem's own writes):
+    whether this write of ``path`` is the N-th to that file name, at which the process dies."""
+    spec = os.environ.get("FEMXDEM_FAULT", "").split(":")
+    if len(spec) < 2 or spec[0] != "kill" or spec[1] != os.path.basename(path):
+        return False
+    _fault.count = getattr(_fault, "count", 0) + 1
+    return _fault.count == (int(spec[2]) if len(spec) > 2 else 1)
+
+
+def atomic_write(path, data):
+    """Writes bytes to ``path`` through a synced temporary file and a rename: a kill leaves the
+    old file or the new one, never a part."""
+    tmp = path + ".tmp"
+    with open(tmp, "wb") as fh:
+        if _fault(path):
+            fh.write(data[: len(data) // 2])
+            fh.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+        fh.write(data)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def open_table(path, keep, comm):
+    """Rank 0's handle on a result table: a new file, or (resuming) the old one cut to the
+    ``keep`` bytes the checkpoint counted, so that rows written after it are dropped."""
+    if comm.rank != 0:
+        return None
+    if keep is None:
+        return open(path, "w")
+    fh = open(path, "r+")
+    if os.path.getsize(path) < keep:
+        raise femxdem.RunError(f"{path}: shorter ({os.path.getsize(path)} bytes) than its checkpoint says ({keep})")
+    fh.truncate(keep)
+    fh.seek(keep)
+    return fh
+
+
+class Checkpoint:
+    """``OUT/checkpoint/``: after load step k, each rank writes ``step<k>.rank<r>.batch`` (its
+    batch's committed states, ``RevBatch.save``) and ``step<k>.rank<r>.npz`` (u, λ, the step
+    and its size, the rank's Gauss points and dofs), then rank 0 writes ``checkpoint.json``
+    (the step, the problem's key, the table lengths) and only then are step k−1's files
+    removed: a kill at any instant leaves a complete checkpoint."""
+
+    def __init__(self, out, key, comm):
+        self.dir, self.key, self.comm = os.path.join(out, "checkpoint"), key, comm
+        self.index = os.path.join(self.dir, "checkpoint.json")
+
+    def _files(self, k):
+        r = self.comm.rank
+        return (os.path.join(self.dir, f"step{k}.rank{r}.batch"), os.path.join(self.dir, f"step{k}.rank{r}.npz"))
+
+    def write(self, s, k, reaction_bytes, gauss_bytes):
+        if self.comm.rank == 0:
+            os.makedirs(self.dir, exist_ok=True)
+        self.comm.barrier()
+        fb, fs = self._files(k)
+        if s.batch is not None:
+            s.batch.save(fb)
+        buf = io.BytesIO()
+        np.savez(buf, u=s.u_conv, lam=s.lam, step=s.step, steps=s.steps, dlambda=s.dlambda,
+                 gauss_index=s.gauss_index, dofs=s.global_dofs())
+        atomic_write(fs, buf.getvalue())
+        self.comm.barrier()
+        if self.comm.rank == 0:
+            doc = dict(format=CHECKPOINT_FORMAT, key=self.key, step=k, ranks=self.comm.size,
+                       reaction_bytes=reaction_bytes, gauss_bytes=gauss_bytes)
+            atomic_write(self.index, (json.dumps(doc, indent=1) + "\n").encode())
+        self.comm.barrier()
+        for old in os.listdir(self.dir):
+            if old.startswith("step") and f".rank{self.comm.rank}." in old and not old.startswith(f"step{k}."):
+                os.remove(os.path.join(self.dir, old))
+
+    def restore(self, s):
+        """Restores the solver and its batch; returns the checkpoint's index (None: none)."""
+        doc = None
+        if self.comm.rank == 0 and os.path.isfile(self.index):
+            with open(self.index) as fh:
+                doc = json.load(fh)
+        doc = self.comm.bcast(doc, root=0)
+        if doc is None:
+            return None
+        if doc.get("format") != CHECKPOINT_FORMAT or doc.get("key") != self.key:
+            raise femxdem.InputError(f"{self.index}: written by another problem, material or number of ranks; "
+                                     "run without resume (or into another folder) to start afresh")
+        k = doc["step"]
+        fb, fs = self._files(k)
+        with np.load(fs) as z:
+            if not (np.array_equal(z["gauss_index"], s.gauss_index) and np.array_equal(z["dofs"], s.global_dofs())):
+                raise femxdem.InputError(f"{fs}: this rank's Gauss points or dofs differ from the checkpoint's "
+                                         "(another partition); run without resume to start afresh")
+            s.u_conv[:] = z["u"]
+            s.u.x.array[:] = s.u_conv
+            s.lam, s.step, s.steps, s.dlambda = float(z["lam"]), int(z["step"]), int(z["steps"]), float(z["dlambda"])
+        if s.batch is not None:
+            s.batch.load(fb)
+        return doc
+
+    def remove(self):
+        """The run is complete: its checkpoint goes."""
+        self.comm.barrier()
+        if self.comm.rank == 0 and os.path.isdir(self.dir):
+            for f in os.listdir(self.dir):
+                os.remove(os.path.join(self.dir, f))
+            os.rmdir(self.dir)
+        self.comm.barrier()
+
+
 def load_problem(problem):
     """A problem file (path) or dict → (dict, document for femxdem)."""
     if isinstance(problem, dict):
@@ -560,12 +692,15 @@ def load_problem(problem):
         return json.load(fh), os.fspath(problem)
 
 
-def solve_problem(problem, out, material="femxdem", comm=MPI.COMM_WORLD, cache=None):
+def solve_problem(problem, out, material="femxdem", comm=MPI.COMM_WORLD, cache=None, resume=False):
     """Runs a ``femxdem fe2`` problem (a rectangle mesh) in dolfinx into the folder ``out``
     (``reaction.csv``, ``gauss.csv``, ``timing.json``). ``material``: "femxdem" (the problem's
     material as a femxdem batch: neo_hookean, linear_elastic or rev) or "ufl" (a neo-Hookean
     material as dolfinx's own UFL form). REV packings are cached in ``cache`` (default
-    ``out/packings``). Returns the solver."""
+    ``out/packings``). After every load step a checkpoint (``out/checkpoint/``: the batch saved
+    by each rank, the solver state, the table lengths) is written; with ``resume`` a killed run
+    continues from it to the files an uninterrupted run writes (without it, or when there is no
+    checkpoint, the run starts afresh). Returns the solver."""
     p, doc = load_problem(problem)
     t0 = time.perf_counter()
     if "rectangle" not in p["mesh"]:
@@ -596,8 +731,10 @@ def solve_problem(problem, out, material="femxdem", comm=MPI.COMM_WORLD, cache=N
     if comm.rank == 0:
         os.makedirs(out, exist_ok=True)
     comm.barrier()
-    rfile = open(os.path.join(out, "reaction.csv"), "w") if comm.rank == 0 else None
-    gfile = open(os.path.join(out, "gauss.csv"), "w") if comm.rank == 0 else None
+    ck = Checkpoint(out, problem_key(p, material, comm.size), comm)
+    at = ck.restore(s) if resume else None
+    rfile = open_table(os.path.join(out, "reaction.csv"), at and at["reaction_bytes"], comm)
+    gfile = open_table(os.path.join(out, "gauss.csv"), at and at["gauss_bytes"], comm)
     t_step = [time.perf_counter()]
 
     def record(solver, k, iters, cuts):
@@ -609,20 +746,26 @@ def solve_problem(problem, out, material="femxdem", comm=MPI.COMM_WORLD, cache=N
             gfile.write("".join(x + "\n" for x in rows))
             rfile.flush()
             gfile.flush()
+        size = (lambda fh: os.fstat(fh.fileno()).st_size if fh else 0)
+        ck.write(solver, k, size(rfile), size(gfile))
         solver.log(f"dolfinx: step {k} load {solver.lam:.4f} newton {iters}{f', {cuts} cut-back(s)' if cuts else ''} "
                    f"{wall:.2f} s")
         t_step[0] = time.perf_counter()
 
-    if comm.rank == 0:
-        rfile.write(REACTION_HEADER + "\n")
-        gfile.write(GAUSS_HEADER + "\n")
-    s.initial()
-    record(s, 0, 0, 0)
+    if at is None:
+        if comm.rank == 0:
+            rfile.write(REACTION_HEADER + "\n")
+            gfile.write(GAUSS_HEADER + "\n")
+        s.initial()
+        record(s, 0, 0, 0)
+    else:
+        s.log(f"dolfinx: resumed after load step {s.step} from {ck.dir}")
     t_run = time.perf_counter()
     s.run(p.get("steps", 1), newton=p.get("newton"), min_fraction=p.get("min_fraction", 1.0 / 1024.0), on_step=record)
     if comm.rank == 0:
         rfile.close()
         gfile.close()
+    ck.remove()
     timers = {k: comm.allreduce(v, op=MPI.MAX) for k, v in s.timers.items()}
     timers.update(wall_s=time.perf_counter() - t0, run_s=time.perf_counter() - t_run, ranks=comm.size,
                   points=comm.allreduce(s.npts, op=MPI.SUM), dofs=V.dofmap.index_map.size_global * 2)
@@ -641,6 +784,7 @@ def main(default_problem, description):
     ap.add_argument("--out", default=None)
     ap.add_argument("--material", choices=["femxdem", "ufl"], default="femxdem")
     ap.add_argument("--cache", default=None, help="folder for prepared REV packings (default OUT/packings)")
+    ap.add_argument("--resume", action="store_true", help="continue a killed run from OUT/checkpoint (bit for bit)")
     a = ap.parse_args()
     out = a.out or os.path.join("out", "dolfinx", os.path.splitext(os.path.basename(a.problem))[0])
-    solve_problem(a.problem, out, material=a.material, cache=a.cache)
+    solve_problem(a.problem, out, material=a.material, cache=a.cache, resume=a.resume)
