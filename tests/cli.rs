@@ -281,3 +281,26 @@ fn stopped_and_resumed_run_equals_uninterrupted_run() {
     let o = bin().arg("rev").arg(&other).arg("--out").arg(&part).arg("--resume").output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+/// A dt factor that is stable but measured inaccurate (above 0.1) warns on stderr before the
+/// run and in `warnings.txt`; the default writes no `warnings.txt`.
+#[test]
+fn an_inaccurate_dt_factor_warns_and_is_recorded() {
+    let dir = tmp("dtwarn");
+    let sc = small_scene(&dir, 1, None);
+    let out = dir.join("default");
+    let o = bin().arg("rev").arg(&sc).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!out.join("warnings.txt").exists());
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&sc).unwrap()).unwrap();
+    v["numerics"]["dt_factor"] = 0.12.into();
+    let sc = dir.join("coarse.json");
+    std::fs::write(&sc, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let out = dir.join("coarse");
+    let o = bin().arg("rev").arg(&sc).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("numerics.dt_factor = 0.12") && err.contains("inaccurate"), "{err}");
+    let w = std::fs::read_to_string(out.join("warnings.txt")).unwrap();
+    assert!(w.contains("numerics.dt_factor = 0.12"), "{w}");
+}

@@ -347,6 +347,9 @@ pub fn run_scene_from(
     opts.validate()?;
     crate::io::atomic::check_output_dir(out, "--out")?;
     let spec = scene.path_spec();
+    for w in scene.accuracy_warnings() {
+        progress.warn(&w);
+    }
     let resumed = if opts.resume { checkpoint::read(out, scene)? } else { None };
     let mut run = match resumed {
         Some(ck) => Run::resumed(ck, out)?,
@@ -361,10 +364,12 @@ pub fn run_scene_from(
         )),
         e => e,
     })?;
-    let warnings = unreached_targets(&spec, &run.sim.stress, scene.preparation.sigma0);
-    for w in &warnings {
+    let unreached = unreached_targets(&spec, &run.sim.stress, scene.preparation.sigma0);
+    for w in &unreached {
         progress.warn(w);
     }
+    let mut warnings = scene.accuracy_warnings();
+    warnings.extend(unreached);
     let warn_file = out.join("warnings.txt");
     if warnings.is_empty() {
         remove_if_present(&warn_file)?;

@@ -254,6 +254,10 @@ fn check_range(file: &str, field: &str, v: f64, lo: f64, hi: f64, lo_open: bool)
     }
 }
 
+/// The largest dt factor the speed-against-error study found accurate to about 1 % on the q/p
+/// path (0.08 gave 0.87 %, 0.16 gave 11.7 %).
+pub const DT_FACTOR_ACCURATE: f64 = 0.1;
+
 impl Scene {
     /// Reads and validates a scene file; a packing it names must exist and agree with it.
     pub fn read(path: &Path) -> Result<Scene> {
@@ -420,6 +424,24 @@ impl Scene {
         check_range(file, "preparation.servo_gain", p.servo_gain, 0.0, 1.0, true)?;
         check_range(file, "preparation.switch_fraction", p.switch_fraction, 0.0, 1.0, true)?;
         check_equilibrium(&p.equilibrium, "preparation.equilibrium", file)
+    }
+
+    /// Settings that are valid but measured to be inaccurate (validation/SPEED_VS_ERROR.md,
+    /// isochoric biaxial, N = 1024, against a converged reference): a dt factor above
+    /// [`DT_FACTOR_ACCURATE`] is stable but costs accuracy (early q/p error 0.87 % at c = 0.08,
+    /// 11.7 % at 0.16, 70 % at 0.24). A run prints these and records them in `warnings.txt`.
+    pub fn accuracy_warnings(&self) -> Vec<String> {
+        let c = self.numerics.dt_factor;
+        if c > DT_FACTOR_ACCURATE {
+            vec![format!(
+                "numerics.dt_factor = {} is stable but inaccurate above {DT_FACTOR_ACCURATE}: the speed-against-error \
+                 study measured an early q/p error of 11.7 % at 0.16 and 70 % at 0.24 against 0.87 % at the default 0.08 \
+                 (validation/SPEED_VS_ERROR.md)",
+                num(c)
+            )]
+        } else {
+            Vec::new()
+        }
     }
 
     fn validate_numerics(&self, file: &str) -> Result<()> {
