@@ -12,6 +12,9 @@ cargo test --release --locked
 # Quick forms of the validation studies (the full ones are documented commands).
 bash validation/rev_study.sh quick
 bash validation/stability_study.sh quick
+# Speed against error, quick form (≈ 1 min): the pipeline and its sanity checks (base path error,
+# FE² reaction error) on a handful of small runs.
+.venv/bin/python validation/speed_vs_error.py --quick
 # The YADE cross-validation, quick form (N = 400, 2 seeds, 2 % strain, elastic and dt checks).
 .venv/bin/python validation/compare_yade.py --quick
 # The dolfinx cross-validation, quick form (native FE/FE² against dolfinx with femxdem's material
