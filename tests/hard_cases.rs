@@ -208,3 +208,30 @@ fn a_gas_at_zero_pressure_has_a_defined_stress_ratio() {
     // No contact force to compare with: the unbalanced ratios say ∞ (never "in equilibrium").
     assert_eq!((m.unbalanced, m.unbalanced_torque), (f64::INFINITY, f64::INFINITY));
 }
+
+/// Rmax/Rmin = 10 prepares: N = 100, three seeds, the default recipe otherwise. Before the
+/// servo's chatter back-off (`dem::cell::CHATTER_STEPS`) none did — the cell's rate flipped
+/// ±ε̇_max every step and p stalled near 0.3σ0 for the whole 5·10⁶-step budget; now each
+/// reaches σ0 and equilibrium (and the default Rmax/Rmin = 2.5 still does).
+#[test]
+fn radius_ratio_ten_prepares() {
+    use femxdem::io::scene::Scene;
+    for (seed, ratio) in [(1, 10.0), (2, 10.0), (3, 10.0), (1, 2.5)] {
+        let text = format!(r#"{{"sample": {{"n": 100, "seed": {seed}, "radius_ratio": {ratio}}}}}"#);
+        let scene = Scene::parse(&text, "(test)").unwrap();
+        let t0 = std::time::Instant::now();
+        let (sim, rep) = prepare(&scene.recipe(), &femxdem::progress::Silent).expect("prepares");
+        let m = measure(&sim);
+        eprintln!(
+            "ratio {ratio} seed {seed}: {} steps, {:.2} s, p {:.5}, unbalanced {:.2e}, phi {:.4}, z {:.3}",
+            rep.steps,
+            t0.elapsed().as_secs_f64(),
+            m.p,
+            rep.unbalanced,
+            m.phi,
+            m.z
+        );
+        assert!((m.p - 1.0).abs() < 2e-3 && rep.unbalanced <= 1e-4, "ratio {ratio} seed {seed}: {rep:?}");
+        assert!(m.z > 3.0, "a jammed network: z = {}", m.z);
+    }
+}

@@ -104,6 +104,12 @@ pub struct Control {
     /// Affine stiffness `M_iJ = ∂σ_iJ/∂F_iJ`, refreshed by the simulation.
     #[serde(default)]
     pub stiffness: [f64; 4],
+    /// Halvings of the gain per component, and the run of consecutive steps whose rate sat at
+    /// the cap with the sign of the step before flipped (see [`CHATTER_STEPS`]).
+    #[serde(default, skip_serializing_if = "all_zero")]
+    pub backoff: [u32; 4],
+    #[serde(default, skip_serializing_if = "all_zero")]
+    pub chatter: [u32; 4],
     /// Integral of the stress error (PI servo), per component.
     #[serde(default)]
     pub integral: [f64; 4],
@@ -116,6 +122,20 @@ pub struct Control {
 
 /// In a wall box at rest the servo corrects at most this many times its error per wave crossing.
 pub const WAVE_GAIN: f64 = 3.0;
+
+/// Whether no component has a count (the files of runs whose servo never chattered stay as
+/// they were).
+fn all_zero(v: &[u32; 4]) -> bool {
+    v.iter().all(|&k| k == 0)
+}
+
+/// A servo whose rate sits at its cap with its sign flipped every step for this many steps
+/// is chattering (bang-bang: the stress jumps between two values and never settles) and its
+/// gain is halved, for good. Seen where the dashpots' instant answer to a rate, V·Ḟ, is large
+/// against the elastic one, M·Ḟ·dt (heavy damping, wide polydispersity: N = 100 at
+/// Rmax/Rmin = 9 or 10 never prepared, the rate flipping ±ε̇_max every step); a servo that
+/// tracks its target never meets the condition, so its results are unchanged.
+pub const CHATTER_STEPS: u32 = 20;
 
 /// Integral gain of the servo relative to its proportional gain β.
 pub const SERVO_INTEGRAL_RATIO: f64 = 0.1;
@@ -133,6 +153,8 @@ impl Control {
             gain: 0.0,
             max_rate: 0.0,
             stiffness: [0.0; 4],
+            backoff: [0; 4],
+            chatter: [0; 4],
             integral: [0.0; 4],
             response_time: 0.0,
         }
@@ -196,8 +218,30 @@ impl Control {
             let (i, j) = (c / 2, c % 2);
             cell.fdot[(i, j)] = match self.comps[c].stress_error(c, sigma) {
                 None => self.alpha_rate * dfda[(i, j)],
-                Some(err) => self.servo_rate(c, err, gain, dt),
+                Some(err) => {
+                    let last = cell.fdot[(i, j)];
+                    let r = self.servo_rate(c, err, gain * 0.5f64.powi(self.backoff[c].min(60) as i32), dt);
+                    self.watch_chatter(c, last, r);
+                    r
+                }
             };
+        }
+    }
+
+    /// Counts the steps of component `c` at its rate cap with the sign flipped from `last`, and
+    /// halves its gain after [`CHATTER_STEPS`] of them in a row.
+    #[inline]
+    fn watch_chatter(&mut self, c: usize, last: f64, r: f64) {
+        if r.abs() >= self.max_rate && r * last < 0.0 {
+            self.chatter[c] += 1;
+            if self.chatter[c] >= CHATTER_STEPS {
+                self.chatter[c] = 0;
+                self.backoff[c] += 1;
+                // The integral was built at the old gain.
+                self.integral[c] *= 0.5;
+            }
+        } else {
+            self.chatter[c] = 0;
         }
     }
 
