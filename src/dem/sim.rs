@@ -305,21 +305,14 @@ impl Simulation {
         let (h, hdot) = (self.cell.h(), self.cell.hdot());
         let (law, pairs, p, net, dt) = (&self.law, &mut self.nlist.pairs, &self.particles, &mut self.net, self.dt);
         let area = h.determinant().abs();
-        match (self.boundary, law.clip_tension) {
-            (Boundary::Periodic, true) => {
-                self.stress = contact_forces::<true, true>(law, pairs, p, &h, &hdot, dt, ws, net) / area;
+        match self.boundary {
+            Boundary::Periodic => {
+                self.stress = contact_sum::<true>(law, pairs, p, &h, &hdot, dt, ws, net) / area;
             }
-            (Boundary::Periodic, false) => {
-                self.stress = contact_forces::<false, true>(law, pairs, p, &h, &hdot, dt, ws, net) / area;
-            }
-            (Boundary::Walls { mu }, clip) => {
-                let sum = if clip {
-                    contact_forces::<true, false>(law, pairs, p, &h, &hdot, dt, ws, net)
-                } else {
-                    contact_forces::<false, false>(law, pairs, p, &h, &hdot, dt, ws, net)
-                };
+            Boundary::Walls { mu } => {
+                let sum = contact_sum::<false>(law, pairs, p, &h, &hdot, dt, ws, net);
                 let walls = &mut self.nlist.walls;
-                let (love, bnd) = if clip {
+                let (love, bnd) = if law.clip_tension {
                     wall_forces::<true>(law, mu, walls, p, &h, &hdot, dt, ws, net)
                 } else {
                     wall_forces::<false>(law, mu, walls, p, &h, &hdot, dt, ws, net)
@@ -384,6 +377,27 @@ impl Simulation {
     /// Number of pairs currently touching.
     pub fn n_contacts(&self) -> usize {
         self.nlist.pairs.iter().filter(|p| p.fnorm > 0.0).count()
+    }
+}
+
+/// [`contact_forces`] with the law's options as constants (static dispatch, once per step).
+#[allow(clippy::too_many_arguments)]
+fn contact_sum<const PERIODIC: bool>(
+    law: &ContactLaw,
+    pairs: &mut [super::neighbours::Pair],
+    p: &Particles,
+    h: &Mat2,
+    hdot: &Mat2,
+    dt: f64,
+    ws: &Workspace,
+    net: &mut NetForces,
+) -> Mat2 {
+    use super::contact::TorqueArm::{ContactPoint, Radius};
+    match (law.clip_tension, law.torque_arm) {
+        (true, Radius) => contact_forces::<true, PERIODIC, false>(law, pairs, p, h, hdot, dt, ws, net),
+        (true, ContactPoint) => contact_forces::<true, PERIODIC, true>(law, pairs, p, h, hdot, dt, ws, net),
+        (false, Radius) => contact_forces::<false, PERIODIC, false>(law, pairs, p, h, hdot, dt, ws, net),
+        (false, ContactPoint) => contact_forces::<false, PERIODIC, true>(law, pairs, p, h, hdot, dt, ws, net),
     }
 }
 
