@@ -32,9 +32,12 @@ pub fn predict(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, x: &m
     let (x, v) = (&mut x[..n], &mut v[..n]);
     for i in 0..n {
         predict1(&mut s[i], &mut s1[i], &mut s2[i], s3[i], dt);
-        predict1(&mut th[i], &mut th1[i], &mut th2[i], th3[i], dt);
         x[i] = frame * s[i];
         v[i] = frame_dot * s[i] + frame * s1[i];
+    }
+    // Rotations in a loop of their own: plain f64 columns, packed two discs at a time.
+    for i in 0..n {
+        predict1(&mut th[i], &mut th1[i], &mut th2[i], th3[i], dt);
     }
 }
 
@@ -57,14 +60,18 @@ pub fn correct(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: 
         s1[i] += da * k1;
         s2[i] += da * C2;
         s3[i] += da * k3;
+        let d2 = (s[i] - s_ref[i]).norm_squared();
+        finite &= d2.is_finite();
+        max_d2 = max_d2.max(d2);
+    }
+    // Rotations in a loop of their own: plain f64 columns, packed two discs at a time.
+    for i in 0..n {
         let dw = torque[i] / inertia[i] - th2[i];
         th[i] += dw * k0;
         th1[i] += dw * k1;
         th2[i] += dw * C2;
         th3[i] += dw * k3;
-        let d2 = (s[i] - s_ref[i]).norm_squared();
-        finite &= d2.is_finite() && th1[i].is_finite();
-        max_d2 = max_d2.max(d2);
+        finite &= th1[i].is_finite();
     }
     if finite {
         max_d2
