@@ -39,6 +39,89 @@ impl Cell {
         self.f = Mat2::identity();
         self.fdot = Mat2::zeros();
     }
+    /// Changes the lattice basis, `h0 ← h0·M` (so `H ← H·M`, `Ḣ ← Ḣ·M`), with `F` and `Ḟ`
+    /// untouched: the macro deformation is the same, only the choice of lattice vectors changes.
+    pub fn change_basis(&mut self, m: &Unimodular) {
+        self.h0 *= m.to_mat();
+    }
+}
+
+/// Skew past which a periodic cell's basis is replaced by its Lagrange–Gauss reduced one:
+/// the basis `[a1 a2]` is reduced when `|a1·a2| ≤ REDUCED_SKEW·min(|a1|², |a2|²)`.
+pub const REDUCED_SKEW: f64 = 0.5;
+
+/// An integer 2×2 matrix of determinant +1 (a change of lattice basis), `m[row][col]`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Unimodular(pub [[i64; 2]; 2]);
+
+impl Unimodular {
+    pub const IDENTITY: Unimodular = Unimodular([[1, 0], [0, 1]]);
+    /// As a real matrix.
+    pub fn to_mat(&self) -> Mat2 {
+        let m = &self.0;
+        Mat2::new(m[0][0] as f64, m[0][1] as f64, m[1][0] as f64, m[1][1] as f64)
+    }
+    /// The inverse `M⁻¹ = [[m22, −m12], [−m21, m11]]` (det M = 1), itself integer.
+    pub fn inverse(&self) -> Unimodular {
+        let m = &self.0;
+        Unimodular([[m[1][1], -m[0][1]], [-m[1][0], m[0][0]]])
+    }
+    /// Largest row sum `‖M‖∞ = max_i Σ_j |m_ij|`: `|M k|∞ ≤ ‖M‖∞·|k|∞`.
+    pub fn norm_inf(&self) -> i64 {
+        let m = &self.0;
+        (m[0][0].abs() + m[0][1].abs()).max(m[1][0].abs() + m[1][1].abs())
+    }
+    /// `M·k` for an integer vector (the caller bounds it with [`Unimodular::norm_inf`]).
+    pub fn apply(&self, k: [i64; 2]) -> [i64; 2] {
+        let m = &self.0;
+        [m[0][0] * k[0] + m[0][1] * k[1], m[1][0] * k[0] + m[1][1] * k[1]]
+    }
+}
+
+/// Whether the basis `h = [a1 a2]` is Lagrange–Gauss reduced:
+/// `|a1·a2| ≤ REDUCED_SKEW·min(|a1|², |a2|²)` (then a1, a2 are the two shortest independent
+/// lattice vectors, and the perpendicular widths `|det h|/|a_k|` the largest any basis has).
+pub fn is_reduced(h: &Mat2) -> bool {
+    let (a1, a2) = (h.column(0), h.column(1));
+    a1.dot(&a2).abs() <= REDUCED_SKEW * a1.norm_squared().min(a2.norm_squared())
+}
+
+/// The change of basis `M` (integer, det +1) that makes `h·M` Lagrange–Gauss reduced, by
+/// Gauss's algorithm without swaps (so each column stays near its direction): while
+/// `|a1·a2| > ½·|a_s|²` with `a_s` the shorter column, the longer one `a_l ← a_l − q·a_s`,
+/// `q = round(a1·a2/|a_s|²)`. Each pass shortens `a_l`, so it ends. `None` when `h` is reduced
+/// already, not finite, or degenerate (the caller keeps its basis).
+pub fn lattice_reduction(h: &Mat2) -> Option<Unimodular> {
+    if !h.iter().all(|v| v.is_finite()) || h.determinant() == 0.0 || is_reduced(h) {
+        return None;
+    }
+    let (mut a1, mut a2) = (h.column(0).into_owned(), h.column(1).into_owned());
+    let mut m = Unimodular::IDENTITY.0;
+    for _ in 0..200 {
+        let (d, n1, n2) = (a1.dot(&a2), a1.norm_squared(), a2.norm_squared());
+        if d.abs() <= REDUCED_SKEW * n1.min(n2) {
+            return (m != Unimodular::IDENTITY.0).then_some(Unimodular(m));
+        }
+        // Shorter column s, longer column l: a_l ← a_l − q·a_s, column l of M likewise.
+        let (s, l, ns) = if n1 <= n2 { (0, 1, n1) } else { (1, 0, n2) };
+        let q = (d / ns).round();
+        if !(q.abs() >= 1.0 && q.abs() < 1e9) {
+            return None;
+        }
+        let qi = q as i64;
+        if l == 1 {
+            a2 -= a1 * q;
+        } else {
+            a1 -= a2 * q;
+        }
+        for row in &mut m {
+            row[l] -= qi * row[s];
+        }
+        if m.iter().flatten().any(|v| v.abs() > 1 << 30) {
+            return None;
+        }
+    }
+    None
 }
 
 /// How one component of `F` is driven.
@@ -233,5 +316,33 @@ impl Control {
             let (i, j) = (c / 2, c % 2);
             cell.f[(i, j)] = if comp.is_stress() { cell.f[(i, j)] + cell.fdot[(i, j)] * dt } else { f[(i, j)] };
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn simple_shear_reduces_by_whole_periods() {
+        let h = Mat2::new(2.0, 3.4 * 2.0, 0.0, 2.0);
+        let m = lattice_reduction(&h).unwrap();
+        assert_eq!(m.0, [[1, -3], [0, 1]]);
+        let r = h * m.to_mat();
+        assert!(is_reduced(&r) && (r.determinant() - h.determinant()).abs() < 1e-12);
+        assert_eq!(lattice_reduction(&r), None);
+        assert_eq!(m.inverse().apply(m.apply([2, -5])), [2, -5]);
+    }
+    #[test]
+    fn skewed_bases_reduce_with_det_one() {
+        for (a, b, c, d) in [(1.0, 7.3, 0.2, 1.5), (3.0, 1.0, 5.9, 2.0), (1.0, 1.0, 1e-3, 1.001), (1.0, 0.8, 0.8, 1.0)]
+        {
+            let h = Mat2::new(a, b, c, d);
+            let m = lattice_reduction(&h).unwrap();
+            let det = m.0[0][0] * m.0[1][1] - m.0[0][1] * m.0[1][0];
+            assert_eq!(det, 1, "{h}");
+            assert!(is_reduced(&(h * m.to_mat())), "{h}");
+        }
+        assert_eq!(lattice_reduction(&Mat2::new(1.0, 2.0, 2.0, 4.0)), None, "degenerate");
+        assert_eq!(lattice_reduction(&Mat2::new(f64::NAN, 0.0, 0.0, 1.0)), None);
     }
 }

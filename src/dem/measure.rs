@@ -192,16 +192,22 @@ pub fn measure(sim: &Simulation) -> Measure {
 
 /// Grain displacement fluctuations between states `m` and `n` of the same REV (paper §4):
 /// `δ_i = (x_i^n − x_i^m) − (F_n F_m⁻¹ − I)·x_i^m`. In a periodic cell this is
-/// `H_n·(s_i^n − s_i^m)` with the reduced difference taken to its nearest image.
+/// `H_n·(s_i^n − T·s_i^m)` with the reduced difference taken to its nearest image; `T` is the
+/// change of lattice basis between the states, `h0_n⁻¹·h0_m` (integer; `I` unless the cell was
+/// remapped in between, see `Simulation::reduce_lattice`).
 pub fn fluctuations(m: &Simulation, n: &Simulation) -> Vec<Vec2> {
     let (pm, pn) = (&m.particles.s, &n.particles.s);
     match n.boundary {
         crate::dem::Boundary::Periodic => {
             let h = n.cell.h();
+            let t = basis_change(&m.cell.h0, &n.cell.h0);
             pm.iter()
                 .zip(pn)
                 .map(|(a, b)| {
-                    let d = b - a;
+                    let d = match &t {
+                        Some(t) => b - t * a,
+                        None => b - a,
+                    };
                     h * Vec2::new(d.x - d.x.round(), d.y - d.y.round())
                 })
                 .collect()
@@ -211,6 +217,19 @@ pub fn fluctuations(m: &Simulation, n: &Simulation) -> Vec<Vec2> {
             pm.iter().zip(pn).map(|(a, b)| (b - a) - de * a).collect()
         }
     }
+}
+
+/// The integer change of basis `T = h0_n⁻¹·h0_m` between two states of one periodic REV, when
+/// their bases differ (by remaps); `None` when they are the same or not related by an integer
+/// matrix of determinant ±1 (then s is compared as it is).
+fn basis_change(h0_m: &Mat2, h0_n: &Mat2) -> Option<Mat2> {
+    if h0_m == h0_n {
+        return None;
+    }
+    let t = h0_n.try_inverse()? * h0_m;
+    let r = t.map(f64::round);
+    let integral = (t - r).iter().all(|e| e.abs() < 1e-6);
+    (integral && r.determinant().abs() == 1.0).then_some(r)
 }
 
 /// Mean square `⟨|δ|²⟩` of a fluctuation field.

@@ -1,8 +1,10 @@
 //! O(N) neighbour search: cell lists plus a Verlet skin.
 //!
 //! Discs are binned in box-reduced coordinates u = H⁻¹x ∈ [0,1)², with bin widths from the
-//! perpendicular widths of H, so the search is exact for any H (shear, stretch) without
-//! Lees–Edwards bookkeeping. In a periodic cell the integrated coordinates are u itself and
+//! perpendicular widths of H, so the search is exact for any H (shear, stretch). A periodic
+//! cell sheared past the reduced skew has its lattice basis remapped before the rebuild
+//! (`Simulation::reduce_lattice`, Lees–Edwards style), which keeps its widths from shrinking
+//! with the shear. In a periodic cell the integrated coordinates are u itself and
 //! the search runs through the periodic images; in a wall box it does not, and the disc–wall
 //! candidates are listed too. Pairs persist between rebuilds with their tangential spring,
 //! keyed by `(i, j, image)`; the branch vector is `P(s_j + image − s_i)` (`P`: the frame, see
@@ -354,7 +356,8 @@ fn bin<const PERIODIC: bool>(p: &Particles, wd: &[f64; 2], skin: f64, ws: &mut B
     let (wx, wy) = (cut / wd[0], cut / wd[1]);
     if PERIODIC && !(wx <= 1.0 && wy <= 1.0) {
         return Err(Error::Runtime(format!(
-            "cell too small for the interaction range: its narrowest width {:.6} is below 2R_max + skin = {cut:.6}",
+            "cell too small for the interaction range: its narrowest width {:.6} (of its least skewed lattice \
+             basis) is below 2R_max + skin = {cut:.6}; more discs are needed for this deformation",
             wd[0].min(wd[1])
         )));
     }

@@ -4,7 +4,7 @@
 //! the last step's stresses and net forces): a clone or a serialised copy is a complete,
 //! reloadable REV. The scratch of a step lives in a [`Workspace`] passed in by the caller.
 
-use super::cell::{Cell, Control};
+use super::cell::{lattice_reduction, Cell, Control};
 use super::contact::ContactLaw;
 use super::forces::{contact_forces, lab_kinematics};
 use super::gear;
@@ -242,6 +242,47 @@ impl Simulation {
         self.nlist.renumber(&new_index);
     }
 
+    /// Lees–Edwards-style remap of a periodic cell skewed past [`REDUCED_SKEW`](super::cell::REDUCED_SKEW): the lattice
+    /// basis `H` is replaced by its Lagrange–Gauss reduced one `H·M` (`M` integer, det +1,
+    /// [`lattice_reduction`]) through `h0 ← h0·M`, so `F` (the macro deformation) is untouched.
+    /// Lattice-unit state follows so that nothing physical changes: `s, ṡ, s̈, s⃛ ← M⁻¹·(…)`,
+    /// images `k ← M⁻¹k` (a self-image pair (i, i, k) keeps the search's sign, `(k_y, k_x) > 0`,
+    /// by flipping to −k: the same contact seen from its other end, same `fn` and `ft`), and
+    /// the list's reference `s_ref ← M⁻¹s_ref`, `h_ref ← h_ref·M`. Hence `x = H s`, `v = Ḣ s + H ṡ`
+    /// and every branch `H(s_j + k − s_i)` are unchanged (to round-off). The list is marked
+    /// stale: the next rebuild wraps s by whole periods and carries the springs by key. Returns
+    /// whether it remapped (never in a wall box, nor for a reduced, degenerate or non-finite cell,
+    /// nor if an image would leave `i32`).
+    pub fn reduce_lattice(&mut self) -> bool {
+        if self.boundary != Boundary::Periodic {
+            return false;
+        }
+        let Some(m) = lattice_reduction(&self.cell.h()) else { return false };
+        let minv = m.inverse();
+        let kmax = self.nlist.pairs.iter().map(|p| p.image[0].unsigned_abs().max(p.image[1].unsigned_abs())).max();
+        if i64::from(kmax.unwrap_or(0)) * minv.norm_inf() > i64::from(i32::MAX) {
+            return false;
+        }
+        self.cell.change_basis(&m);
+        let (mf, minvf) = (m.to_mat(), minv.to_mat());
+        let p = &mut self.particles;
+        for col in [&mut p.s, &mut p.s1, &mut p.s2, &mut p.s3, &mut self.nlist.s_ref] {
+            for v in col.iter_mut() {
+                *v = minvf * *v;
+            }
+        }
+        for pr in self.nlist.pairs.iter_mut() {
+            let [kx, ky] = minv.apply([i64::from(pr.image[0]), i64::from(pr.image[1])]);
+            // In range by the bound above.
+            let (kx, ky) = (kx as i32, ky as i32);
+            pr.image = if pr.i == pr.j && (ky, kx) <= (0, 0) { [-kx, -ky] } else { [kx, ky] };
+        }
+        self.nlist.h_ref *= mf;
+        self.nlist.box_ref *= mf;
+        self.nlist.stale = true;
+        true
+    }
+
     /// Forces the neighbour list to be rebuilt at the next step.
     pub fn invalidate_neighbours(&mut self) {
         self.nlist.stale = true;
@@ -281,10 +322,14 @@ impl Simulation {
 
     /// Rebuilds the neighbour list when the Verlet bound says it may be stale.
     fn update_neighbours(&mut self, ws: &mut Workspace) -> Result<()> {
-        let (frame, _) = self.frame();
-        let h = self.cell.h();
+        let (mut frame, _) = self.frame();
+        let mut h = self.cell.h();
         if !self.nlist.needs_rebuild(&frame, &h, self.max_ds2, self.particles.max_radius()) {
             return Ok(());
+        }
+        // A rebuild is due: the moment to trade a skewed periodic basis for the reduced one.
+        if self.reduce_lattice() {
+            (frame, h) = (self.frame().0, self.cell.h());
         }
         let (p, law, bins) = (&mut self.particles, &self.law, &mut ws.bins);
         match self.boundary {
