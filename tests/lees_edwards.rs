@@ -291,3 +291,44 @@ fn remaps_are_reproducible_and_resume_bitwise() {
         a.step
     );
 }
+
+/// `femxdem rev` on a simple shear of N = 100 to F12 = 1.7 (two remaps): stopped in chunks
+/// with `--max-rows` and resumed from its checkpoints, it writes the same `path.csv` and
+/// `final.json`, byte for byte, as the uninterrupted run; the final state's basis is remapped.
+#[test]
+fn cli_run_in_chunks_across_remaps_equals_uninterrupted_run() {
+    let dir = std::env::temp_dir().join(format!("femxdem-test-{}-lees-edwards", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(include_str!("../examples/shear_400.json")).unwrap();
+    v["sample"]["n"] = 100.into();
+    v["sample"]["seed"] = 3.into();
+    v["loading"]["g0"] = serde_json::json!([[0.0, 1.0], [0.0, 0.0]]);
+    v["loading"]["alpha_end"] = 1.7.into();
+    v["loading"]["output_every"] = 0.1.into();
+    v["loading"]["inertial_number"] = 1e-2.into();
+    let scene = dir.join("shear100.json");
+    std::fs::write(&scene, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let bin = || std::process::Command::new(env!("CARGO_BIN_EXE_femxdem"));
+    let (full, part) = (dir.join("full"), dir.join("part"));
+    let o = bin().arg("rev").arg(&scene).arg("--out").arg(&full).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bin().arg("rev").arg(&scene).arg("--out").arg(&part).args(["--max-rows", "6"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let o =
+        bin().arg("rev").arg(&scene).arg("--out").arg(&part).args(["--resume", "--max-rows", "7"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bin().arg("rev").arg(&scene).arg("--out").arg(&part).arg("--resume").output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["path.csv", "final.json"] {
+        assert_eq!(std::fs::read(full.join(f)).unwrap(), std::fs::read(part.join(f)).unwrap(), "{f}");
+    }
+    let state = |f: &str| -> serde_json::Value {
+        serde_json::from_slice::<serde_json::Value>(&std::fs::read(full.join(f)).unwrap()).unwrap()["state"]["cell"]
+            .clone()
+    };
+    let (prepared, last) = (state("prepared.json"), state("final.json"));
+    assert_eq!(last["f"][2].as_f64(), Some(1.7), "F12 at the end: {}", last["f"]);
+    assert_ne!(prepared["h0"], last["h0"], "the basis was remapped");
+    let _ = std::fs::remove_dir_all(&dir);
+}
