@@ -332,3 +332,19 @@ fn cli_run_in_chunks_across_remaps_equals_uninterrupted_run() {
     assert_ne!(prepared["h0"], last["h0"], "the basis was remapped");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Only periodic cells are remapped: a wall box's basis is its walls. A reduced periodic cell,
+/// or one of any shear that the reduction leaves as it is, keeps its bits.
+#[test]
+fn wall_boxes_and_reduced_cells_are_left_alone() {
+    let mut sim = triangular(6, 6, 1.0, 0.5, law(1000.0, 0.7, 0.5, true), 0.05);
+    sim.cell.f = Mat2::new(1.0, 0.8, 0.0, 1.0);
+    let mut walls = sim.clone();
+    walls.boundary = femxdem::dem::Boundary::Walls { mu: 0.0 };
+    assert!(!walls.reduce_lattice());
+    assert_eq!(walls.cell.h0, sim.cell.h0);
+    sim.cell.f = Mat2::new(1.0, 0.3, 0.0, 1.0);
+    let before = serde_json::to_string(&sim).unwrap();
+    assert!(!sim.reduce_lattice());
+    assert_eq!(serde_json::to_string(&sim).unwrap(), before);
+}

@@ -5,7 +5,8 @@
 use crate::math::Mat2;
 use serde::{Deserialize, Serialize};
 
-/// The cell: reference matrix `h0` (columns are the lattice vectors at F = I), the
+/// The cell: reference matrix `h0` (columns are the lattice vectors at F = I; a periodic cell's
+/// remap to a less skewed basis changes it to `h0·M`, see [`lattice_reduction`]), the
 /// deformation gradient `F` and its rate `Ḟ`.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -50,7 +51,8 @@ impl Cell {
 /// the basis `[a1 a2]` is reduced when `|a1·a2| ≤ REDUCED_SKEW·min(|a1|², |a2|²)`.
 pub const REDUCED_SKEW: f64 = 0.5;
 
-/// An integer 2×2 matrix of determinant +1 (a change of lattice basis), `m[row][col]`.
+/// An integer 2×2 matrix of determinant +1 (a change of lattice basis), `m[row][col]`; as
+/// [`lattice_reduction`] builds it (products of shears), which [`Unimodular::inverse`] relies on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Unimodular(pub [[i64; 2]; 2]);
 
