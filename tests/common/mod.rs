@@ -80,7 +80,7 @@ pub fn dense_walls(n: u32, seed: u64) -> Simulation {
 }
 
 /// Every touching (i, j, image) of a periodic cell by brute force over all pairs and images
-/// |k| ≤ 4 (enough for |F12| ≤ 2), sorted.
+/// |k| ≤ 4 (enough for |F12| ≤ 2, and for any shear once remaps keep the basis reduced), sorted.
 pub fn brute_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
     let h = sim.cell.h();
     let p = &sim.particles;
