@@ -1672,8 +1672,7 @@ fn regression_rev_batch_state_stretched_cell() {
 }
 
 /// How the files of `examples/bad/fuzz` were made from the fixtures (the shrunk fuzz inputs,
-/// reduced to the one change that matters); `rev_batch_state_stretched_cell.bin` is the hang
-/// input as the fuzzer wrote it.
+/// reduced to the one change that matters); rerun it when a saved layout changes.
 #[test]
 #[ignore]
 fn make_regression_files() {
@@ -1701,11 +1700,35 @@ fn make_regression_files() {
     let mut k = f.checkpoint.clone();
     k.reaction_rows = 1 << 60;
     std::fs::write(bad.join("fe2_checkpoint_huge_rows.bin"), bincode::serialize(&k).unwrap()).unwrap();
-    // A saved REV batch whose point 0 has a contact naming disc 20 of 20 (the byte the fuzzer
-    // flipped).
+    // A saved REV batch whose point 0 has a contact naming disc 20 of 20: the first byte
+    // that, set to 20, makes the restore refuse a pair (what the fuzzer's flipped byte did in
+    // the batch layout of its day).
+    use femxdem::material::MaterialBatch;
     let b = batch_fixture();
-    let bytes = apply_text(b.saved.clone(), &[TextOp::Flip(4254901915748351704, 20)]);
+    let bytes = (0..b.saved.len())
+        .map(|k| {
+            let mut v = b.saved.clone();
+            v[k] = 20;
+            v
+        })
+        .find(|v| rev_batch(&b.spec).restore(v).is_err_and(|e| e.to_string().contains("state.nlist.pairs")))
+        .expect("a byte that names a disc beyond the last");
     std::fs::write(bad.join("rev_batch_state_pair_beyond_discs.bin"), bytes).unwrap();
+    // The fuzzer's hang input: point 0's committed F22 set to 65536 (its flipped byte), found
+    // by its value.
+    let mut batch = rev_batch(&b.spec);
+    batch.restore(&b.saved).unwrap();
+    let f22 = batch.points()[0].f()[(1, 1)].to_le_bytes();
+    let v = (0..b.saved.len().saturating_sub(8))
+        .filter(|&k| b.saved[k..k + 8] == f22)
+        .map(|k| {
+            let mut v = b.saved.clone();
+            v[k..k + 8].copy_from_slice(&65536f64.to_le_bytes());
+            v
+        })
+        .find(|v| batch.restore(v).is_ok() && batch.points()[0].f()[(1, 1)] == 65536.0)
+        .expect("F22 of point 0");
+    std::fs::write(bad.join("rev_batch_state_stretched_cell.bin"), v).unwrap();
 }
 
 /// An REV snapshot with a per-disc column one entry short (it panicked in the Gear predictor

@@ -29,7 +29,7 @@ pub const REACTION_HEADER: &str = "step,load,tag,reaction_x,reaction_y,newton_it
 pub const GAUSS_HEADER: &str = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit";
 
 const CHECKPOINT: &str = "checkpoint.bin";
-const FORMAT: &str = "femxdem-fe2-checkpoint-1";
+const FORMAT: &str = "femxdem-fe2-checkpoint-2";
 
 /// Options of a run.
 #[derive(Clone, Copy, Debug, Default)]

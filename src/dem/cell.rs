@@ -191,9 +191,9 @@ pub struct Control {
     pub stiffness: [f64; 4],
     /// Halvings of the gain per component, and the run of consecutive steps whose rate sat at
     /// the cap with the sign of the step before flipped (see [`CHATTER_STEPS`]).
-    #[serde(default, skip_serializing_if = "all_zero")]
+    #[serde(default)]
     pub backoff: [u32; 4],
-    #[serde(default, skip_serializing_if = "all_zero")]
+    #[serde(default)]
     pub chatter: [u32; 4],
     /// Integral of the stress error (PI servo), per component.
     #[serde(default)]
@@ -207,12 +207,6 @@ pub struct Control {
 
 /// In a wall box at rest the servo corrects at most this many times its error per wave crossing.
 pub const WAVE_GAIN: f64 = 3.0;
-
-/// Whether no component has a count (the files of runs whose servo never chattered stay as
-/// they were).
-fn all_zero(v: &[u32; 4]) -> bool {
-    v.iter().all(|&k| k == 0)
-}
 
 /// A servo whose rate sits at its cap with its sign flipped every step for this many steps
 /// is chattering (bang-bang: the stress jumps between two values and never settles) and its

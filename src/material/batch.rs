@@ -43,7 +43,7 @@ pub trait MaterialBatch: Send {
     fn restore(&mut self, bytes: &[u8]) -> Result<()>;
 }
 
-const FORMAT: &str = "femxdem-batch-2";
+const FORMAT: &str = "femxdem-batch-3";
 
 #[derive(Serialize, Deserialize)]
 struct Saved {
