@@ -304,3 +304,19 @@ fn an_inaccurate_dt_factor_warns_and_is_recorded() {
     let w = std::fs::read_to_string(out.join("warnings.txt")).unwrap();
     assert!(w.contains("numerics.dt_factor = 0.12"), "{w}");
 }
+
+/// A perturbation tangent relaxed to more than 5ε warns that its det Q may be noise; 1e-5 at
+/// the paper's ε = 2e-6 does not, nor does a scene without tangent rows.
+#[test]
+fn a_noisy_perturbation_tangent_warns() {
+    use femxdem::io::scene::Scene;
+    let warns = |tangent: &str| {
+        let s = Scene::parse(&format!(r#"{{"sample": {{"n": 100}}, "tangent": {tangent}}}"#), "(test)").unwrap();
+        s.accuracy_warnings().iter().any(|w| w.contains("tangent.unbalanced"))
+    };
+    assert!(warns(r#"{"every": 2, "unbalanced": 1e-4}"#));
+    assert!(!warns(r#"{"every": 2, "unbalanced": 1e-5}"#));
+    assert!(!warns(r#"{"every": 0, "unbalanced": 1e-4}"#));
+    assert!(!warns(r#"{"every": 2, "unbalanced": 1e-4, "eps": 1e-4}"#));
+    assert!(!warns(r#"{"every": 2, "unbalanced": 1e-3, "kind": "contact_stiffness"}"#));
+}

@@ -10,7 +10,7 @@ use crate::error::{num, Error, Result};
 use crate::math::Mat2;
 use crate::rev::drive::strain_rate_per_alpha;
 use crate::rev::path::PathSpec;
-use crate::rev::tangent::TangentSpec;
+use crate::rev::tangent::{TangentKind, TangentSpec};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -254,6 +254,10 @@ fn check_range(file: &str, field: &str, v: f64, lo: f64, hi: f64, lo_open: bool)
     }
 }
 
+/// The largest relaxation of the perturbation runs, per unit ε, whose det Q the
+/// speed-against-error study found converged (1e-5 at ε = 2e-6 was; 1e-4 was not).
+pub const NOISY_RELAXATION_PER_EPS: f64 = 5.0;
+
 /// The largest dt factor the speed-against-error study found accurate to about 1 % on the q/p
 /// path (0.08 gave 0.87 %, 0.16 gave 11.7 %).
 pub const DT_FACTOR_ACCURATE: f64 = 0.1;
@@ -430,18 +434,36 @@ impl Scene {
     /// isochoric biaxial, N = 1024, against a converged reference): a dt factor above
     /// [`DT_FACTOR_ACCURATE`] is stable but costs accuracy (early q/p error 0.87 % at c = 0.08,
     /// 11.7 % at 0.16, 70 % at 0.24). A run prints these and records them in `warnings.txt`.
+    ///
+    /// Perturbation tangents whose runs relax to an unbalanced ratio above
+    /// [`NOISY_RELAXATION_PER_EPS`]·ε carry residual stress noise of the order of their
+    /// response to ε: on the isochoric biaxial path (N = 1024, ε = 2e-6) the rows with
+    /// det Q ≤ 0 went 17, 12, 3, 0 of 21 as the relaxation went 1e-3, 3e-4, 1e-4, 1e-5, and none
+    /// was left on 3 seeds to α = 0.6 at 1e-5; the paper's 1e-4 onsets move with the sampling.
     pub fn accuracy_warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
         let c = self.numerics.dt_factor;
         if c > DT_FACTOR_ACCURATE {
-            vec![format!(
+            w.push(format!(
                 "numerics.dt_factor = {} is stable but inaccurate above {DT_FACTOR_ACCURATE}: the speed-against-error \
                  study measured an early q/p error of 11.7 % at 0.16 and 70 % at 0.24 against 0.87 % at the default 0.08 \
                  (validation/SPEED_VS_ERROR.md)",
                 num(c)
-            )]
-        } else {
-            Vec::new()
+            ));
         }
+        let t = &self.tangent;
+        if t.every > 0 && t.kind == TangentKind::Perturbation && t.unbalanced > NOISY_RELAXATION_PER_EPS * t.eps * (1.0 + 1e-9) {
+            w.push(format!(
+                "tangent.unbalanced = {} is more than {NOISY_RELAXATION_PER_EPS} x tangent.eps = {}: the perturbation runs \
+                 stop at a residual noise of the order of their response, so det Q <= 0 rows and the onset may be noise \
+                 (the speed-against-error study found none left at unbalanced 1e-5 where 1e-4 gave onsets at 0.05-0.28; \
+                 validation/SPEED_VS_ERROR.md); tangent.unbalanced <= {} gives a converged det Q",
+                num(t.unbalanced),
+                num(t.eps),
+                num(NOISY_RELAXATION_PER_EPS * t.eps)
+            ));
+        }
+        w
     }
 
     fn validate_numerics(&self, file: &str) -> Result<()> {
