@@ -93,6 +93,17 @@ fn every_bad_scene_exits_2_naming_the_field() {
         assert!(err.contains(field), "{file}: message does not name `{field}`: {err}");
         assert!(err.contains(file), "{file}: message does not name the file: {err}");
         assert!(!err.contains("panicked"), "{file}: {err}");
+        // `ensemble` takes the same scenes: refused too (its --sizes replace sample.n).
+        let o = bin()
+            .arg("ensemble")
+            .arg(dir.join(file))
+            .args(["--sizes", "100", "--samples", "1", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "ensemble {file}: {err}");
+        assert!(!err.contains("panicked"), "ensemble {file}: {err}");
     }
 }
 

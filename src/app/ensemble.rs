@@ -175,6 +175,16 @@ pub fn run_ensemble(
     progress: &dyn Progress,
 ) -> Result<Vec<SampleResult>> {
     check_unique(&spec.sizes, "--sizes")?;
+    if let Some(p) = &scene.packing {
+        // Each sample is prepared from its own seed: a packing would be silently ignored.
+        return Err(Error::input(
+            "(scene)",
+            "packing",
+            p.display(),
+            "an ensemble prepares its own samples (one per size and seed); run a packing with `femxdem rev`, \
+             or remove `packing` from the scene",
+        ));
+    }
     if let Some(v) = &spec.inertial {
         check_unique(v, "--inertial")?;
     }
