@@ -5,22 +5,13 @@
 //! (`src/io/fault.rs`): half the bytes reach the disk, then the process aborts (`kill`) or the
 //! write fails with "No space left on device" (`enospc`).
 
+mod common;
+use common::{bin, stderr};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_femxdem"))
-}
+use std::process::Output;
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("femxdem-faults-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
+    common::tmp_dir("faults", name)
 }
 
 fn run(args: &[&str], out: &Path, fault: Option<&str>) -> Output {
@@ -44,12 +35,22 @@ fn fe2_results(out: &Path) -> (String, String) {
     (r.join("\n"), read(&out.join("gauss.csv")))
 }
 
-/// Runs with `fault`, checks how it failed, resumes and compares with `want`.
+/// The uninterrupted run into `dir/full` and its results.
+fn reference<T>(args: &[&str], dir: &Path, results: impl Fn(&Path) -> T) -> (PathBuf, T) {
+    let full = dir.join("full");
+    let o = run(args, &full, None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let want = results(&full);
+    (full, want)
+}
+
+/// Runs with `fault`, checks how it failed (with a full disk: that `checkpoint`, when the
+/// command has one file of that name, is kept), resumes and compares with `want`.
 fn fault_then_resume<T: PartialEq + std::fmt::Debug>(
     args: &[&str],
     dir: &Path,
     fault: &str,
-    checkpoint: &str,
+    checkpoint: Option<&str>,
     results: impl Fn(&Path) -> T,
     want: &T,
 ) {
@@ -62,10 +63,12 @@ fn fault_then_resume<T: PartialEq + std::fmt::Debug>(
     } else {
         assert_eq!(o.status.code(), Some(1), "{fault}: {err}");
         assert!(err.contains("No space left on device"), "{fault}: {err}");
-        assert!(err.contains("--resume"), "{fault}: the message must say how to resume: {err}");
-        assert!(out.join(checkpoint).is_file(), "{fault}: the last good checkpoint must be kept: {err}");
-        let tmp = out.join(format!("{checkpoint}.tmp"));
-        assert!(!tmp.exists(), "{fault}: a failed write leaves no temporary file");
+        if let Some(checkpoint) = checkpoint {
+            assert!(err.contains("--resume"), "{fault}: the message must say how to resume: {err}");
+            assert!(out.join(checkpoint).is_file(), "{fault}: the last good checkpoint must be kept: {err}");
+            let tmp = out.join(format!("{checkpoint}.tmp"));
+            assert!(!tmp.exists(), "{fault}: a failed write leaves no temporary file");
+        }
     }
     let mut resume: Vec<&str> = args.to_vec();
     resume.push("--resume");
@@ -82,10 +85,7 @@ fn fe2_faults_in_any_write_resume_to_the_same_files() {
     let problem = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fe_neohookean.json");
     let p = problem.to_str().unwrap();
     let args = ["fe2", p];
-    let full = dir.join("full");
-    let o = run(&args, &full, None);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let want = fe2_results(&full);
+    let (full, want) = reference(&args, &dir, fe2_results);
     let n = read(&full.join("reaction.csv")).lines().filter(|l| l.starts_with("10,")).count();
     assert!(n > 0, "the example has 10 steps");
     for fault in [
@@ -100,7 +100,7 @@ fn fe2_faults_in_any_write_resume_to_the_same_files() {
         "enospc:gauss.csv:9",
         "enospc:step_0010.vtu",
     ] {
-        fault_then_resume(&args, &dir, fault, "checkpoint.bin", fe2_results, &want);
+        fault_then_resume(&args, &dir, fault, Some("checkpoint.bin"), fe2_results, &want);
     }
 }
 
@@ -109,29 +109,12 @@ fn fe2_faults_in_any_write_resume_to_the_same_files() {
 #[test]
 fn fe2_rev_points_killed_in_a_checkpoint_write_resume_to_the_same_files() {
     let dir = tmp("fe2rev");
-    let v = serde_json::json!({
-        "mesh": { "rectangle": { "size": [1.0, 1.0], "cells": [2, 1], "element": "q4" } },
-        "material": { "rev": {
-            "sample": { "n": 100, "seed": 3 },
-            "tangent": { "kind": "contact_stiffness" },
-            "equilibrium": { "unbalanced": 1e-3, "stress": 1e-3, "check_every": 100, "max_steps": 200000 }
-        } },
-        "dirichlet": [ { "on": "bottom", "ux": 0.0, "uy": 0.0 }, { "on": "top", "ux": 0.0, "uy": -0.004 } ],
-        "pressure": [ { "on": "left", "value": 1.0, "follower": true }, { "on": "right", "value": 1.0, "follower": true } ],
-        "steps": 3,
-        "newton": { "max_iterations": 20, "residual_rtol": 1e-2, "residual_atol": 1e-9, "increment_rtol": 1e-3, "modified": true },
-        "output_every": 0
-    });
-    let problem = dir.join("rev.json");
-    std::fs::write(&problem, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let problem = common::rev_problem(&dir, "rev.json", |v| v["output_every"] = 0.into());
     let p = problem.to_str().unwrap();
     let args = ["fe2", p];
-    let full = dir.join("full");
-    let o = run(&args, &full, None);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let want = fe2_results(&full);
+    let (_, want) = reference(&args, &dir, fe2_results);
     for fault in ["kill:checkpoint.bin:3", "enospc:checkpoint.bin:2"] {
-        fault_then_resume(&args, &dir, fault, "checkpoint.bin", fe2_results, &want);
+        fault_then_resume(&args, &dir, fault, Some("checkpoint.bin"), fe2_results, &want);
     }
 }
 
@@ -155,14 +138,11 @@ fn rev_faults_resume_to_the_same_path() {
     let sc = scene(&dir);
     let s = sc.to_str().unwrap();
     let args = ["rev", s, "--checkpoint-seconds", "0"];
-    let full = dir.join("full");
-    let o = run(&args, &full, None);
-    assert!(o.status.success(), "{}", stderr(&o));
     // final.json is the final state, every disc.
     let results = |d: &Path| (read(&d.join("path.csv")), read(&d.join("final.json")));
-    let want = results(&full);
+    let (_, want) = reference(&args, &dir, results);
     for fault in ["kill:checkpoint.json:4", "kill:path.csv:7", "enospc:checkpoint.json:4", "enospc:path.csv:7"] {
-        fault_then_resume(&args, &dir, fault, "checkpoint.json", results, &want);
+        fault_then_resume(&args, &dir, fault, Some("checkpoint.json"), results, &want);
     }
 }
 
@@ -174,28 +154,9 @@ fn ensemble_faults_resume_to_the_same_tables() {
     let sc = scene(&dir);
     let s = sc.to_str().unwrap();
     let args = ["ensemble", s, "--sizes", "100", "--samples", "2"];
-    let full = dir.join("full");
-    let o = run(&args, &full, None);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let results = |d: &Path| {
-        ["ensemble.csv", "N100/s0/path.csv", "N100/s1/path.csv"].map(|f| read(&d.join(f)))
-    };
-    let want = results(&full);
+    let results = |d: &Path| ["ensemble.csv", "N100/s0/path.csv", "N100/s1/path.csv"].map(|f| read(&d.join(f)));
+    let (_, want) = reference(&args, &dir, results);
     for fault in ["kill:final.json:1", "kill:path.csv:9", "kill:ensemble.csv", "enospc:path.csv:12"] {
-        let out = dir.join(fault.replace(':', "_"));
-        let o = run(&args, &out, Some(fault));
-        let err = stderr(&o);
-        assert!(!err.contains("panicked"), "{fault}: {err}");
-        if fault.starts_with("kill") {
-            assert_eq!(o.status.code(), None, "{fault}: {err}");
-        } else {
-            assert_eq!(o.status.code(), Some(1), "{fault}: {err}");
-            assert!(err.contains("No space left on device"), "{fault}: {err}");
-        }
-        let mut resume: Vec<&str> = args.to_vec();
-        resume.push("--resume");
-        let o = run(&resume, &out, None);
-        assert!(o.status.success(), "{fault}: resume: {}", stderr(&o));
-        assert_eq!(results(&out), want, "{fault}: the resumed ensemble differs");
+        fault_then_resume(&args, &dir, fault, None, results, &want);
     }
 }

@@ -3,6 +3,8 @@
 //! a run stopped (or killed) after a step and resumed gives the same files; bad problems are
 //! refused naming the field.
 
+mod common;
+use common::rev_problem;
 use femxdem::material::{Material, Want};
 use femxdem::math::unflat;
 use std::path::{Path, PathBuf};
@@ -21,27 +23,6 @@ fn tmp(name: &str) -> PathBuf {
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
-}
-
-/// A small REV problem: 100-disc REVs, all copies of one packing.
-fn rev_problem(dir: &Path, name: &str, edit: impl Fn(&mut serde_json::Value)) -> PathBuf {
-    let mut v = serde_json::json!({
-        "mesh": { "rectangle": { "size": [1.0, 1.0], "cells": [2, 1], "element": "q4" } },
-        "material": { "rev": {
-            "sample": { "n": 100, "seed": 3 },
-            "tangent": { "kind": "contact_stiffness" },
-            "equilibrium": { "unbalanced": 1e-3, "stress": 1e-3, "check_every": 100, "max_steps": 200000 }
-        } },
-        "dirichlet": [ { "on": "bottom", "ux": 0.0, "uy": 0.0 }, { "on": "top", "ux": 0.0, "uy": -0.004 } ],
-        "pressure": [ { "on": "left", "value": 1.0, "follower": true }, { "on": "right", "value": 1.0, "follower": true } ],
-        "steps": 3,
-        "newton": { "max_iterations": 20, "residual_rtol": 1e-2, "residual_atol": 1e-9, "increment_rtol": 1e-3, "modified": true },
-        "output_every": 1
-    });
-    edit(&mut v);
-    let f = dir.join(name);
-    std::fs::write(&f, serde_json::to_string_pretty(&v).unwrap()).unwrap();
-    f
 }
 
 fn fe2(problem: &Path, out: &Path, extra: &[&str]) -> Output {

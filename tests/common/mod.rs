@@ -121,3 +121,44 @@ pub fn listed_touching(sim: &Simulation) -> Vec<(u32, u32, [i32; 2])> {
     out.sort();
     out
 }
+
+/// The `femxdem` binary of this build (for the CLI tests).
+pub fn bin() -> std::process::Command {
+    std::process::Command::new(env!("CARGO_BIN_EXE_femxdem"))
+}
+
+/// A fresh folder `femxdem-<prefix>-<pid>-<name>` in the temporary directory.
+pub fn tmp_dir(prefix: &str, name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("femxdem-{prefix}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// A command's stderr as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A small FE² problem with REV points: a 2 × 1 Q4 layer of 100-disc REVs (all copies of one
+/// packing, contact-stiffness tangent), compressed by 0.4 % in 3 steps under a lateral
+/// follower pressure σ0, written to `dir/name` after `edit`.
+pub fn rev_problem(dir: &std::path::Path, name: &str, edit: impl Fn(&mut serde_json::Value)) -> std::path::PathBuf {
+    let mut v = serde_json::json!({
+        "mesh": { "rectangle": { "size": [1.0, 1.0], "cells": [2, 1], "element": "q4" } },
+        "material": { "rev": {
+            "sample": { "n": 100, "seed": 3 },
+            "tangent": { "kind": "contact_stiffness" },
+            "equilibrium": { "unbalanced": 1e-3, "stress": 1e-3, "check_every": 100, "max_steps": 200000 }
+        } },
+        "dirichlet": [ { "on": "bottom", "ux": 0.0, "uy": 0.0 }, { "on": "top", "ux": 0.0, "uy": -0.004 } ],
+        "pressure": [ { "on": "left", "value": 1.0, "follower": true }, { "on": "right", "value": 1.0, "follower": true } ],
+        "steps": 3,
+        "newton": { "max_iterations": 20, "residual_rtol": 1e-2, "residual_atol": 1e-9, "increment_rtol": 1e-3, "modified": true },
+        "output_every": 1
+    });
+    edit(&mut v);
+    let f = dir.join(name);
+    std::fs::write(&f, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    f
+}
