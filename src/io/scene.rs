@@ -452,7 +452,10 @@ impl Scene {
             ));
         }
         let t = &self.tangent;
-        if t.every > 0 && t.kind == TangentKind::Perturbation && t.unbalanced > NOISY_RELAXATION_PER_EPS * t.eps * (1.0 + 1e-9) {
+        if t.every > 0
+            && t.kind == TangentKind::Perturbation
+            && t.unbalanced > NOISY_RELAXATION_PER_EPS * t.eps * (1.0 + 1e-9)
+        {
             w.push(format!(
                 "tangent.unbalanced = {} is more than {NOISY_RELAXATION_PER_EPS} x tangent.eps = {}: the perturbation runs \
                  stop at a residual noise of the order of their response, so det Q <= 0 rows and the onset may be noise \
