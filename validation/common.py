@@ -156,6 +156,27 @@ def seconds_under(d):
     return [read_seconds(f) for f in glob.glob(f"{d}/**/seconds.txt", recursive=True)]
 
 
+def pyplot(log):
+    """matplotlib's pyplot on the Agg backend, or None (after saying so through log) when
+    matplotlib is missing: the studies then write their reports without figures."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        log("matplotlib missing: no figures")
+        return None
+    return plt
+
+
+def save_figure(plt, fig, path, files, dpi=110):
+    """Lays out, writes and closes a figure; appends its path to files."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    files.append(path)
+
+
 # ---------------------------------------------------------------------------------------------- shell entry
 def _cli(argv):
     usage = ("usage: common.py scene SRC.json OUT.json KEY=JSON ...\n"

@@ -25,6 +25,7 @@ import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import common  # noqa: E402
 from common import (combined_se, load_scene, mean_std, num, onset_alpha, read_csv, read_header,  # noqa: E402
                     run_timed, set_fields, write_scene)
 
@@ -289,12 +290,8 @@ def onset_check(ff, yy, v):
 
 # ---------------------------------------------------------------------------------------------- plots
 def plot_paths(groups, figdir):
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        log("matplotlib missing: no figures")
+    plt = common.pyplot(log)
+    if plt is None:
         return []
     os.makedirs(figdir, exist_ok=True)
     files = []

@@ -37,6 +37,7 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import compare_yade as cy  # noqa: E402
+import common  # noqa: E402
 from common import load_scene, num, onset_alpha, read_csv, run_timed, set_fields, write_scene  # noqa: E402
 
 ROOT = cy.ROOT
@@ -566,12 +567,8 @@ def pareto(points):
 
 # ---------------------------------------------------------------------------------------------- figures
 def figures(rev, ons, fe2, figdir, tag):
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        log("matplotlib missing: no figures")
+    plt = common.pyplot(log)
+    if plt is None:
         return []
     os.makedirs(figdir, exist_ok=True)
     files = []
@@ -644,11 +641,7 @@ def figures(rev, ons, fe2, figdir, tag):
     axs[0].legend(fontsize=6, loc="lower left")
     fig.suptitle("REV path speed against error (isochoric biaxial to α = %g, N = %d, seed %d; grey: below the "
                  "reference checks' error, not resolved)" % (rev["alpha_end"], rev["ref_n"], rev["ref_seed"]))
-    fig.tight_layout()
-    fn = os.path.join(figdir, "speed_vs_error_rev%s.png" % tag)
-    fig.savefig(fn, dpi=110)
-    plt.close(fig)
-    files.append(fn)
+    common.save_figure(plt, fig, os.path.join(figdir, "speed_vs_error_rev%s.png" % tag), files)
 
     # (1b) the paths themselves
     fig, axs = plt.subplots(1, 2, figsize=(12, 4.5))
@@ -670,11 +663,7 @@ def figures(rev, ons, fe2, figdir, tag):
         ax.set_ylabel(yl)
         ax.grid(alpha=0.3)
     axs[0].legend(fontsize=7)
-    fig.tight_layout()
-    fn = os.path.join(figdir, "speed_vs_error_paths%s.png" % tag)
-    fig.savefig(fn, dpi=110)
-    plt.close(fig)
-    files.append(fn)
+    common.save_figure(plt, fig, os.path.join(figdir, "speed_vs_error_paths%s.png" % tag), files)
 
     # (2) onset
     fig, axs = plt.subplots(1, 3, figsize=(16, 5))
@@ -717,11 +706,7 @@ def figures(rev, ons, fe2, figdir, tag):
     axs[2].grid(alpha=0.3)
     fig.suptitle("det Q onset speed against error (N = %d, seed %d, tangent every %g in α)"
                  % (ons["n"], ons["seed"], ons["every_alpha"]))
-    fig.tight_layout()
-    fn = os.path.join(figdir, "speed_vs_error_onset%s.png" % tag)
-    fig.savefig(fn, dpi=110)
-    plt.close(fig)
-    files.append(fn)
+    common.save_figure(plt, fig, os.path.join(figdir, "speed_vs_error_onset%s.png" % tag), files)
 
     # (3) FE²
     fig, ax = plt.subplots(figsize=(9, 5.5))
@@ -760,11 +745,7 @@ def figures(rev, ons, fe2, figdir, tag):
     ax.legend(fontsize=7, loc="lower left")
     ax.set_title("One FE² step: top reaction error against wall time (%d×%d Q4, %d-disc REVs)"
                  % (fe2["cells"][0], fe2["cells"][1], fe2["n"]))
-    fig.tight_layout()
-    fn = os.path.join(figdir, "speed_vs_error_fe2%s.png" % tag)
-    fig.savefig(fn, dpi=110)
-    plt.close(fig)
-    files.append(fn)
+    common.save_figure(plt, fig, os.path.join(figdir, "speed_vs_error_fe2%s.png" % tag), files)
     return files
 
 
