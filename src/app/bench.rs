@@ -27,6 +27,8 @@ pub struct BenchRow {
     /// Share of the time in each stage of a step: predict, neighbours, forces, correct, control
     /// (not measured for the preparation, which runs untimed steps).
     pub stage_share: [f64; 5],
+    /// The instruction-set level the hot kernels ran at (`src/dem/isa.rs`).
+    pub kernels: &'static str,
 }
 
 /// The paths the bench times: the default scene's biaxial path, strain-controlled or with σxx
@@ -72,6 +74,7 @@ fn time_path(base: &Simulation, scene: &Scene, steps: u64, stage: &str) -> Resul
         neighbour_builds: sim.nlist.builds - builds0,
         state_bytes_per_disc: sim.clone().memory_bytes() as f64 / sim.n() as f64,
         stage_share: [t.predict / tot, t.neighbours / tot, t.forces / tot, t.correct / tot, t.control / tot],
+        kernels: crate::dem::isa::isa().name(),
     })
 }
 
@@ -97,6 +100,7 @@ pub fn measure(sizes: &[u32], steps: u64) -> Result<Vec<BenchRow>> {
             neighbour_builds: sim.nlist.builds,
             state_bytes_per_disc: sim.clone().memory_bytes() as f64 / sim.n() as f64,
             stage_share: [f64::NAN; 5],
+            kernels: crate::dem::isa::isa().name(),
         });
     }
     Ok(rows)
@@ -138,7 +142,10 @@ pub fn run(sizes: &[u32], packings: &[std::path::PathBuf], steps: u64, json: boo
         println!("{}", serde_json::to_string_pretty(&rows).unwrap_or_default());
         return Ok(());
     }
-    println!("one thread; strain and stress stages: {steps} steps each; prepare: the whole preparation");
+    println!(
+        "one thread, kernels {}; strain and stress stages: {steps} steps each; prepare: the whole preparation",
+        crate::dem::isa::isa().name()
+    );
     println!(
         "{:>6} {:>8} {:>10} {:>12} {:>12} {:>8} {:>8}  predict/neigh/forces/correct/control",
         "N", "stage", "contacts", "ns/p-step", "ns/c-step", "builds", "B/disc"

@@ -2,6 +2,7 @@
 //! accumulates disc forces, torques and the Love stress sum `Σ f⊗l`.
 
 use super::contact::{pair_force, ContactLaw};
+use super::isa::multiversion;
 use super::neighbours::Pair;
 use super::particles::{NetForces, Particles};
 use super::workspace::Workspace;
@@ -16,17 +17,27 @@ pub fn lab_kinematics(p: &Particles, h: &Mat2, hdot: &Mat2, ws: &mut Workspace) 
     }
 }
 
-/// Contact forces for all pairs into the net forces `net` (reset first); returns
-/// `Σ f_i ⊗ l_ij` (force on i, branch i→j). The branch vector through image `k` is
-/// `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`; wall boxes (`PERIODIC = false`) have no
-/// images and skip that arithmetic. The torque arm is `r` (`CONTACT_ARM = false`) or
-/// `r − δ/2` (true), see [`super::contact::TorqueArm`].
-///
-/// Plain f64 arithmetic in nalgebra's order (`a·b = a_x b_x + a_y b_y`), so the sums are
-/// bitwise those of the vector form; the columns are sliced to `n` once, so each pair's two
-/// indices are checked once and the column pointers stay in registers.
+multiversion! {
+    /// Contact forces for all pairs into the net forces `net` (reset first); returns
+    /// `Σ f_i ⊗ l_ij` (force on i, branch i→j). The branch vector through image `k` is
+    /// `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`; wall boxes (`PERIODIC = false`) have no
+    /// images and skip that arithmetic. The torque arm is `r` (`CONTACT_ARM = false`) or
+    /// `r − δ/2` (true), see [`super::contact::TorqueArm`].
+    ///
+    /// Plain f64 arithmetic in nalgebra's order (`a·b = a_x b_x + a_y b_y`), so the sums are
+    /// bitwise those of the vector form; the columns are sliced to `n` once, so each pair's two
+    /// indices are checked once and the column pointers stay in registers.
+    ///
+    /// Compiled for each instruction-set level, chosen at run time ([`super::isa`]).
+    pub fn contact_forces<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
+        law: &ContactLaw, pairs: &mut [Pair], p: &Particles, h: &Mat2, hdot: &Mat2, dt: f64, ws: &Workspace,
+        net: &mut NetForces,
+    ) -> Mat2 => forces_body
+}
+
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub fn contact_forces<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
+fn forces_body<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
     law: &ContactLaw,
     pairs: &mut [Pair],
     p: &Particles,

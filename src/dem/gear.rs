@@ -4,6 +4,7 @@
 //! Predictor: the Taylor series to third order. Corrector, with `Δa = a(r_p) − r̈_p`:
 //! `r += c0·Δa·dt²/2`, `ṙ += c1·Δa·dt/2`, `r̈ += c2·Δa`, `r⃛ += 3c3·Δa/dt`.
 
+use super::isa::multiversion;
 use super::particles::{NetForces, Particles};
 use crate::math::{Mat2, Vec2};
 
@@ -23,9 +24,18 @@ where
     *r2 = *r2 + r3 * dt;
 }
 
-/// Predictor stage for all discs, fused with the lab kinematics of the predicted state
-/// (`x = P s`, `v = Ṗ s + P ṡ` into `x`, `v`): one pass over the columns instead of two.
-pub fn predict(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, x: &mut [Vec2], v: &mut [Vec2]) {
+multiversion! {
+    /// Predictor stage for all discs, fused with the lab kinematics of the predicted state
+    /// (`x = P s`, `v = Ṗ s + P ṡ` into `x`, `v`): one pass over the columns instead of two.
+    ///
+    /// Compiled for each instruction-set level, chosen at run time ([`super::isa`]).
+    pub fn predict<>(
+        p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, x: &mut [Vec2], v: &mut [Vec2],
+    ) -> () => predict_body
+}
+
+#[inline(always)]
+fn predict_body(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, x: &mut [Vec2], v: &mut [Vec2]) {
     let n = p.len();
     let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
     let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &p.th3[..n]);
@@ -41,11 +51,20 @@ pub fn predict(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, x: &m
     }
 }
 
-/// Corrector stage, fused with the accelerations at the predicted state: the reduced
-/// acceleration `s̈ = P⁻¹f/m` (`finv = P⁻¹`) and `θ̈ = τ/I` from the net forces. Returns the
-/// largest squared reduced displacement from `s_ref` (for the Verlet-skin test), NaN if the
-/// state is not finite.
-pub fn correct(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
+multiversion! {
+    /// Corrector stage, fused with the accelerations at the predicted state: the reduced
+    /// acceleration `s̈ = P⁻¹f/m` (`finv = P⁻¹`) and `θ̈ = τ/I` from the net forces. Returns the
+    /// largest squared reduced displacement from `s_ref` (for the Verlet-skin test), NaN if the
+    /// state is not finite.
+    ///
+    /// Compiled for each instruction-set level, chosen at run time ([`super::isa`]).
+    pub fn correct<>(
+        p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2],
+    ) -> f64 => correct_body
+}
+
+#[inline(always)]
+fn correct_body(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
     let (k0, k1, k3) = (C0 * dt * dt * 0.5, C1 * dt * 0.5, 3.0 * C3 / dt);
     let n = p.len();
     let (force, torque, s_ref) = (&net.force[..n], &net.torque[..n], &s_ref[..n]);

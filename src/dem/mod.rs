@@ -10,6 +10,7 @@ pub mod contact;
 pub mod equilibrium;
 pub mod forces;
 pub mod gear;
+pub mod isa;
 pub mod measure;
 pub mod neighbours;
 pub mod particles;

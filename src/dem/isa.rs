@@ -1,0 +1,122 @@
+//! Run-time choice of the instruction set the hot DEM kernels (the pair loop, the Gear
+//! predictor and corrector) are compiled for, so that one portable binary runs them with the
+//! best this CPU has.
+//!
+//! Each kernel has one body, compiled three times: baseline x86-64 (SSE2), x86-64-v3 (AVX2,
+//! FMA, BMI) and x86-64-v4 (v3 plus AVX-512). The wider sets give the compiler three-operand
+//! encodings and 16 or 32 vector registers; they change no arithmetic. Rust never contracts a
+//! multiply and an add into an FMA, and no reduction is reordered, so every variant gives the
+//! same bits (`tests/isa.rs` compares them end to end). `FEMXDEM_ISA=baseline|v3|v4` forces a
+//! variant (capped at what the CPU has), for those comparisons.
+
+use std::sync::OnceLock;
+
+/// An instruction-set level of the hot kernels.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Isa {
+    Baseline,
+    V3,
+    V4,
+}
+
+impl Isa {
+    /// The name `FEMXDEM_ISA` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Isa::Baseline => "baseline",
+            Isa::V3 => "v3",
+            Isa::V4 => "v4",
+        }
+    }
+}
+
+/// The best level this CPU runs.
+fn detected() -> Isa {
+    #[cfg(target_arch = "x86_64")]
+    {
+        let v3 = std::is_x86_feature_detected!("avx2")
+            && std::is_x86_feature_detected!("fma")
+            && std::is_x86_feature_detected!("bmi1")
+            && std::is_x86_feature_detected!("bmi2")
+            && std::is_x86_feature_detected!("lzcnt");
+        let v4 = v3
+            && std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512vl")
+            && std::is_x86_feature_detected!("avx512bw")
+            && std::is_x86_feature_detected!("avx512dq");
+        if v4 {
+            return Isa::V4;
+        }
+        if v3 {
+            return Isa::V3;
+        }
+    }
+    Isa::Baseline
+}
+
+/// The level in use: the detected one, or `FEMXDEM_ISA` if it asks for a lower one (an
+/// unknown value is reported on stderr and ignored: the kernels give the same bits at every
+/// level anyway).
+pub fn isa() -> Isa {
+    static ISA: OnceLock<Isa> = OnceLock::new();
+    *ISA.get_or_init(|| {
+        let best = detected();
+        let asked = match std::env::var("FEMXDEM_ISA").as_deref() {
+            Ok("baseline") => Isa::Baseline,
+            Ok("v3") => Isa::V3,
+            Ok("v4") => Isa::V4,
+            Ok(other) => {
+                eprintln!("warning: FEMXDEM_ISA={other:?} is not one of baseline, v3, v4; ignored");
+                best
+            }
+            Err(_) => best,
+        };
+        asked.min(best)
+    })
+}
+
+/// Defines `fn $name` dispatching on [`isa`] to three compilations of the
+/// `#[inline(always)]` body `$body` (same generics and arguments).
+macro_rules! multiversion {
+    (
+        $(#[$meta:meta])*
+        $vis:vis fn $name:ident < $(const $c:ident : $ct:ty),* > ( $($a:ident : $at:ty),* $(,)? ) -> $ret:ty => $body:ident
+    ) => {
+        $(#[$meta])*
+        #[allow(clippy::too_many_arguments)]
+        $vis fn $name<$(const $c: $ct),*>($($a: $at),*) -> $ret {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx,avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
+                #[allow(clippy::too_many_arguments)]
+                unsafe fn v3<$(const $c: $ct),*>($($a: $at),*) -> $ret {
+                    $body::<$($c),*>($($a),*)
+                }
+                #[target_feature(
+                    enable = "avx,avx2,fma,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq"
+                )]
+                #[allow(clippy::too_many_arguments)]
+                unsafe fn v4<$(const $c: $ct),*>($($a: $at),*) -> $ret {
+                    $body::<$($c),*>($($a),*)
+                }
+                match $crate::dem::isa::isa() {
+                    // SAFETY: `isa()` reports a level only if the CPU has its features.
+                    $crate::dem::isa::Isa::V4 => return unsafe { v4::<$($c),*>($($a),*) },
+                    $crate::dem::isa::Isa::V3 => return unsafe { v3::<$($c),*>($($a),*) },
+                    $crate::dem::isa::Isa::Baseline => {}
+                }
+            }
+            $body::<$($c),*>($($a),*)
+        }
+    };
+}
+pub(crate) use multiversion;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn the_level_in_use_is_one_the_cpu_has() {
+        assert!(isa() <= detected());
+    }
+}
