@@ -44,6 +44,7 @@ const BAD: &[(&str, &str)] = &[
     ("number_out_of_range.json", "contact.kappa"),
     ("output_beyond_end.json", "loading.output_every"),
     ("packing_wall_contact_beyond_discs.json", "state.nlist.walls[0]"),
+    ("paired_steps_zero.json", "tangent.paired_steps"),
     ("radius_ratio_below_one.json", "sample.radius_ratio"),
     ("rows_beyond_steps.json", "loading.output_every"),
     ("servo_cap_below_one.json", "loading.servo_cap"),
@@ -62,6 +63,7 @@ const BAD: &[(&str, &str)] = &[
     ("unknown_nested_field.json", "loading.equilibrium.tolerance"),
     ("unknown_path_kind.json", "loading.path"),
     ("unknown_tangent_kind.json", "tangent.kind"),
+    ("unknown_tangent_reference.json", "tangent.reference"),
     ("unreachable_stress_target.json", "loading.stress[0][0]"),
     ("unstable_dt_factor.json", "numerics.dt_factor"),
     ("zero_alpha_end.json", "loading.alpha_end"),
@@ -317,7 +319,7 @@ fn an_inaccurate_dt_factor_warns_and_is_recorded() {
 }
 
 /// A perturbation tangent relaxed to more than 5ε warns that its det Q may be noise; 1e-5 at
-/// the paper's ε = 2e-6 does not, nor does a scene without tangent rows.
+/// the paper's ε = 2e-6 does not, nor does a scene without tangent rows or with paired runs.
 #[test]
 fn a_noisy_perturbation_tangent_warns() {
     use femxdem::io::scene::Scene;
@@ -330,4 +332,6 @@ fn a_noisy_perturbation_tangent_warns() {
     assert!(!warns(r#"{"every": 0, "unbalanced": 1e-4}"#));
     assert!(!warns(r#"{"every": 2, "unbalanced": 1e-4, "eps": 1e-4}"#));
     assert!(!warns(r#"{"every": 2, "unbalanced": 1e-3, "kind": "contact_stiffness"}"#));
+    // Paired runs do not relax: their `unbalanced` is unused.
+    assert!(!warns(r#"{"every": 2, "unbalanced": 1e-4, "reference": "paired"}"#));
 }

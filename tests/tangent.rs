@@ -142,3 +142,83 @@ fn onset_is_located_by_bisection() {
     assert_eq!(std::fs::read(dir.join("onset.json")).unwrap(), std::fs::read(part.join("onset.json")).unwrap());
     assert_eq!(std::fs::read(dir.join("path.csv")).unwrap(), std::fs::read(part.join("path.csv")).unwrap());
 }
+
+/// Relative Frobenius distance of two tangents.
+fn rel_err(b: &[f64; 16], r: &[f64; 16]) -> f64 {
+    let d: f64 = b.iter().zip(r).map(|(x, y)| (x - y) * (x - y)).sum();
+    (d / r.iter().map(|x| x * x).sum::<f64>()).sqrt()
+}
+
+/// The paired reference against the converged tangent (every run relaxed to 1e-6) of a dense
+/// 400-disc packing 1 % into the isochoric biaxial path, each increment settled as a material
+/// point settles it (1e-3): measured 0.13 relative for the paired runs against 1.26 for the
+/// paper's relaxation to 1e-4, whose det Q even has the wrong sign there.
+#[test]
+fn paired_tangent_is_closer_to_the_converged_one_than_the_papers_relaxation() {
+    use femxdem::dem::equilibrium::Equilibrium;
+    use femxdem::material::min_det_q;
+    use femxdem::rev::drive::settle;
+    use femxdem::rev::tangent::{perturbation_tangent, Reference, TangentSpec};
+    let mut sim = dense(400, 1);
+    let mut ws = femxdem::dem::Workspace::default();
+    let eq = Equilibrium { unbalanced: 1e-3, stress: 1e-3, check_every: 100, max_steps: 5_000_000 };
+    let inc = Mat2::new(-5e-4, 0.0, 0.0, 5e-4);
+    for _ in 0..20 {
+        let target = sim.cell.f + inc;
+        settle(&mut sim, &mut ws, &target, 1e-3, &eq, 1.0).unwrap();
+    }
+    let tangent = |spec: TangentSpec| {
+        let run_eq = spec.run_equilibrium(&eq);
+        perturbation_tangent(&sim, &inc, &spec, &run_eq, 1.0, true).unwrap().b
+    };
+    let converged = tangent(TangentSpec { unbalanced: 1e-6, ..TangentSpec::default() });
+    let paper = tangent(TangentSpec::default());
+    let paired = tangent(TangentSpec { reference: Reference::Paired, ..TangentSpec::default() });
+    let (e_paper, e_paired) = (rel_err(&paper, &converged), rel_err(&paired, &converged));
+    let dq = |b: &[f64; 16]| min_det_q(b).0;
+    eprintln!(
+        "relative error: paired {e_paired:.3}, paper {e_paper:.3}; det Q {:.3e} converged, {:.3e} paired",
+        dq(&converged),
+        dq(&paired)
+    );
+    assert!(e_paired < 0.25 && e_paired < e_paper / 3.0, "paired {e_paired:.3}, paper {e_paper:.3}");
+    assert!(
+        dq(&converged) > 0.0 && dq(&paired) > 0.0,
+        "det Q {} (converged), {} (paired)",
+        dq(&converged),
+        dq(&paired)
+    );
+    // A central paired tangent needs no null run and lands as close.
+    let central = tangent(TangentSpec {
+        reference: Reference::Paired,
+        scheme: femxdem::rev::tangent::Scheme::Central,
+        ..TangentSpec::default()
+    });
+    assert!(rel_err(&central, &converged) < 0.25, "central paired {:.3}", rel_err(&central, &converged));
+}
+
+/// On a triangular lattice at rest, where the affine motion is the equilibrium one, the paired
+/// tangent is the relaxed one (to 1e-9 of unbalanced force) up to the O(ε) of the difference.
+#[test]
+fn paired_tangent_of_the_lattice_is_its_relaxed_tangent() {
+    use femxdem::dem::equilibrium::Equilibrium;
+    use femxdem::rev::tangent::{perturbation_tangent, Reference, TangentSpec};
+    let l = law(1000.0, 0.7, 0.5, true);
+    let mut sim = triangular(6, 6, 0.999, 0.5, l, 0.05);
+    sim.step(&mut femxdem::dem::Workspace::default()).unwrap();
+    let eq = Equilibrium { unbalanced: 1e-9, stress: 1e-3, check_every: 50, max_steps: 2_000_000 };
+    let spec = TangentSpec { df: 0.0, ..TangentSpec::default() };
+    let relaxed = perturbation_tangent(&sim, &Mat2::zeros(), &spec, &eq, 1.0, false).unwrap().b;
+    let paired = perturbation_tangent(
+        &sim,
+        &Mat2::zeros(),
+        &TangentSpec { reference: Reference::Paired, ..spec.clone() },
+        &eq,
+        1.0,
+        false,
+    )
+    .unwrap()
+    .b;
+    let e = rel_err(&paired, &relaxed);
+    assert!(e < 1e-3, "paired against relaxed: {e:.3e}\n{paired:?}\n{relaxed:?}");
+}

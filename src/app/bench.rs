@@ -174,7 +174,8 @@ pub struct MaterialRow {
     pub n: usize,
     pub points: usize,
     pub threads: usize,
-    /// "stress", "tangent (parallel perturbations)", "tangent (serial perturbations)" or
+    /// "stress", "tangent (parallel perturbations)", "tangent (serial perturbations)",
+    /// "tangent (paired perturbations)" (the paired reference, runs in parallel) or
     /// "tangent (contact stiffness)".
     pub what: String,
     /// Wall seconds of one batch evaluation, and material-point evaluations per second.
@@ -185,8 +186,8 @@ pub struct MaterialRow {
 /// The cost of a batch of `points` REVs of `n` discs (all copies of one prepared packing) on
 /// the current thread pool: one evaluation at a small biaxial increment (the paper's
 /// equilibrium protocol), stress only, with the perturbation tangent nested two ways — the
-/// perturbations of each point in parallel, or serial inside a parallel batch — and with the
-/// contact-stiffness tangent.
+/// perturbations of each point in parallel, or serial inside a parallel batch — with the
+/// paired reference, and with the contact-stiffness tangent.
 pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     use crate::material::{Batch, MaterialBatch, Want};
     use crate::rev::material::{RevMaterial, RevSettings};
@@ -194,12 +195,14 @@ pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     let f = vec![[1.0005, 0.0, 0.0, 0.9995]; points];
     let (mut p, mut b) = (vec![[0.0; 4]; points], vec![[0.0; 16]; points]);
     let mut rows = Vec::new();
-    use crate::rev::tangent::{TangentKind, TangentSpec};
+    use crate::rev::tangent::{Reference, TangentKind, TangentSpec};
     let contact = TangentSpec { kind: TangentKind::ContactStiffness, ..TangentSpec::default() };
+    let paired = TangentSpec { reference: Reference::Paired, ..TangentSpec::default() };
     for (what, want, parallel, tangent) in [
         ("stress", Want::Stress, false, TangentSpec::default()),
         ("tangent (parallel perturbations)", Want::StressAndTangent, true, TangentSpec::default()),
         ("tangent (serial perturbations)", Want::StressAndTangent, false, TangentSpec::default()),
+        ("tangent (paired perturbations)", Want::StressAndTangent, true, paired.clone()),
         ("tangent (contact stiffness)", Want::StressAndTangent, false, contact.clone()),
     ] {
         let settings =

@@ -10,7 +10,7 @@ use crate::error::{num, Error, Result};
 use crate::math::Mat2;
 use crate::rev::drive::strain_rate_per_alpha;
 use crate::rev::path::PathSpec;
-use crate::rev::tangent::{TangentKind, TangentSpec};
+use crate::rev::tangent::{Reference, TangentKind, TangentSpec};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -454,6 +454,7 @@ impl Scene {
         let t = &self.tangent;
         if t.every > 0
             && t.kind == TangentKind::Perturbation
+            && t.reference == Reference::Relaxed
             && t.unbalanced > NOISY_RELAXATION_PER_EPS * t.eps * (1.0 + 1e-9)
         {
             w.push(format!(
@@ -644,7 +645,11 @@ pub fn validate_tangent(t: &TangentSpec, at: &str, file: &str) -> Result<()> {
     check_range(file, &format!("{at}.df"), t.df, 0.0, 1.0, false)?;
     check_range(file, &format!("{at}.eps"), t.eps, 0.0, 0.1, true)?;
     check_range(file, &format!("{at}.inertial"), t.inertial, 0.0, 0.1, true)?;
-    check_range(file, &format!("{at}.unbalanced"), t.unbalanced, 0.0, 1.0, true)
+    check_range(file, &format!("{at}.unbalanced"), t.unbalanced, 0.0, 1.0, true)?;
+    if !(1..=1_000_000_000).contains(&t.paired_steps) {
+        return Err(Error::input(file, &format!("{at}.paired_steps"), t.paired_steps, "must be in [1, 1000000000]"));
+    }
+    Ok(())
 }
 
 /// Checks an equilibrium criterion at `at`.

@@ -1,15 +1,16 @@
 //! The REV's tangent: the paper's perturbation protocol (Eqs. 10–11) — a main step `δf·ΔF`
 //! along the increment, then four perturbations `ε·Δ^{kL}` from its end state, each relaxed,
-//! `B_iJkL = (P_iJ(main + εΔ^{kL}) − P_iJ(main))/ε` (or the central difference) — or the
+//! `B_iJkL = (P_iJ(main + εΔ^{kL}) − P_iJ(main))/ε` (or the central difference; or paired runs
+//! of equal length differenced against a null run, [`Reference::Paired`]) — or the
 //! uniform-strain contact-stiffness operator; then min det Q over directions.
 
 use crate::dem::equilibrium::Equilibrium;
 use crate::dem::measure::{fluctuations, mean_square};
-use crate::dem::{Simulation, Sliding, Workspace};
+use crate::dem::{Control, Simulation, Sliding, Workspace};
 use crate::error::Result;
 use crate::material::min_det_q;
 use crate::math::{idx4, Mat2, Tensor4, Vec2};
-use crate::rev::drive::{piola_of, settle};
+use crate::rev::drive::{drive, drive_in_steps, drive_steps, piola_of, settle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -20,6 +21,22 @@ pub enum Scheme {
     #[default]
     Forward,
     Central,
+}
+
+/// What the perturbation runs' stresses are differenced against, and how the runs end.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Reference {
+    /// The paper's (Eqs. 10–11): the main step and every perturbation run relaxed to
+    /// `unbalanced`, `B = (P(main + εΔ^{kL}) − P(main))/ε`.
+    #[default]
+    Relaxed,
+    /// Paired runs: the main step is driven without relaxing; a null run (F held) and the
+    /// perturbation runs start from its end and each take the same steps (the perturbation's
+    /// drive, then `paired_steps` with F held), `B = (P(pert) − P(null))/ε`. The main state's
+    /// residual motion is common to both and cancels to first order, so no run waits for
+    /// equilibrium (validation/SPEED_VS_ERROR.md gives its error and cost).
+    Paired,
 }
 
 /// Which tangent.
@@ -52,7 +69,12 @@ pub struct TangentSpec {
     pub sliding: Sliding,
     /// Equilibrium of the perturbation runs: unbalanced force and torque ratios ≤ this (the
     /// response to ε must stand above the residual noise, so it is stricter than on the path).
+    /// Relaxed reference only.
     pub unbalanced: f64,
+    /// What the runs are differenced against (the paper's relaxed runs, or paired runs).
+    pub reference: Reference,
+    /// Paired reference: the steps every run takes with F held after its drive.
+    pub paired_steps: u64,
     /// Bisection steps that locate the onset (first α with min det Q ≤ 0) between the two
     /// tangent rows that bracket it (0: the onset is the first such row).
     pub bisect: u32,
@@ -69,6 +91,8 @@ impl Default for TangentSpec {
             inertial: 1e-4,
             sliding: Sliding::KeepKt,
             unbalanced: 1e-4,
+            reference: Reference::Relaxed,
+            paired_steps: 400,
             bisect: 0,
         }
     }
@@ -96,7 +120,8 @@ pub struct TangentDetail {
 }
 
 /// The paper's tangent from an equilibrium state `base` whose last increment was `increment`
-/// (ΔF; zero skips the main step). Every run relaxes to `eq`. The perturbations run in
+/// (ΔF; zero skips the main step). With the relaxed reference every run relaxes to `eq`; with
+/// the paired one every run takes the same steps ([`Reference::Paired`]). The runs go in
 /// parallel when `parallel` (collected in order: the result does not depend on the thread
 /// count either way).
 pub fn perturbation_tangent(
@@ -107,11 +132,17 @@ pub fn perturbation_tangent(
     sigma0: f64,
     parallel: bool,
 ) -> Result<TangentDetail> {
+    let paired = t.reference == Reference::Paired;
     let mut main = base.clone();
     let mut ws = Workspace::default();
     let p_main = if t.df > 0.0 && increment.norm() > 0.0 {
         let target = main.cell.f + increment * t.df;
-        settle(&mut main, &mut ws, &target, t.inertial, eq, sigma0)?
+        if paired {
+            drive(&mut main, &mut ws, &target, t.inertial, sigma0)?;
+            piola_of(&main)
+        } else {
+            settle(&mut main, &mut ws, &target, t.inertial, eq, sigma0)?
+        }
     } else {
         piola_of(&main)
     };
@@ -120,12 +151,35 @@ pub fn perturbation_tangent(
         Scheme::Forward => &[1.0],
         Scheme::Central => &[1.0, -1.0],
     };
-    let runs: Vec<(usize, f64)> = (0..4).flat_map(|c| signs.iter().map(move |&sg| (c, sg))).collect();
+    // Runs (component, sign); a forward paired tangent adds the null run (sign 0) last.
+    let mut runs: Vec<(usize, f64)> = (0..4).flat_map(|c| signs.iter().map(move |&sg| (c, sg))).collect();
+    let null = paired && t.scheme == Scheme::Forward;
+    if null {
+        runs.push((0, 0.0));
+    }
+    // Paired runs all drive in the steps of a normal component's ε (a shear one would take
+    // fewer), so that every run, the null one included, takes the same steps.
+    let drive_k = if paired {
+        let mut target = main.cell.f;
+        target[(0, 0)] += t.eps;
+        drive_steps(&main, &target, t.inertial, sigma0)?
+    } else {
+        0
+    };
     let run = |ws: &mut Workspace, &(c, sg): &(usize, f64)| -> Result<(Mat2, f64)> {
         let mut sim = main.clone();
         let mut target = sim.cell.f;
         target[(c / 2, c % 2)] += sg * t.eps;
-        let p = settle(&mut sim, ws, &target, t.inertial, eq, sigma0)?;
+        let p = if paired {
+            if sg == 0.0 {
+                hold(&mut sim, ws, drive_k)?;
+            } else {
+                drive_in_steps(&mut sim, ws, &target, drive_k)?;
+            }
+            hold_mean(&mut sim, ws, t.paired_steps)?
+        } else {
+            settle(&mut sim, ws, &target, t.inertial, eq, sigma0)?
+        };
         Ok((p, mean_square(&fluctuations(&main, &sim))))
     };
     let answers: Vec<(Mat2, f64)> = if parallel {
@@ -133,11 +187,12 @@ pub fn perturbation_tangent(
     } else {
         runs.iter().map(|r| run(&mut ws, r)).collect::<Result<Vec<_>>>()?
     };
+    let p_ref = if null { answers[runs.len() - 1].0 } else { p_main };
     let mut b = [0.0; 16];
     for (c, _) in runs.iter().enumerate().filter(|(_, r)| r.1 > 0.0) {
         let kl = runs[c].0;
         let dp = match t.scheme {
-            Scheme::Forward => (answers[c].0 - p_main) / t.eps,
+            Scheme::Forward => (answers[c].0 - p_ref) / t.eps,
             Scheme::Central => (answers[c].0 - answers[c + 1].0) / (2.0 * t.eps),
         };
         for i in 0..2 {
@@ -146,8 +201,32 @@ pub fn perturbation_tangent(
             }
         }
     }
-    let fluct_pert_ms = answers.iter().map(|a| a.1).sum::<f64>() / answers.len() as f64;
+    let perturbed: Vec<f64> = runs.iter().zip(&answers).filter(|(r, _)| r.1 != 0.0).map(|(_, a)| a.1).collect();
+    let fluct_pert_ms = perturbed.iter().sum::<f64>() / perturbed.len() as f64;
     Ok(TangentDetail { p_main, b, fluct_main_ms: mean_square(&fluct_main), fluct_main, fluct_pert_ms })
+}
+
+/// `steps` DEM steps with every component of F held where it is.
+fn hold(sim: &mut Simulation, ws: &mut Workspace, steps: u64) -> Result<()> {
+    sim.set_control(Control::hold(sim.cell.f));
+    for _ in 0..steps {
+        sim.step(ws)?;
+    }
+    Ok(())
+}
+
+/// [`hold`], returning the mean P over the last half of the steps.
+fn hold_mean(sim: &mut Simulation, ws: &mut Workspace, steps: u64) -> Result<Mat2> {
+    sim.set_control(Control::hold(sim.cell.f));
+    let mut sum = Mat2::zeros();
+    let from = steps / 2;
+    for k in 0..steps {
+        sim.step(ws)?;
+        if k >= from {
+            sum += piola_of(sim);
+        }
+    }
+    Ok(sum / (steps - from) as f64)
 }
 
 /// One tangent evaluation as a path reports it.
