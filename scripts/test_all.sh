@@ -15,6 +15,8 @@ bash validation/stability_study.sh quick
 # Speed against error, quick form (≈ 1 min): the pipeline and its sanity checks (base path error,
 # FE² reaction error) on a handful of small runs.
 .venv/bin/python validation/speed_vs_error.py --quick
+# Onset against size for the paper's and the paired tangent, quick form (N = 100, 200, 2 seeds, ≈ 10 s).
+.venv/bin/python validation/onset_vs_size.py --quick
 # The YADE cross-validation, quick form (N = 400, 2 seeds, 2 % strain, elastic and dt checks).
 .venv/bin/python validation/compare_yade.py --quick
 # The dolfinx cross-validation, quick form (native FE/FE² against dolfinx with femxdem's material

@@ -44,6 +44,7 @@ const BAD: &[(&str, &str)] = &[
     ("number_out_of_range.json", "contact.kappa"),
     ("output_beyond_end.json", "loading.output_every"),
     ("packing_wall_contact_beyond_discs.json", "state.nlist.walls[0]"),
+    ("paired_main_unbalanced_negative.json", "tangent.main_unbalanced"),
     ("paired_steps_zero.json", "tangent.paired_steps"),
     ("radius_ratio_below_one.json", "sample.radius_ratio"),
     ("rows_beyond_steps.json", "loading.output_every"),

@@ -646,6 +646,7 @@ pub fn validate_tangent(t: &TangentSpec, at: &str, file: &str) -> Result<()> {
     check_range(file, &format!("{at}.eps"), t.eps, 0.0, 0.1, true)?;
     check_range(file, &format!("{at}.inertial"), t.inertial, 0.0, 0.1, true)?;
     check_range(file, &format!("{at}.unbalanced"), t.unbalanced, 0.0, 1.0, true)?;
+    check_range(file, &format!("{at}.main_unbalanced"), t.main_unbalanced, 0.0, 1.0, true)?;
     if !(1..=1_000_000_000).contains(&t.paired_steps) {
         return Err(Error::input(file, &format!("{at}.paired_steps"), t.paired_steps, "must be in [1, 1000000000]"));
     }

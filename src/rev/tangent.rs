@@ -10,7 +10,7 @@ use crate::dem::{Control, Simulation, Sliding, Workspace};
 use crate::error::Result;
 use crate::material::min_det_q;
 use crate::math::{idx4, Mat2, Tensor4, Vec2};
-use crate::rev::drive::{drive, drive_in_steps, drive_steps, piola_of, settle};
+use crate::rev::drive::{drive_in_steps, drive_steps, piola_of, settle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -31,11 +31,12 @@ pub enum Reference {
     /// `unbalanced`, `B = (P(main + εΔ^{kL}) − P(main))/ε`.
     #[default]
     Relaxed,
-    /// Paired runs: the main step is driven without relaxing; a null run (F held) and the
-    /// perturbation runs start from its end and each take the same steps (the perturbation's
-    /// drive, then `paired_steps` with F held), `B = (P(pert) − P(null))/ε`. The main state's
-    /// residual motion is common to both and cancels to first order, so no run waits for
-    /// equilibrium (validation/SPEED_VS_ERROR.md gives its error and cost).
+    /// Paired runs: the main step relaxes only to `main_unbalanced` (1e-3, the path's); a null
+    /// run (F held) and the perturbation runs start from its end and each take the same steps
+    /// (the perturbation's drive, then `paired_steps` with F held), `B = (P(pert) − P(null))/ε`
+    /// with each P averaged over the last half of its run. The main state's residual motion is
+    /// common to both and cancels to first order, so no perturbation run waits for equilibrium
+    /// (README, "Speed and hard cases", gives its error and cost).
     Paired,
 }
 
@@ -75,6 +76,9 @@ pub struct TangentSpec {
     pub reference: Reference,
     /// Paired reference: the steps every run takes with F held after its drive.
     pub paired_steps: u64,
+    /// Paired reference: the unbalanced ratio the main step relaxes to before the runs (the
+    /// pairing cancels a slow residual motion, not the rattle of a state just driven).
+    pub main_unbalanced: f64,
     /// Bisection steps that locate the onset (first α with min det Q ≤ 0) between the two
     /// tangent rows that bracket it (0: the onset is the first such row).
     pub bisect: u32,
@@ -93,6 +97,7 @@ impl Default for TangentSpec {
             unbalanced: 1e-4,
             reference: Reference::Relaxed,
             paired_steps: 400,
+            main_unbalanced: 1e-3,
             bisect: 0,
         }
     }
@@ -137,12 +142,8 @@ pub fn perturbation_tangent(
     let mut ws = Workspace::default();
     let p_main = if t.df > 0.0 && increment.norm() > 0.0 {
         let target = main.cell.f + increment * t.df;
-        if paired {
-            drive(&mut main, &mut ws, &target, t.inertial, sigma0)?;
-            piola_of(&main)
-        } else {
-            settle(&mut main, &mut ws, &target, t.inertial, eq, sigma0)?
-        }
+        let main_eq = if paired { Equilibrium { unbalanced: t.main_unbalanced, ..eq.clone() } } else { eq.clone() };
+        settle(&mut main, &mut ws, &target, t.inertial, &main_eq, sigma0)?
     } else {
         piola_of(&main)
     };
