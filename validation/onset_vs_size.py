@@ -3,7 +3,7 @@
 tangent protocol and for the paired reference (issue 12, section 3: "does the paper's trend hold?").
 
     python validation/onset_vs_size.py [--quick] [--sizes 400,1024,3025] [--seeds 10]
-        [--seeds-at 3025=4,4900=4] [--protocols paper,paired]
+        [--seeds-at 4900=4,paper:4900=2] [--protocols paper,paired]
 
 Path: the stability study's simple shear (`examples/tangent_shear_400.json`: F12 = 0.4 alpha to
 alpha = 1 with sigma_yy held at -sigma0, I = 1e-3, PLC), the paper's tangent every 0.05 in alpha
@@ -123,12 +123,18 @@ def main():
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--sizes", default=None)
     ap.add_argument("--seeds", type=int, default=None)
-    ap.add_argument("--seeds-at", default="", help="per-size seed counts, e.g. 3025=4,4900=4")
+    ap.add_argument("--seeds-at", default="",
+                    help="per-size seed counts, e.g. 3025=4,4900=4, or per protocol and size, e.g. paper:4900=2")
     ap.add_argument("--protocols", default="paper,paired")
     args = ap.parse_args()
     sizes = [int(x) for x in (args.sizes or ("100,200" if args.quick else "400,1024,3025")).split(",")]
     seeds = args.seeds or (2 if args.quick else 10)
-    per = {int(k): int(v) for k, v in (kv.split("=") for kv in args.seeds_at.split(",") if kv)}
+    per = {}
+    for kv in (x for x in args.seeds_at.split(",") if x):
+        k, v = kv.split("=")
+        proto, _, n = k.rpartition(":")
+        per[(proto or None, int(n))] = int(v)
+    seeds_of = lambda proto, n: per.get((proto, n), per.get((None, n), seeds))  # noqa: E731
     args.alpha_end = 0.2 if args.quick else 1.0
     out = os.path.join(ROOT, "validation", "out", "onset_vs_size_quick" if args.quick else "onset_vs_size")
     os.makedirs(out, exist_ok=True)
@@ -141,8 +147,8 @@ def main():
             sys.exit("unknown protocol %r (paper, paired)" % proto)
         stats[proto] = {}
         for n in sizes:
-            d, _ = run(out, proto, args.alpha_end, n, per.get(n, seeds))
-            stats[proto][n] = summary(d, n, per.get(n, seeds))
+            d, _ = run(out, proto, args.alpha_end, n, seeds_of(proto, n))
+            stats[proto][n] = summary(d, n, seeds_of(proto, n))
     wall = time.time() - t0
     files = []
     plt = common.pyplot(log)
