@@ -6,7 +6,7 @@
 //! FMA, BMI) and x86-64-v4 (v3 plus AVX-512). The wider sets give the compiler three-operand
 //! encodings and 16 or 32 vector registers; they change no arithmetic. Rust never contracts a
 //! multiply and an add into an FMA, and no reduction is reordered, so every variant gives the
-//! same bits (`tests/isa.rs` compares them end to end). `FEMXDEM_ISA=baseline|v3|v4` forces a
+//! same bits (`tests/pinned.rs` compares them end to end). `FEMXDEM_ISA=baseline|v3|v4` forces a
 //! variant (capped at what the CPU has), for those comparisons.
 
 use std::sync::OnceLock;
