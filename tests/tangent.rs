@@ -151,7 +151,7 @@ fn rel_err(b: &[f64; 16], r: &[f64; 16]) -> f64 {
 
 /// The paired reference against the converged tangent (every run relaxed to 1e-6) of a dense
 /// 400-disc packing 1 % into the isochoric biaxial path, each increment settled as a material
-/// point settles it (1e-3): measured 0.13 relative for the paired runs against 1.26 for the
+/// point settles it (1e-3): measured 0.11 relative for the paired runs against 1.26 for the
 /// paper's relaxation to 1e-4, whose det Q even has the wrong sign there.
 #[test]
 fn paired_tangent_is_closer_to_the_converged_one_than_the_papers_relaxation() {
