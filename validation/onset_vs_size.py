@@ -52,13 +52,12 @@ def run(out, proto, alpha_end, n, seeds):
     d = os.path.join(out, proto, "N%d" % n)
     sc = scene(out, proto, alpha_end)
     env = dict(os.environ, RAYON_NUM_THREADS=os.environ.get("RAYON_NUM_THREADS", "2"))
-    t0 = time.time()
     log("%s: N = %d x %d seeds" % (proto, n, seeds))
     r = subprocess.run([BIN, "ensemble", sc, "--sizes", str(n), "--samples", str(seeds), "--boundary", "periodic",
                         "--out", d, "--resume"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if r.returncode != 0:
         raise RuntimeError("ensemble %s N=%d failed (exit %d): %s" % (proto, n, r.returncode, r.stderr.strip()[-400:]))
-    return d, time.time() - t0
+    return d
 
 
 def tangent_rows(rows):
@@ -147,7 +146,7 @@ def main():
             sys.exit("unknown protocol %r (paper, paired)" % proto)
         stats[proto] = {}
         for n in sizes:
-            d, _ = run(out, proto, args.alpha_end, n, seeds_of(proto, n))
+            d = run(out, proto, args.alpha_end, n, seeds_of(proto, n))
             stats[proto][n] = summary(d, n, seeds_of(proto, n))
     wall = time.time() - t0
     files = []
