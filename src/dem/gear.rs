@@ -6,6 +6,7 @@
 
 use super::isa::multiversion;
 use super::particles::{NetForces, Particles};
+use super::workspace::Kin;
 use crate::math::{Mat2, Vec2};
 
 pub const C0: f64 = 1.0 / 6.0;
@@ -26,29 +27,35 @@ where
 
 multiversion! {
     /// Predictor stage for all discs, fused with the lab kinematics of the predicted state
-    /// (`x = P s`, `v = Ṗ s + P ṡ` into `x`, `v`): one pass over the columns instead of two.
+    /// (`x = P s`, `v = Ṗ s + P ṡ`, `r` and `ω·r` into `kin`): one pass over the columns
+    /// instead of two. Returns the largest radius (for the Verlet test, read in the same pass).
     ///
     /// Compiled for each instruction-set level, chosen at run time ([`super::isa`]).
     pub fn predict<>(
-        p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, x: &mut [Vec2], v: &mut [Vec2],
-    ) -> () => predict_body
+        p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin],
+    ) -> f64 => predict_body
 }
 
 #[inline(always)]
-fn predict_body(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, x: &mut [Vec2], v: &mut [Vec2]) {
+fn predict_body(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
     let n = p.len();
     let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
     let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &p.th3[..n]);
-    let (x, v) = (&mut x[..n], &mut v[..n]);
-    for i in 0..n {
-        predict1(&mut s[i], &mut s1[i], &mut s2[i], s3[i], dt);
-        x[i] = frame * s[i];
-        v[i] = frame_dot * s[i] + frame * s1[i];
-    }
-    // Rotations in a loop of their own: plain f64 columns, packed two discs at a time.
+    let (radius, kin) = (&p.radius[..n], &mut kin[..n]);
+    // Rotations first, in a loop of their own: plain f64 columns, packed two discs at a time.
     for i in 0..n {
         predict1(&mut th[i], &mut th1[i], &mut th2[i], th3[i], dt);
     }
+    let mut rmax = 0.0f64;
+    for i in 0..n {
+        predict1(&mut s[i], &mut s1[i], &mut s2[i], s3[i], dt);
+        let k = &mut kin[i];
+        k.set_motion(frame * s[i], frame_dot * s[i] + frame * s1[i]);
+        k.r = radius[i];
+        k.wr = th1[i] * radius[i];
+        rmax = rmax.max(radius[i]);
+    }
+    rmax
 }
 
 multiversion! {

@@ -317,14 +317,14 @@ impl Simulation {
     fn predict(&mut self, ws: &mut Workspace, alpha_new: f64) {
         self.control.advance(&mut self.cell, self.dt, alpha_new);
         let (frame, frame_dot) = self.frame();
-        gear::predict(&mut self.particles, self.dt, &frame, &frame_dot, &mut ws.x, &mut ws.v);
+        ws.rmax = gear::predict(&mut self.particles, self.dt, &frame, &frame_dot, &mut ws.kin);
     }
 
     /// Rebuilds the neighbour list when the Verlet bound says it may be stale.
     fn update_neighbours(&mut self, ws: &mut Workspace) -> Result<()> {
         let (mut frame, _) = self.frame();
         let mut h = self.cell.h();
-        if !self.nlist.needs_rebuild(&frame, &h, self.max_ds2, self.particles.max_radius()) {
+        if !self.nlist.needs_rebuild(&frame, &h, self.max_ds2, ws.rmax) {
             return Ok(());
         }
         // A rebuild is due: the moment to trade a skewed periodic basis for the reduced one.

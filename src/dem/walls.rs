@@ -58,7 +58,7 @@ pub fn wall_forces<const CLIP: bool>(
     let (mut love, mut boundary) = (Mat2::zeros(), Mat2::zeros());
     for wp in walls.iter_mut() {
         let i = wp.i as usize;
-        let u = hinv * ws.x[i];
+        let u = hinv * ws.kin[i].pos();
         let dist = wall_distance(u, wp.wall, &wd);
         let r = p.radius[i];
         if dist >= r {
@@ -70,7 +70,7 @@ pub fn wall_forces<const CLIP: bool>(
         let t = perp(n);
         let uc = wall_point(u, wp.wall);
         let xc = h * uc;
-        let vrel = ws.v[i] - hdot * uc;
+        let vrel = ws.kin[i].vel() - hdot * uc;
         // Separation rate along the inward normal; slip of the disc surface over the wall.
         let vn = vrel.dot(&n);
         let vt = vrel.dot(&t) - p.th1[i] * r;
@@ -80,7 +80,7 @@ pub fn wall_forces<const CLIP: bool>(
         let f = n * pf.fnorm + t * pf.ft;
         net.force[i] += f;
         net.torque[i] -= law.torque_arm.arm(r, r - dist) * pf.ft;
-        love += f * (xc - ws.x[i]).transpose();
+        love += f * (xc - ws.kin[i].pos()).transpose();
         boundary += f * xc.transpose();
     }
     (love, boundary)

@@ -20,12 +20,47 @@ impl StageTimers {
     }
 }
 
+/// What the pair loop reads of one disc at the predicted state, in one 64-byte line: the lab
+/// position `x = P s`, velocity `v = Ṗ s + P ṡ`, radius `r` and `ω·r`. One line per disc instead
+/// of four columns lets a pair's two discs be read with two vector loads each.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(64))]
+pub struct Kin {
+    pub x: f64,
+    pub y: f64,
+    pub vx: f64,
+    pub vy: f64,
+    pub r: f64,
+    /// `ω·r`, the disc's share of the slip rate at a contact.
+    pub wr: f64,
+    pad: [f64; 2],
+}
+
+impl Kin {
+    /// The lab position.
+    #[inline(always)]
+    pub fn pos(&self) -> Vec2 {
+        Vec2::new(self.x, self.y)
+    }
+    /// The lab velocity.
+    #[inline(always)]
+    pub fn vel(&self) -> Vec2 {
+        Vec2::new(self.vx, self.vy)
+    }
+    /// Sets the position and velocity.
+    #[inline(always)]
+    pub fn set_motion(&mut self, x: Vec2, v: Vec2) {
+        (self.x, self.y, self.vx, self.vy) = (x.x, x.y, v.x, v.y);
+    }
+}
+
 /// Per-step scratch.
 #[derive(Clone, Debug, Default)]
 pub struct Workspace {
-    /// Lab positions `x = P s` and velocities `v = Ṗ s + P ṡ` at the predicted state.
-    pub x: Vec<Vec2>,
-    pub v: Vec<Vec2>,
+    /// The discs' lab kinematics at the predicted state.
+    pub kin: Vec<Kin>,
+    /// The largest radius, read by the predictor of this step.
+    pub rmax: f64,
     pub bins: BinScratch,
     /// Stage timers, when asked for (`femxdem bench`): off, they cost nothing.
     pub timers: Option<StageTimers>,
@@ -39,9 +74,8 @@ impl Workspace {
     /// Sizes the buffers for `n` discs (a no-op when they fit).
     #[inline]
     pub fn fit(&mut self, n: usize) {
-        if self.x.len() != n {
-            self.x.resize(n, Vec2::zeros());
-            self.v.resize(n, Vec2::zeros());
+        if self.kin.len() != n {
+            self.kin.resize(n, Kin::default());
         }
     }
 }
