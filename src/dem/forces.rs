@@ -2,6 +2,7 @@
 //! accumulates disc forces, torques and the Love stress sum `Σ f⊗l`.
 
 use super::contact::{pair_force, ContactLaw};
+use super::isa::multiversion;
 use super::neighbours::Pair;
 use super::particles::{NetForces, Particles};
 use super::workspace::{Kin, Workspace};
@@ -17,55 +18,24 @@ pub fn lab_kinematics(p: &Particles, h: &Mat2, hdot: &Mat2, ws: &mut Workspace) 
     }
 }
 
-/// Contact forces for all pairs into the net forces `net` (reset first); returns
-/// `Σ f_i ⊗ l_ij` (force on i, branch i→j). The branch vector through image `k` is
-/// `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`; wall boxes (`PERIODIC = false`) have no images
-/// and skip that arithmetic. The torque arm is `r` (`CONTACT_ARM = false`) or `r − δ/2` (true),
-/// see [`super::contact::TorqueArm`].
-///
-/// Where the CPU has AVX2 (x86-64-v3 and v4, [`super::isa`]) the pairs go four at a time through
-/// [`avx2`]; on baseline x86-64, one at a time through [`contact_forces_scalar`]. Both give the
-/// same bits (`tests` below, and `tests/pinned.rs` at each level).
-#[allow(clippy::too_many_arguments)]
-#[inline]
-pub fn contact_forces<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
-    law: &ContactLaw,
-    pairs: &mut [Pair],
-    p: &Particles,
-    h: &Mat2,
-    hdot: &Mat2,
-    dt: f64,
-    ws: &Workspace,
-    net: &mut NetForces,
-) -> Mat2 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use super::isa::{isa, Isa};
-        match isa() {
-            // SAFETY: `isa()` reports a level only if the CPU has its features.
-            Isa::V4 => return unsafe { avx2::v4::<CLIP, PERIODIC, CONTACT_ARM>(law, pairs, p, h, hdot, dt, ws, net) },
-            Isa::V3 => return unsafe { avx2::v3::<CLIP, PERIODIC, CONTACT_ARM>(law, pairs, p, h, hdot, dt, ws, net) },
-            Isa::Baseline => {}
-        }
-    }
-    contact_forces_scalar::<CLIP, PERIODIC, CONTACT_ARM>(law, pairs, p, h, hdot, dt, ws, net)
+multiversion! {
+    /// Contact forces for all pairs into the net forces `net` (reset first); returns
+    /// `Σ f_i ⊗ l_ij` (force on i, branch i→j). The branch vector through image `k` is
+    /// `x_j + H k − x_i`, its rate `v_j + Ḣ k − v_i`; wall boxes (`PERIODIC = false`) have no
+    /// images and skip that arithmetic. The torque arm is `r` (`CONTACT_ARM = false`) or
+    /// `r − δ/2` (true), see [`super::contact::TorqueArm`].
+    ///
+    /// On baseline x86-64 the pairs go one at a time through [`pair_loop`]; where the CPU has
+    /// AVX2 (x86-64-v3 and v4, [`super::isa`]), four at a time through `avx2::body`. Both give
+    /// the same bits (`tests` below, and `tests/pinned.rs` at each level).
+    pub fn contact_forces<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
+        law: &ContactLaw, pairs: &mut [Pair], p: &Particles, h: &Mat2, hdot: &Mat2, dt: f64, ws: &Workspace,
+        net: &mut NetForces,
+    ) -> Mat2 => forces_body, avx2 forces_avx2
 }
 
-/// [`contact_forces`] one pair at a time: plain f64 arithmetic in nalgebra's order
-/// (`a·b = a_x b_x + a_y b_y`), so the sums are bitwise those of the vector form.
-#[allow(clippy::too_many_arguments)]
-pub fn contact_forces_scalar<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
-    law: &ContactLaw,
-    pairs: &mut [Pair],
-    p: &Particles,
-    h: &Mat2,
-    hdot: &Mat2,
-    dt: f64,
-    ws: &Workspace,
-    net: &mut NetForces,
-) -> Mat2 {
-    forces_body::<CLIP, PERIODIC, CONTACT_ARM>(law, pairs, p, h, hdot, dt, ws, net)
-}
+#[cfg(target_arch = "x86_64")]
+use avx2::body as forces_avx2;
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
@@ -182,45 +152,6 @@ fn pair_loop<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
 mod avx2 {
     use super::*;
     use std::arch::x86_64::*;
-
-    /// [`super::contact_forces`] compiled for x86-64-v3.
-    ///
-    /// # Safety
-    /// The CPU must have the x86-64-v3 features.
-    #[target_feature(enable = "avx,avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
-    #[allow(clippy::too_many_arguments)]
-    pub unsafe fn v3<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
-        law: &ContactLaw,
-        pairs: &mut [Pair],
-        p: &Particles,
-        h: &Mat2,
-        hdot: &Mat2,
-        dt: f64,
-        ws: &Workspace,
-        net: &mut NetForces,
-    ) -> Mat2 {
-        body::<CLIP, PERIODIC, CONTACT_ARM>(law, pairs, p, h, hdot, dt, ws, net)
-    }
-
-    /// [`super::contact_forces`] compiled for x86-64-v4: the same AVX2 code, with 32 vector
-    /// registers (fewer spills).
-    ///
-    /// # Safety
-    /// The CPU must have the x86-64-v4 features.
-    #[target_feature(enable = "avx,avx2,fma,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq")]
-    #[allow(clippy::too_many_arguments)]
-    pub unsafe fn v4<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
-        law: &ContactLaw,
-        pairs: &mut [Pair],
-        p: &Particles,
-        h: &Mat2,
-        hdot: &Mat2,
-        dt: f64,
-        ws: &Workspace,
-        net: &mut NetForces,
-    ) -> Mat2 {
-        body::<CLIP, PERIODIC, CONTACT_ARM>(law, pairs, p, h, hdot, dt, ws, net)
-    }
 
     /// Consts of the pair law and of the images, in registers.
     #[derive(Clone, Copy)]
@@ -364,9 +295,10 @@ mod avx2 {
         }
     }
 
+    /// [`super::contact_forces`] four pairs at a time (inlined into its v3 and v4 compilations).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn body<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
+    pub unsafe fn body<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
         law: &ContactLaw,
         pairs: &mut [Pair],
         p: &Particles,
@@ -419,7 +351,7 @@ mod avx2 {
     }
 }
 
-#[cfg(all(test, target_arch = "x86_64"))]
+#[cfg(test)]
 mod tests {
     use super::*;
     use crate::dem::contact::TorqueArm;
@@ -467,17 +399,13 @@ mod tests {
     }
 
     fn run<const CLIP: bool, const PERIODIC: bool, const ARM: bool>(seed: u64, npairs: usize) {
-        if !std::is_x86_feature_detected!("avx2") {
-            return;
-        }
         let (pairs, p, ws, h, hdot) = scene(40, npairs, seed, PERIODIC);
         let torque_arm = if ARM { TorqueArm::ContactPoint } else { TorqueArm::Radius };
         let law = ContactLaw { kn: 1e3, kt: 1e3, zeta: 0.1, mu: 0.5, clip_tension: CLIP, torque_arm };
         let (mut pa, mut pb) = (pairs.clone(), pairs);
         let (mut na, mut nb) = (NetForces::default(), NetForces::default());
-        let la = contact_forces_scalar::<CLIP, PERIODIC, ARM>(&law, &mut pa, &p, &h, &hdot, 1e-3, &ws, &mut na);
-        // SAFETY: AVX2 was detected above; v3 needs nothing more here than AVX2 and FMA.
-        let lb = unsafe { avx2::v3::<CLIP, PERIODIC, ARM>(&law, &mut pb, &p, &h, &hdot, 1e-3, &ws, &mut nb) };
+        let la = forces_body::<CLIP, PERIODIC, ARM>(&law, &mut pa, &p, &h, &hdot, 1e-3, &ws, &mut na);
+        let lb = contact_forces::<CLIP, PERIODIC, ARM>(&law, &mut pb, &p, &h, &hdot, 1e-3, &ws, &mut nb);
         let bits = |x: f64| x.to_bits();
         let what = format!("CLIP={CLIP} PERIODIC={PERIODIC} ARM={ARM} seed={seed} pairs={npairs}");
         assert!(la.iter().all(|x| x.is_finite()), "{what}: Love sum {la}");
@@ -509,6 +437,7 @@ mod tests {
         run::<false, false, true>(seed, npairs);
     }
 
+    /// The dispatched pair loop (AVX2 at v3/v4) gives the bits of the scalar one.
     #[test]
     fn the_avx2_pair_loop_gives_the_bits_of_the_scalar_one() {
         // Pair counts with every remainder mod 4 (the scalar tail) and a long run.

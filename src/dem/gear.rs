@@ -33,7 +33,7 @@ multiversion! {
     /// Compiled for each instruction-set level, chosen at run time ([`super::isa`]).
     pub fn predict<>(
         p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin],
-    ) -> f64 => predict_body
+    ) -> f64 => predict_body, avx2 predict_avx2
 }
 
 #[inline(always)]
@@ -67,7 +67,7 @@ multiversion! {
     /// Compiled for each instruction-set level, chosen at run time ([`super::isa`]).
     pub fn correct<>(
         p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2],
-    ) -> f64 => correct_body
+    ) -> f64 => correct_body, avx2 correct_avx2
 }
 
 #[inline(always)]
@@ -91,6 +91,161 @@ fn correct_body(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref:
         max_d2 = max_d2.max(d2);
     }
     // Rotations in a loop of their own: plain f64 columns, packed two discs at a time.
+    for i in 0..n {
+        let dw = torque[i] / inertia[i] - th2[i];
+        th[i] += dw * k0;
+        th1[i] += dw * k1;
+        th2[i] += dw * C2;
+        th3[i] += dw * k3;
+        finite &= th1[i].is_finite();
+    }
+    if finite {
+        max_d2
+    } else {
+        f64::NAN
+    }
+}
+
+/// Two discs' `[x, y]` in one AVX2 register, for [`predict1`]'s arithmetic lane by lane.
+#[cfg(target_arch = "x86_64")]
+#[derive(Clone, Copy)]
+struct Two(std::arch::x86_64::__m256d);
+
+#[cfg(target_arch = "x86_64")]
+impl std::ops::Add for Two {
+    type Output = Two;
+    #[inline(always)]
+    fn add(self, o: Two) -> Two {
+        // SAFETY: used only inside the v3/v4 compilations (AVX2 present).
+        Two(unsafe { std::arch::x86_64::_mm256_add_pd(self.0, o.0) })
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl std::ops::Mul<f64> for Two {
+    type Output = Two;
+    #[inline(always)]
+    fn mul(self, k: f64) -> Two {
+        // SAFETY: as for `add`.
+        Two(unsafe { std::arch::x86_64::_mm256_mul_pd(self.0, std::arch::x86_64::_mm256_set1_pd(k)) })
+    }
+}
+
+/// The 2×2 matrix `m` times two discs' vectors `[a, b]` (lanes `[a_x, a_y, b_x, b_y]`), each as
+/// nalgebra forms it: `m₀₀ v_x + m₀₁ v_y`, `m₁₀ v_x + m₁₁ v_y`.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn mat_two(m: &Mat2, v: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let c0 = _mm256_setr_pd(m[(0, 0)], m[(1, 0)], m[(0, 0)], m[(1, 0)]);
+    let c1 = _mm256_setr_pd(m[(0, 1)], m[(1, 1)], m[(0, 1)], m[(1, 1)]);
+    _mm256_add_pd(_mm256_mul_pd(c0, _mm256_permute_pd::<0b0000>(v)), _mm256_mul_pd(c1, _mm256_permute_pd::<0b1111>(v)))
+}
+
+/// [`predict_body`] two discs at a time in AVX2 registers, the same operations lane by lane.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
+    use std::arch::x86_64::*;
+    let n = p.len();
+    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &p.th3[..n]);
+    for i in 0..n {
+        predict1(&mut th[i], &mut th1[i], &mut th2[i], th3[i], dt);
+    }
+    let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
+    let (radius, kin) = (&p.radius[..n], &mut kin[..n]);
+    let mut rmax = _mm_setzero_pd();
+    let pairs = n / 2;
+    for k in 0..pairs {
+        let i = 2 * k;
+        // Vec2 is two contiguous f64: discs i and i + 1 in one register.
+        let col = |c: &[Vec2]| c[i..i + 2].as_ptr().cast::<f64>();
+        let (mut r, mut r1, mut r2) =
+            (Two(_mm256_loadu_pd(col(s))), Two(_mm256_loadu_pd(col(s1))), Two(_mm256_loadu_pd(col(s2))));
+        predict1(&mut r, &mut r1, &mut r2, Two(_mm256_loadu_pd(col(s3))), dt);
+        _mm256_storeu_pd(s[i..i + 2].as_mut_ptr().cast(), r.0);
+        _mm256_storeu_pd(s1[i..i + 2].as_mut_ptr().cast(), r1.0);
+        _mm256_storeu_pd(s2[i..i + 2].as_mut_ptr().cast(), r2.0);
+        let x = mat_two(frame, r.0);
+        let v = _mm256_add_pd(mat_two(frame_dot, r.0), mat_two(frame, r1.0));
+        let rad = _mm_loadu_pd(radius[i..i + 2].as_ptr());
+        let wr = _mm_mul_pd(_mm_loadu_pd(th1[i..i + 2].as_ptr()), rad);
+        let (ka, kb): (*mut f64, *mut f64) = ((&mut kin[i] as *mut Kin).cast(), (&mut kin[i + 1] as *mut Kin).cast());
+        _mm256_store_pd(ka, _mm256_permute2f128_pd::<0x20>(x, v));
+        _mm256_store_pd(kb, _mm256_permute2f128_pd::<0x31>(x, v));
+        _mm_store_pd(ka.add(4), _mm_unpacklo_pd(rad, wr));
+        _mm_store_pd(kb.add(4), _mm_unpackhi_pd(rad, wr));
+        // max(rad, m) returns m for a NaN radius, as f64::max does.
+        rmax = _mm_max_pd(rad, rmax);
+    }
+    let mut m = [0.0f64; 2];
+    _mm_storeu_pd(m.as_mut_ptr(), rmax);
+    let mut rmax = m[0].max(m[1]);
+    for i in 2 * pairs..n {
+        predict1(&mut s[i], &mut s1[i], &mut s2[i], s3[i], dt);
+        let k = &mut kin[i];
+        k.set_motion(frame * s[i], frame_dot * s[i] + frame * s1[i]);
+        k.r = radius[i];
+        k.wr = th1[i] * radius[i];
+        rmax = rmax.max(radius[i]);
+    }
+    rmax
+}
+
+/// [`correct_body`] two discs at a time in AVX2 registers, the same operations lane by lane
+/// (the largest d² is order-free on finite values, and a non-finite one gives NaN either way).
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn correct_avx2(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
+    use std::arch::x86_64::*;
+    let (k0, k1, k3) = (C0 * dt * dt * 0.5, C1 * dt * 0.5, 3.0 * C3 / dt);
+    let n = p.len();
+    let (force, torque, s_ref) = (&net.force[..n], &net.torque[..n], &s_ref[..n]);
+    let (mass, inertia) = (&p.mass[..n], &p.inertia[..n]);
+    let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &mut p.s3[..n]);
+    let (vk0, vk1, vc2, vk3) = (_mm256_set1_pd(k0), _mm256_set1_pd(k1), _mm256_set1_pd(C2), _mm256_set1_pd(k3));
+    let inf = _mm256_set1_pd(f64::INFINITY);
+    let mut vmax = _mm256_setzero_pd();
+    let mut fin = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
+    let pairs = n / 2;
+    for k in 0..pairs {
+        let i = 2 * k;
+        let col = |c: &[Vec2]| c[i..i + 2].as_ptr().cast::<f64>();
+        let m = _mm256_permute4x64_pd::<0b01_01_00_00>(_mm256_castpd128_pd256(_mm_loadu_pd(mass[i..i + 2].as_ptr())));
+        let da = _mm256_sub_pd(_mm256_div_pd(mat_two(finv, _mm256_loadu_pd(col(force))), m), _mm256_loadu_pd(col(s2)));
+        let add = |c: &mut [Vec2], kx: __m256d| {
+            let q = c[i..i + 2].as_mut_ptr().cast::<f64>();
+            let y = _mm256_add_pd(_mm256_loadu_pd(q), _mm256_mul_pd(da, kx));
+            _mm256_storeu_pd(q, y);
+            y
+        };
+        let snew = add(s, vk0);
+        add(s1, vk1);
+        add(s2, vc2);
+        add(s3, vk3);
+        let d = _mm256_sub_pd(snew, _mm256_loadu_pd(col(s_ref)));
+        let dd = _mm256_mul_pd(d, d);
+        // [d²_i, d²_i, d²_{i+1}, d²_{i+1}] with d² = dx² + dy².
+        let d2 = _mm256_hadd_pd(dd, dd);
+        fin = _mm256_and_pd(fin, _mm256_cmp_pd::<_CMP_LT_OQ>(d2, inf));
+        vmax = _mm256_max_pd(d2, vmax);
+    }
+    let (mut mx, mut ok) = ([0.0f64; 4], [0.0f64; 4]);
+    _mm256_storeu_pd(mx.as_mut_ptr(), vmax);
+    _mm256_storeu_pd(ok.as_mut_ptr(), fin);
+    let mut max_d2 = mx[0].max(mx[2]);
+    let mut finite = ok.iter().all(|x| x.to_bits() != 0);
+    for i in 2 * pairs..n {
+        let da = finv * force[i] / mass[i] - s2[i];
+        s[i] += da * k0;
+        s1[i] += da * k1;
+        s2[i] += da * C2;
+        s3[i] += da * k3;
+        let d2 = (s[i] - s_ref[i]).norm_squared();
+        finite &= d2.is_finite();
+        max_d2 = max_d2.max(d2);
+    }
+    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &mut p.th3[..n]);
     for i in 0..n {
         let dw = torque[i] / inertia[i] - th2[i];
         th[i] += dw * k0;
@@ -152,6 +307,69 @@ pub fn stability_limit(zeta: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Random Gear columns for `n` discs (some entries exactly ±0).
+    fn discs(n: usize, seed: u64) -> (Particles, NetForces, Vec<Vec2>) {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let x = |rng: &mut rand_chacha::ChaCha8Rng| match rng.gen_range(0..10) {
+            0 => 0.0,
+            1 => -0.0,
+            _ => rng.gen_range(-2.0..2.0),
+        };
+        let v2 = |rng: &mut rand_chacha::ChaCha8Rng| Vec2::new(x(rng), x(rng));
+        let radius = (0..n).map(|_| rng.gen_range(0.5..1.25)).collect();
+        let mut p = Particles::new(radius, (0..n).map(|_| v2(&mut rng)).collect(), 1.3);
+        for c in [&mut p.s1, &mut p.s2, &mut p.s3] {
+            *c = (0..n).map(|_| v2(&mut rng)).collect();
+        }
+        for c in [&mut p.th, &mut p.th1, &mut p.th2, &mut p.th3] {
+            *c = (0..n).map(|_| x(&mut rng)).collect();
+        }
+        let net =
+            NetForces { force: (0..n).map(|_| v2(&mut rng)).collect(), torque: (0..n).map(|_| x(&mut rng)).collect() };
+        let s_ref = (0..n).map(|_| v2(&mut rng)).collect();
+        (p, net, s_ref)
+    }
+
+    fn same_bits(a: &Particles, b: &Particles) -> bool {
+        let v = |x: &[Vec2]| x.iter().flat_map(|v| [v.x.to_bits(), v.y.to_bits()]).collect::<Vec<_>>();
+        let f = |x: &[f64]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        [(&a.s, &b.s), (&a.s1, &b.s1), (&a.s2, &b.s2), (&a.s3, &b.s3)].iter().all(|(x, y)| v(x) == v(y))
+            && [(&a.th, &b.th), (&a.th1, &b.th1), (&a.th2, &b.th2), (&a.th3, &b.th3)].iter().all(|(x, y)| f(x) == f(y))
+    }
+
+    /// The dispatched kernels (AVX2 at v3/v4) give the bits of the scalar bodies, for odd and
+    /// even disc counts.
+    #[test]
+    fn predictor_and_corrector_give_the_scalar_bits_at_every_level() {
+        let frame = Mat2::new(1.7, 0.3, -0.2, 1.4);
+        let frame_dot = Mat2::new(0.01, -0.03, 0.002, -0.01);
+        for (n, seed) in [(1, 1), (2, 2), (37, 3), (64, 4)] {
+            let (p0, net, s_ref) = discs(n, seed);
+            let (mut a, mut b) = (p0.clone(), p0.clone());
+            let (mut ka, mut kb) = (vec![Kin::default(); n], vec![Kin::default(); n]);
+            let ra = predict_body(&mut a, 1e-3, &frame, &frame_dot, &mut ka);
+            let rb = predict(&mut b, 1e-3, &frame, &frame_dot, &mut kb);
+            assert!(same_bits(&a, &b) && ra.to_bits() == rb.to_bits(), "predict, n = {n}");
+            let kbits = |k: &[Kin]| {
+                k.iter().flat_map(|k| [k.x, k.y, k.vx, k.vy, k.r, k.wr].map(f64::to_bits)).collect::<Vec<_>>()
+            };
+            assert_eq!(kbits(&ka), kbits(&kb), "predict kinematics, n = {n}");
+            let finv = frame.try_inverse().unwrap();
+            let ca = correct_body(&mut a, &finv, &net, 1e-3, &s_ref);
+            let cb = correct(&mut b, &finv, &net, 1e-3, &s_ref);
+            assert!(same_bits(&a, &b) && ca.to_bits() == cb.to_bits() && ca > 0.0, "correct, n = {n}: {ca} {cb}");
+            // A non-finite force gives NaN from both.
+            let mut bad = net.clone();
+            bad.force[n - 1].y = f64::INFINITY;
+            let (mut a2, mut b2) = (p0.clone(), p0);
+            assert!(
+                correct_body(&mut a2, &finv, &bad, 1e-3, &s_ref).is_nan()
+                    && correct(&mut b2, &finv, &bad, 1e-3, &s_ref).is_nan()
+            );
+        }
+    }
     #[test]
     fn undamped_limit_is_sqrt2() {
         assert!((stability_limit(0.0) - 2f64.sqrt()).abs() < 2e-3, "{}", stability_limit(0.0));

@@ -79,11 +79,31 @@ pub fn isa() -> Isa {
 }
 
 /// Defines `fn $name` dispatching on [`isa`] to three compilations of the
-/// `#[inline(always)]` body `$body` (same generics and arguments).
+/// `#[inline(always)]` body `$body` (same generics and arguments). With `, avx2 $simd`, the v3
+/// and v4 compilations run the `#[inline(always)] unsafe` body `$simd` instead, which may use
+/// AVX2 intrinsics (and must give `$body`'s bits).
 macro_rules! multiversion {
     (
         $(#[$meta:meta])*
         $vis:vis fn $name:ident < $(const $c:ident : $ct:ty),* > ( $($a:ident : $at:ty),* $(,)? ) -> $ret:ty => $body:ident
+    ) => {
+        $crate::dem::isa::multiversion! {
+            $(#[$meta])*
+            $vis fn $name<$(const $c: $ct),*>($($a: $at),*) -> $ret => $body, wide $body
+        }
+    };
+    (
+        $(#[$meta:meta])*
+        $vis:vis fn $name:ident < $(const $c:ident : $ct:ty),* > ( $($a:ident : $at:ty),* $(,)? ) -> $ret:ty => $body:ident, avx2 $simd:ident
+    ) => {
+        $crate::dem::isa::multiversion! {
+            $(#[$meta])*
+            $vis fn $name<$(const $c: $ct),*>($($a: $at),*) -> $ret => $body, wide unsafe $simd
+        }
+    };
+    (
+        $(#[$meta:meta])*
+        $vis:vis fn $name:ident < $(const $c:ident : $ct:ty),* > ( $($a:ident : $at:ty),* $(,)? ) -> $ret:ty => $body:ident, wide $($wide:tt)+
     ) => {
         $(#[$meta])*
         #[allow(clippy::too_many_arguments)]
@@ -91,16 +111,16 @@ macro_rules! multiversion {
             #[cfg(target_arch = "x86_64")]
             {
                 #[target_feature(enable = "avx,avx2,fma,bmi1,bmi2,lzcnt,popcnt")]
-                #[allow(clippy::too_many_arguments)]
+                #[allow(clippy::too_many_arguments, unused_unsafe)]
                 unsafe fn v3<$(const $c: $ct),*>($($a: $at),*) -> $ret {
-                    $body::<$($c),*>($($a),*)
+                    $crate::dem::isa::multiversion!(@call $($wide)+ ; $($c),* ; $($a),*)
                 }
                 #[target_feature(
                     enable = "avx,avx2,fma,bmi1,bmi2,lzcnt,popcnt,avx512f,avx512vl,avx512bw,avx512dq"
                 )]
-                #[allow(clippy::too_many_arguments)]
+                #[allow(clippy::too_many_arguments, unused_unsafe)]
                 unsafe fn v4<$(const $c: $ct),*>($($a: $at),*) -> $ret {
-                    $body::<$($c),*>($($a),*)
+                    $crate::dem::isa::multiversion!(@call $($wide)+ ; $($c),* ; $($a),*)
                 }
                 match $crate::dem::isa::isa() {
                     // SAFETY: `isa()` reports a level only if the CPU has its features.
@@ -111,6 +131,13 @@ macro_rules! multiversion {
             }
             $body::<$($c),*>($($a),*)
         }
+    };
+    (@call unsafe $f:ident ; $($c:ident),* ; $($a:ident),*) => {
+        // SAFETY: called from a v3/v4 compilation, which runs only where `isa()` found AVX2.
+        unsafe { $f::<$($c),*>($($a),*) }
+    };
+    (@call $f:ident ; $($c:ident),* ; $($a:ident),*) => {
+        $f::<$($c),*>($($a),*)
     };
 }
 pub(crate) use multiversion;
