@@ -178,6 +178,8 @@ mod avx2 {
         touch: __m256d,
         cn: __m256d,
         ft_old: __m256d,
+        ri: __m256d,
+        rj: __m256d,
     }
 
     const SIGN: f64 = -0.0;
@@ -188,7 +190,7 @@ mod avx2 {
     unsafe fn front<const PERIODIC: bool>(c: &[Pair], kin: &[Kin], k: &Consts) -> Front {
         let zero = _mm256_setzero_pd();
         let mut d = [zero; 4];
-        let mut rr = [_mm_setzero_pd(); 4];
+        let (mut ra, mut rb) = ([_mm_setzero_pd(); 4], [_mm_setzero_pd(); 4]);
         let mut ij = [(0usize, 0usize); 4];
         for m in 0..4 {
             let pr = &c[m];
@@ -202,7 +204,7 @@ mod avx2 {
                 b = _mm256_add_pd(_mm256_add_pd(b, _mm256_mul_pd(k.c0, k0)), _mm256_mul_pd(k.c1, k1));
             }
             d[m] = _mm256_sub_pd(b, a);
-            rr[m] = _mm_add_pd(_mm_load_pd(ki.add(4)), _mm_load_pd(kj.add(4)));
+            (ra[m], rb[m]) = (_mm_load_pd(ki.add(4)), _mm_load_pd(kj.add(4)));
             ij[m] = (i, j);
         }
         // Lanes = pairs: [dx, dy, wx, wy] and [rs, Σωr] transposed.
@@ -212,9 +214,12 @@ mod avx2 {
         let wx = _mm256_permute2f128_pd::<0x31>(t0, t2);
         let dy = _mm256_permute2f128_pd::<0x20>(t1, t3);
         let wy = _mm256_permute2f128_pd::<0x31>(t1, t3);
-        let (lo, hi) = (_mm256_set_m128d(rr[2], rr[0]), _mm256_set_m128d(rr[3], rr[1]));
-        let rs = _mm256_unpacklo_pd(lo, hi);
-        let wsum = _mm256_unpackhi_pd(lo, hi);
+        let (lo, hi) = (_mm256_set_m128d(ra[2], ra[0]), _mm256_set_m128d(ra[3], ra[1]));
+        let (ri, wri) = (_mm256_unpacklo_pd(lo, hi), _mm256_unpackhi_pd(lo, hi));
+        let (lo, hi) = (_mm256_set_m128d(rb[2], rb[0]), _mm256_set_m128d(rb[3], rb[1]));
+        let (rj, wrj) = (_mm256_unpacklo_pd(lo, hi), _mm256_unpackhi_pd(lo, hi));
+        let rs = _mm256_add_pd(ri, rj);
+        let wsum = _mm256_add_pd(wri, wrj);
         let dist2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
         // Touching: not `dist2 >= rs²` (a NaN touches, as in the scalar loop).
         let touch = _mm256_cmp_pd::<_CMP_NGE_UQ>(dist2, _mm256_mul_pd(rs, rs));
@@ -227,7 +232,7 @@ mod avx2 {
         let delta = _mm256_sub_pd(rs, dist);
         let cn = _mm256_setr_pd(c[0].cn, c[1].cn, c[2].cn, c[3].cn);
         let ft_old = _mm256_setr_pd(c[0].ft, c[1].ft, c[2].ft, c[3].ft);
-        Front { ij, dx, dy, nx, ny, vn, vt, delta, touch, cn, ft_old }
+        Front { ij, dx, dy, nx, ny, vn, vt, delta, touch, cn, ft_old, ri, rj }
     }
 
     /// The pair law of `f`'s four pairs, their new spring values into `c`, and their sums into
@@ -237,7 +242,6 @@ mod avx2 {
     unsafe fn back<const CLIP: bool, const CONTACT_ARM: bool>(
         f: &Front,
         c: &mut [Pair],
-        kin: &[Kin],
         force: &mut [Vec2],
         torque: &mut [f64],
         k: &Consts,
@@ -273,25 +277,43 @@ mod avx2 {
         l = _mm256_sub_pd(l, _mm256_permute2f128_pd::<0x31>(u0, u2));
         l = _mm256_sub_pd(l, _mm256_permute2f128_pd::<0x31>(u1, u3));
         *love = l;
-        let mut out = [[0.0f64; 4]; 5];
-        _mm256_storeu_pd(out[0].as_mut_ptr(), fnorm);
-        _mm256_storeu_pd(out[1].as_mut_ptr(), ft);
-        _mm256_storeu_pd(out[2].as_mut_ptr(), fx);
-        _mm256_storeu_pd(out[3].as_mut_ptr(), fy);
-        if CONTACT_ARM {
-            _mm256_storeu_pd(out[4].as_mut_ptr(), _mm256_and_pd(f.delta, touch));
-        }
-        let [fno, fto, fxo, fyo, dlo] = out;
+        // Torques in registers too (a masked lane: ft = +0 and a finite arm give +0).
+        let (ai, aj) = if CONTACT_ARM {
+            let hd = _mm256_mul_pd(_mm256_set1_pd(0.5), _mm256_and_pd(f.delta, touch));
+            (_mm256_sub_pd(f.ri, hd), _mm256_sub_pd(f.rj, hd))
+        } else {
+            (f.ri, f.rj)
+        };
+        let mut out = [[0.0f64; 4]; 2];
+        _mm256_storeu_pd(out[0].as_mut_ptr(), _mm256_mul_pd(ai, ft));
+        _mm256_storeu_pd(out[1].as_mut_ptr(), _mm256_mul_pd(aj, ft));
+        let [ti, tj] = out;
+        // Per pair [fx, fy] and [ft, fn] (lanes 0, 2 in the low halves' unpacks, 1, 3 in the high).
+        let (f02, f13) = (_mm256_unpacklo_pd(fx, fy), _mm256_unpackhi_pd(fx, fy));
+        let (p02, p13) = (_mm256_unpacklo_pd(ft, fnorm), _mm256_unpackhi_pd(ft, fnorm));
+        let fq = [
+            _mm256_castpd256_pd128(f02),
+            _mm256_castpd256_pd128(f13),
+            _mm256_extractf128_pd::<1>(f02),
+            _mm256_extractf128_pd::<1>(f13),
+        ];
+        let pq = [
+            _mm256_castpd256_pd128(p02),
+            _mm256_castpd256_pd128(p13),
+            _mm256_extractf128_pd::<1>(p02),
+            _mm256_extractf128_pd::<1>(p13),
+        ];
         for m in 0..4 {
             let (i, j) = f.ij[m];
-            c[m].fnorm = fno[m];
-            c[m].ft = fto[m];
-            force[j].x += fxo[m];
-            force[j].y += fyo[m];
-            force[i].x -= fxo[m];
-            force[i].y -= fyo[m];
-            torque[i] -= arm::<CONTACT_ARM>(kin[i].r, dlo[m]) * fto[m];
-            torque[j] -= arm::<CONTACT_ARM>(kin[j].r, dlo[m]) * fto[m];
+            let mut pf = [0.0f64; 2];
+            _mm_storeu_pd(pf.as_mut_ptr(), pq[m]);
+            (c[m].ft, c[m].fnorm) = (pf[0], pf[1]);
+            let fj = (&mut force[j] as *mut Vec2).cast::<f64>();
+            _mm_storeu_pd(fj, _mm_add_pd(_mm_loadu_pd(fj), fq[m]));
+            let fi = (&mut force[i] as *mut Vec2).cast::<f64>();
+            _mm_storeu_pd(fi, _mm_sub_pd(_mm_loadu_pd(fi), fq[m]));
+            torque[i] -= ti[m];
+            torque[j] -= tj[m];
         }
     }
 
@@ -329,10 +351,10 @@ mod avx2 {
             let mut f = front::<PERIODIC>(&pairs[chunk(0)], kin, &k);
             for c in 1..chunks {
                 let g = front::<PERIODIC>(&pairs[chunk(c)], kin, &k);
-                back::<CLIP, CONTACT_ARM>(&f, &mut pairs[chunk(c - 1)], kin, force, torque, &k, &mut love);
+                back::<CLIP, CONTACT_ARM>(&f, &mut pairs[chunk(c - 1)], force, torque, &k, &mut love);
                 f = g;
             }
-            back::<CLIP, CONTACT_ARM>(&f, &mut pairs[chunk(chunks - 1)], kin, force, torque, &k, &mut love);
+            back::<CLIP, CONTACT_ARM>(&f, &mut pairs[chunk(chunks - 1)], force, torque, &k, &mut love);
         }
         let mut acc = [0.0f64; 4];
         _mm256_storeu_pd(acc.as_mut_ptr(), love);
