@@ -167,7 +167,6 @@ mod avx2 {
     /// Four pairs up to the forces: the geometry and the relative motion, lanes = pairs.
     #[derive(Clone, Copy)]
     struct Front {
-        ij: [(usize, usize); 4],
         dx: __m256d,
         dy: __m256d,
         nx: __m256d,
@@ -184,6 +183,23 @@ mod avx2 {
 
     const SIGN: f64 = -0.0;
 
+    /// Byte offsets in a [`Pair`] (C layout) of the `[cn, ft]` and `[ft, fnorm]` couples.
+    const CN: usize = std::mem::offset_of!(Pair, cn);
+    const FT: usize = std::mem::offset_of!(Pair, ft);
+    const _: () = assert!(FT == CN + 8 && std::mem::offset_of!(Pair, fnorm) == FT + 8);
+
+    /// The address of the f64 at byte `offset` of pair `p`.
+    #[inline(always)]
+    fn spring(p: &Pair, offset: usize) -> *const f64 {
+        (p as *const Pair).cast::<u8>().wrapping_add(offset).cast::<f64>()
+    }
+
+    /// As [`spring`], to write.
+    #[inline(always)]
+    fn spring_mut(p: &mut Pair, offset: usize) -> *mut f64 {
+        (p as *mut Pair).cast::<u8>().wrapping_add(offset).cast::<f64>()
+    }
+
     /// Loads, transposes and the geometry of pairs `c[0..4]` (their sqrt and divisions are the
     /// long latencies, started one chunk ahead of the forces that need them).
     #[inline(always)]
@@ -191,7 +207,6 @@ mod avx2 {
         let zero = _mm256_setzero_pd();
         let mut d = [zero; 4];
         let (mut ra, mut rb) = ([_mm_setzero_pd(); 4], [_mm_setzero_pd(); 4]);
-        let mut ij = [(0usize, 0usize); 4];
         for m in 0..4 {
             let pr = &c[m];
             let (i, j) = (pr.i as usize, pr.j as usize);
@@ -205,9 +220,8 @@ mod avx2 {
             }
             d[m] = _mm256_sub_pd(b, a);
             (ra[m], rb[m]) = (_mm_load_pd(ki.add(4)), _mm_load_pd(kj.add(4)));
-            ij[m] = (i, j);
         }
-        // Lanes = pairs: [dx, dy, wx, wy] and [rs, Σωr] transposed.
+        // Lanes = pairs: [dx, dy, wx, wy], and r and ωr of each end, transposed.
         let (t0, t1) = (_mm256_unpacklo_pd(d[0], d[1]), _mm256_unpackhi_pd(d[0], d[1]));
         let (t2, t3) = (_mm256_unpacklo_pd(d[2], d[3]), _mm256_unpackhi_pd(d[2], d[3]));
         let dx = _mm256_permute2f128_pd::<0x20>(t0, t2);
@@ -230,9 +244,11 @@ mod avx2 {
         let vn = _mm256_add_pd(_mm256_mul_pd(wx, nx), _mm256_mul_pd(wy, ny));
         let vt = _mm256_sub_pd(_mm256_add_pd(_mm256_mul_pd(wx, mny), _mm256_mul_pd(wy, nx)), wsum);
         let delta = _mm256_sub_pd(rs, dist);
-        let cn = _mm256_setr_pd(c[0].cn, c[1].cn, c[2].cn, c[3].cn);
-        let ft_old = _mm256_setr_pd(c[0].ft, c[1].ft, c[2].ft, c[3].ft);
-        Front { ij, dx, dy, nx, ny, vn, vt, delta, touch, cn, ft_old, ri, rj }
+        // [cn, ft] of each pair, transposed.
+        let q = |m: usize| _mm_loadu_pd(spring(&c[m], CN));
+        let (lo, hi) = (_mm256_set_m128d(q(2), q(0)), _mm256_set_m128d(q(3), q(1)));
+        let (cn, ft_old) = (_mm256_unpacklo_pd(lo, hi), _mm256_unpackhi_pd(lo, hi));
+        Front { dx, dy, nx, ny, vn, vt, delta, touch, cn, ft_old, ri, rj }
     }
 
     /// The pair law of `f`'s four pairs, their new spring values into `c`, and their sums into
@@ -304,10 +320,8 @@ mod avx2 {
             _mm256_extractf128_pd::<1>(p13),
         ];
         for m in 0..4 {
-            let (i, j) = f.ij[m];
-            let mut pf = [0.0f64; 2];
-            _mm_storeu_pd(pf.as_mut_ptr(), pq[m]);
-            (c[m].ft, c[m].fnorm) = (pf[0], pf[1]);
+            let (i, j) = (c[m].i as usize, c[m].j as usize);
+            _mm_storeu_pd(spring_mut(&mut c[m], FT), pq[m]);
             let fj = (&mut force[j] as *mut Vec2).cast::<f64>();
             _mm_storeu_pd(fj, _mm_add_pd(_mm_loadu_pd(fj), fq[m]));
             let fi = (&mut force[i] as *mut Vec2).cast::<f64>();

@@ -38,16 +38,37 @@ multiversion! {
 
 #[inline(always)]
 fn predict_body(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
+    predict_rotations(p, dt);
+    predict_translations(p, 0, dt, frame, frame_dot, kin, 0.0)
+}
+
+/// The predictor of the rotations, in a loop of its own: plain f64 columns, which the compiler
+/// packs several discs at a time.
+#[inline(always)]
+fn predict_rotations(p: &mut Particles, dt: f64) {
     let n = p.len();
-    let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
     let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &p.th3[..n]);
-    let (radius, kin) = (&p.radius[..n], &mut kin[..n]);
-    // Rotations first, in a loop of their own: plain f64 columns, packed two discs at a time.
     for i in 0..n {
         predict1(&mut th[i], &mut th1[i], &mut th2[i], th3[i], dt);
     }
-    let mut rmax = 0.0f64;
-    for i in 0..n {
+}
+
+/// The predictor of the translations of discs `from..n`, with their lab kinematics (after
+/// [`predict_rotations`], whose ω it reads); returns the largest radius of them and `rmax`.
+#[inline(always)]
+fn predict_translations(
+    p: &mut Particles,
+    from: usize,
+    dt: f64,
+    frame: &Mat2,
+    frame_dot: &Mat2,
+    kin: &mut [Kin],
+    mut rmax: f64,
+) -> f64 {
+    let n = p.len();
+    let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
+    let (radius, th1, kin) = (&p.radius[..n], &p.th1[..n], &mut kin[..n]);
+    for i in from..n {
         predict1(&mut s[i], &mut s1[i], &mut s2[i], s3[i], dt);
         let k = &mut kin[i];
         k.set_motion(frame * s[i], frame_dot * s[i] + frame * s1[i]);
@@ -72,15 +93,36 @@ multiversion! {
 
 #[inline(always)]
 fn correct_body(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
-    let (k0, k1, k3) = (C0 * dt * dt * 0.5, C1 * dt * 0.5, 3.0 * C3 / dt);
+    let (max_d2, finite) = correct_translations(p, 0, finv, net, dt, s_ref, 0.0, true);
+    let spins = correct_rotations(p, net, dt);
+    finish(max_d2, finite && spins)
+}
+
+/// The corrector's gains `(c0 dt²/2, c1 dt/2, 3 c3/dt)`.
+#[inline(always)]
+fn gains(dt: f64) -> (f64, f64, f64) {
+    (C0 * dt * dt * 0.5, C1 * dt * 0.5, 3.0 * C3 / dt)
+}
+
+/// The corrector of the translations of discs `from..n`; returns the largest d² of them and
+/// `max_d2`, and whether they and `finite` are finite.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn correct_translations(
+    p: &mut Particles,
+    from: usize,
+    finv: &Mat2,
+    net: &NetForces,
+    dt: f64,
+    s_ref: &[Vec2],
+    mut max_d2: f64,
+    mut finite: bool,
+) -> (f64, bool) {
+    let (k0, k1, k3) = gains(dt);
     let n = p.len();
-    let (force, torque, s_ref) = (&net.force[..n], &net.torque[..n], &s_ref[..n]);
-    let (mass, inertia) = (&p.mass[..n], &p.inertia[..n]);
+    let (force, s_ref, mass) = (&net.force[..n], &s_ref[..n], &p.mass[..n]);
     let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &mut p.s3[..n]);
-    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &mut p.th3[..n]);
-    let mut max_d2 = 0.0f64;
-    let mut finite = true;
-    for i in 0..n {
+    for i in from..n {
         let da = finv * force[i] / mass[i] - s2[i];
         s[i] += da * k0;
         s1[i] += da * k1;
@@ -90,7 +132,18 @@ fn correct_body(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref:
         finite &= d2.is_finite();
         max_d2 = max_d2.max(d2);
     }
-    // Rotations in a loop of their own: plain f64 columns, packed two discs at a time.
+    (max_d2, finite)
+}
+
+/// The corrector of the rotations, in a loop of its own (plain f64 columns, packed several
+/// discs at a time); returns whether the spins are finite.
+#[inline(always)]
+fn correct_rotations(p: &mut Particles, net: &NetForces, dt: f64) -> bool {
+    let (k0, k1, k3) = gains(dt);
+    let n = p.len();
+    let (torque, inertia) = (&net.torque[..n], &p.inertia[..n]);
+    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &mut p.th3[..n]);
+    let mut finite = true;
     for i in 0..n {
         let dw = torque[i] / inertia[i] - th2[i];
         th[i] += dw * k0;
@@ -99,6 +152,12 @@ fn correct_body(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref:
         th3[i] += dw * k3;
         finite &= th1[i].is_finite();
     }
+    finite
+}
+
+/// The corrector's result: the largest d², or NaN if the state is not finite.
+#[inline(always)]
+fn finish(max_d2: f64, finite: bool) -> f64 {
     if finite {
         max_d2
     } else {
@@ -147,13 +206,10 @@ unsafe fn mat_two(m: &Mat2, v: std::arch::x86_64::__m256d) -> std::arch::x86_64:
 #[inline(always)]
 unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
     use std::arch::x86_64::*;
+    predict_rotations(p, dt);
     let n = p.len();
-    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &p.th3[..n]);
-    for i in 0..n {
-        predict1(&mut th[i], &mut th1[i], &mut th2[i], th3[i], dt);
-    }
     let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
-    let (radius, kin) = (&p.radius[..n], &mut kin[..n]);
+    let (radius, th1, kin) = (&p.radius[..n], &p.th1[..n], &mut kin[..n]);
     let mut rmax = _mm_setzero_pd();
     let pairs = n / 2;
     for k in 0..pairs {
@@ -180,16 +236,7 @@ unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat
     }
     let mut m = [0.0f64; 2];
     _mm_storeu_pd(m.as_mut_ptr(), rmax);
-    let mut rmax = m[0].max(m[1]);
-    for i in 2 * pairs..n {
-        predict1(&mut s[i], &mut s1[i], &mut s2[i], s3[i], dt);
-        let k = &mut kin[i];
-        k.set_motion(frame * s[i], frame_dot * s[i] + frame * s1[i]);
-        k.r = radius[i];
-        k.wr = th1[i] * radius[i];
-        rmax = rmax.max(radius[i]);
-    }
-    rmax
+    predict_translations(p, 2 * pairs, dt, frame, frame_dot, kin, m[0].max(m[1]))
 }
 
 /// [`correct_body`] two discs at a time in AVX2 registers, the same operations lane by lane
@@ -198,10 +245,9 @@ unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat
 #[inline(always)]
 unsafe fn correct_avx2(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
     use std::arch::x86_64::*;
-    let (k0, k1, k3) = (C0 * dt * dt * 0.5, C1 * dt * 0.5, 3.0 * C3 / dt);
+    let (k0, k1, k3) = gains(dt);
     let n = p.len();
-    let (force, torque, s_ref) = (&net.force[..n], &net.torque[..n], &s_ref[..n]);
-    let (mass, inertia) = (&p.mass[..n], &p.inertia[..n]);
+    let (force, s_ref_n, mass) = (&net.force[..n], &s_ref[..n], &p.mass[..n]);
     let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &mut p.s3[..n]);
     let (vk0, vk1, vc2, vk3) = (_mm256_set1_pd(k0), _mm256_set1_pd(k1), _mm256_set1_pd(C2), _mm256_set1_pd(k3));
     let inf = _mm256_set1_pd(f64::INFINITY);
@@ -223,7 +269,7 @@ unsafe fn correct_avx2(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64,
         add(s1, vk1);
         add(s2, vc2);
         add(s3, vk3);
-        let d = _mm256_sub_pd(snew, _mm256_loadu_pd(col(s_ref)));
+        let d = _mm256_sub_pd(snew, _mm256_loadu_pd(col(s_ref_n)));
         let dd = _mm256_mul_pd(d, d);
         // [d²_i, d²_i, d²_{i+1}, d²_{i+1}] with d² = dx² + dy².
         let d2 = _mm256_hadd_pd(dd, dd);
@@ -233,32 +279,10 @@ unsafe fn correct_avx2(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64,
     let (mut mx, mut ok) = ([0.0f64; 4], [0.0f64; 4]);
     _mm256_storeu_pd(mx.as_mut_ptr(), vmax);
     _mm256_storeu_pd(ok.as_mut_ptr(), fin);
-    let mut max_d2 = mx[0].max(mx[2]);
-    let mut finite = ok.iter().all(|x| x.to_bits() != 0);
-    for i in 2 * pairs..n {
-        let da = finv * force[i] / mass[i] - s2[i];
-        s[i] += da * k0;
-        s1[i] += da * k1;
-        s2[i] += da * C2;
-        s3[i] += da * k3;
-        let d2 = (s[i] - s_ref[i]).norm_squared();
-        finite &= d2.is_finite();
-        max_d2 = max_d2.max(d2);
-    }
-    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &mut p.th3[..n]);
-    for i in 0..n {
-        let dw = torque[i] / inertia[i] - th2[i];
-        th[i] += dw * k0;
-        th1[i] += dw * k1;
-        th2[i] += dw * C2;
-        th3[i] += dw * k3;
-        finite &= th1[i].is_finite();
-    }
-    if finite {
-        max_d2
-    } else {
-        f64::NAN
-    }
+    let finite = ok.iter().all(|x| x.to_bits() != 0);
+    let (max_d2, finite) = correct_translations(p, 2 * pairs, finv, net, dt, s_ref, mx[0].max(mx[2]), finite);
+    let spins = correct_rotations(p, net, dt);
+    finish(max_d2, finite && spins)
 }
 
 /// Spectral radius of the Gear amplification matrix for `ẍ = −ω²x − 2ζωẋ` at `h = ω·dt`,
@@ -368,6 +392,7 @@ mod tests {
                 correct_body(&mut a2, &finv, &bad, 1e-3, &s_ref).is_nan()
                     && correct(&mut b2, &finv, &bad, 1e-3, &s_ref).is_nan()
             );
+            assert!(same_bits(&a2, &b2), "correct with a non-finite force, n = {n}");
         }
     }
     #[test]

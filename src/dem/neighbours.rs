@@ -16,9 +16,12 @@ use crate::error::{Error, Result};
 use crate::math::{singular_values, Mat2, Vec2};
 use serde::{Deserialize, Serialize};
 
-/// A candidate pair and, when touching, its contact state.
+/// A candidate pair and, when touching, its contact state. In C layout so that `cn`, `ft` and
+/// `fnorm` are adjacent: the AVX2 pair loop reads `[cn, ft]` and writes `[ft, fnorm]` as one
+/// 128-bit value each.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
+#[repr(C)]
 pub struct Pair {
     pub i: u32,
     pub j: u32,
