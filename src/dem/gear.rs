@@ -165,7 +165,9 @@ fn finish(max_d2: f64, finite: bool) -> f64 {
     }
 }
 
-/// Two discs' `[x, y]` in one AVX2 register, for [`predict1`]'s arithmetic lane by lane.
+/// Two discs' `[x, y]` in one AVX2 register, for [`predict1`]'s arithmetic lane by lane. A
+/// `Two` is only ever built by AVX2 code (in [`predict_avx2`]), so its operators run only where
+/// the CPU has AVX2.
 #[cfg(target_arch = "x86_64")]
 #[derive(Clone, Copy)]
 struct Two(std::arch::x86_64::__m256d);
@@ -175,7 +177,7 @@ impl std::ops::Add for Two {
     type Output = Two;
     #[inline(always)]
     fn add(self, o: Two) -> Two {
-        // SAFETY: used only inside the v3/v4 compilations (AVX2 present).
+        // SAFETY: a `Two` exists only where AVX2 is present (see the type).
         Two(unsafe { std::arch::x86_64::_mm256_add_pd(self.0, o.0) })
     }
 }

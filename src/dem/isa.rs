@@ -2,15 +2,14 @@
 //! predictor and corrector) are compiled for, so that one portable binary runs them with the
 //! best this CPU has.
 //!
-//! The Gear kernels have one body, compiled three times: baseline x86-64 (SSE2), x86-64-v3
-//! (AVX2, FMA, BMI) and x86-64-v4 (v3 plus AVX-512). The wider sets give the compiler
-//! three-operand encodings and 16 or 32 vector registers; they change no arithmetic. The pair
-//! loop is scalar at baseline and a four-pairs-at-a-time AVX2 kernel at v3 and v4
-//! (`super::forces`), lane for lane the scalar operations. Rust never contracts a multiply and an
-//! add into an FMA, and no sum is reordered, so every variant gives the same bits
-//! (`tests/pinned.rs` compares them end to end, the tests of `super::forces` kernel to kernel).
-//! `FEMXDEM_ISA=baseline|v3|v4` forces a variant (capped at what the CPU has), for those
-//! comparisons.
+//! Each kernel is compiled three times: baseline x86-64 (SSE2), x86-64-v3 (AVX2, FMA, BMI) and
+//! x86-64-v4 (v3 plus AVX-512, whose 32 vector registers spill less). At baseline it runs its
+//! scalar body; at v3 and v4 an explicit AVX2 body (`super::forces`: four pairs per register;
+//! `super::gear`: two discs), which does the scalar operations lane for lane. Rust never
+//! contracts a multiply and an add into an FMA, and no sum is reordered, so every level gives the
+//! same bits (`tests/pinned.rs` compares them end to end; the tests of `super::forces` and
+//! `super::gear`, kernel to kernel). `FEMXDEM_ISA=baseline|v3|v4` forces a level (capped at what
+//! the CPU has), for those comparisons.
 
 use std::sync::OnceLock;
 
