@@ -141,6 +141,14 @@ fn onset_is_located_by_bisection() {
     run_scene(&sc, &part, RunOptions { resume: true, ..RunOptions::default() }, &femxdem::progress::Silent).unwrap();
     assert_eq!(std::fs::read(dir.join("onset.json")).unwrap(), std::fs::read(part.join("onset.json")).unwrap());
     assert_eq!(std::fs::read(dir.join("path.csv")).unwrap(), std::fs::read(part.join("path.csv")).unwrap());
+    // Bisection works on copies: without it the path is the same, byte for byte (the stability
+    // study reads its df = 0.1 sweep from the bisected sizes run on that ground).
+    let plain = dir.join("plain");
+    sc.tangent.bisect = 0;
+    run_scene(&sc, &plain, RunOptions::default(), &femxdem::progress::Silent).unwrap();
+    assert_eq!(std::fs::read(dir.join("path.csv")).unwrap(), std::fs::read(plain.join("path.csv")).unwrap());
+    let o: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(plain.join("onset.json")).unwrap()).unwrap();
+    assert_eq!(o["bisections"].as_u64(), Some(0));
 }
 
 /// Relative Frobenius distance of two tangents.

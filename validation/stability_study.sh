@@ -3,7 +3,7 @@
 # default: sizes 400-3025 x 2 seeds, sweeps on N = 400 x 2 seeds (about 20 min here); extended: default plus
 # N = 4900 in Fig. 6 (about 1.5 h more); full: 4900, the paper's N = 3025 for the sweeps and 10 seeds everywhere.
 # extended starts from the default results when they exist (same scenes, so the same numbers), and every mode
-# resumes per sample.
+# resumes per sample. The df = 0.1 sweep is read from the sizes run where that run has its N and seeds.
 #   Fig. 6: sizes (det Q < 0 marked), several seeds each;  Fig. 7: df sweep at eps = 2e-6;
 #   Fig. 8: eps sweep at df = 0.01;  Fig. 9: main-step against perturbation fluctuations; the
 #   contact-stiffness tangent on the same samples for comparison.  Then
@@ -47,7 +47,22 @@ run sizes "$OUT/sizes.json" "$SIZES" "$SEEDS"
 # The same samples with the contact-stiffness tangent: onset and cost side by side.
 scene contact_stiffness 0.1 2e-6 contact_stiffness
 run contact_stiffness "$OUT/contact_stiffness.json" "$SIZES" "$SEEDS"
-for df in 0.05 0.1 0.25 0.5 1.0; do scene "df_$df" "$df" 2e-6; run "df_$df" "$OUT/df_$df.json" "$SWEEPN" "$SWEEPSEEDS"; done
+# df = 0.1 at eps = 2e-6 is the sizes scene without bisection, which works on copies and leaves the
+# path as it is (tests/tangent.rs): where the sweep's N and seeds are among the sizes run's, its
+# samples are those, linked rather than run again (a real run of it would give the same bytes).
+reuse_df01() {
+  [ "$SWEEPSEEDS" = "$SEEDS" ] && [[ ",$SIZES," == *",$SWEEPN,"* ]] && [ -f "$OUT/sizes/N$SWEEPN/s0/path.csv" ]
+}
+for df in 0.05 0.1 0.25 0.5 1.0; do
+  if [ "$df" = 0.1 ] && reuse_df01; then
+    echo "== df_0.1: the sizes run's N = $SWEEPN samples" >&2
+    rm -rf "$OUT/df_0.1"
+    mkdir -p "$OUT/df_0.1"
+    ln -s "../sizes/N$SWEEPN" "$OUT/df_0.1/N$SWEEPN"
+    continue
+  fi
+  scene "df_$df" "$df" 2e-6; run "df_$df" "$OUT/df_$df.json" "$SWEEPN" "$SWEEPSEEDS"
+done
 for eps in 2e-6 2e-5 2e-4 2e-3; do scene "eps_$eps" 0.01 "$eps"; run "eps_$eps" "$OUT/eps_$eps.json" "$SWEEPN" "$SWEEPSEEDS"; done
 if [ "$MODE" = quick ]; then
   "$PY" validation/plot_stability.py "$OUT" "$OUT/figures" "$MODE" "$OUT/STABILITY_STUDY.md"
