@@ -117,3 +117,41 @@ fn prepared_periodic_packings_are_isotropic() {
         assert!((h[(0, 1)] - h[(1, 0)]).abs() <= 1e-12 * h[(0, 0)], "the cell turned: {h}");
     }
 }
+
+/// `Simulation::steps` (each corrector fused with the next predictor) is `step` called n times,
+/// bit for bit: the whole state, serialized, on a drained biaxial (servo refreshes from the
+/// corrected state every few steps, neighbour rebuilds) in a periodic cell and in a wall box,
+/// and on steps_to's own α schedule.
+#[test]
+fn fused_steps_are_single_steps_bit_for_bit() {
+    for (name, base) in [("periodic", dense(300, 6)), ("walls", dense_walls(200, 6))] {
+        let t_ref = (base.particles.mean_mass() / 1.0f64).sqrt();
+        let mut c = Control::hold(base.cell.f);
+        c.comps = [Comp::Stress(-1.0), Comp::Strain, Comp::Strain, Comp::Strain];
+        c.g0 = Mat2::new(0.0, 0.0, 0.0, -0.1);
+        c.alpha_rate = 1e-2 / t_ref / 0.1;
+        c.gain = femxdem::io::scene::LoadingSpec::default().servo_gain;
+        c.max_rate = 1e-1 / t_ref;
+        let mut a = base.clone();
+        a.set_control(c);
+        let mut b = a.clone();
+        let (mut wa, mut wb) = (femxdem::dem::Workspace::default(), femxdem::dem::Workspace::default());
+        let builds = a.nlist.builds;
+        for n in [1, 2, 7, 500, 3000] {
+            for _ in 0..n {
+                a.step(&mut wa).unwrap();
+            }
+            b.steps(&mut wb, n).unwrap();
+            let bytes = |s: &femxdem::dem::Simulation| bincode::serialize(s).unwrap();
+            assert!(bytes(&a) == bytes(&b), "{name}: after {n} more steps");
+        }
+        assert!(a.nlist.builds > builds + 2, "{name}: the run rebuilt the list ({} builds)", a.nlist.builds - builds);
+        // The α schedule of a path step: steps_to against step_to.
+        let to = |k: u64| 0.5 + k as f64 * 1e-4;
+        for k in 1..=400 {
+            a.step_to(&mut wa, to(k)).unwrap();
+        }
+        b.steps_to(&mut wb, 400, to).unwrap();
+        assert!(bincode::serialize(&a).unwrap() == bincode::serialize(&b).unwrap(), "{name}: steps_to");
+    }
+}

@@ -147,7 +147,8 @@ fn onset_is_located_by_bisection() {
     sc.tangent.bisect = 0;
     run_scene(&sc, &plain, RunOptions::default(), &femxdem::progress::Silent).unwrap();
     assert_eq!(std::fs::read(dir.join("path.csv")).unwrap(), std::fs::read(plain.join("path.csv")).unwrap());
-    let o: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(plain.join("onset.json")).unwrap()).unwrap();
+    let o: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(plain.join("onset.json")).unwrap()).unwrap();
     assert_eq!(o["bisections"].as_u64(), Some(0));
 }
 

@@ -135,7 +135,7 @@ def main():
           "one thread each, the same packing and path; min of %d alternating timings; steps per timing %s"
           % (args.reps, {n: STEPS[n] for n in sizes}))
     print("%7s %12s %12s %8s %10s %8s  %s" % ("N", "YADE ns/ps", "femxdem", "ratio", "contacts", "B/disc",
-                                            "femxdem predict/neigh/forces/correct/control"))
+                                            "femxdem predict/neigh/forces/correct+predict/control"))
     for n, y, f, e in rows:
         share = "/".join("%.0f%%" % (100 * x) for x in e["stage_share"])
         print("%7d %12.1f %12.1f %8.1f %10.0f %8.0f  %s" % (n, y, f, y / f, e["mean_contacts"],

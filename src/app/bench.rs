@@ -25,7 +25,10 @@ pub struct BenchRow {
     /// Memory of one committed REV of this size (a clone of the state), per disc.
     pub state_bytes_per_disc: f64,
     /// Share of the time in each stage of a step: predict, neighbours, forces, correct, control
-    /// (not measured for the preparation, which runs untimed steps).
+    /// (not measured for the preparation, which runs untimed steps). The steps run as paths run
+    /// them ([`Simulation::steps`]), where a corrector and the next predictor share one pass,
+    /// timed as `correct`; `predict` is then only the first step's and those after a servo
+    /// refresh.
     pub stage_share: [f64; 5],
     /// The instruction-set level the hot kernels ran at (`src/dem/isa.rs`).
     pub kernels: &'static str,
@@ -47,18 +50,18 @@ fn time_path(base: &Simulation, scene: &Scene, steps: u64, stage: &str) -> Resul
     let mut sim = base.clone();
     start_path(&mut sim, &scene.path_spec())?;
     let mut ws = Workspace::timed();
-    for _ in 0..200 {
-        sim.step(&mut ws)?;
-    }
+    sim.steps(&mut ws, 200)?;
     ws.timers = Some(Default::default());
     let builds0 = sim.nlist.builds;
     let mut contacts = 0usize;
     let t0 = Instant::now();
-    for k in 0..steps {
-        sim.step(&mut ws)?;
-        if k % 100 == 0 {
-            contacts += sim.n_contacts();
-        }
+    // In runs of 100 steps (as the paths take them), the contacts counted after each.
+    let mut done = 0;
+    while done < steps {
+        let run = 100.min(steps - done);
+        sim.steps(&mut ws, run)?;
+        done += run;
+        contacts += sim.n_contacts();
     }
     let secs = t0.elapsed().as_secs_f64();
     let mean_contacts = contacts as f64 / steps.div_ceil(100) as f64;
@@ -147,7 +150,7 @@ pub fn run(sizes: &[u32], packings: &[std::path::PathBuf], steps: u64, json: boo
         crate::dem::isa::isa().name()
     );
     println!(
-        "{:>6} {:>8} {:>10} {:>12} {:>12} {:>8} {:>8}  predict/neigh/forces/correct/control",
+        "{:>6} {:>8} {:>10} {:>12} {:>12} {:>8} {:>8}  predict/neigh/forces/correct+predict/control",
         "N", "stage", "contacts", "ns/p-step", "ns/c-step", "builds", "B/disc"
     );
     for r in &rows {

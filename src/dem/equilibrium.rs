@@ -59,9 +59,7 @@ pub fn equilibrate(
 ) -> Result<u64> {
     let start = sim.step;
     loop {
-        for _ in 0..eq.check_every {
-            sim.step(ws)?;
-        }
+        sim.steps(ws, eq.check_every)?;
         let m = measure(sim);
         let err = stress_error(sim, &m, sigma0);
         let steps = sim.step - start;

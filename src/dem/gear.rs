@@ -8,6 +8,7 @@ use super::isa::multiversion;
 use super::particles::{NetForces, Particles};
 use super::workspace::Kin;
 use crate::math::{Mat2, Vec2};
+use std::ops::Range;
 
 pub const C0: f64 = 1.0 / 6.0;
 pub const C1: f64 = 5.0 / 6.0;
@@ -38,27 +39,33 @@ multiversion! {
 
 #[inline(always)]
 fn predict_body(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
-    predict_rotations(p, dt);
-    predict_translations(p, 0, dt, frame, frame_dot, kin, 0.0)
+    predict_range(p, 0..p.len(), dt, frame, frame_dot, kin)
 }
 
-/// The predictor of the rotations, in a loop of its own: plain f64 columns, which the compiler
-/// packs several discs at a time.
+/// The predictor of discs `r` (rotations, then translations with their lab kinematics); returns
+/// their largest radius.
 #[inline(always)]
-fn predict_rotations(p: &mut Particles, dt: f64) {
-    let n = p.len();
-    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &p.th3[..n]);
-    for i in 0..n {
+fn predict_range(p: &mut Particles, r: Range<usize>, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
+    predict_rotations(p, r.clone(), dt);
+    predict_translations(p, r, dt, frame, frame_dot, kin, 0.0)
+}
+
+/// The predictor of the rotations of discs `r`, in a loop of its own: plain f64 columns, which
+/// the compiler packs several discs at a time.
+#[inline(always)]
+fn predict_rotations(p: &mut Particles, r: Range<usize>, dt: f64) {
+    let (th, th1, th2, th3) = (&mut p.th[r.clone()], &mut p.th1[r.clone()], &mut p.th2[r.clone()], &p.th3[r]);
+    for i in 0..th.len() {
         predict1(&mut th[i], &mut th1[i], &mut th2[i], th3[i], dt);
     }
 }
 
-/// The predictor of the translations of discs `from..n`, with their lab kinematics (after
+/// The predictor of the translations of discs `r`, with their lab kinematics (after
 /// [`predict_rotations`], whose ω it reads); returns the largest radius of them and `rmax`.
 #[inline(always)]
 fn predict_translations(
     p: &mut Particles,
-    from: usize,
+    r: Range<usize>,
     dt: f64,
     frame: &Mat2,
     frame_dot: &Mat2,
@@ -68,7 +75,7 @@ fn predict_translations(
     let n = p.len();
     let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
     let (radius, th1, kin) = (&p.radius[..n], &p.th1[..n], &mut kin[..n]);
-    for i in from..n {
+    for i in r {
         predict1(&mut s[i], &mut s1[i], &mut s2[i], s3[i], dt);
         let k = &mut kin[i];
         k.set_motion(frame * s[i], frame_dot * s[i] + frame * s1[i]);
@@ -93,9 +100,92 @@ multiversion! {
 
 #[inline(always)]
 fn correct_body(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
-    let (max_d2, finite) = correct_translations(p, 0, finv, net, dt, s_ref, 0.0, true);
-    let spins = correct_rotations(p, net, dt);
-    finish(max_d2, finite && spins)
+    let (max_d2, finite) = correct_range(p, 0..p.len(), finv, net, dt, s_ref);
+    finish(max_d2, finite)
+}
+
+/// The corrector of discs `r` (translations, then rotations); returns their largest d² and
+/// whether they are finite.
+#[inline(always)]
+fn correct_range(
+    p: &mut Particles,
+    r: Range<usize>,
+    finv: &Mat2,
+    net: &NetForces,
+    dt: f64,
+    s_ref: &[Vec2],
+) -> (f64, bool) {
+    let (max_d2, finite) = correct_translations(p, r.clone(), finv, net, dt, s_ref, 0.0, true);
+    let spins = correct_rotations(p, r, net, dt);
+    (max_d2, finite && spins)
+}
+
+/// Discs per block of [`correct_predict`]: a block's Gear columns (about 200 B a disc) stay in
+/// L1/L2 between its corrector and its predictor.
+const FUSED_BLOCK: usize = 256;
+
+multiversion! {
+    /// One step's corrector ([`correct`], with `finv` of its frame) and the next step's
+    /// predictor ([`predict`], with the next frame), block by block over the discs, so that
+    /// each block is read and written once instead of twice: the bits of the two passes, since
+    /// every disc's update is its own and a largest value does not depend on the order.
+    /// Returns `(largest d² or NaN, largest radius)`.
+    pub fn correct_predict<>(
+        p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2], frame: &Mat2,
+        frame_dot: &Mat2, kin: &mut [Kin],
+    ) -> (f64, f64) => correct_predict_body, avx2 correct_predict_avx2
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn correct_predict_body(
+    p: &mut Particles,
+    finv: &Mat2,
+    net: &NetForces,
+    dt: f64,
+    s_ref: &[Vec2],
+    frame: &Mat2,
+    frame_dot: &Mat2,
+    kin: &mut [Kin],
+) -> (f64, f64) {
+    let mut acc = Blocks::default();
+    for r in acc.ranges(p.len()) {
+        let (m, f) = correct_range(p, r.clone(), finv, net, dt, s_ref);
+        acc.add(m, f, predict_range(p, r, dt, frame, frame_dot, kin));
+    }
+    acc.finish()
+}
+
+/// The blocks of [`correct_predict`] and the fold of their `(largest d², finite, largest
+/// radius)`. (A loop, not a closure: the AVX2 body must stay in its caller's compilation.)
+struct Blocks {
+    max_d2: f64,
+    finite: bool,
+    rmax: f64,
+}
+
+impl Default for Blocks {
+    fn default() -> Self {
+        Blocks { max_d2: 0.0, finite: true, rmax: 0.0 }
+    }
+}
+
+impl Blocks {
+    #[inline(always)]
+    fn ranges(&self, n: usize) -> impl Iterator<Item = Range<usize>> {
+        (0..n).step_by(FUSED_BLOCK).map(move |lo| lo..(lo + FUSED_BLOCK).min(n))
+    }
+    #[inline(always)]
+    fn add(&mut self, max_d2: f64, finite: bool, rmax: f64) {
+        self.max_d2 = self.max_d2.max(max_d2);
+        self.finite &= finite;
+        self.rmax = self.rmax.max(rmax);
+    }
+    /// `(largest d² or NaN, largest radius)`.
+    #[inline(always)]
+    fn finish(&self) -> (f64, f64) {
+        (finish(self.max_d2, self.finite), self.rmax)
+    }
 }
 
 /// The corrector's gains `(c0 dt²/2, c1 dt/2, 3 c3/dt)`.
@@ -104,13 +194,13 @@ fn gains(dt: f64) -> (f64, f64, f64) {
     (C0 * dt * dt * 0.5, C1 * dt * 0.5, 3.0 * C3 / dt)
 }
 
-/// The corrector of the translations of discs `from..n`; returns the largest d² of them and
+/// The corrector of the translations of discs `r`; returns the largest d² of them and
 /// `max_d2`, and whether they and `finite` are finite.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn correct_translations(
     p: &mut Particles,
-    from: usize,
+    r: Range<usize>,
     finv: &Mat2,
     net: &NetForces,
     dt: f64,
@@ -122,7 +212,7 @@ fn correct_translations(
     let n = p.len();
     let (force, s_ref, mass) = (&net.force[..n], &s_ref[..n], &p.mass[..n]);
     let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &mut p.s3[..n]);
-    for i in from..n {
+    for i in r {
         let da = finv * force[i] / mass[i] - s2[i];
         s[i] += da * k0;
         s1[i] += da * k1;
@@ -135,16 +225,15 @@ fn correct_translations(
     (max_d2, finite)
 }
 
-/// The corrector of the rotations, in a loop of its own (plain f64 columns, packed several
-/// discs at a time); returns whether the spins are finite.
+/// The corrector of the rotations of discs `r`, in a loop of its own (plain f64 columns, packed
+/// several discs at a time); returns whether the spins are finite.
 #[inline(always)]
-fn correct_rotations(p: &mut Particles, net: &NetForces, dt: f64) -> bool {
+fn correct_rotations(p: &mut Particles, r: Range<usize>, net: &NetForces, dt: f64) -> bool {
     let (k0, k1, k3) = gains(dt);
-    let n = p.len();
-    let (torque, inertia) = (&net.torque[..n], &p.inertia[..n]);
-    let (th, th1, th2, th3) = (&mut p.th[..n], &mut p.th1[..n], &mut p.th2[..n], &mut p.th3[..n]);
+    let (torque, inertia) = (&net.torque[r.clone()], &p.inertia[r.clone()]);
+    let (th, th1, th2, th3) = (&mut p.th[r.clone()], &mut p.th1[r.clone()], &mut p.th2[r.clone()], &mut p.th3[r]);
     let mut finite = true;
-    for i in 0..n {
+    for i in 0..th.len() {
         let dw = torque[i] / inertia[i] - th2[i];
         th[i] += dw * k0;
         th1[i] += dw * k1;
@@ -207,13 +296,26 @@ unsafe fn mat_two(m: &Mat2, v: std::arch::x86_64::__m256d) -> std::arch::x86_64:
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
+    predict_range_avx2(p, 0..p.len(), dt, frame, frame_dot, kin)
+}
+
+/// [`predict_range`] two discs at a time in AVX2 registers.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn predict_range_avx2(
+    p: &mut Particles,
+    r: Range<usize>,
+    dt: f64,
+    frame: &Mat2,
+    frame_dot: &Mat2,
+    kin: &mut [Kin],
+) -> f64 {
     use std::arch::x86_64::*;
-    predict_rotations(p, dt);
-    let n = p.len();
-    let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &p.s3[..n]);
-    let (radius, th1, kin) = (&p.radius[..n], &p.th1[..n], &mut kin[..n]);
+    predict_rotations(p, r.clone(), dt);
+    let (s, s1, s2, s3) = (&mut p.s[r.clone()], &mut p.s1[r.clone()], &mut p.s2[r.clone()], &p.s3[r.clone()]);
+    let (radius, th1, kin_r) = (&p.radius[r.clone()], &p.th1[r.clone()], &mut kin[r.clone()]);
     let mut rmax = _mm_setzero_pd();
-    let pairs = n / 2;
+    let pairs = s.len() / 2;
     for k in 0..pairs {
         let i = 2 * k;
         // Vec2 is two contiguous f64: discs i and i + 1 in one register.
@@ -228,7 +330,8 @@ unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat
         let v = _mm256_add_pd(mat_two(frame_dot, r.0), mat_two(frame, r1.0));
         let rad = _mm_loadu_pd(radius[i..i + 2].as_ptr());
         let wr = _mm_mul_pd(_mm_loadu_pd(th1[i..i + 2].as_ptr()), rad);
-        let (ka, kb): (*mut f64, *mut f64) = ((&mut kin[i] as *mut Kin).cast(), (&mut kin[i + 1] as *mut Kin).cast());
+        let (ka, kb): (*mut f64, *mut f64) =
+            ((&mut kin_r[i] as *mut Kin).cast(), (&mut kin_r[i + 1] as *mut Kin).cast());
         _mm256_store_pd(ka, _mm256_permute2f128_pd::<0x20>(x, v));
         _mm256_store_pd(kb, _mm256_permute2f128_pd::<0x31>(x, v));
         _mm_store_pd(ka.add(4), _mm_unpacklo_pd(rad, wr));
@@ -238,7 +341,7 @@ unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat
     }
     let mut m = [0.0f64; 2];
     _mm_storeu_pd(m.as_mut_ptr(), rmax);
-    predict_translations(p, 2 * pairs, dt, frame, frame_dot, kin, m[0].max(m[1]))
+    predict_translations(p, r.start + 2 * pairs..r.end, dt, frame, frame_dot, kin, m[0].max(m[1]))
 }
 
 /// [`correct_body`] two discs at a time in AVX2 registers, the same operations lane by lane
@@ -246,16 +349,30 @@ unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn correct_avx2(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
+    let (max_d2, finite) = correct_range_avx2(p, 0..p.len(), finv, net, dt, s_ref);
+    finish(max_d2, finite)
+}
+
+/// [`correct_range`] two discs at a time in AVX2 registers.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn correct_range_avx2(
+    p: &mut Particles,
+    r: Range<usize>,
+    finv: &Mat2,
+    net: &NetForces,
+    dt: f64,
+    s_ref: &[Vec2],
+) -> (f64, bool) {
     use std::arch::x86_64::*;
     let (k0, k1, k3) = gains(dt);
-    let n = p.len();
-    let (force, s_ref_n, mass) = (&net.force[..n], &s_ref[..n], &p.mass[..n]);
-    let (s, s1, s2, s3) = (&mut p.s[..n], &mut p.s1[..n], &mut p.s2[..n], &mut p.s3[..n]);
+    let (force, s_ref_n, mass) = (&net.force[r.clone()], &s_ref[r.clone()], &p.mass[r.clone()]);
+    let (s, s1, s2, s3) = (&mut p.s[r.clone()], &mut p.s1[r.clone()], &mut p.s2[r.clone()], &mut p.s3[r.clone()]);
     let (vk0, vk1, vc2, vk3) = (_mm256_set1_pd(k0), _mm256_set1_pd(k1), _mm256_set1_pd(C2), _mm256_set1_pd(k3));
     let inf = _mm256_set1_pd(f64::INFINITY);
     let mut vmax = _mm256_setzero_pd();
     let mut fin = _mm256_castsi256_pd(_mm256_set1_epi64x(-1));
-    let pairs = n / 2;
+    let pairs = s.len() / 2;
     for k in 0..pairs {
         let i = 2 * k;
         let col = |c: &[Vec2]| c[i..i + 2].as_ptr().cast::<f64>();
@@ -282,9 +399,32 @@ unsafe fn correct_avx2(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64,
     _mm256_storeu_pd(mx.as_mut_ptr(), vmax);
     _mm256_storeu_pd(ok.as_mut_ptr(), fin);
     let finite = ok.iter().all(|x| x.to_bits() != 0);
-    let (max_d2, finite) = correct_translations(p, 2 * pairs, finv, net, dt, s_ref, mx[0].max(mx[2]), finite);
-    let spins = correct_rotations(p, net, dt);
-    finish(max_d2, finite && spins)
+    let (max_d2, finite) =
+        correct_translations(p, r.start + 2 * pairs..r.end, finv, net, dt, s_ref, mx[0].max(mx[2]), finite);
+    let spins = correct_rotations(p, r, net, dt);
+    (max_d2, finite && spins)
+}
+
+/// [`correct_predict_body`] with the AVX2 corrector and predictor.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+unsafe fn correct_predict_avx2(
+    p: &mut Particles,
+    finv: &Mat2,
+    net: &NetForces,
+    dt: f64,
+    s_ref: &[Vec2],
+    frame: &Mat2,
+    frame_dot: &Mat2,
+    kin: &mut [Kin],
+) -> (f64, f64) {
+    let mut acc = Blocks::default();
+    for r in acc.ranges(p.len()) {
+        let (m, f) = correct_range_avx2(p, r.clone(), finv, net, dt, s_ref);
+        acc.add(m, f, predict_range_avx2(p, r, dt, frame, frame_dot, kin));
+    }
+    acc.finish()
 }
 
 /// Spectral radius of the Gear amplification matrix for `ẍ = −ω²x − 2ζωẋ` at `h = ω·dt`,
@@ -395,6 +535,39 @@ mod tests {
                     && correct(&mut b2, &finv, &bad, 1e-3, &s_ref).is_nan()
             );
             assert!(same_bits(&a2, &b2), "correct with a non-finite force, n = {n}");
+        }
+    }
+    /// One pass of the corrector and the next predictor, block by block, gives the bits of the
+    /// two passes, at every level, across block boundaries and with a non-finite force.
+    #[test]
+    fn the_fused_corrector_and_predictor_give_the_bits_of_the_two_passes() {
+        let frame = Mat2::new(1.7, 0.3, -0.2, 1.4);
+        let finv = frame.try_inverse().unwrap();
+        let (next, next_dot) = (Mat2::new(1.70001, 0.3002, -0.2, 1.39999), Mat2::new(0.01, -0.03, 0.002, -0.01));
+        for (n, seed) in [(1, 5), (3, 6), (FUSED_BLOCK, 7), (2 * FUSED_BLOCK + 37, 8)] {
+            let (p0, net, s_ref) = discs(n, seed);
+            let mut bad = net.clone();
+            bad.force[n / 2].x = f64::NAN;
+            for net in [&net, &bad] {
+                let mut two = p0.clone();
+                let mut k2 = vec![Kin::default(); n];
+                let d2 = correct_body(&mut two, &finv, net, 1e-3, &s_ref);
+                let r2 = predict_body(&mut two, 1e-3, &next, &next_dot, &mut k2);
+                let kbits = |k: &[Kin]| {
+                    k.iter().flat_map(|k| [k.x, k.y, k.vx, k.vy, k.r, k.wr].map(f64::to_bits)).collect::<Vec<_>>()
+                };
+                type Fused =
+                    fn(&mut Particles, &Mat2, &NetForces, f64, &[Vec2], &Mat2, &Mat2, &mut [Kin]) -> (f64, f64);
+                for (name, f) in [("body", correct_predict_body as Fused), ("dispatched", correct_predict as Fused)] {
+                    let mut one = p0.clone();
+                    let mut k1 = vec![Kin::default(); n];
+                    let (d1, r1) = f(&mut one, &finv, net, 1e-3, &s_ref, &next, &next_dot, &mut k1);
+                    assert!(same_bits(&one, &two), "{name}, n = {n}");
+                    assert_eq!(kbits(&k1), kbits(&k2), "{name} kinematics, n = {n}");
+                    assert_eq!((d1.is_nan(), r1.to_bits()), (d2.is_nan(), r2.to_bits()), "{name}, n = {n}");
+                    assert!(d1.is_nan() || d1.to_bits() == d2.to_bits(), "{name}, n = {n}: {d1} {d2}");
+                }
+            }
         }
     }
     #[test]

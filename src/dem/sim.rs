@@ -308,8 +308,72 @@ impl Simulation {
 
     /// One time step along the current control, α advanced by `α̇·dt`.
     pub fn step(&mut self, ws: &mut Workspace) -> Result<()> {
-        let a = self.control.alpha + self.control.alpha_rate * self.dt;
+        let a = self.next_alpha();
         self.step_to(ws, a)
+    }
+
+    /// The path parameter at the end of a [`Self::step`]: `α + α̇·dt`.
+    fn next_alpha(&self) -> f64 {
+        self.control.alpha + self.control.alpha_rate * self.dt
+    }
+
+    /// `n` calls of [`Self::step`], bit for bit, faster (see [`Self::steps_to`]).
+    pub fn steps(&mut self, ws: &mut Workspace, n: u64) -> Result<()> {
+        self.run(ws, n, |sim, _| sim.next_alpha())
+    }
+
+    /// `n` calls of [`Self::step_to`], the k-th to `alpha_at(k)` (k = 1..=n), bit for bit. Between
+    /// two steps nothing reads the discs, so each step's corrector and the next one's predictor
+    /// share one pass over them ([`gear::correct_predict`]): the Gear columns are read and
+    /// written once a step instead of twice, which is what a sample beyond the L2 cache pays
+    /// for. Only the last step ends corrected and observable; on an error the state is that of
+    /// a failed step, as with `step_to`.
+    pub fn steps_to(&mut self, ws: &mut Workspace, n: u64, alpha_at: impl Fn(u64) -> f64) -> Result<()> {
+        self.run(ws, n, |_, k| alpha_at(k))
+    }
+
+    fn run(&mut self, ws: &mut Workspace, n: u64, alpha_at: impl Fn(&Self, u64) -> f64) -> Result<()> {
+        if n == 0 {
+            return Ok(());
+        }
+        ws.fit(self.n());
+        let mut clock = Clock::start(ws.timers.is_some());
+        let a = alpha_at(self, 1);
+        self.predict(ws, a);
+        clock.lap(&mut ws.timers, |t| &mut t.predict);
+        for k in 1..=n {
+            self.update_neighbours(ws)?;
+            clock.lap(&mut ws.timers, |t| &mut t.neighbours);
+            self.forces(ws);
+            clock.lap(&mut ws.timers, |t| &mut t.forces);
+            // The servo's stiffness is read off the corrected state: no fusion on those steps.
+            if k == n || self.servo_due() {
+                self.correct()?;
+                clock.lap(&mut ws.timers, |t| &mut t.correct);
+                self.control_stage();
+                clock.lap(&mut ws.timers, |t| &mut t.control);
+                if k < n {
+                    let a = alpha_at(self, k + 1);
+                    self.predict(ws, a);
+                    clock.lap(&mut ws.timers, |t| &mut t.predict);
+                }
+            } else {
+                let (frame, _) = self.frame();
+                let finv = self.frame_inverse(&frame)?;
+                self.control_stage();
+                let a = alpha_at(self, k + 1);
+                self.control.advance(&mut self.cell, self.dt, a);
+                let (next, next_dot) = self.frame();
+                let (p, net, s_ref) = (&mut self.particles, &self.net, &self.nlist.s_ref);
+                let (max_ds2, rmax) =
+                    gear::correct_predict(p, &finv, net, self.dt, s_ref, &next, &next_dot, &mut ws.kin);
+                (self.max_ds2, ws.rmax) = (max_ds2, rmax);
+                // The step that failed is the one just corrected.
+                self.check_finite(self.step - 1)?;
+                clock.lap(&mut ws.timers, |t| &mut t.correct);
+            }
+        }
+        Ok(())
     }
 
     /// Predict: the control law for the cell, then Gear for the discs with their lab
@@ -372,27 +436,39 @@ impl Simulation {
     /// check for non-finite values.
     fn correct(&mut self) -> Result<()> {
         let (frame, _) = self.frame();
-        let finv = frame
-            .try_inverse()
-            .ok_or_else(|| Error::NonFinite(format!("singular cell at step {} (det H = 0)", self.step)))?;
+        let finv = self.frame_inverse(&frame)?;
         self.max_ds2 = gear::correct(&mut self.particles, &finv, &self.net, self.dt, &self.nlist.s_ref);
+        self.check_finite(self.step)
+    }
+
+    /// `P⁻¹` of the frame the corrector maps forces with.
+    fn frame_inverse(&self, frame: &Mat2) -> Result<Mat2> {
+        frame.try_inverse().ok_or_else(|| Error::NonFinite(format!("singular cell at step {} (det H = 0)", self.step)))
+    }
+
+    /// The corrector's chokepoint: an error naming `step` and the first disc whose position is
+    /// not finite, if the corrector found the state not finite (`max_ds2` NaN).
+    fn check_finite(&self, step: u64) -> Result<()> {
         if !self.max_ds2.is_finite() {
             let bad = self.particles.s.iter().position(|s| !(s.x.is_finite() && s.y.is_finite())).unwrap_or(0);
             return Err(Error::NonFinite(format!(
-                "at step {} (disc {bad}); the time step may be too large for the damping",
-                self.step
+                "at step {step} (disc {bad}); the time step may be too large for the damping"
             )));
         }
         Ok(())
+    }
+
+    /// Whether the servo's stiffness is refreshed at the end of this step ([`Self::control_stage`]).
+    fn servo_due(&self) -> bool {
+        self.control.has_stress_control()
+            && (self.step.is_multiple_of(SERVO_STIFFNESS_EVERY) || self.control.stiffness == [0.0; 4])
     }
 
     /// Cell control for the next step: the servo's stiffness and response time (every
     /// `SERVO_STIFFNESS_EVERY` steps, or while the network has none) and `Ḟ`; the clock
     /// advances.
     fn control_stage(&mut self) {
-        if self.control.has_stress_control()
-            && (self.step.is_multiple_of(SERVO_STIFFNESS_EVERY) || self.control.stiffness == [0.0; 4])
-        {
+        if self.servo_due() {
             self.refresh_servo();
         }
         self.refresh_rates();

@@ -80,9 +80,7 @@ pub fn drive_in_steps(sim: &mut Simulation, ws: &mut Workspace, target: &Mat2, s
     let rate = 1.0 / (steps as f64 * sim.dt);
     sim.set_control(Control::hold(f0).along(target - f0, Default::default(), rate));
     let schedule = PathCursor { k: 0, steps, every: steps, alpha_end: 1.0 };
-    for k in 1..=steps {
-        sim.step_to(ws, schedule.alpha_at(k))?;
-    }
+    sim.steps_to(ws, steps, |k| schedule.alpha_at(k))?;
     sim.control = Control::hold(*target);
     sim.cell.f = *target;
     sim.refresh_rates();

@@ -144,17 +144,17 @@ pub fn advance_path(
 ) -> Result<()> {
     progress.set_length(cur.steps);
     while cur.k < cur.steps {
-        cur.k += 1;
-        let k = cur.k;
-        sim.step_to(ws, cur.alpha_at(k))?;
-        if k.is_multiple_of(cur.every) || k == cur.steps {
-            if spec.relax_at_output {
-                relax(sim, ws, &spec.equilibrium, spec.sigma0)?;
-            }
-            let (m, t) = output_row(sim, spec, k / cur.every, progress)?;
-            on_row(sim, &m, t.as_ref(), cur)?;
-            progress.set_position(k);
+        // Straight to the next output (a multiple of `every`, or the last step).
+        let (from, k) = (cur.k, ((cur.k / cur.every + 1) * cur.every).min(cur.steps));
+        let c = *cur;
+        sim.steps_to(ws, k - from, |j| c.alpha_at(from + j))?;
+        cur.k = k;
+        if spec.relax_at_output {
+            relax(sim, ws, &spec.equilibrium, spec.sigma0)?;
         }
+        let (m, t) = output_row(sim, spec, k / cur.every, progress)?;
+        on_row(sim, &m, t.as_ref(), cur)?;
+        progress.set_position(k);
     }
     Ok(())
 }
@@ -162,10 +162,7 @@ pub fn advance_path(
 /// Advances a copy of a path run from step `from` to step `to` of cursor `cur`'s schedule
 /// (no outputs, no relaxation).
 pub fn advance_steps(sim: &mut Simulation, ws: &mut Workspace, cur: &PathCursor, from: u64, to: u64) -> Result<()> {
-    for k in from + 1..=to {
-        sim.step_to(ws, cur.alpha_at(k))?;
-    }
-    Ok(())
+    sim.steps_to(ws, to.saturating_sub(from), |j| cur.alpha_at(from + j))
 }
 
 /// Runs the whole path from the current state, the initial state included as the first row.

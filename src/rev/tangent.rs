@@ -210,10 +210,7 @@ pub fn perturbation_tangent(
 /// `steps` DEM steps with every component of F held where it is.
 fn hold(sim: &mut Simulation, ws: &mut Workspace, steps: u64) -> Result<()> {
     sim.set_control(Control::hold(sim.cell.f));
-    for _ in 0..steps {
-        sim.step(ws)?;
-    }
-    Ok(())
+    sim.steps(ws, steps)
 }
 
 /// [`hold`], returning the mean P over the last half of the steps.
@@ -221,11 +218,10 @@ fn hold_mean(sim: &mut Simulation, ws: &mut Workspace, steps: u64) -> Result<Mat
     sim.set_control(Control::hold(sim.cell.f));
     let mut sum = Mat2::zeros();
     let from = steps / 2;
-    for k in 0..steps {
+    sim.steps(ws, from)?;
+    for _ in from..steps {
         sim.step(ws)?;
-        if k >= from {
-            sum += piola_of(sim);
-        }
+        sum += piola_of(sim);
     }
     Ok(sum / (steps - from) as f64)
 }
