@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from common import (mean, mean_std, num, onset_alpha, per_sample, read_csv, sample_paths, sample_seconds,  # noqa: E402
+from common import (combined_se, mean, mean_std, num, onset_alpha, per_sample, read_csv, sample_paths, sample_seconds,  # noqa: E402
                     seconds_under)
 
 GAMMA_PER_ALPHA = 0.4  # the shear path: F12 = 0.4 alpha
@@ -98,6 +98,14 @@ def main():
             c = mean_std([onset_alpha(r) for r in cs.get(n, [])])
             L.append(f"| {n} | {fmt(m, s, k, len(sz[n]))} | {fmt(*hb, len(sz[n]))} | {sum(neg) / len(neg):.2f} | {fmt(*c, len(cs.get(n, [])))} |")
         L.append("")
+        # The paper's claim: larger samples keep ellipticity longer. The smallest against the largest N.
+        lo_n, hi_n = sorted(sz)[0], sorted(sz)[-1]
+        a, b = (mean_std([onset_alpha(r) for r in sz[n]]) for n in (lo_n, hi_n))
+        if a[2] > 1 and b[2] > 1:
+            d, se = b[0] - a[0], combined_se(a, b)
+            L += [f"Onset at N = {hi_n} minus N = {lo_n}: {d:+.3f} ± {se:.3f} (standard error), "
+                  f"{abs(d) / se if se > 0 else float('inf'):.1f} standard errors"
+                  + (" later" if d > 0 else " earlier") + ".\n"]
         tp, tc = seconds(f"{study}/sizes"), seconds(f"{study}/contact_stiffness")
         if tp and tc:
             rows0 = sz[sorted(sz)[0]][0]
@@ -108,7 +116,9 @@ def main():
                   f"stiffness tangent (which costs nothing next to the path); {ntan} tangent rows, {nrows} output intervals.",
                   "A plain increment is the path between two tangent rows (5 output intervals)."
                   + (" The N = 4900 samples ran on one thread beside another study (the others on two, two samples"
-                     " at a time), so their row is not comparable with the rest." if mode == "extended" else "") + "\n",
+                     " at a time), so their row is not comparable with the rest." if mode == "extended" else "")
+                  + (" Samples ran two at a time, partly beside builds and benchmarks, so these seconds are upper"
+                     " bounds." if mode == "full" else "") + "\n",
                   "| N | run with perturbation tangents (s) | run with contact stiffness (s) | one perturbation tangent (s) | one plain increment (s) | ratio |",
                   "|---|---|---|---|---|---|"]
             for n in sorted(tp):
