@@ -39,15 +39,23 @@ multiversion! {
 
 #[inline(always)]
 fn predict_body(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
-    predict_range(p, 0..p.len(), dt, frame, frame_dot, kin)
+    predict_range(p, 0..p.len(), &Predictor { dt, frame: *frame, frame_dot: *frame_dot }, kin)
 }
 
 /// The predictor of discs `r` (rotations, then translations with their lab kinematics); returns
 /// their largest radius.
 #[inline(always)]
-fn predict_range(p: &mut Particles, r: Range<usize>, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
-    predict_rotations(p, r.clone(), dt);
-    predict_translations(p, r, dt, frame, frame_dot, kin, 0.0)
+fn predict_range(p: &mut Particles, r: Range<usize>, q: &Predictor, kin: &mut [Kin]) -> f64 {
+    predict_rotations(p, r.clone(), q.dt);
+    predict_translations(p, r, q.dt, &q.frame, &q.frame_dot, kin, 0.0)
+}
+
+/// What the predictor reads besides the discs: `dt` and the frame `P`, `Ṗ` of the predicted
+/// state.
+pub struct Predictor {
+    pub dt: f64,
+    pub frame: Mat2,
+    pub frame_dot: Mat2,
 }
 
 /// The predictor of the rotations of discs `r`, in a loop of its own: plain f64 columns, which
@@ -100,23 +108,16 @@ multiversion! {
 
 #[inline(always)]
 fn correct_body(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
-    let (max_d2, finite) = correct_range(p, 0..p.len(), finv, net, dt, s_ref);
+    let (max_d2, finite) = correct_range(p, 0..p.len(), &Corrector { finv: *finv, net, dt, s_ref });
     finish(max_d2, finite)
 }
 
 /// The corrector of discs `r` (translations, then rotations); returns their largest d² and
 /// whether they are finite.
 #[inline(always)]
-fn correct_range(
-    p: &mut Particles,
-    r: Range<usize>,
-    finv: &Mat2,
-    net: &NetForces,
-    dt: f64,
-    s_ref: &[Vec2],
-) -> (f64, bool) {
-    let (max_d2, finite) = correct_translations(p, r.clone(), finv, net, dt, s_ref, 0.0, true);
-    let spins = correct_rotations(p, r, net, dt);
+fn correct_range(p: &mut Particles, r: Range<usize>, c: &Corrector) -> (f64, bool) {
+    let (max_d2, finite) = correct_translations(p, r.clone(), &c.finv, c.net, c.dt, c.s_ref, 0.0, true);
+    let spins = correct_rotations(p, r, c.net, c.dt);
     (max_d2, finite && spins)
 }
 
@@ -124,40 +125,83 @@ fn correct_range(
 /// L1/L2 between its corrector and its predictor.
 const FUSED_BLOCK: usize = 256;
 
+/// What the corrector reads besides the discs: `finv = P⁻¹` of the step being corrected, the
+/// net forces, `dt` and the Verlet reference positions.
+pub struct Corrector<'a> {
+    pub finv: Mat2,
+    pub net: &'a NetForces,
+    pub dt: f64,
+    pub s_ref: &'a [Vec2],
+}
+
+/// What a fused corrector–predictor pass reads besides the discs: the corrector's inputs and
+/// the predictor's, the latter with the frame of the next step.
+pub struct Handover<'a> {
+    pub correct: Corrector<'a>,
+    pub predict: Predictor,
+}
+
 multiversion! {
-    /// One step's corrector ([`correct`], with `finv` of its frame) and the next step's
-    /// predictor ([`predict`], with the next frame), block by block over the discs, so that
-    /// each block is read and written once instead of twice: the bits of the two passes, since
-    /// every disc's update is its own and a largest value does not depend on the order.
-    /// Returns `(largest d² or NaN, largest radius)`.
-    pub fn correct_predict<>(
-        p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2], frame: &Mat2,
-        frame_dot: &Mat2, kin: &mut [Kin],
-    ) -> (f64, f64) => correct_predict_body, avx2 correct_predict_avx2
+    /// One step's corrector ([`correct`]) and the next step's predictor ([`predict`]), block by
+    /// block over the discs, so that each block is read and written once instead of twice: the
+    /// bits of the two passes, since every disc's update is its own and a largest value does
+    /// not depend on the order. Returns `(largest d² or NaN, largest radius)`.
+    pub fn correct_predict<>(p: &mut Particles, h: &Handover, kin: &mut [Kin]) -> (f64, f64)
+        => correct_predict_body, avx2 correct_predict_avx2
 }
 
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn correct_predict_body(
-    p: &mut Particles,
-    finv: &Mat2,
-    net: &NetForces,
-    dt: f64,
-    s_ref: &[Vec2],
-    frame: &Mat2,
-    frame_dot: &Mat2,
-    kin: &mut [Kin],
-) -> (f64, f64) {
+fn correct_predict_body(p: &mut Particles, h: &Handover, kin: &mut [Kin]) -> (f64, f64) {
+    // SAFETY: the scalar kernels need nothing of the CPU.
+    unsafe { fused::<Scalar>(p, h, kin) }
+}
+
+/// The corrector and predictor of a range of discs at one instruction-set level.
+trait RangeKernels {
+    /// # Safety
+    /// The CPU has what the level needs.
+    unsafe fn correct(p: &mut Particles, r: Range<usize>, h: &Handover) -> (f64, bool);
+    /// # Safety
+    /// As for `correct`.
+    unsafe fn predict(p: &mut Particles, r: Range<usize>, h: &Handover, kin: &mut [Kin]) -> f64;
+}
+
+/// `impl RangeKernels for $level` by its range corrector and predictor.
+macro_rules! range_kernels {
+    ($level:ident => $correct:ident, $predict:ident) => {
+        impl RangeKernels for $level {
+            #[inline(always)]
+            unsafe fn correct(p: &mut Particles, r: Range<usize>, h: &Handover) -> (f64, bool) {
+                $correct(p, r, &h.correct)
+            }
+            #[inline(always)]
+            unsafe fn predict(p: &mut Particles, r: Range<usize>, h: &Handover, kin: &mut [Kin]) -> f64 {
+                $predict(p, r, &h.predict, kin)
+            }
+        }
+    };
+}
+
+struct Scalar;
+range_kernels!(Scalar => correct_range, predict_range);
+
+/// [`correct_predict`]'s loop over blocks with the kernels of level `K`. (A loop, not a
+/// closure: the AVX2 kernels must stay in their caller's compilation.)
+///
+/// # Safety
+/// As for `K`'s kernels.
+#[inline(always)]
+unsafe fn fused<K: RangeKernels>(p: &mut Particles, h: &Handover, kin: &mut [Kin]) -> (f64, f64) {
     let mut acc = Blocks::default();
     for r in acc.ranges(p.len()) {
-        let (m, f) = correct_range(p, r.clone(), finv, net, dt, s_ref);
-        acc.add(m, f, predict_range(p, r, dt, frame, frame_dot, kin));
+        let (m, f) = K::correct(p, r.clone(), h);
+        acc.add(m, f, K::predict(p, r, h, kin));
     }
     acc.finish()
 }
 
 /// The blocks of [`correct_predict`] and the fold of their `(largest d², finite, largest
-/// radius)`. (A loop, not a closure: the AVX2 body must stay in its caller's compilation.)
+/// radius)`.
 struct Blocks {
     max_d2: f64,
     finite: bool,
@@ -296,21 +340,15 @@ unsafe fn mat_two(m: &Mat2, v: std::arch::x86_64::__m256d) -> std::arch::x86_64:
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn predict_avx2(p: &mut Particles, dt: f64, frame: &Mat2, frame_dot: &Mat2, kin: &mut [Kin]) -> f64 {
-    predict_range_avx2(p, 0..p.len(), dt, frame, frame_dot, kin)
+    predict_range_avx2(p, 0..p.len(), &Predictor { dt, frame: *frame, frame_dot: *frame_dot }, kin)
 }
 
 /// [`predict_range`] two discs at a time in AVX2 registers.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn predict_range_avx2(
-    p: &mut Particles,
-    r: Range<usize>,
-    dt: f64,
-    frame: &Mat2,
-    frame_dot: &Mat2,
-    kin: &mut [Kin],
-) -> f64 {
+unsafe fn predict_range_avx2(p: &mut Particles, r: Range<usize>, q: &Predictor, kin: &mut [Kin]) -> f64 {
     use std::arch::x86_64::*;
+    let (dt, frame, frame_dot) = (q.dt, &q.frame, &q.frame_dot);
     predict_rotations(p, r.clone(), dt);
     let (s, s1, s2, s3) = (&mut p.s[r.clone()], &mut p.s1[r.clone()], &mut p.s2[r.clone()], &p.s3[r.clone()]);
     let (radius, th1, kin_r) = (&p.radius[r.clone()], &p.th1[r.clone()], &mut kin[r.clone()]);
@@ -349,22 +387,16 @@ unsafe fn predict_range_avx2(
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
 unsafe fn correct_avx2(p: &mut Particles, finv: &Mat2, net: &NetForces, dt: f64, s_ref: &[Vec2]) -> f64 {
-    let (max_d2, finite) = correct_range_avx2(p, 0..p.len(), finv, net, dt, s_ref);
+    let (max_d2, finite) = correct_range_avx2(p, 0..p.len(), &Corrector { finv: *finv, net, dt, s_ref });
     finish(max_d2, finite)
 }
 
 /// [`correct_range`] two discs at a time in AVX2 registers.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-unsafe fn correct_range_avx2(
-    p: &mut Particles,
-    r: Range<usize>,
-    finv: &Mat2,
-    net: &NetForces,
-    dt: f64,
-    s_ref: &[Vec2],
-) -> (f64, bool) {
+unsafe fn correct_range_avx2(p: &mut Particles, r: Range<usize>, c: &Corrector) -> (f64, bool) {
     use std::arch::x86_64::*;
+    let (finv, net, dt, s_ref) = (&c.finv, c.net, c.dt, c.s_ref);
     let (k0, k1, k3) = gains(dt);
     let (force, s_ref_n, mass) = (&net.force[r.clone()], &s_ref[r.clone()], &p.mass[r.clone()]);
     let (s, s1, s2, s3) = (&mut p.s[r.clone()], &mut p.s1[r.clone()], &mut p.s2[r.clone()], &mut p.s3[r.clone()]);
@@ -405,26 +437,18 @@ unsafe fn correct_range_avx2(
     (max_d2, finite && spins)
 }
 
+/// The AVX2 range kernels (two discs per register).
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+range_kernels!(Avx2 => correct_range_avx2, predict_range_avx2);
+
 /// [`correct_predict_body`] with the AVX2 corrector and predictor.
 #[cfg(target_arch = "x86_64")]
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-unsafe fn correct_predict_avx2(
-    p: &mut Particles,
-    finv: &Mat2,
-    net: &NetForces,
-    dt: f64,
-    s_ref: &[Vec2],
-    frame: &Mat2,
-    frame_dot: &Mat2,
-    kin: &mut [Kin],
-) -> (f64, f64) {
-    let mut acc = Blocks::default();
-    for r in acc.ranges(p.len()) {
-        let (m, f) = correct_range_avx2(p, r.clone(), finv, net, dt, s_ref);
-        acc.add(m, f, predict_range_avx2(p, r, dt, frame, frame_dot, kin));
-    }
-    acc.finish()
+unsafe fn correct_predict_avx2(p: &mut Particles, h: &Handover, kin: &mut [Kin]) -> (f64, f64) {
+    fused::<Avx2>(p, h, kin)
 }
 
 /// Spectral radius of the Gear amplification matrix for `ẍ = −ω²x − 2ζωẋ` at `h = ω·dt`,
@@ -556,12 +580,13 @@ mod tests {
                 let kbits = |k: &[Kin]| {
                     k.iter().flat_map(|k| [k.x, k.y, k.vx, k.vy, k.r, k.wr].map(f64::to_bits)).collect::<Vec<_>>()
                 };
-                type Fused =
-                    fn(&mut Particles, &Mat2, &NetForces, f64, &[Vec2], &Mat2, &Mat2, &mut [Kin]) -> (f64, f64);
+                type Fused = fn(&mut Particles, &Handover, &mut [Kin]) -> (f64, f64);
+                let correct = Corrector { finv, net, dt: 1e-3, s_ref: &s_ref };
+                let h = Handover { correct, predict: Predictor { dt: 1e-3, frame: next, frame_dot: next_dot } };
                 for (name, f) in [("body", correct_predict_body as Fused), ("dispatched", correct_predict as Fused)] {
                     let mut one = p0.clone();
                     let mut k1 = vec![Kin::default(); n];
-                    let (d1, r1) = f(&mut one, &finv, net, 1e-3, &s_ref, &next, &next_dot, &mut k1);
+                    let (d1, r1) = f(&mut one, &h, &mut k1);
                     assert!(same_bits(&one, &two), "{name}, n = {n}");
                     assert_eq!(kbits(&k1), kbits(&k2), "{name} kinematics, n = {n}");
                     assert_eq!((d1.is_nan(), r1.to_bits()), (d2.is_nan(), r2.to_bits()), "{name}, n = {n}");

@@ -364,9 +364,10 @@ impl Simulation {
                 let a = alpha_at(self, k + 1);
                 self.control.advance(&mut self.cell, self.dt, a);
                 let (next, next_dot) = self.frame();
-                let (p, net, s_ref) = (&mut self.particles, &self.net, &self.nlist.s_ref);
-                let (max_ds2, rmax) =
-                    gear::correct_predict(p, &finv, net, self.dt, s_ref, &next, &next_dot, &mut ws.kin);
+                let correct = gear::Corrector { finv, net: &self.net, dt: self.dt, s_ref: &self.nlist.s_ref };
+                let predict = gear::Predictor { dt: self.dt, frame: next, frame_dot: next_dot };
+                let h = gear::Handover { correct, predict };
+                let (max_ds2, rmax) = gear::correct_predict(&mut self.particles, &h, &mut ws.kin);
                 (self.max_ds2, ws.rmax) = (max_ds2, rmax);
                 // The step that failed is the one just corrected.
                 self.check_finite(self.step - 1)?;
