@@ -353,3 +353,22 @@ fn spatial_renumbering_changes_nothing_but_the_order() {
     });
     assert!(order_ok, "a disc moved differently after renumbering");
 }
+
+/// The equilibrium check's `balance` is the `measure`'s balance, bit for bit (periodic cell
+/// and wall box), so that checking it alone settles a run at the same step.
+#[test]
+fn balance_is_the_measure_balance_bit_for_bit() {
+    use femxdem::dem::measure::{balance, measure};
+    for mut sim in [dense(300, 3), dense_walls(200, 3)] {
+        // Sheared a little, so that the discs carry torques and some contacts slide.
+        let shear =
+            femxdem::dem::Control::hold(sim.cell.f).along(Mat2::new(0.0, 0.1, 0.0, 0.0), Default::default(), 0.05);
+        sim.set_control(shear);
+        sim.steps(&mut femxdem::dem::Workspace::default(), 300).unwrap();
+        let (b, m) = (balance(&sim), measure(&sim));
+        assert_eq!(b.unbalanced.to_bits(), m.unbalanced.to_bits());
+        assert_eq!(b.unbalanced_torque.to_bits(), m.unbalanced_torque.to_bits());
+        assert_eq!(b.n_contacts, m.n_contacts);
+        assert!(b.unbalanced > 0.0 && b.unbalanced_torque > 0.0 && b.n_contacts > sim.n(), "{}", b.n_contacts);
+    }
+}

@@ -1,10 +1,11 @@
 //! The equilibrium criterion of an REV and the driver that runs a state until it holds.
 
 use super::cell::Comp;
-use super::measure::{measure, Measure};
+use super::measure::balance;
 use super::sim::Simulation;
 use super::workspace::Workspace;
 use crate::error::{Error, Result};
+use crate::math::{pressure, Mat2};
 use serde::{Deserialize, Serialize};
 
 /// When an REV counts as in equilibrium: unbalanced-force and -torque ratios ≤ `unbalanced`
@@ -27,12 +28,12 @@ impl Default for Equilibrium {
 
 /// Largest error of the stress-controlled components against their targets, over σ0 (for a
 /// servoed shear, of σ12 and σ21 each: both must be within the tolerance).
-pub fn stress_error(sim: &Simulation, m: &Measure, sigma0: f64) -> f64 {
+pub fn stress_error(sim: &Simulation, sigma: &Mat2, sigma0: f64) -> f64 {
     let mut err = 0.0f64;
     for (c, comp) in sim.control.comps.iter().enumerate() {
         match *comp {
             Comp::Strain => {}
-            Comp::Stress(t) | Comp::SymShear(t) => err = err.max((m.sigma[(c / 2, c % 2)] - t).abs() / sigma0),
+            Comp::Stress(t) | Comp::SymShear(t) => err = err.max((sigma[(c / 2, c % 2)] - t).abs() / sigma0),
         }
     }
     err
@@ -60,10 +61,11 @@ pub fn equilibrate(
     let start = sim.step;
     loop {
         sim.steps(ws, eq.check_every)?;
-        let m = measure(sim);
-        let err = stress_error(sim, &m, sigma0);
+        // The balance only, not the whole measure (rattlers, fabric): 1.5 steps' worth at N = 3025.
+        let m = balance(sim);
+        let err = stress_error(sim, &sim.stress, sigma0);
         let steps = sim.step - start;
-        on_check(&EqCheck { steps, p: m.p, unbalanced: m.unbalanced, stress_error: err });
+        on_check(&EqCheck { steps, p: pressure(&sim.stress), unbalanced: m.unbalanced, stress_error: err });
         if m.unbalanced.max(m.unbalanced_torque) <= eq.unbalanced && err <= eq.stress {
             return Ok(steps);
         }

@@ -138,8 +138,8 @@ pub fn measure(sim: &Simulation) -> Measure {
         kin -= v * v.transpose() * p.mass[i];
     }
     let sigma_kin = kin / area;
-    let counts = contact_counts(sim);
-    let nc: usize = counts.iter().map(|&c| c as usize).sum::<usize>() / 2;
+    let b = balance(sim);
+    let nc = b.n_contacts;
     let min_c = if sim.law.mu > 0.0 { 2 } else { 3 };
     let ratt = rattlers(sim, min_c);
     let n_ratt = ratt.iter().filter(|&&r| r).count();
@@ -147,26 +147,6 @@ pub fn measure(sim: &Simulation) -> Measure {
         sim.nlist.pairs.iter().filter(|pr| pr.fnorm > 0.0 && !ratt[pr.i as usize] && !ratt[pr.j as usize]).count();
     let z = if n > n_ratt { 2.0 * nc_nr as f64 / (n - n_ratt) as f64 } else { 0.0 };
     let z_all = 2.0 * nc as f64 / n.max(1) as f64;
-    let (mut fsum, mut fc) = (0.0, 0.0);
-    let mut tsum = 0.0;
-    for i in 0..n {
-        fsum += sim.net.force.get(i).map_or(0.0, |f| f.norm());
-        tsum += sim.net.torque.get(i).map_or(0.0, |t| t.abs()) / p.radius[i];
-    }
-    let mut sliding = 0usize;
-    for wp in sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
-        fc += (wp.fnorm * wp.fnorm + wp.ft * wp.ft).sqrt();
-    }
-    let nc_all = nc + sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0).count();
-    for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
-        fc += (pr.fnorm * pr.fnorm + pr.ft * pr.ft).sqrt();
-        if sim.law.mu > 0.0 && sim.law.is_sliding(pr.ft, pr.fnorm) {
-            sliding += 1;
-        }
-    }
-    let fmean = fc / nc_all.max(1) as f64;
-    let ratio = |sum: f64| if fc > 0.0 { (sum / n.max(1) as f64) / fmean } else { f64::INFINITY };
-    let (unbalanced, unbalanced_torque) = (ratio(fsum), ratio(tsum));
     let pp = pressure(&sigma);
     let q = deviator(&sigma);
     Measure {
@@ -182,12 +162,49 @@ pub fn measure(sim: &Simulation) -> Measure {
         z_all,
         rattlers: n_ratt as f64 / n.max(1) as f64,
         phi: p.solid_area() / area,
-        unbalanced,
-        unbalanced_torque,
+        unbalanced: b.unbalanced,
+        unbalanced_torque: b.unbalanced_torque,
         kinetic: kinetic_energy(sim),
         n_contacts: nc,
-        sliding: if nc > 0 { sliding as f64 / nc as f64 } else { 0.0 },
+        sliding: if nc > 0 { b.sliding as f64 / nc as f64 } else { 0.0 },
     }
+}
+
+/// The part of [`measure`] an equilibrium check reads, at a fraction of its cost: the
+/// unbalanced-force and -torque ratios, mean |f_net| and mean |τ_net|/r over the discs, each
+/// over the mean contact force |f_c| (walls included); the force-carrying pairs, and how many
+/// of them slide.
+pub struct Balance {
+    pub unbalanced: f64,
+    pub unbalanced_torque: f64,
+    pub n_contacts: usize,
+    pub sliding: usize,
+}
+
+/// [`Balance`] of the current state.
+pub fn balance(sim: &Simulation) -> Balance {
+    let (n, p) = (sim.n(), &sim.particles);
+    let (mut fsum, mut fc) = (0.0, 0.0);
+    let mut tsum = 0.0;
+    for i in 0..n {
+        fsum += sim.net.force.get(i).map_or(0.0, |f| f.norm());
+        tsum += sim.net.torque.get(i).map_or(0.0, |t| t.abs()) / p.radius[i];
+    }
+    let (mut nc, mut sliding) = (0usize, 0usize);
+    for wp in sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
+        fc += (wp.fnorm * wp.fnorm + wp.ft * wp.ft).sqrt();
+    }
+    let walls = sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0).count();
+    for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
+        fc += (pr.fnorm * pr.fnorm + pr.ft * pr.ft).sqrt();
+        nc += 1;
+        if sim.law.mu > 0.0 && sim.law.is_sliding(pr.ft, pr.fnorm) {
+            sliding += 1;
+        }
+    }
+    let fmean = fc / (nc + walls).max(1) as f64;
+    let ratio = |sum: f64| if fc > 0.0 { (sum / n.max(1) as f64) / fmean } else { f64::INFINITY };
+    Balance { unbalanced: ratio(fsum), unbalanced_torque: ratio(tsum), n_contacts: nc, sliding }
 }
 
 /// Grain displacement fluctuations between states `m` and `n` of the same REV (paper §4):
