@@ -179,10 +179,11 @@ def main():
         L += ["## Run times\n", "Sum over each stage's samples of their wall seconds (samples run two at a time).\n",
               "| run | seconds |", "|---|---|"]
         total = 0.0
-        for r in read_csv(t):
-            s = sum(seconds_under(f"{study}/{r['stage']}"))
+        stages = list(dict.fromkeys(r["stage"] for r in read_csv(t)))  # a stage run in passes: once
+        for stage in stages:
+            s = sum(seconds_under(f"{study}/{stage}"))
             total += s
-            L.append(f"| {r['stage']} | {s:.0f} |")
+            L.append(f"| {stage} | {s:.0f} |")
         L.append(f"| total | {total:.0f} |\n")
     L += ["## Figures\n", "![Fig. 6](figures/fig6_stability_sizes.png)", "![Fig. 7](figures/fig7_stability_df.png)", "![Fig. 8](figures/fig8_stability_eps.png)", "![Fig. 9](figures/fig9_fluctuations.png)", ""]
     open(report, "w").write("\n".join(L) + "\n")

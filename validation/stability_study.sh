@@ -19,9 +19,12 @@ case "$MODE" in
   quick)   SIZES=100,200;            SEEDS=2;  SWEEPN=100;  SWEEPSEEDS=2;  ALPHA=0.2; EVERY=5 ;;
   default) SIZES=400,1024,3025;      SEEDS=2;  SWEEPN=400;  SWEEPSEEDS=2;  ALPHA=1.0; EVERY=5 ;;
   extended) SIZES=400,1024,3025,4900; SEEDS=2; SWEEPN=400; SWEEPSEEDS=2; ALPHA=1.0; EVERY=5 ;;
-  full)    SIZES=400,1024,3025,4900; SEEDS=10; SWEEPN=3025; SWEEPSEEDS=10; ALPHA=1.0; EVERY=5 ;;
+  full)    SIZES=400,1024,3025,4900; SEEDS=10; SWEEPN=3025; SWEEPSEEDS=10; ALPHA=1.0; EVERY=5; PASSES="3 10" ;;
   *) echo "usage: $0 [quick|default|extended|full]" >&2; exit 2 ;;
 esac
+# The sweeps run in passes of growing seed counts (full: every sweep point on 3 seeds, then on 10),
+# so that a long study has every point early; a pass resumes the samples of the one before.
+PASSES=${PASSES:-$SWEEPSEEDS}
 OUT=validation/out/stability_$MODE
 if [ "$MODE" = extended ] && [ ! -d "$OUT" ] && [ -d validation/out/stability_default ]; then
   cp -r validation/out/stability_default "$OUT"
@@ -53,17 +56,19 @@ run contact_stiffness "$OUT/contact_stiffness.json" "$SIZES" "$SEEDS"
 reuse_df01() {
   [ "$SWEEPSEEDS" = "$SEEDS" ] && [[ ",$SIZES," == *",$SWEEPN,"* ]] && [ -f "$OUT/sizes/N$SWEEPN/s0/path.csv" ]
 }
-for df in 0.05 0.1 0.25 0.5 1.0; do
-  if [ "$df" = 0.1 ] && reuse_df01; then
-    echo "== df_0.1: the sizes run's N = $SWEEPN samples" >&2
-    rm -rf "$OUT/df_0.1"
-    mkdir -p "$OUT/df_0.1"
-    ln -s "../sizes/N$SWEEPN" "$OUT/df_0.1/N$SWEEPN"
-    continue
-  fi
-  scene "df_$df" "$df" 2e-6; run "df_$df" "$OUT/df_$df.json" "$SWEEPN" "$SWEEPSEEDS"
+if reuse_df01; then
+  echo "== df_0.1: the sizes run's N = $SWEEPN samples" >&2
+  rm -rf "$OUT/df_0.1"
+  mkdir -p "$OUT/df_0.1"
+  ln -s "../sizes/N$SWEEPN" "$OUT/df_0.1/N$SWEEPN"
+fi
+for k in $PASSES; do
+  for df in 0.05 0.1 0.25 0.5 1.0; do
+    if [ "$df" = 0.1 ] && reuse_df01; then continue; fi
+    scene "df_$df" "$df" 2e-6; run "df_$df" "$OUT/df_$df.json" "$SWEEPN" "$k"
+  done
+  for eps in 2e-6 2e-5 2e-4 2e-3; do scene "eps_$eps" 0.01 "$eps"; run "eps_$eps" "$OUT/eps_$eps.json" "$SWEEPN" "$k"; done
 done
-for eps in 2e-6 2e-5 2e-4 2e-3; do scene "eps_$eps" 0.01 "$eps"; run "eps_$eps" "$OUT/eps_$eps.json" "$SWEEPN" "$SWEEPSEEDS"; done
 if [ "$MODE" = quick ]; then
   "$PY" validation/plot_stability.py "$OUT" "$OUT/figures" "$MODE" "$OUT/STABILITY_STUDY.md"
 else
