@@ -145,14 +145,15 @@ pub fn advance_path(
     progress.set_length(cur.steps);
     while cur.k < cur.steps {
         // Straight to the next output (a multiple of `every`, or the last step).
-        let (from, k) = (cur.k, ((cur.k / cur.every + 1) * cur.every).min(cur.steps));
+        let every = cur.every.max(1);
+        let (from, k) = (cur.k, ((cur.k / every + 1) * every).min(cur.steps));
         let c = *cur;
         sim.steps_to(ws, k - from, |j| c.alpha_at(from + j))?;
         cur.k = k;
         if spec.relax_at_output {
             relax(sim, ws, &spec.equilibrium, spec.sigma0)?;
         }
-        let (m, t) = output_row(sim, spec, k / cur.every, progress)?;
+        let (m, t) = output_row(sim, spec, k / every, progress)?;
         on_row(sim, &m, t.as_ref(), cur)?;
         progress.set_position(k);
     }
