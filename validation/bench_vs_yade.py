@@ -104,7 +104,7 @@ def ensemble_throughput():
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="N = 400 only")
-    ap.add_argument("--reps", type=int, default=2, help="alternating timings per code and size (min taken)")
+    ap.add_argument("--reps", type=int, default=4, help="alternating timings per code and size (min taken: these machines are noisy)")
     args = ap.parse_args()
     if args.reps < 1:
         print("bench_vs_yade: --reps must be >= 1 (got %d)" % args.reps, file=sys.stderr)

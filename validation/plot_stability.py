@@ -167,6 +167,10 @@ def main():
         if shared:
             L += ["The δf = 0.1 row is the sizes run's samples at this N (the same scene with bisection, which",
                   "leaves the path as it is), not a second run.\n"]
+        full_count = len(sz.get(n, [])) if sz else 0
+        if any(len(rowsets) < full_count for _, rowsets in runs):
+            L += [f"The sweeps run in passes of growing seed counts and this one is not over: rows with fewer than"
+                  f" {full_count} samples are partial, and their numbers will change.\n"]
         L += [f"| {kind} | onset α | fraction of tangent rows with det Q ≤ 0 |", "|---|---|---|"]
         for v, rowsets in runs:
             m, s, k = mean_std([onset_alpha(r) for r in rowsets])
