@@ -190,11 +190,11 @@ pub fn balance(sim: &Simulation) -> Balance {
         fsum += sim.net.force.get(i).map_or(0.0, |f| f.norm());
         tsum += sim.net.torque.get(i).map_or(0.0, |t| t.abs()) / p.radius[i];
     }
-    let (mut nc, mut sliding) = (0usize, 0usize);
+    let (mut nc, mut walls, mut sliding) = (0usize, 0usize, 0usize);
     for wp in sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
         fc += (wp.fnorm * wp.fnorm + wp.ft * wp.ft).sqrt();
+        walls += 1;
     }
-    let walls = sim.nlist.walls.iter().filter(|w| w.fnorm > 0.0).count();
     for pr in sim.nlist.pairs.iter().filter(|p| p.fnorm > 0.0) {
         fc += (pr.fnorm * pr.fnorm + pr.ft * pr.ft).sqrt();
         nc += 1;

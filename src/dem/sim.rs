@@ -291,19 +291,7 @@ impl Simulation {
     /// One time step: predict → neighbours (only past the skin) → contact (and wall) forces →
     /// correct → cell control. `alpha_new` is the path parameter at the end of the step.
     pub fn step_to(&mut self, ws: &mut Workspace, alpha_new: f64) -> Result<()> {
-        ws.fit(self.n());
-        let mut clock = Clock::start(ws.timers.is_some());
-        self.predict(ws, alpha_new);
-        clock.lap(&mut ws.timers, |t| &mut t.predict);
-        self.update_neighbours(ws)?;
-        clock.lap(&mut ws.timers, |t| &mut t.neighbours);
-        self.forces(ws);
-        clock.lap(&mut ws.timers, |t| &mut t.forces);
-        self.correct()?;
-        clock.lap(&mut ws.timers, |t| &mut t.correct);
-        self.control_stage();
-        clock.lap(&mut ws.timers, |t| &mut t.control);
-        Ok(())
+        self.run(ws, 1, |_, _| alpha_new)
     }
 
     /// One time step along the current control, α advanced by `α̇·dt`.
@@ -358,23 +346,29 @@ impl Simulation {
                     clock.lap(&mut ws.timers, |t| &mut t.predict);
                 }
             } else {
-                let (frame, _) = self.frame();
-                let finv = self.frame_inverse(&frame)?;
-                self.control_stage();
-                let a = alpha_at(self, k + 1);
-                self.control.advance(&mut self.cell, self.dt, a);
-                let (next, next_dot) = self.frame();
-                let correct = gear::Corrector { finv, net: &self.net, dt: self.dt, s_ref: &self.nlist.s_ref };
-                let predict = gear::Predictor { dt: self.dt, frame: next, frame_dot: next_dot };
-                let h = gear::Handover { correct, predict };
-                let (max_ds2, rmax) = gear::correct_predict(&mut self.particles, &h, &mut ws.kin);
-                (self.max_ds2, ws.rmax) = (max_ds2, rmax);
-                // The step that failed is the one just corrected.
-                self.check_finite(self.step - 1)?;
+                self.correct_and_predict(ws, |sim| alpha_at(sim, k + 1))?;
                 clock.lap(&mut ws.timers, |t| &mut t.correct);
             }
         }
         Ok(())
+    }
+
+    /// [`Self::correct`], [`Self::control_stage`] and [`Self::predict`] of the next step (to
+    /// `alpha_next`, read after the control stage as `step` reads it), with the two Gear passes
+    /// in one.
+    fn correct_and_predict(&mut self, ws: &mut Workspace, alpha_next: impl Fn(&Self) -> f64) -> Result<()> {
+        let (frame, _) = self.frame();
+        let finv = self.frame_inverse(&frame)?;
+        self.control_stage();
+        let a = alpha_next(self);
+        self.control.advance(&mut self.cell, self.dt, a);
+        let (next, next_dot) = self.frame();
+        let correct = gear::Corrector { finv, net: &self.net, dt: self.dt, s_ref: &self.nlist.s_ref };
+        let predict = gear::Predictor { dt: self.dt, frame: next, frame_dot: next_dot };
+        let h = gear::Handover { correct, predict };
+        (self.max_ds2, ws.rmax) = gear::correct_predict(&mut self.particles, &h, &mut ws.kin);
+        // The step that failed is the one just corrected.
+        self.check_finite(self.step - 1)
     }
 
     /// Predict: the control law for the cell, then Gear for the discs with their lab
