@@ -231,3 +231,69 @@ fn paired_tangent_of_the_lattice_is_its_relaxed_tangent() {
     let e = rel_err(&paired, &relaxed);
     assert!(e < 1e-3, "paired against relaxed: {e:.3e}\n{paired:?}\n{relaxed:?}");
 }
+
+/// Tangent variants (`tangent.variants`) share the path and each row's relaxation, yet give the
+/// files of the runs they stand for, byte for byte: each variant's `path.csv` and `onset.json`
+/// are those of a run with its δf and ε and no bisection, the run's own files are those of a
+/// run without variants, and a run stopped and resumed gives the same bytes. The variants
+/// share main steps with each other and with the run's own tangent (one δf = the run's, two
+/// of one δf), which must not show.
+#[test]
+fn tangent_variants_are_the_runs_they_stand_for() {
+    let dir = std::env::temp_dir().join(format!("femxdem-variants-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let mut sc = Scene::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/tangent_shear_400.json")).unwrap();
+    sc.sample.n = 100;
+    sc.loading.alpha_end = 0.3;
+    sc.loading.output_every = 0.01;
+    sc.tangent.every = 4;
+    sc.tangent.bisect = 2;
+    let plain_sc = sc.clone();
+    let v = |name: &str, df: f64, eps: f64| femxdem::rev::tangent::TangentVariant { name: name.into(), df, eps };
+    sc.tangent.variants =
+        vec![v("df_0.5", 0.5, 2e-6), v("eps_2e-4", 0.1, 2e-4), v("e5", 0.01, 2e-5), v("e3", 0.01, 2e-3)];
+    let silent = &femxdem::progress::Silent;
+    let all = dir.join("all");
+    run_scene(&sc, &all, RunOptions::default(), silent).unwrap();
+    let bytes = |p: &Path| std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let plain = dir.join("plain");
+    run_scene(&plain_sc, &plain, RunOptions::default(), silent).unwrap();
+    for f in ["path.csv", "onset.json", "final.json"] {
+        assert_eq!(bytes(&all.join(f)), bytes(&plain.join(f)), "{f}: the variants changed the run's own files");
+    }
+    let mut negative = 0;
+    for var in &sc.tangent.variants {
+        let mut one = plain_sc.clone();
+        (one.tangent.df, one.tangent.eps, one.tangent.bisect) = (var.df, var.eps, 0);
+        let alone = dir.join(&var.name);
+        run_scene(&one, &alone, RunOptions::default(), silent).unwrap();
+        let vd = femxdem::app::run::variant_dir(&all, &var.name);
+        for f in ["path.csv", "onset.json"] {
+            assert_eq!(bytes(&vd.join(f)), bytes(&alone.join(f)), "variant {}: {f}", var.name);
+        }
+        let rows = read_columns(&vd.join("path.csv"), &["detq_min"]).unwrap();
+        negative += rows.iter().filter(|r| r[0] <= 0.0).count();
+    }
+    // The variants' tangents differ from the run's own (they are not copies of it).
+    assert_ne!(bytes(&femxdem::app::run::variant_dir(&all, "e5").join("path.csv")), bytes(&all.join("path.csv")));
+    eprintln!("{negative} det Q <= 0 rows over the variants");
+    // Stopped after 13 rows and resumed: the same bytes, variants included.
+    let part = dir.join("part");
+    let stop = RunOptions { max_rows: Some(13), ..RunOptions::default() };
+    assert!(matches!(run_scene(&sc, &part, stop, silent), Err(femxdem::Error::Stopped(_))));
+    run_scene(&sc, &part, RunOptions { resume: true, ..RunOptions::default() }, silent).unwrap();
+    for f in ["path.csv", "onset.json", "final.json"] {
+        assert_eq!(bytes(&all.join(f)), bytes(&part.join(f)), "resumed {f}");
+    }
+    for var in &sc.tangent.variants {
+        for f in ["path.csv", "onset.json"] {
+            let (a, b) =
+                (femxdem::app::run::variant_dir(&all, &var.name), femxdem::app::run::variant_dir(&part, &var.name));
+            assert_eq!(bytes(&a.join(f)), bytes(&b.join(f)), "resumed variant {}: {f}", var.name);
+        }
+    }
+    // A fresh run into the folder removes the variants an earlier run left there.
+    run_scene(&plain_sc, &all, RunOptions::default(), silent).unwrap();
+    assert!(!all.join("variants").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}

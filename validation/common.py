@@ -17,6 +17,7 @@ The study scripts (rev_study.sh, stability_study.sh) call two of them from the s
 """
 import csv
 import glob
+import os
 import json
 import math
 import subprocess
@@ -152,8 +153,13 @@ def sample_seconds(d):
 
 
 def seconds_under(d):
-    """Wall seconds of every sample anywhere below d (an --inertial ensemble nests them under I<I>/)."""
-    return [read_seconds(f) for f in glob.glob(f"{d}/**/seconds.txt", recursive=True)]
+    """Wall seconds of every sample anywhere below d (an --inertial ensemble nests them under I<I>/).
+    Linked folders are not followed: a sample linked into another study's layout counts where it ran."""
+    out = []
+    for root, _, files in os.walk(d):
+        if "seconds.txt" in files:
+            out.append(read_seconds(os.path.join(root, "seconds.txt")))
+    return out
 
 
 def pyplot(log):

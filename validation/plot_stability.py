@@ -34,8 +34,9 @@ def bisected(d):
 
 
 def seconds(d):
-    """{n: mean wall seconds per sample} from an ensemble folder."""
-    return {n: mean(v) for n, v in sample_seconds(d).items()}
+    """{n: mean wall seconds per sample} from an ensemble folder, but for sizes whose folder is a link
+    (the sweeps' samples, whose seconds include the tangent variants)."""
+    return {n: mean(v) for n, v in sample_seconds(d).items() if not os.path.islink(f"{d}/N{n}")}
 
 
 def negative_fraction(rows):
@@ -107,6 +108,7 @@ def main():
                   f"{abs(d) / se if se > 0 else float('inf'):.1f} standard errors"
                   + (" later" if d > 0 else " earlier") + ".\n"]
         tp, tc = seconds(f"{study}/sizes"), seconds(f"{study}/contact_stiffness")
+        linked = [n for n in sorted(sz) if os.path.islink(f"{study}/sizes/N{n}")]
         if tp and tc:
             rows0 = sz[sorted(sz)[0]][0]
             ntan = sum(1 for r in rows0 if r["detq_min"])
@@ -118,7 +120,9 @@ def main():
                   + (" The N = 4900 samples ran on one thread beside another study (the others on two, two samples"
                      " at a time), so their row is not comparable with the rest." if mode == "extended" else "")
                   + (" Samples ran two at a time, partly beside builds and benchmarks, so these seconds are upper"
-                     " bounds." if mode == "full" else "") + "\n",
+                     " bounds." if mode == "full" else "")
+                  + (f" N = {', '.join(map(str, linked))} is not listed: its samples also carry the sweeps' tangent"
+                     " variants, whose cost is in the run-time table (stage sweep)." if linked else "") + "\n",
                   "| N | run with perturbation tangents (s) | run with contact stiffness (s) | one perturbation tangent (s) | one plain increment (s) | ratio |",
                   "|---|---|---|---|---|---|"]
             for n in sorted(tp):
@@ -162,11 +166,14 @@ def main():
         fig.tight_layout()
         fig.savefig(f"{figdir}/{fname}")
         plt.close(fig)
-        shared = os.path.islink(f"{study}/{kind}_0.1/N{n}") if kind == "df" else False
+        variants = any(os.path.islink(f"{study}/{kind}_{v}/N{n}/s0") for v in values)
         L += [f"## Onset against {kind} ({fixed}, N = {n})\n"]
-        if shared:
-            L += ["The δf = 0.1 row is the sizes run's samples at this N (the same scene with bisection, which",
-                  "leaves the path as it is), not a second run.\n"]
+        if variants:
+            L += ["Every point is a tangent variant of the sizes run's samples at this N: one path and, per tangent",
+                  "row, one relaxed state serve them all, and each variant's rows are those of a run of its own with",
+                  "that δf and ε (no bisection), byte for byte (tests/tangent.rs)."
+                  + (" δf = 0.1 is the sizes run's own tangent (its bisection works on copies and leaves the path as"
+                     " it is)." if kind == "df" else "") + "\n"]
         full_count = len(sz.get(n, [])) if sz else 0
         if any(len(rowsets) < full_count for _, rowsets in runs):
             L += [f"The sweeps run in passes of growing seed counts and this one is not over: rows with fewer than"

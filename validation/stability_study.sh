@@ -3,7 +3,7 @@
 # default: sizes 400-3025 x 2 seeds, sweeps on N = 400 x 2 seeds (about 20 min here); extended: default plus
 # N = 4900 in Fig. 6 (about 1.5 h more); full: 4900, the paper's N = 3025 for the sweeps and 10 seeds everywhere.
 # extended starts from the default results when they exist (same scenes, so the same numbers), and every mode
-# resumes per sample. The df = 0.1 sweep is read from the sizes run where that run has its N and seeds.
+# resumes per sample. The sweep points are tangent variants of the sizes run's samples at the sweeps' N.
 #   Fig. 6: sizes (det Q < 0 marked), several seeds each;  Fig. 7: df sweep at eps = 2e-6;
 #   Fig. 8: eps sweep at df = 0.01;  Fig. 9: main-step against perturbation fluctuations; the
 #   contact-stiffness tangent on the same samples for comparison.  Then
@@ -22,8 +22,8 @@ case "$MODE" in
   full)    SIZES=400,1024,3025,4900; SEEDS=10; SWEEPN=3025; SWEEPSEEDS=10; ALPHA=1.0; EVERY=5; PASSES="3 10" ;;
   *) echo "usage: $0 [quick|default|extended|full]" >&2; exit 2 ;;
 esac
-# The sweeps run in passes of growing seed counts (full: every sweep point on 3 seeds, then on 10),
-# so that a long study has every point early; a pass resumes the samples of the one before.
+# The sweeps' samples run in passes of growing seed counts (full: 3, then 10), so that a long study
+# has every point early; a pass resumes the samples of the one before.
 PASSES=${PASSES:-$SWEEPSEEDS}
 OUT=validation/out/stability_$MODE
 if [ "$MODE" = extended ] && [ ! -d "$OUT" ] && [ -d validation/out/stability_default ]; then
@@ -45,29 +45,40 @@ run() { # dir scene sizes seeds: one ensemble, its wall seconds appended to timi
   common timed "$OUT/timings.csv" "$1" "$BIN" ensemble "$2" --sizes "$3" --samples "$4" --boundary periodic \
     --out "$OUT/$1" --resume >/dev/null
 }
+# The sweeps' points are tangent variants of the sizes run's samples at the sweeps' N: one path
+# and one relaxation per tangent row serve them all, and each variant's path.csv and onset.json
+# are the bytes a run of its own (that df and eps, no bisection) would write (tests/tangent.rs).
+if ! { [ "$SWEEPSEEDS" = "$SEEDS" ] && [[ ",$SIZES," == *",$SWEEPN,"* ]]; }; then
+  echo "$0: the sweeps' N ($SWEEPN) and seeds ($SWEEPSEEDS) must be among the sizes run's" >&2
+  exit 2
+fi
+DFS="0.05 0.25 0.5 1.0"     # at eps = 2e-6; df = 0.1 is the sizes run's own tangent
+EPSS="2e-6 2e-5 2e-4 2e-3"  # at df = 0.01
+VARIANTS=""
+for df in $DFS; do VARIANTS+="{\"name\":\"df_$df\",\"df\":$df,\"eps\":2e-6},"; done
+for eps in $EPSS; do VARIANTS+="{\"name\":\"eps_$eps\",\"df\":0.01,\"eps\":$eps},"; done
+OTHER=$(echo ",$SIZES," | sed "s/,$SWEEPN,/,/; s/^,//; s/,$//")
 scene sizes 0.1 2e-6 perturbation 3
-run sizes "$OUT/sizes.json" "$SIZES" "$SEEDS"
+if [ -n "$OTHER" ]; then run sizes "$OUT/sizes.json" "$OTHER" "$SEEDS"; fi
 # The same samples with the contact-stiffness tangent: onset and cost side by side.
 scene contact_stiffness 0.1 2e-6 contact_stiffness
 run contact_stiffness "$OUT/contact_stiffness.json" "$SIZES" "$SEEDS"
-# df = 0.1 at eps = 2e-6 is the sizes scene without bisection, which works on copies and leaves the
-# path as it is (tests/tangent.rs): where the sweep's N and seeds are among the sizes run's, its
-# samples are those, linked rather than run again (a real run of it would give the same bytes).
-reuse_df01() {
-  [ "$SWEEPSEEDS" = "$SEEDS" ] && [[ ",$SIZES," == *",$SWEEPN,"* ]] && [ -f "$OUT/sizes/N$SWEEPN/s0/path.csv" ]
+# The sizes run at the sweeps' N, with the sweeps as variants, in passes of growing seed counts.
+common scene "$OUT/sizes.json" "$OUT/sweep.json" "tangent.variants=[${VARIANTS%,}]"
+for k in $PASSES; do run sweep "$OUT/sweep.json" "$SWEEPN" "$k"; done
+# Links in the layout of separate runs (OUT/<point>/N<n>/s<k>/path.csv), which the report reads.
+link() { # link target
+  rm -rf "$1"
+  mkdir -p "$(dirname "$1")"
+  ln -s "$2" "$1"
 }
-if reuse_df01; then
-  echo "== df_0.1: the sizes run's N = $SWEEPN samples" >&2
-  rm -rf "$OUT/df_0.1"
-  mkdir -p "$OUT/df_0.1"
-  ln -s "../sizes/N$SWEEPN" "$OUT/df_0.1/N$SWEEPN"
-fi
-for k in $PASSES; do
-  for df in 0.05 0.1 0.25 0.5 1.0; do
-    if [ "$df" = 0.1 ] && reuse_df01; then continue; fi
-    scene "df_$df" "$df" 2e-6; run "df_$df" "$OUT/df_$df.json" "$SWEEPN" "$k"
+link "$OUT/sizes/N$SWEEPN" "../sweep/N$SWEEPN"
+link "$OUT/df_0.1/N$SWEEPN" "../sweep/N$SWEEPN"
+for v in $(for df in $DFS; do echo "df_$df"; done; for eps in $EPSS; do echo "eps_$eps"; done); do
+  rm -rf "${OUT:?}/$v"
+  for d in "$OUT/sweep/N$SWEEPN"/s*; do
+    link "$OUT/$v/N$SWEEPN/$(basename "$d")" "../../sweep/N$SWEEPN/$(basename "$d")/variants/$v"
   done
-  for eps in 2e-6 2e-5 2e-4 2e-3; do scene "eps_$eps" 0.01 "$eps"; run "eps_$eps" "$OUT/eps_$eps.json" "$SWEEPN" "$k"; done
 done
 if [ "$MODE" = quick ]; then
   "$PY" validation/plot_stability.py "$OUT" "$OUT/figures" "$MODE" "$OUT/STABILITY_STUDY.md"

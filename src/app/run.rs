@@ -124,9 +124,21 @@ fn write_fluctuation_map(out: &Path, row: usize, sim: &Simulation, field: &[crat
     )
 }
 
+/// The folder of tangent variant `name`'s `path.csv` and `onset.json` in a run's folder.
+pub fn variant_dir(out: &Path, name: &str) -> std::path::PathBuf {
+    out.join(VARIANTS).join(name)
+}
+
+/// The folder of a run's tangent variants.
+const VARIANTS: &str = "variants";
+
 /// Files a run writes; a fresh run removes those an earlier run left in the same folder, so
 /// that nothing stale can pass for its result.
 fn clear_outputs(out: &Path) -> Result<()> {
+    let v = out.join(VARIANTS);
+    if v.is_dir() {
+        std::fs::remove_dir_all(&v).map_err(|e| Error::io(&v, e))?;
+    }
     for f in ["final.json", "onset.json", "prepared.json", checkpoint::FILE, "path.csv", "warnings.txt"] {
         remove_if_present(&out.join(f))?;
     }
@@ -150,13 +162,43 @@ struct Run {
     peak: f64,
     last: (f64, f64),
     onset: OnsetTracker,
+    /// Per tangent variant: its table, its onset and the path spec with its tangent.
+    variants: Vec<VariantRun>,
     resumed_at: Option<u64>,
+}
+
+/// A tangent variant's share of a run: the path's rows with its tangents, and its onset
+/// (located to its tangent row: variants do not bisect).
+struct VariantRun {
+    writer: PathWriter,
+    onset: OnsetTracker,
+    spec: PathSpec,
+}
+
+/// The path spec of each of `spec`'s tangent variants.
+fn variant_specs(spec: &PathSpec) -> Vec<PathSpec> {
+    let t = &spec.tangent;
+    t.variants.iter().map(|v| PathSpec { tangent: t.variant(v), ..spec.clone() }).collect()
 }
 
 impl Run {
     /// From a checkpoint: the table is cut back to the checkpoint's rows.
-    fn resumed(ck: RevCheckpoint, out: &Path) -> Result<Self> {
+    fn resumed(ck: RevCheckpoint, out: &Path, spec: &PathSpec) -> Result<Self> {
         let (writer, qp) = PathWriter::resume(&out.join("path.csv"), ck.rows)?;
+        let names = spec.tangent.variants.iter().map(|v| v.name.as_str());
+        if ck.variant_onsets.len() != spec.tangent.variants.len() {
+            return Err(Error::input(
+                &out.join(checkpoint::FILE).display().to_string(),
+                "variant_onsets",
+                ck.variant_onsets.len(),
+                &format!("the scene has {} tangent variants", spec.tangent.variants.len()),
+            ));
+        }
+        let mut variants = Vec::new();
+        for ((name, spec), onset) in names.zip(variant_specs(spec)).zip(&ck.variant_onsets) {
+            let (writer, _) = PathWriter::resume(&variant_dir(out, name).join("path.csv"), ck.rows)?;
+            variants.push(VariantRun { writer, onset: OnsetTracker::resumed(onset.clone()), spec });
+        }
         let peak = qp.iter().skip(1).cloned().fold(f64::NEG_INFINITY, f64::max);
         // A bracket still open at the checkpoint is not kept, so an onset first seen after a
         // resume is located to its tangent row only.
@@ -171,6 +213,7 @@ impl Run {
             peak,
             last: (0.0, 0.0),
             onset,
+            variants,
             resumed_at,
         })
     }
@@ -197,6 +240,16 @@ impl Run {
         }
         let cur = start_path(&mut sim, spec)?;
         let writer = PathWriter::create(&out.join("path.csv"))?;
+        let mut variants = Vec::new();
+        for (v, spec) in spec.tangent.variants.iter().zip(variant_specs(spec)) {
+            let dir = variant_dir(out, &v.name);
+            std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+            variants.push(VariantRun {
+                writer: PathWriter::create(&dir.join("path.csv"))?,
+                onset: OnsetTracker::default(),
+                spec,
+            });
+        }
         let mut run = Run {
             sim,
             prep,
@@ -206,11 +259,12 @@ impl Run {
             peak: f64::NEG_INFINITY,
             last: (0.0, 0.0),
             onset: OnsetTracker::default(),
+            variants,
             resumed_at: None,
         };
-        let (m, t) = output_row(&run.sim, spec, 0, progress)?;
+        let (m, t, v) = output_row(&run.sim, spec, 0, progress)?;
         let sim = run.sim.clone();
-        run.record(&sim, &m, t.as_ref(), &run.cur.clone(), spec, out, false)?;
+        run.record(&sim, &m, t.as_ref(), &v, &run.cur.clone(), spec, out, false)?;
         Ok(run)
     }
 
@@ -221,6 +275,7 @@ impl Run {
         sim: &Simulation,
         m: &crate::dem::Measure,
         t: Option<&TangentRow>,
+        variants: &[TangentRow],
         cur: &PathCursor,
         spec: &PathSpec,
         out: &Path,
@@ -228,6 +283,13 @@ impl Run {
     ) -> Result<()> {
         if let Some(t) = t {
             self.onset.observe(sim, cur, t, spec)?;
+        }
+        for (k, v) in self.variants.iter_mut().enumerate() {
+            let row = variants.get(k);
+            if let Some(r) = row {
+                v.onset.observe(sim, cur, r, &v.spec)?;
+            }
+            v.writer.row(sim, m, row)?;
         }
         if on_path {
             self.peak = self.peak.max(m.q_over_p);
@@ -250,6 +312,7 @@ impl Run {
             prep: self.prep.clone(),
             state: sim.clone(),
             onset: self.onset.onset.clone(),
+            variant_onsets: self.variants.iter().map(|v| v.onset.onset.clone()).collect(),
         };
         checkpoint::write(out, &ck)
     }
@@ -277,8 +340,8 @@ impl Run {
             &mut ws,
             spec,
             &mut cur,
-            &mut |s, m, t, c| {
-                self.record(s, m, t, c, spec, out, true)?;
+            &mut |s, m, t, v, c| {
+                self.record(s, m, t, v, c, spec, out, true)?;
                 let stop = opts.max_rows.is_some_and(|m| self.rows >= m);
                 if c.k < c.steps && (stop || last_ck.elapsed().as_secs_f64() >= opts.checkpoint_seconds) {
                     self.checkpoint(scene, s, c, out)?;
@@ -301,10 +364,15 @@ impl Run {
     }
 
     /// The finished run's files, in an order that a kill at any point leaves resumable:
-    /// `path.csv`, `onset.json`, then `final.json` (which marks the run finished), then the
-    /// checkpoint goes.
+    /// `path.csv`, the variants' `path.csv` and `onset.json`, `onset.json`, then `final.json`
+    /// (which marks the run finished), then the checkpoint goes.
     fn finish(self, scene: &Scene, spec: &PathSpec, out: &Path, steps: u64, secs: f64) -> Result<RunSummary> {
         self.writer.finish()?;
+        for (v, run) in spec.tangent.variants.iter().zip(self.variants) {
+            run.writer.finish()?;
+            let text = serde_json::to_string_pretty(&run.onset.onset).unwrap_or_default();
+            crate::io::atomic::write(&variant_dir(out, &v.name).join("onset.json"), text.as_bytes())?;
+        }
         if spec.tangent.every > 0 {
             let text = serde_json::to_string_pretty(&self.onset.onset).unwrap_or_default();
             crate::io::atomic::write(&out.join("onset.json"), text.as_bytes())?;
@@ -352,7 +420,7 @@ pub fn run_scene_from(
     }
     let resumed = if opts.resume { checkpoint::read(out, scene)? } else { None };
     let mut run = match resumed {
-        Some(ck) => Run::resumed(ck, out)?,
+        Some(ck) => Run::resumed(ck, out, &spec)?,
         None => Run::start(scene, given, out, &spec, progress)?,
     };
     let (steps, secs) = run.advance(scene, &spec, out, opts, progress).map_err(|e| match e {

@@ -27,6 +27,10 @@ pub struct RevCheckpoint {
     /// The onset found before the checkpoint, if any (older checkpoints have none).
     #[serde(default)]
     pub onset: Option<Onset>,
+    /// The onset of each tangent variant found before the checkpoint (older checkpoints,
+    /// whose scenes have no variants, have none).
+    #[serde(default)]
+    pub variant_onsets: Vec<Option<Onset>>,
 }
 
 /// Writes `out/checkpoint.json` atomically.

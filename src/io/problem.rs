@@ -536,12 +536,12 @@ pub fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
         .chain(r.detq_tangent.iter().map(|t| ("material.rev.detq_tangent", t)));
     for (at, t) in tangents {
         validate_tangent(t, at, file)?;
-        if t.every != 0 || t.bisect != 0 {
+        if t.every != 0 || t.bisect != 0 || !t.variants.is_empty() {
             return Err(Error::input(
                 file,
                 at,
                 "",
-                "`every` and `bisect` schedule tangents along a path; a Gauss point has none",
+                "`every`, `bisect` and `variants` schedule tangents along a path; a Gauss point has none",
             ));
         }
     }

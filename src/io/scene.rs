@@ -452,19 +452,21 @@ impl Scene {
             ));
         }
         let t = &self.tangent;
+        let eps_min = t.variants.iter().map(|v| v.eps).fold(t.eps, f64::min);
         if t.every > 0
             && t.kind == TangentKind::Perturbation
             && t.reference == Reference::Relaxed
-            && t.unbalanced > NOISY_RELAXATION_PER_EPS * t.eps * (1.0 + 1e-9)
+            && t.unbalanced > NOISY_RELAXATION_PER_EPS * eps_min * (1.0 + 1e-9)
         {
             w.push(format!(
-                "tangent.unbalanced = {} is more than {NOISY_RELAXATION_PER_EPS} x tangent.eps = {}: the perturbation runs \
+                "tangent.unbalanced = {} is more than {NOISY_RELAXATION_PER_EPS} x {} = {}: the perturbation runs \
                  stop at a residual noise of the order of their response, so det Q <= 0 rows and the onset may be noise \
                  (the speed-against-error study found none left at unbalanced 1e-5 where 1e-4 gave onsets at 0.05-0.28; \
                  validation/SPEED_VS_ERROR.md); tangent.unbalanced <= {} gives a converged det Q",
                 num(t.unbalanced),
-                num(t.eps),
-                num(NOISY_RELAXATION_PER_EPS * t.eps)
+                if eps_min < t.eps { "the smallest tangent.variants eps" } else { "tangent.eps" },
+                num(eps_min),
+                num(NOISY_RELAXATION_PER_EPS * eps_min)
             ));
         }
         w
@@ -522,7 +524,7 @@ impl Scene {
         if self.tangent.bisect > 30 {
             return Err(Error::input(file, "tangent.bisect", self.tangent.bisect, "must be in [0, 30]"));
         }
-        Ok(())
+        validate_variants(&self.tangent, file)
     }
 
     /// The path's shape: the constant-area path's G0, F(α) invertible along a linear path, and
@@ -649,6 +651,41 @@ pub fn validate_tangent(t: &TangentSpec, at: &str, file: &str) -> Result<()> {
     check_range(file, &format!("{at}.main_unbalanced"), t.main_unbalanced, 0.0, 1.0, true)?;
     if !(1..=1_000_000_000).contains(&t.paired_steps) {
         return Err(Error::input(file, &format!("{at}.paired_steps"), t.paired_steps, "must be in [1, 1000000000]"));
+    }
+    Ok(())
+}
+
+/// Checks `tangent.variants`: perturbation tangents on a path only, each with a folder name
+/// of its own and a δf and ε as `tangent.df` and `tangent.eps` take them.
+fn validate_variants(t: &TangentSpec, file: &str) -> Result<()> {
+    if t.variants.is_empty() {
+        return Ok(());
+    }
+    if t.kind != TangentKind::Perturbation || t.every == 0 {
+        return Err(Error::input(
+            file,
+            "tangent.variants",
+            format!("[{} variants]", t.variants.len()),
+            "vary the perturbation tangent's df and eps along a path: they need tangent.kind = \"perturbation\" and \
+             tangent.every > 0",
+        ));
+    }
+    for (k, v) in t.variants.iter().enumerate() {
+        let at = format!("tangent.variants[{k}]");
+        let ok = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-');
+        if v.name.is_empty() || v.name.len() > 64 || !v.name.chars().all(ok) || v.name.chars().all(|c| c == '.') {
+            return Err(Error::input(
+                file,
+                &format!("{at}.name"),
+                format!("{:?}", v.name),
+                "must be 1 to 64 letters, digits, '.', '_' or '-' (not only dots): it names a folder",
+            ));
+        }
+        if t.variants[..k].iter().any(|w| w.name == v.name) {
+            return Err(Error::input(file, &format!("{at}.name"), format!("{:?}", v.name), "is listed twice"));
+        }
+        check_range(file, &format!("{at}.df"), v.df, 0.0, 1.0, false)?;
+        check_range(file, &format!("{at}.eps"), v.eps, 0.0, 0.1, true)?;
     }
     Ok(())
 }

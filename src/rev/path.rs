@@ -10,7 +10,9 @@ use crate::math::Mat2;
 use crate::progress::Progress;
 pub use crate::rev::drive::PathCursor;
 use crate::rev::drive::{inertial_time, relax, strain_rate_per_alpha};
-use crate::rev::tangent::{perturbation_tangent, TangentKind, TangentRow, TangentSpec};
+use crate::rev::tangent::{
+    main_step, perturbation_tangent, perturbations, MainStep, TangentDetail, TangentKind, TangentRow, TangentSpec,
+};
 
 /// A loading path.
 #[derive(Clone, Debug)]
@@ -89,48 +91,107 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec) -> Result<TangentRow> 
             TangentRow::new(sim.contact_stiffness(t.sliding), f64::NAN, f64::NAN, Vec::new())
         }
         TangentKind::Perturbation => {
-            let eq = t.run_equilibrium(&spec.equilibrium);
-            let mut base = sim.clone();
-            relax(&mut base, &mut Workspace::default(), &eq, spec.sigma0)?;
-            let (_, dfda) = base.control.path(base.control.alpha);
-            let increment =
-                Control::strain_part(&base.control.comps, &(dfda * (spec.output_every * f64::from(t.every.max(1)))));
+            let (base, increment, eq) = relaxed_base(sim, spec)?;
             let d = perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, true)?;
             TangentRow::new(d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main)
         }
     })
 }
 
-/// Measurements of an output row, and the tangent when row `row` is due for one (every
-/// `tangent.every`-th row, the initial one included). A tangent whose runs fail in a way that
-/// does not concern the path (they did not settle within `max_steps`, or blew up) is a NaN
-/// row with its reason, reported through `progress`; the path goes on.
+/// The relaxed copy of a path state that a perturbation tangent starts from, the increment
+/// ΔF of its main step (the strain part of dF/dα over `every` output intervals) and the
+/// equilibrium of its runs.
+fn relaxed_base(sim: &Simulation, spec: &PathSpec) -> Result<(Simulation, Mat2, Equilibrium)> {
+    let t = &spec.tangent;
+    let eq = t.run_equilibrium(&spec.equilibrium);
+    let mut base = sim.clone();
+    relax(&mut base, &mut Workspace::default(), &eq, spec.sigma0)?;
+    let (_, dfda) = base.control.path(base.control.alpha);
+    let increment =
+        Control::strain_part(&base.control.comps, &(dfda * (spec.output_every * f64::from(t.every.max(1)))));
+    Ok((base, increment, eq))
+}
+
+/// The tangent at the current state of a path run and the rows of its variants
+/// ([`TangentSpec::variants`]), on copies: one relaxation, one main step per distinct δf,
+/// then each setting's perturbations. Each row is [`tangent_on_path`] with its setting's spec,
+/// bit for bit. A setting whose runs fail in a way that does not concern the path (they did
+/// not settle within `max_steps`, or blew up) is a NaN row with its reason, reported through
+/// `progress`; the others go on.
+pub fn tangents_on_path(
+    sim: &Simulation,
+    spec: &PathSpec,
+    progress: &dyn Progress,
+) -> Result<(TangentRow, Vec<TangentRow>)> {
+    let t = &spec.tangent;
+    let alpha = sim.control.alpha;
+    let failed = |what: &str, e: Error| -> Result<TangentRow> {
+        if !(e.is_recoverable() || matches!(e, Error::Runtime(_))) {
+            return Err(e);
+        }
+        let why = format!("{what} at alpha = {alpha} failed, written as NaN: {e}");
+        progress.warn(&why);
+        Ok(TangentRow::failed(why))
+    };
+    if t.kind == TangentKind::ContactStiffness || t.variants.is_empty() {
+        return Ok((tangent_on_path(sim, spec).or_else(|e| failed("tangent", e))?, Vec::new()));
+    }
+    let (base, increment, eq) = match relaxed_base(sim, spec) {
+        Ok(b) => b,
+        Err(e) => {
+            let row = failed("tangent", e)?;
+            return Ok((row.clone(), t.variants.iter().map(|_| row.clone()).collect()));
+        }
+    };
+    let mut mains: Vec<(u64, MainStep)> = Vec::new();
+    let mut row = |ts: &TangentSpec| -> Result<TangentDetail> {
+        let m = match mains.iter().find(|(df, _)| *df == ts.df.to_bits()) {
+            Some((_, m)) => m.clone(),
+            None => {
+                let m = main_step(&base, &increment, ts, &eq, spec.sigma0)?;
+                mains.push((ts.df.to_bits(), m.clone()));
+                m
+            }
+        };
+        perturbations(&base, &m, ts, &eq, spec.sigma0, true)
+    };
+    let own = match row(t) {
+        Ok(d) => TangentRow::new(d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main),
+        Err(e) => failed("tangent", e)?,
+    };
+    let mut rows = Vec::with_capacity(t.variants.len());
+    for v in &t.variants {
+        rows.push(match row(&t.variant(v)) {
+            Ok(d) => TangentRow::new(d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main),
+            Err(e) => failed(&format!("tangent variant {}", v.name), e)?,
+        });
+    }
+    Ok((own, rows))
+}
+
+/// Measurements of an output row, and the tangent and its variants' rows when row `row` is
+/// due for one (every `tangent.every`-th row, the initial one included; see
+/// [`tangents_on_path`]).
 pub fn output_row(
     sim: &Simulation,
     spec: &PathSpec,
     row: u64,
     progress: &dyn Progress,
-) -> Result<(Measure, Option<TangentRow>)> {
+) -> Result<(Measure, Option<TangentRow>, Vec<TangentRow>)> {
     let every = u64::from(spec.tangent.every);
-    let t = if every > 0 && row.is_multiple_of(every) {
-        Some(match tangent_on_path(sim, spec) {
-            Ok(t) => t,
-            Err(e) if e.is_recoverable() || matches!(e, Error::Runtime(_)) => {
-                let why = format!("tangent at alpha = {} failed, written as NaN: {e}", sim.control.alpha);
-                progress.warn(&why);
-                TangentRow::failed(why)
-            }
-            Err(e) => return Err(e),
-        })
+    let (t, variants) = if every > 0 && row.is_multiple_of(every) {
+        let (t, v) = tangents_on_path(sim, spec, progress)?;
+        (Some(t), v)
     } else {
-        None
+        (None, Vec::new())
     };
-    Ok((measure(sim), t))
+    Ok((measure(sim), t, variants))
 }
 
-/// Output callback: the state, its measurements, the tangent when one is due, and the cursor
-/// just after the output.
-pub type OnRow<'a> = dyn FnMut(&Simulation, &Measure, Option<&TangentRow>, &PathCursor) -> Result<()> + 'a;
+/// Output callback: the state, its measurements, the tangent when one is due and its
+/// variants' rows, and the cursor just after the output.
+pub type OnRow<'a> =
+    dyn FnMut(&Simulation, &Measure, Option<&TangentRow>, &[TangentRow], &PathCursor) -> Result<()> + 'a;
 
 /// Advances a started path to its end; `on_row` receives every output, the last one at
 /// α = α_end exactly. A cursor restored with its state continues bit for bit.
@@ -153,8 +214,8 @@ pub fn advance_path(
         if spec.relax_at_output {
             relax(sim, ws, &spec.equilibrium, spec.sigma0)?;
         }
-        let (m, t) = output_row(sim, spec, k / every, progress)?;
-        on_row(sim, &m, t.as_ref(), cur)?;
+        let (m, t, v) = output_row(sim, spec, k / every, progress)?;
+        on_row(sim, &m, t.as_ref(), &v, cur)?;
         progress.set_position(k);
     }
     Ok(())
@@ -175,7 +236,7 @@ pub fn run_path(
     progress: &dyn Progress,
 ) -> Result<()> {
     let mut cur = start_path(sim, spec)?;
-    let (m, t) = output_row(sim, spec, 0, progress)?;
-    on_row(sim, &m, t.as_ref(), &cur)?;
+    let (m, t, v) = output_row(sim, spec, 0, progress)?;
+    on_row(sim, &m, t.as_ref(), &v, &cur)?;
     advance_path(sim, ws, spec, &mut cur, on_row, progress)
 }

@@ -82,6 +82,21 @@ pub struct TangentSpec {
     /// Bisection steps that locate the onset (first α with min det Q ≤ 0) between the two
     /// tangent rows that bracket it (0: the onset is the first such row).
     pub bisect: u32,
+    /// Further (δf, ε) settings evaluated at the same tangent rows of a path, from the same
+    /// relaxed state (a path only; perturbation kind). Each gives the rows a run with that
+    /// δf and ε (and no bisection) would give, byte for byte, without its own path and
+    /// relaxations.
+    pub variants: Vec<TangentVariant>,
+}
+
+/// A (δf, ε) setting evaluated beside a path's own tangent ([`TangentSpec::variants`]).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TangentVariant {
+    /// Its folder under the run's `variants/` (letters, digits, `.`, `_`, `-`).
+    pub name: String,
+    pub df: f64,
+    pub eps: f64,
 }
 
 impl Default for TangentSpec {
@@ -99,6 +114,7 @@ impl Default for TangentSpec {
             paired_steps: 400,
             main_unbalanced: 1e-3,
             bisect: 0,
+            variants: Vec::new(),
         }
     }
 }
@@ -107,6 +123,10 @@ impl TangentSpec {
     /// The equilibrium criterion of the perturbation runs: `base` with this spec's unbalanced.
     pub fn run_equilibrium(&self, base: &Equilibrium) -> Equilibrium {
         Equilibrium { unbalanced: self.unbalanced, ..base.clone() }
+    }
+    /// The spec of variant `v`: this one with its δf and ε, no bisection and no variants.
+    pub fn variant(&self, v: &TangentVariant) -> TangentSpec {
+        TangentSpec { df: v.df, eps: v.eps, bisect: 0, variants: Vec::new(), ..self.clone() }
     }
 }
 
@@ -137,17 +157,54 @@ pub fn perturbation_tangent(
     sigma0: f64,
     parallel: bool,
 ) -> Result<TangentDetail> {
-    let paired = t.reference == Reference::Paired;
+    let main = main_step(base, increment, t, eq, sigma0)?;
+    perturbations(base, &main, t, eq, sigma0, parallel)
+}
+
+/// The end of a tangent's main step from `base`, and its P.
+#[derive(Clone)]
+pub struct MainStep {
+    pub sim: Simulation,
+    pub p: Mat2,
+}
+
+/// The main step `δf·ΔF` of [`perturbation_tangent`] from `base`, relaxed (to `eq`, or to
+/// `main_unbalanced` with the paired reference); `base` itself when δf or ΔF is zero. It
+/// depends on `t` only through δf and the settings that variants share, so variants of one
+/// δf share it.
+pub fn main_step(
+    base: &Simulation,
+    increment: &Mat2,
+    t: &TangentSpec,
+    eq: &Equilibrium,
+    sigma0: f64,
+) -> Result<MainStep> {
     let mut main = base.clone();
-    let mut ws = Workspace::default();
-    let p_main = if t.df > 0.0 && increment.norm() > 0.0 {
+    let p = if t.df > 0.0 && increment.norm() > 0.0 {
         let target = main.cell.f + increment * t.df;
+        let paired = t.reference == Reference::Paired;
         let main_eq = if paired { Equilibrium { unbalanced: t.main_unbalanced, ..eq.clone() } } else { eq.clone() };
-        settle(&mut main, &mut ws, &target, t.inertial, &main_eq, sigma0)?
+        settle(&mut main, &mut Workspace::default(), &target, t.inertial, &main_eq, sigma0)?
     } else {
         piola_of(&main)
     };
-    let fluct_main = fluctuations(base, &main);
+    Ok(MainStep { sim: main, p })
+}
+
+/// The perturbation runs of [`perturbation_tangent`] from the end `m` of the main step from
+/// `base`, and the tangent they give.
+pub fn perturbations(
+    base: &Simulation,
+    m: &MainStep,
+    t: &TangentSpec,
+    eq: &Equilibrium,
+    sigma0: f64,
+    parallel: bool,
+) -> Result<TangentDetail> {
+    let paired = t.reference == Reference::Paired;
+    let (main, p_main) = (&m.sim, m.p);
+    let mut ws = Workspace::default();
+    let fluct_main = fluctuations(base, main);
     let signs: &[f64] = match t.scheme {
         Scheme::Forward => &[1.0],
         Scheme::Central => &[1.0, -1.0],
@@ -163,7 +220,7 @@ pub fn perturbation_tangent(
     let drive_k = if paired {
         let mut target = main.cell.f;
         target[(0, 0)] += t.eps;
-        drive_steps(&main, &target, t.inertial, sigma0)?
+        drive_steps(main, &target, t.inertial, sigma0)?
     } else {
         0
     };
@@ -181,7 +238,7 @@ pub fn perturbation_tangent(
         } else {
             settle(&mut sim, ws, &target, t.inertial, eq, sigma0)?
         };
-        Ok((p, mean_square(&fluctuations(&main, &sim))))
+        Ok((p, mean_square(&fluctuations(main, &sim))))
     };
     let answers: Vec<(Mat2, f64)> = if parallel {
         runs.par_iter().map_init(Workspace::default, run).collect::<Result<Vec<_>>>()?
