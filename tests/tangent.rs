@@ -104,17 +104,24 @@ fn snapshot_restore_then_run_is_bitwise_identical() {
     }
 }
 
+/// The stability study's simple shear on 100 discs to `alpha_end`, rows every 0.01, a tangent
+/// every 4 rows with `bisect` bisections.
+fn shear_100(alpha_end: f64, bisect: u32) -> Scene {
+    let mut sc = Scene::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/tangent_shear_400.json")).unwrap();
+    sc.sample.n = 100;
+    sc.loading.alpha_end = alpha_end;
+    sc.loading.output_every = 0.01;
+    sc.tangent.every = 4;
+    sc.tangent.bisect = bisect;
+    sc
+}
+
 /// With `tangent.bisect`, the onset (first α with min det Q ≤ 0) is bracketed between two
 /// α whose tangents are of opposite sign, narrower than the tangent spacing by 2^bisections.
 #[test]
 fn onset_is_located_by_bisection() {
     let dir = std::env::temp_dir().join(format!("femxdem-onset-{}", std::process::id()));
-    let mut sc = Scene::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/tangent_shear_400.json")).unwrap();
-    sc.sample.n = 100;
-    sc.loading.alpha_end = 0.4;
-    sc.loading.output_every = 0.01;
-    sc.tangent.every = 4;
-    sc.tangent.bisect = 3;
+    let mut sc = shear_100(0.4, 3);
     run_scene(&sc, &dir, RunOptions::default(), &femxdem::progress::Silent).unwrap();
     let o: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("onset.json")).unwrap()).unwrap();
     assert!(!o.is_null(), "this sheared 100-disc sample loses ellipticity before alpha = 0.4");
@@ -242,12 +249,7 @@ fn paired_tangent_of_the_lattice_is_its_relaxed_tangent() {
 fn tangent_variants_are_the_runs_they_stand_for() {
     let dir = std::env::temp_dir().join(format!("femxdem-variants-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let mut sc = Scene::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/tangent_shear_400.json")).unwrap();
-    sc.sample.n = 100;
-    sc.loading.alpha_end = 0.3;
-    sc.loading.output_every = 0.01;
-    sc.tangent.every = 4;
-    sc.tangent.bisect = 2;
+    let mut sc = shear_100(0.3, 2);
     let plain_sc = sc.clone();
     let v = |name: &str, df: f64, eps: f64| femxdem::rev::tangent::TangentVariant { name: name.into(), df, eps };
     sc.tangent.variants =
