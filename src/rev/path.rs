@@ -92,8 +92,7 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec) -> Result<TangentRow> 
         }
         TangentKind::Perturbation => {
             let (base, increment, eq) = relaxed_base(sim, spec)?;
-            let d = perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, true)?;
-            TangentRow::new(d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main)
+            TangentRow::from_detail(perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, true)?)
         }
     })
 }
@@ -156,13 +155,13 @@ pub fn tangents_on_path(
         perturbations(&base, &m, ts, &eq, spec.sigma0, true)
     };
     let own = match row(t) {
-        Ok(d) => TangentRow::new(d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main),
+        Ok(d) => TangentRow::from_detail(d),
         Err(e) => failed("tangent", e)?,
     };
     let mut rows = Vec::with_capacity(t.variants.len());
     for v in &t.variants {
         rows.push(match row(&t.variant(v)) {
-            Ok(d) => TangentRow::new(d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main),
+            Ok(d) => TangentRow::from_detail(d),
             Err(e) => failed(&format!("tangent variant {}", v.name), e)?,
         });
     }

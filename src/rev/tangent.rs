@@ -304,6 +304,10 @@ impl TangentRow {
         let (detq_min, theta_crit) = min_det_q(&b);
         TangentRow { b, detq_min, theta_crit, fluct_main, fluct_pert, field, failure: None }
     }
+    /// The row of a perturbation tangent's result.
+    pub fn from_detail(d: TangentDetail) -> Self {
+        TangentRow::new(d.b, d.fluct_main_ms, d.fluct_pert_ms, d.fluct_main)
+    }
     /// The row of a tangent evaluation that failed (NaN everywhere).
     pub fn failed(why: String) -> Self {
         TangentRow {
