@@ -101,11 +101,12 @@ def match_points(xq, xg, tol=1e-12):
 
 
 def point_tag(on, at):
-    """femxdem's name of the point support ``"at": [x, y]`` on tag ``on`` (Rust's number format)."""
+    """femxdem's name of the point support ``"at": [x, y]`` on tag ``on`` (Rust's number format;
+    no comma, so that the name stays one field of reaction.csv)."""
     def num(v):
         v = float(v)
         return str(int(v)) if v == int(v) and abs(v) < 1e15 else repr(v)
-    return f"{on}@({num(at[0])},{num(at[1])})"
+    return f"{on}@({num(at[0])} {num(at[1])})"
 
 
 def _basix_cell(msh):

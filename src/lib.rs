@@ -3,7 +3,7 @@
 //! through the [`material`] seam.
 //!
 //! Layers, from the ground up (each imports only from the layers below it; `tests/layers.rs`
-//! enforces it): `math`, `error`, `progress` → `dem` → `material` → `rev` → `fem` → `fe2` →
+//! enforces it): `math`, `error`, `progress`, `diff` → `dem` → `material` → `rev` → `fem` → `fe2` →
 //! `io` → `app`.
 
 // `!(x > 0.0)` is deliberate throughout: a NaN must fail every range check.
@@ -11,6 +11,7 @@
 
 pub mod app;
 pub mod dem;
+pub mod diff;
 pub mod error;
 pub mod fe2;
 pub mod fem;

@@ -87,7 +87,14 @@ fn input_error(py: Python<'_>, field: &str, value: impl std::fmt::Display, reaso
 /// A path (str or os.PathLike) or a dict (a JSON document) argument.
 fn doc(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Doc> {
     if obj.is_instance_of::<PyDict>() {
-        let json: String = py.import("json")?.call_method1("dumps", (obj,))?.extract()?;
+        let kw = PyDict::new(py);
+        kw.set_item("allow_nan", false)?;
+        let json: String = py
+            .import("json")?
+            .getattr("dumps")?
+            .call((obj,), Some(&kw))
+            .map_err(|e| input_error(py, what, "a dict", &format!("is not a JSON document: {}", e.value(py))))?
+            .extract()?;
         return Ok(Doc::Text { json, name: format!("({what}: a dict)") });
     }
     match obj.extract::<PathBuf>() {
@@ -96,22 +103,97 @@ fn doc(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Doc> {
     }
 }
 
-/// A float64 array argument, C-contiguous: its shape and its values.
-fn floats(py: Python<'_>, obj: &Bound<'_, PyAny>) -> PyResult<(Vec<usize>, Vec<f64>)> {
+/// A real array argument (`what` names it), C-contiguous float64: its shape and its values.
+/// Ragged lists, strings, objects and complex numbers are input errors (numpy would parse
+/// numeric strings and drop imaginary parts with only a warning).
+fn floats(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<(Vec<usize>, Vec<f64>)> {
+    let np = py.import("numpy")?;
+    let arr = np.getattr("asarray")?.call1((obj,)).map_err(|e| {
+        input_error(
+            py,
+            what,
+            obj.get_type().name().map(|n| n.to_string()).unwrap_or_default(),
+            &format!("must be an array of numbers ({})", e.value(py)),
+        )
+    })?;
+    let kind: String = arr.getattr("dtype")?.getattr("kind")?.extract()?;
+    if kind == "c" {
+        return Err(input_error(py, what, "complex", "must be real: complex values would lose their imaginary part"));
+    }
+    if !matches!(kind.as_str(), "b" | "i" | "u" | "f") {
+        let dtype: String = arr.getattr("dtype")?.str()?.extract()?;
+        return Err(input_error(
+            py,
+            what,
+            format!("dtype {dtype}"),
+            "must hold numbers (a ragged list, strings or \
+             objects are not an array of numbers)",
+        ));
+    }
     let kw = PyDict::new(py);
     kw.set_item("dtype", "float64")?;
-    let arr = py.import("numpy")?.getattr("ascontiguousarray")?.call((obj,), Some(&kw))?;
+    let arr = np.getattr("ascontiguousarray")?.call((arr,), Some(&kw))?;
     let a: PyReadonlyArrayDyn<'_, f64> = arr.extract()?;
     Ok((a.shape().to_vec(), a.as_slice()?.to_vec()))
 }
 
-/// Non-negative integers (indices, seeds, counts).
-fn naturals(py: Python<'_>, v: Vec<i64>, what: &str) -> PyResult<Vec<usize>> {
-    v.into_iter().map(|i| usize::try_from(i).map_err(|_| input_error(py, what, i, "must be >= 0"))).collect()
+/// An optional argument that was given (not left out, not None).
+fn given<'a, 'py>(o: Option<&'a Bound<'py, PyAny>>) -> Option<&'a Bound<'py, PyAny>> {
+    o.filter(|v| !v.is_none())
 }
 
-fn natural(py: Python<'_>, v: i64, what: &str) -> PyResult<usize> {
-    usize::try_from(v).map_err(|_| input_error(py, what, v, "must be >= 0"))
+/// The Python type name of `obj`, for messages.
+fn type_name(obj: &Bound<'_, PyAny>) -> String {
+    obj.get_type().name().map(|n| n.to_string()).unwrap_or_else(|_| "?".into())
+}
+
+/// A non-negative integer argument (an index, a seed, a count): a Python int (not a bool, a
+/// float or a string) that fits in 64 bits.
+fn natural(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<usize> {
+    let is_int = obj.is_instance_of::<pyo3::types::PyInt>() && !obj.is_instance_of::<pyo3::types::PyBool>();
+    let is_np_int =
+        !is_int && py.import("numpy")?.getattr("integer").is_ok_and(|t| obj.is_instance(&t).unwrap_or(false));
+    if !(is_int || is_np_int) {
+        return Err(input_error(py, what, type_name(obj), "must be an integer"));
+    }
+    match obj.extract::<i128>() {
+        Ok(v) if v < 0 => Err(input_error(py, what, v, "must be >= 0")),
+        Ok(v) => u64::try_from(v)
+            .ok()
+            .and_then(|v| usize::try_from(v).ok())
+            .ok_or_else(|| input_error(py, what, v, "is too large (at most 2^64 - 1)")),
+        Err(_) => Err(input_error(py, what, obj.str().map(|s| s.to_string()).unwrap_or_default(), "is too large")),
+    }
+}
+
+/// A list of non-negative integers.
+fn naturals(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vec<usize>> {
+    if obj.is_instance_of::<pyo3::types::PyString>() {
+        return Err(input_error(py, what, "str", "must be a sequence of integers"));
+    }
+    let items = obj.try_iter().map_err(|_| input_error(py, what, type_name(obj), "must be a sequence of integers"))?;
+    items.enumerate().map(|(k, x)| natural(py, &x?, &format!("{what}[{k}]"))).collect()
+}
+
+/// A real number argument (a Python int or float, not a bool or a string).
+fn real(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<f64> {
+    if obj.is_instance_of::<pyo3::types::PyBool>() || obj.is_instance_of::<pyo3::types::PyString>() {
+        return Err(input_error(py, what, type_name(obj), "must be a number"));
+    }
+    if obj.is_instance_of::<pyo3::types::PyComplex>() {
+        return Err(input_error(py, what, "complex", "must be real"));
+    }
+    obj.extract::<f64>().map_err(|_| input_error(py, what, type_name(obj), "must be a number"))
+}
+
+/// A string argument.
+fn text(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<String> {
+    obj.extract::<String>().map_err(|_| input_error(py, what, type_name(obj), "must be a string"))
+}
+
+/// A path argument (str or os.PathLike).
+fn path_arg(py: Python<'_>, obj: &Bound<'_, PyAny>, what: &str) -> PyResult<PathBuf> {
+    obj.extract::<PathBuf>().map_err(|_| input_error(py, what, type_name(obj), "must be a path (str or os.PathLike)"))
 }
 
 /// Two numpy columns.
@@ -141,17 +223,22 @@ impl PyBatch {
 impl PyBatch {
     /// evaluate(F, points=None, tangent=True) -> (P, A): P (m, 2, 2) and A (m, 16) (None
     /// without the tangent) at the trial F (m, 2, 2), m = n or len(points).
-    #[pyo3(signature = (f, points=None, tangent=true))]
+    #[pyo3(signature = (f, points=None, tangent=None))]
     fn evaluate<'py>(
         &self,
         py: Python<'py>,
         f: &Bound<'py, PyAny>,
-        points: Option<Vec<i64>>,
-        tangent: bool,
+        points: Option<&Bound<'py, PyAny>>,
+        tangent: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<(Bound<'py, PyAny>, Option<Bound<'py, PyAny>>)> {
-        let points = points.map(|p| naturals(py, p, "points")).transpose()?;
+        let points = given(points).map(|p| naturals(py, p, "points")).transpose()?;
+        let tangent = match given(tangent) {
+            None => true,
+            Some(t) if t.is_instance_of::<pyo3::types::PyBool>() => t.extract::<bool>()?,
+            Some(t) => return Err(input_error(py, "tangent", type_name(t), "must be True or False")),
+        };
         let m = points.as_ref().map_or(self.n, |p| p.len());
-        let (shape, fv) = floats(py, f)?;
+        let (shape, fv) = floats(py, f, "F")?;
         if shape != [m, 2, 2] && shape != [m, 4] {
             let what = if points.is_some() { "len(points)" } else { "n" };
             return Err(input_error(
@@ -168,10 +255,7 @@ impl PyBatch {
     }
     /// Accepts every point's last trial as its history (a converged load step).
     fn commit(&self, py: Python<'_>) -> PyResult<()> {
-        detached(py, || {
-            self.lock().commit();
-            Ok(())
-        })
+        detached(py, || self.lock().commit())
     }
     /// Discards every point's last trial (a failed load step).
     fn rollback(&self, py: Python<'_>) -> PyResult<()> {
@@ -193,11 +277,14 @@ impl PyBatch {
         Ok((PyArray1::from_vec(py, d), PyArray1::from_vec(py, t)))
     }
     /// Writes the committed states (and tangents) of every point to a file.
-    fn save(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+    fn save(&self, py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<()> {
+        let path = path_arg(py, path, "path")?;
         detached(py, || points::save(&**self.lock(), &path))
     }
-    /// Restores the committed states written by save(); trials are discarded.
-    fn load(&self, py: Python<'_>, path: PathBuf) -> PyResult<()> {
+    /// Restores the committed states written by save(); trials are discarded. A file changed
+    /// since, of another size or saved from another material raises InputError.
+    fn load(&self, py: Python<'_>, path: &Bound<'_, PyAny>) -> PyResult<()> {
+        let path = path_arg(py, path, "path")?;
         detached(py, || points::load(&mut **self.lock(), &path))
     }
     /// Material-point evaluations so far.
@@ -236,21 +323,21 @@ impl PyRevBatch {
     fn new(
         py: Python<'_>,
         scene: &Bound<'_, PyAny>,
-        n: i64,
-        seeds: Option<Vec<i64>>,
-        packings: Option<Vec<Bound<'_, PyAny>>>,
-        assign: Option<String>,
-        points: Option<Vec<i64>>,
-        cache: Option<PathBuf>,
-        pool_size: Option<i64>,
-        pool_seed: Option<i64>,
+        n: &Bound<'_, PyAny>,
+        seeds: Option<&Bound<'_, PyAny>>,
+        packings: Option<&Bound<'_, PyAny>>,
+        assign: Option<&Bound<'_, PyAny>>,
+        points: Option<&Bound<'_, PyAny>>,
+        cache: Option<&Bound<'_, PyAny>>,
+        pool_size: Option<&Bound<'_, PyAny>>,
+        pool_seed: Option<&Bound<'_, PyAny>>,
         x: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<PyClassInitializer<Self>> {
         let scene = doc(py, scene, "scene")?;
         let n = natural(py, n, "n")?;
-        let x = match x {
+        let x = match given(x) {
             Some(x) => {
-                let (shape, v) = floats(py, x)?;
+                let (shape, v) = floats(py, x, "x")?;
                 if shape != [n, 2] {
                     return Err(input_error(py, "x", format!("shape {shape:?}"), &format!("expected ({n}, 2)")));
                 }
@@ -258,18 +345,30 @@ impl PyRevBatch {
             }
             None => None,
         };
+        let packings = match given(packings) {
+            Some(p) if p.is_instance_of::<PyDict>() || p.is_instance_of::<pyo3::types::PyString>() => {
+                return Err(input_error(py, "packings", type_name(p), "must be a list of packings (paths or dicts)"))
+            }
+            Some(p) => {
+                let items = p
+                    .try_iter()
+                    .map_err(|_| input_error(py, "packings", type_name(p), "must be a list of packings"))?;
+                items.map(|i| doc(py, &i?, "packings")).collect::<PyResult<_>>()?
+            }
+            None => Vec::new(),
+        };
         let args = RevPoints {
             n,
-            seeds: seeds
+            seeds: given(seeds)
                 .map(|s| naturals(py, s, "seeds").map(|v| v.into_iter().map(|s| s as u64).collect()))
                 .transpose()?,
-            packings: packings.unwrap_or_default().iter().map(|p| doc(py, p, "packings")).collect::<PyResult<_>>()?,
-            assign,
-            pool_size: pool_size.map(|s| natural(py, s, "pool_size")).transpose()?,
-            pool_seed: pool_seed.map(|s| natural(py, s, "pool_seed").map(|s| s as u64)).transpose()?,
-            points: points.map(|p| naturals(py, p, "points")).transpose()?,
+            packings,
+            assign: given(assign).map(|a| text(py, a, "assign")).transpose()?,
+            pool_size: given(pool_size).map(|s| natural(py, s, "pool_size")).transpose()?,
+            pool_seed: given(pool_seed).map(|s| natural(py, s, "pool_seed").map(|s| s as u64)).transpose()?,
+            points: given(points).map(|p| naturals(py, p, "points")).transpose()?,
             x,
-            cache,
+            cache: given(cache).map(|c| path_arg(py, c, "cache")).transpose()?,
         };
         let b = detached(py, || points::rev_batch(&scene, &args))?;
         Ok(PyClassInitializer::from(PyBatch::new(b, "rev")).add_subclass(PyRevBatch {}))
@@ -284,8 +383,13 @@ pub struct PyNeoHookeanBatch {}
 #[pymethods]
 impl PyNeoHookeanBatch {
     #[new]
-    fn new(py: Python<'_>, n: i64, mu: f64, lmbda: f64) -> PyResult<PyClassInitializer<Self>> {
-        let n = natural(py, n, "n")?;
+    fn new(
+        py: Python<'_>,
+        n: &Bound<'_, PyAny>,
+        mu: &Bound<'_, PyAny>,
+        lmbda: &Bound<'_, PyAny>,
+    ) -> PyResult<PyClassInitializer<Self>> {
+        let (n, mu, lmbda) = (natural(py, n, "n")?, real(py, mu, "mu")?, real(py, lmbda, "lmbda")?);
         let b = detached(py, || points::neo_hookean_batch(n, mu, lmbda))?;
         Ok(PyClassInitializer::from(PyBatch::new(b, "neo_hookean")).add_subclass(PyNeoHookeanBatch {}))
     }
@@ -298,8 +402,13 @@ pub struct PyLinearElasticBatch {}
 #[pymethods]
 impl PyLinearElasticBatch {
     #[new]
-    fn new(py: Python<'_>, n: i64, young: f64, poisson: f64) -> PyResult<PyClassInitializer<Self>> {
-        let n = natural(py, n, "n")?;
+    fn new(
+        py: Python<'_>,
+        n: &Bound<'_, PyAny>,
+        young: &Bound<'_, PyAny>,
+        poisson: &Bound<'_, PyAny>,
+    ) -> PyResult<PyClassInitializer<Self>> {
+        let (n, young, poisson) = (natural(py, n, "n")?, real(py, young, "young")?, real(py, poisson, "poisson")?);
         let b = detached(py, || points::linear_elastic_batch(n, young, poisson))?;
         Ok(PyClassInitializer::from(PyBatch::new(b, "linear_elastic")).add_subclass(PyLinearElasticBatch {}))
     }
@@ -322,16 +431,18 @@ fn summary_json<T: serde::Serialize>(v: &T) -> String {
 /// _run_rev(scene, out) -> str: runs a `femxdem rev` scene into the folder out; its summary
 /// as JSON.
 #[pyfunction]
-fn _run_rev(py: Python<'_>, scene: &Bound<'_, PyAny>, out: PathBuf) -> PyResult<String> {
+fn _run_rev(py: Python<'_>, scene: &Bound<'_, PyAny>, out: &Bound<'_, PyAny>) -> PyResult<String> {
     let d = doc(py, scene, "scene")?;
+    let out = path_arg(py, out, "out")?;
     detached(py, || points::run_rev(&d, &out).map(|s| summary_json(&s)))
 }
 
 /// _prepare(scene, out) -> str: prepares a scene's packing into the file out; the report as
 /// JSON.
 #[pyfunction]
-fn _prepare(py: Python<'_>, scene: &Bound<'_, PyAny>, out: PathBuf) -> PyResult<String> {
+fn _prepare(py: Python<'_>, scene: &Bound<'_, PyAny>, out: &Bound<'_, PyAny>) -> PyResult<String> {
     let d = doc(py, scene, "scene")?;
+    let out = path_arg(py, out, "out")?;
     detached(py, || points::prepare(&d, &out).map(|s| summary_json(&s)))
 }
 

@@ -154,11 +154,56 @@ fn a_run_resumes_from_a_checkpoint() {
 /// A body without supports has a singular tangent (rigid-body modes): the run ends with a
 /// typed error once the cut-back is exhausted, at once, not with a panic or a hang.
 #[test]
-fn a_body_without_supports_fails_with_a_typed_error() {
+fn a_body_without_supports_is_refused_before_any_solve() {
     let mesh = rect(ElementKind::Q4, [1.0, 1.0], [3, 3]);
     let pressure = vec![femxdem::fem::Pressure { tag: "top".into(), p: 0.1, follower: false, ramp: true }];
-    let mut s = Solver::new(mesh, Loads { pressure, ..Default::default() }, None).unwrap();
+    let e = Solver::new(mesh.clone(), Loads { pressure, ..Default::default() }, None).err().unwrap();
+    assert!(matches!(&e, Error::Input { field, .. } if field == "dirichlet") && e.to_string().contains("in x"), "{e}");
+    // Rollers on the bottom only (u_y = 0): free in x.
+    let rollers = vec![femxdem::fem::Dirichlet::components("bottom", None, Some(0.0))];
+    let e = Solver::new(mesh.clone(), Loads { dirichlet: rollers, ..Default::default() }, None).err().unwrap();
+    assert!(e.to_string().contains("in x") && e.exit_code() == 2, "{e}");
+    // Both sides held in x only: free in y.
+    let sides = vec![
+        femxdem::fem::Dirichlet::components("left", Some(0.0), None),
+        femxdem::fem::Dirichlet::components("right", Some(0.01), None),
+    ];
+    let e = Solver::new(mesh.clone(), Loads { dirichlet: sides, ..Default::default() }, None).err().unwrap();
+    assert!(e.to_string().contains("in y"), "{e}");
+    // The bottom on rollers and one corner pinned in x: well posed, and it solves.
+    let mut m = mesh;
+    m.add_point_tag("pin", "bottom", [0.0, 0.0]).unwrap();
+    let ok = vec![
+        femxdem::fem::Dirichlet::components("bottom", None, Some(0.0)),
+        femxdem::fem::Dirichlet::components("pin", Some(0.0), None),
+        femxdem::fem::Dirichlet::components("top", None, Some(-0.01)),
+    ];
+    let mut s = Solver::new(m, Loads { dirichlet: ok, ..Default::default() }, None).unwrap();
     let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; s.n_points()]);
-    let e = s.run(&mut batch as &mut dyn MaterialBatch, &Stepping::default(), |_, _, _| Ok(())).unwrap_err();
-    assert!(matches!(e, Error::Runtime(_)) && e.to_string().contains("load step 1 of 1"), "{e}");
+    s.run(&mut batch as &mut dyn MaterialBatch, &Stepping::default(), |_, _, _| Ok(())).unwrap();
+}
+
+/// A mesh whose parts are joined at one node only is a mechanism (a hinge): refused before any
+/// solve, by the stiffness of a reference material, though each part's rigid modes are held.
+#[test]
+fn a_hinged_mesh_is_refused_as_a_mechanism() {
+    // Two unit squares (Q4) sharing the node (1, 1): the upper one can rotate about it.
+    let nodes = vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0], [2.0, 1.0], [2.0, 2.0], [1.0, 2.0]];
+    let cells = vec![0, 1, 2, 3, 2, 4, 5, 6];
+    let mut tags = std::collections::BTreeMap::new();
+    tags.insert("bottom".to_string(), vec![vec![0, 1]]);
+    let mesh = femxdem::fem::Mesh::new("(hinge)", ElementKind::Q4, nodes, cells, tags).unwrap();
+    let fix = vec![femxdem::fem::Dirichlet::components("bottom", Some(0.0), Some(0.0))];
+    let e = Solver::new(mesh, Loads { dirichlet: fix, ..Default::default() }, None).err().unwrap();
+    assert!(e.exit_code() == 2 && e.to_string().contains("mechanism"), "{e}");
+}
+
+/// A rule too weak for the element (T6 with one point) is refused naming quadrature_degree.
+#[test]
+fn a_rule_too_weak_for_the_element_is_refused() {
+    let mesh = rect(ElementKind::T6, [1.0, 1.0], [2, 2]);
+    let fix = vec![femxdem::fem::Dirichlet::components("bottom", Some(0.0), Some(0.0))];
+    let e = Solver::new(mesh.clone(), Loads { dirichlet: fix.clone(), ..Default::default() }, Some(1)).err().unwrap();
+    assert!(matches!(&e, Error::Input { field, .. } if field == "quadrature_degree"), "{e}");
+    assert!(Solver::new(mesh, Loads { dirichlet: fix, ..Default::default() }, Some(2)).is_ok());
 }

@@ -1250,10 +1250,22 @@ fn fresh(dir: &Path) {
     std::fs::create_dir_all(dir).unwrap();
 }
 
+/// A mutated checkpoint that still reads as one, with a valid content hash (so that the checks
+/// behind the hash are exercised); text that does not is written as it is.
+fn resealed(bytes: &[u8]) -> Vec<u8> {
+    match serde_json::from_slice::<femxdem::io::checkpoint::RevCheckpoint>(bytes) {
+        Ok(mut ck) => {
+            ck.seal().unwrap();
+            serde_json::to_vec(&ck).unwrap()
+        }
+        Err(_) => bytes.to_vec(),
+    }
+}
+
 fn check_rev_checkpoint(bytes: &[u8], fx: &RevFixture, dir: &Path) -> Result<(), TestCaseError> {
     fresh(dir);
     std::fs::write(dir.join("path.csv.part"), &fx.path_csv).unwrap();
-    std::fs::write(dir.join("checkpoint.json"), bytes).unwrap();
+    std::fs::write(dir.join("checkpoint.json"), resealed(bytes)).unwrap();
     let ck = match femxdem::io::checkpoint::read(dir, &fx.scene) {
         Ok(Some(ck)) => ck,
         Ok(None) => return Err(TestCaseError::fail("the checkpoint was not found")),
@@ -1326,8 +1338,9 @@ fn fe2_fixture() -> &'static Fe2Fixture {
         let opts = femxdem::app::fe2::Fe2Options { resume: false, max_steps: Some(1) };
         let r = femxdem::app::fe2::run_problem(&problem, &dir, opts, &femxdem::progress::Silent);
         assert!(matches!(r, Err(Error::Stopped(_))), "{:?}", r.err());
-        let bytes = std::fs::read(dir.join("checkpoint.bin")).unwrap();
-        let checkpoint: Fe2Checkpoint = bincode::deserialize(&bytes).expect("the FE² checkpoint's layout changed");
+        let sealed = std::fs::read(dir.join("checkpoint.bin")).unwrap();
+        let bytes = femxdem::io::seal::open(&sealed, femxdem::app::fe2::CHECKPOINT_FORMAT, "checkpoint.bin").unwrap();
+        let checkpoint: Fe2Checkpoint = bincode::deserialize(bytes).expect("the FE² checkpoint's layout changed");
         assert_eq!(bincode::serialize(&checkpoint).unwrap(), bytes, "the FE² checkpoint's layout changed");
         Fe2Fixture {
             problem,
@@ -1481,9 +1494,12 @@ fn fe2_checkpoint() {
         500,
         case(1, ck_op(), chars),
         |c| match c {
-            Case::Mutated { ops, text, .. } => {
-                apply_text(bincode::serialize(&apply_ck(&fx.checkpoint, ops)).unwrap(), text)
-            }
+            // Field mutations are sealed with a valid content hash (so that the checks behind
+            // the hash are exercised); byte mutations after the seal test the hash itself.
+            Case::Mutated { ops, text, .. } => apply_text(
+                femxdem::app::fe2::seal_checkpoint(&bincode::serialize(&apply_ck(&fx.checkpoint, ops)).unwrap()),
+                text,
+            ),
             Case::Bytes(b) => b.clone(),
             Case::Chars(c) => c.iter().collect::<String>().into_bytes(),
         },
@@ -1508,6 +1524,7 @@ fn batch_fixture() -> &'static BatchFixture {
         use femxdem::material::MaterialBatch;
         let spec: femxdem::io::problem::RevSpec = serde_json::from_value(serde_json::json!({
             "packing": packing_seeds()[0].clone(),
+            "sample": {"n": 20},
             "tangent": {"kind": "contact_stiffness"},
             "equilibrium": {"unbalanced": 1e-2, "stress": 1e-2, "check_every": 50, "max_steps": 20000}
         }))
@@ -1686,20 +1703,21 @@ fn make_regression_files() {
     let fx = rev_fixture();
     let mut c = fx.checkpoint.clone();
     c["state"]["particles"]["s2"] = Value::Array(vec![]);
-    std::fs::write(bad.join("rev_checkpoint_short_column.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    std::fs::write(bad.join("rev_checkpoint_short_column.json"), resealed(c.to_string().as_bytes())).unwrap();
     // A rev checkpoint whose cursor outputs every 0 steps.
     let mut c = fx.checkpoint.clone();
     c["cursor"]["every"] = Value::from(0);
-    std::fs::write(bad.join("rev_checkpoint_zero_output_every.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    std::fs::write(bad.join("rev_checkpoint_zero_output_every.json"), resealed(c.to_string().as_bytes())).unwrap();
     // A rev checkpoint that claims 2^60 rows of path.csv.
     let mut c = fx.checkpoint.clone();
     c["rows"] = Value::from(1u64 << 60);
-    std::fs::write(bad.join("rev_checkpoint_huge_rows.json"), serde_json::to_string(&c).unwrap()).unwrap();
+    std::fs::write(bad.join("rev_checkpoint_huge_rows.json"), resealed(c.to_string().as_bytes())).unwrap();
     // An FE² checkpoint that claims 2^60 rows of reaction.csv.
     let f = fe2_fixture();
     let mut k = f.checkpoint.clone();
     k.reaction_rows = 1 << 60;
-    std::fs::write(bad.join("fe2_checkpoint_huge_rows.bin"), bincode::serialize(&k).unwrap()).unwrap();
+    let sealed = femxdem::app::fe2::seal_checkpoint(&bincode::serialize(&k).unwrap());
+    std::fs::write(bad.join("fe2_checkpoint_huge_rows.bin"), sealed).unwrap();
     // A saved REV batch whose point 0 has a contact naming disc 20 of 20: the first byte
     // that, set to 20, makes the restore refuse a pair (what the fuzzer's flipped byte did in
     // the batch layout of its day).

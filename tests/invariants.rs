@@ -372,3 +372,28 @@ fn balance_is_the_measure_balance_bit_for_bit() {
         assert!(b.unbalanced > 0.0 && b.unbalanced_torque > 0.0 && b.n_contacts > sim.n(), "{}", b.n_contacts);
     }
 }
+
+/// The memory estimates of REV batches count `STATE_BYTES_PER_DISC` heap bytes per disc and
+/// state: prepared packings (periodic and walled), loaded from their files (as FE² points are)
+/// and then stepped (the contact list grows with the strain), stay below it.
+#[test]
+fn a_state_fits_the_memory_estimate_per_disc() {
+    use femxdem::dem::sim::STATE_BYTES_PER_DISC;
+    for (name, base) in [("periodic", dense(400, 3)), ("walls", dense_walls(200, 4))] {
+        let mut sim = base.clone();
+        let mut ws = femxdem::dem::Workspace::default();
+        sim.control = femxdem::dem::Control::hold(sim.cell.f * Mat2::new(1.002, 0.0, 0.0, 0.998));
+        for _ in 0..2000 {
+            sim.step(&mut ws).unwrap();
+        }
+        let reloaded = femxdem::io::snapshot::from_bytes(&femxdem::io::snapshot::to_bytes(&sim).unwrap()).unwrap();
+        for (what, s) in [("prepared", &base), ("stepped", &sim), ("reloaded", &reloaded)] {
+            let per = s.heap_bytes() as f64 / s.n() as f64;
+            assert!(per <= STATE_BYTES_PER_DISC as f64, "{name} {what}: {per:.0} bytes per disc");
+            assert!(
+                per >= 0.3 * STATE_BYTES_PER_DISC as f64,
+                "{name} {what}: {per:.0} bytes per disc: the bound is loose"
+            );
+        }
+    }
+}

@@ -11,6 +11,7 @@ const LAYERS: &[(&str, u32)] = &[
     ("math", 0),
     ("error", 0),
     ("progress", 0),
+    ("diff", 0),
     ("dem", 1),
     ("material", 2),
     ("rev", 3),

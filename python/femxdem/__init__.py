@@ -88,8 +88,14 @@ def prepare(scene=None, out=None, **sample):
     if scene is None:
         scene = {}
     elif not isinstance(scene, dict):
-        with open(scene) as fh:
-            scene = _json.load(fh)
+        try:
+            with open(scene) as fh:
+                scene = _json.load(fh)
+        except (OSError, TypeError, ValueError) as e:
+            what = "malformed JSON" if isinstance(e, ValueError) else "cannot be read"
+            err = InputError(f"invalid input: {scene}: field `scene`: {what}: {e}")
+            err.field, err.value = "scene", str(scene)
+            raise err from None
     if sample:
         scene = dict(scene)
         scene["sample"] = {**scene.get("sample", {}), **sample}

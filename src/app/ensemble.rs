@@ -85,12 +85,16 @@ fn finished_for(dir: &Path, scene: &Scene) -> Result<bool> {
         return Ok(true);
     }
     let (a, b) = (serde_json::to_value(&old).unwrap_or_default(), serde_json::to_value(scene).unwrap_or_default());
-    let field = crate::io::json::first_difference(&a, &b).unwrap_or_else(|| "(scene)".into());
+    let (field, was, now) =
+        crate::diff::difference(&a, &b).unwrap_or_else(|| ("(scene)".into(), "?".into(), "?".into()));
     Err(Error::input(
         &name,
         &field,
         "",
-        "this sample was run with a different scene; resume into a new --out folder, or run without --resume to replace it",
+        &format!(
+            "this sample was run with a different scene (`{field}` was {was}, now {now}); resume into a new --out \
+             folder, or run without --resume to replace it"
+        ),
     ))
 }
 

@@ -10,6 +10,7 @@ use crate::fe2::maps::{cauchy, cell_maps, p_q};
 use crate::fe2::plan::{plan, Source};
 use crate::fem::{AcceptedStep, Event, Solver, State};
 use crate::io::csv::{fmt, remove_if_present, Table};
+use crate::io::manifest::{Manifest, Resume};
 use crate::io::packing;
 use crate::io::problem::{MaterialSpec, PackingRef, Problem, RevSpec};
 use crate::io::vtu::{write_mesh, Field};
@@ -29,7 +30,9 @@ pub const REACTION_HEADER: &str = "step,load,tag,reaction_x,reaction_y,newton_it
 pub const GAUSS_HEADER: &str = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit";
 
 const CHECKPOINT: &str = "checkpoint.bin";
-const FORMAT: &str = "femxdem-fe2-checkpoint-2";
+const FORMAT: &str = "femxdem-fe2-checkpoint-3";
+/// The format name of `checkpoint.bin`, sealed with its content hash (`io::seal`).
+pub const CHECKPOINT_FORMAT: &str = FORMAT;
 
 /// Options of a run.
 #[derive(Clone, Copy, Debug, Default)]
@@ -92,12 +95,16 @@ pub struct Fe2Summary {
     pub resumed_at_step: Option<usize>,
     /// The last step's reactions, per Dirichlet tag.
     pub reactions: Vec<(String, [f64; 2])>,
+    /// Set when a `--resume` found the run finished (nothing was rerun; not written).
+    #[serde(skip)]
+    pub already_finished: bool,
 }
 
 #[derive(Serialize, Deserialize)]
 struct Checkpoint {
     format: String,
-    /// The problem, as JSON: a checkpoint of another problem is refused.
+    /// The run's key (`io::manifest::Manifest::key`: the problem without its description, and
+    /// the content of every file it reads): a checkpoint of another problem is refused.
     problem: String,
     state: State,
     reaction_rows: usize,
@@ -123,6 +130,39 @@ struct Outputs {
 /// Checks that `out` can be written before any work is done.
 pub fn check_writable(out: &Path) -> Result<()> {
     crate::io::atomic::check_output_dir(out, "--out")
+}
+
+/// Refuses a problem whose solver and material points would not fit in memory
+/// ([`crate::app::memory`]), naming the part that dominates: the mesh, or the REV discs.
+pub fn check_memory(problem: &Problem, mesh: &crate::fem::Mesh) -> Result<()> {
+    let fem = Solver::estimate_bytes(mesh, problem.quadrature_degree).map_err(|e| problem.relabel(e))?;
+    let kind = mesh.kind();
+    let nq = kind.rule(problem.quadrature_degree.unwrap_or(kind.default_degree())).map_or(1, |r| r.len());
+    let points = mesh.n_cells() * nq;
+    let (material, field, value) = match &problem.material {
+        MaterialSpec::NeoHookean { .. } | MaterialSpec::LinearElastic { .. } => {
+            (crate::app::memory::batch_bytes(points, std::mem::size_of::<NeoHookean>()), "", String::new())
+        }
+        MaterialSpec::Rev(r) => (
+            points as f64 * RevMaterial::estimate_bytes(r.sample.n as usize),
+            "material.rev.sample.n",
+            r.sample.n.to_string(),
+        ),
+    };
+    let what = format!(
+        "{} cells with {points} Gauss points{}",
+        mesh.n_cells(),
+        match &problem.material {
+            MaterialSpec::Rev(r) => format!(", each an REV of {} discs", r.sample.n),
+            _ => String::new(),
+        }
+    );
+    let (field, value) = if material > fem && !field.is_empty() {
+        (field, value)
+    } else {
+        ("mesh", format!("{} cells", mesh.n_cells()))
+    };
+    crate::app::memory::check(&problem.file, field, value, &what, fem + material)
 }
 
 /// The problem's material, one point per Gauss point at reference positions `x`; REV packings
@@ -187,6 +227,22 @@ pub fn rev_batch(
     batch_from_plan(r, &pl, &given, cache, progress)
 }
 
+/// The weak zones of `r` that hold no Gauss point of `x` (they change nothing), as warnings.
+pub fn empty_zones(r: &RevSpec, x: &[[f64; 2]]) -> Vec<String> {
+    r.weak_zones
+        .iter()
+        .enumerate()
+        .filter(|(_, z)| !x.iter().any(|p| z.region.contains(*p)))
+        .map(|(k, z)| {
+            format!(
+                "material.rev.weak_zones[{k}] ({}) holds no Gauss point: it changes nothing; enlarge it or refine the \
+                 mesh",
+                serde_json::to_string(&z.region).unwrap_or_default()
+            )
+        })
+        .collect()
+}
+
 /// The REV batch of a plan: its packings prepared from their seeds (in parallel, cached in
 /// `cache` when given) or read from `given` (indexed by [`Source::Given`]), each with the
 /// REV's loading-time law applied, one point per planned Gauss point.
@@ -217,7 +273,45 @@ pub fn batch_from_plan(
             Ok(sim)
         })
         .collect::<Result<_>>()?;
+    check_fit(r, pl, given, &states)?;
     crate::fe2::rev_batch::build(&states, pl, Arc::new(r.settings()))
+}
+
+/// Given packings must fit the REV section as `femxdem rev` requires of a scene's packing: the
+/// same boundary (periodic or walls), and `sample.n` discs (which the readers set from the first
+/// given packing when the section does not state it).
+fn check_fit(r: &RevSpec, pl: &crate::fe2::plan::Plan, given: &[PackingRef], states: &[Simulation]) -> Result<()> {
+    for (src, sim) in pl.sources.iter().zip(states) {
+        let Source::Given(k) = src else { continue };
+        let name = match &given[*k] {
+            PackingRef::File(f) => f.display().to_string(),
+            PackingRef::Inline(_) => "(inline packing)".to_string(),
+        };
+        if sim.boundary.name() != r.boundary.name() {
+            return Err(Error::input(
+                &name,
+                "summary.boundary",
+                sim.boundary.name(),
+                &format!(
+                    "the REV section asks for boundary \"{}\": a packing must be prepared with it",
+                    r.boundary.name()
+                ),
+            ));
+        }
+        if sim.n() != r.sample.n as usize {
+            return Err(Error::input(
+                &name,
+                "summary.n",
+                sim.n(),
+                &format!(
+                    "the REV section's sample.n is {}: every packing of the batch, given or prepared, must have as \
+                     many discs",
+                    r.sample.n
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The packing of `scene` with seed `seed`: from `cache/seed_<seed>.json` when its recorded
@@ -242,10 +336,6 @@ fn prepared(scene: &crate::io::scene::Scene, seed: u64, cache: Option<&Path>) ->
     Ok(sim)
 }
 
-fn problem_key(p: &Problem) -> Result<String> {
-    serde_json::to_string(p).map_err(|e| Error::Runtime(format!("serialising the problem: {e}")))
-}
-
 fn read_checkpoint(out: &Path, key: &str) -> Result<Option<Checkpoint>> {
     let f = out.join(CHECKPOINT);
     if !f.is_file() {
@@ -253,7 +343,8 @@ fn read_checkpoint(out: &Path, key: &str) -> Result<Option<Checkpoint>> {
     }
     let name = f.display().to_string();
     let bytes = std::fs::read(&f).map_err(|e| Error::io(&f, e))?;
-    let ck: Checkpoint = bincode::deserialize(&bytes)
+    let payload = crate::io::seal::open(&bytes, FORMAT, &name)?;
+    let ck: Checkpoint = bincode::deserialize(payload)
         .map_err(|e| Error::input(&name, "checkpoint", "", &format!("not an FE² checkpoint of this version: {e}")))?;
     if ck.format != FORMAT {
         return Err(Error::input(&name, "format", &ck.format, &format!("expected {FORMAT}")));
@@ -264,9 +355,14 @@ fn read_checkpoint(out: &Path, key: &str) -> Result<Option<Checkpoint>> {
     Ok(Some(ck))
 }
 
+/// Seals checkpoint bytes as [`run_problem`] writes them (for tools that make checkpoints).
+pub fn seal_checkpoint(bincode_bytes: &[u8]) -> Vec<u8> {
+    crate::io::seal::seal(FORMAT, bincode_bytes)
+}
+
 /// Files a run writes; a fresh run removes those an earlier run left.
 fn clear_outputs(out: &Path) -> Result<()> {
-    for f in ["reaction.csv", "gauss.csv", "summary.json", CHECKPOINT] {
+    for f in ["reaction.csv", "gauss.csv", "summary.json", "warnings.txt", CHECKPOINT, crate::io::manifest::FILE] {
         remove_if_present(&out.join(f))?;
     }
     for e in std::fs::read_dir(out).map_err(|e| Error::io(out, e))?.flatten() {
@@ -350,7 +446,7 @@ impl Outputs {
             first_loss: self.first_loss.clone(),
         };
         let bytes = bincode::serialize(&ck).map_err(|e| Error::Runtime(format!("serialising the checkpoint: {e}")))?;
-        crate::io::atomic::write(&out.join(CHECKPOINT), &bytes)?;
+        crate::io::atomic::write(&out.join(CHECKPOINT), &seal_checkpoint(&bytes))?;
         self.checkpointed = s.step();
         Ok(())
     }
@@ -379,16 +475,40 @@ fn write_vtu(out: &Path, step: usize, s: &Solver, batch: &dyn MaterialBatch) -> 
     )
 }
 
-/// Runs a problem into `out`.
+/// Runs a problem into `out`. With `opts.resume`, a folder whose `run.json` holds this
+/// problem unfinished continues from its checkpoint; one that holds it finished returns its
+/// summary with `already_finished` (nothing is rerun); one that holds another problem, or the
+/// outputs of another command, is refused naming what differs.
 pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &dyn Progress) -> Result<Fe2Summary> {
+    if opts.max_steps == Some(0) {
+        return Err(Error::input("(command line)", "--max-steps", 0, "must be >= 1"));
+    }
     check_writable(out)?;
     let t0 = Instant::now();
-    let key = problem_key(problem)?;
+    let mut manifest = Manifest::new("fe2", problem, &problem.input_files(), &problem.file)?;
+    let key = manifest.key();
+    let found = if opts.resume { manifest.resume(out)? } else { Resume::Fresh };
+    if let Resume::Finished(v) = found {
+        let mut s: Fe2Summary = serde_json::from_value(v).map_err(|e| {
+            Error::input(&out.join(crate::io::manifest::FILE).display().to_string(), "summary", "", &e.to_string())
+        })?;
+        s.already_finished = true;
+        return Ok(s);
+    }
     let mesh = problem.build_mesh().map_err(|e| problem.relabel(e))?;
+    check_memory(problem, &mesh)?;
     let mut solver = Solver::new(mesh, problem.loads(), problem.quadrature_degree).map_err(|e| problem.relabel(e))?;
+    problem.check_rows(solver.n_points())?;
+    let warnings = match &problem.material {
+        MaterialSpec::Rev(r) => empty_zones(r, solver.gauss_points()),
+        _ => Vec::new(),
+    };
+    for w in &warnings {
+        progress.warn(w);
+    }
     let cache: PathBuf = out.join("packings");
     let mut batch = material_batch(&problem.material, solver.gauss_points(), Some(&cache), progress)?;
-    let resumed = if opts.resume { read_checkpoint(out, &key)? } else { None };
+    let resumed = if matches!(found, Resume::Continue) { read_checkpoint(out, &key)? } else { None };
     let (mut outputs, resumed_at) = match resumed {
         Some(ck) => {
             solver.restore(&ck.state, batch.as_mut())?;
@@ -397,6 +517,10 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         }
         None => {
             clear_outputs(out)?;
+            manifest.write(out)?;
+            if !warnings.is_empty() {
+                crate::io::atomic::write(&out.join("warnings.txt"), (warnings.join("\n") + "\n").as_bytes())?;
+            }
             let mut o = Outputs::create(out)?;
             solver.initial(batch.as_mut())?;
             o.record(&solver, batch.as_ref(), 0, 0, t0.elapsed().as_secs_f64())?;
@@ -492,7 +616,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     if let Err(e) = ran {
         let note = format!(
             "the last good checkpoint, after load step {}, is kept in {}; `femxdem fe2 PROBLEM --out {} --resume` \
-             with the same problem retries from it (a changed problem starts afresh)",
+             with the same problem retries from it",
             outputs.checkpointed,
             out.join(CHECKPOINT).display(),
             out.display()
@@ -523,9 +647,11 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         time_split: split.lock().map(|t| *t).unwrap_or_default(),
         resumed_at_step: resumed_at,
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
+        already_finished: false,
     };
     let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
     crate::io::atomic::write(&out.join("summary.json"), text.as_bytes())?;
+    manifest.finish(out, &summary)?;
     remove_if_present(&out.join(CHECKPOINT))?;
     Ok(summary)
 }

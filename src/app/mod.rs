@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod ensemble;
 pub mod fe2;
+pub mod memory;
 pub mod points;
 pub mod progress;
 pub mod report;

@@ -78,13 +78,29 @@ fn packing_ref(d: &Doc) -> Result<PackingRef> {
     })
 }
 
-/// A batch of REV material points, as [`RevPoints`] says.
+/// Whether the scene document states `sample.n` (as the section itself or under
+/// `material.rev`).
+fn states_n(scene: &Doc) -> bool {
+    let Ok((text, _, _)) = scene.load() else { return false };
+    crate::io::problem::sample_n_stated(&text, &[]) || crate::io::problem::sample_n_stated(&text, &["material", "rev"])
+}
+
+/// A batch of REV material points, as [`RevPoints`] says. Its memory is estimated first
+/// ([`crate::app::memory`]): a batch that would not fit is an input error naming `n`.
 pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
     let mut r = rev_spec(scene)?;
     let n = a.n;
     if n == 0 {
         return Err(Error::input(ARG, "n", n, "must be >= 1"));
     }
+    let given: Vec<PackingRef> = a.packings.iter().map(packing_ref).collect::<Result<_>>()?;
+    if !states_n(scene) {
+        if let Some(k) = given.first().map(crate::io::problem::size_of_ref).transpose()?.flatten() {
+            r.sample.n = k;
+        }
+    }
+    let bytes = n as f64 * crate::rev::material::RevMaterial::estimate_bytes(r.sample.n as usize);
+    crate::app::memory::check(ARG, "n", n, &format!("{n} REV points of {} discs", r.sample.n), bytes)?;
     let points: Vec<usize> = match &a.points {
         Some(p) if p.len() != n => {
             return Err(Error::input(ARG, "points", format!("{} indices", p.len()), &format!("expected n = {n}")))
@@ -102,7 +118,6 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
         }
         None => vec![[0.0; 2]; n],
     };
-    let given: Vec<PackingRef> = a.packings.iter().map(packing_ref).collect::<Result<_>>()?;
     let scene_pool = match r.assign {
         Assign::Pool { size, seed } => Some((size, seed)),
         _ => None,
@@ -182,6 +197,7 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
                     sources: (0..n).map(Source::Given).collect(),
                     point_source: (0..n).collect(),
                     point_mu: vec![None; n],
+                    zone_points: Vec::new(),
                 };
                 return Ok(Box::new(crate::app::fe2::batch_from_plan(&r, &pl, &given, cache, &Silent)?));
             }
@@ -218,15 +234,16 @@ fn explicit_plan(seeds: &[u64]) -> Plan {
             }
         })
         .collect();
-    Plan { sources, point_source, point_mu: vec![None; seeds.len()] }
+    Plan { sources, point_source, point_mu: vec![None; seeds.len()], zone_points: Vec::new() }
 }
 
+/// `n` in [1, 1e8], and a batch of `n` points of an analytic law that fits in memory.
 fn check_n(n: usize) -> Result<()> {
-    if (1..=100_000_000).contains(&n) {
-        Ok(())
-    } else {
-        Err(Error::input(ARG, "n", n, "must be in [1, 1e8]"))
+    if !(1..=100_000_000).contains(&n) {
+        return Err(Error::input(ARG, "n", n, "must be in [1, 1e8]"));
     }
+    let bytes = crate::app::memory::batch_bytes(n, std::mem::size_of::<NeoHookean>());
+    crate::app::memory::check(ARG, "n", n, &format!("{n} material points"), bytes)
 }
 
 fn check_arg(field: &str, v: f64, ok: bool, what: &str) -> Result<()> {
@@ -280,15 +297,21 @@ pub fn det_q(batch: &dyn MaterialBatch) -> (Vec<f64>, Vec<f64>) {
     batch.det_q().into_iter().unzip()
 }
 
-/// Writes the batch's committed states to `path` (atomically).
+/// The format of a saved batch file (sealed with its content hash, `io::seal`).
+const SAVED: &str = "femxdem-batch-save-1";
+
+/// Writes the batch's committed states to `path` (atomically, sealed with a content hash).
 pub fn save(batch: &dyn MaterialBatch, path: &Path) -> Result<()> {
-    crate::io::atomic::write(path, &batch.save()?)
+    crate::io::atomic::write(path, &crate::io::seal::seal(SAVED, &batch.save()?))
 }
 
-/// Restores committed states written by [`save`]; the batch must have as many points.
+/// Restores committed states written by [`save`]: a file changed since (its content hash), of
+/// another size or saved from another material (law, parameters, REV scene) is an input error.
 pub fn load(batch: &mut dyn MaterialBatch, path: &Path) -> Result<()> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    batch.restore(&bytes).map_err(|e| match e {
+    let name = path.display().to_string();
+    let raw = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = crate::io::seal::open(&raw, SAVED, &name)?;
+    batch.restore(bytes).map_err(|e| match e {
         Error::Input { field, value, reason, .. } => {
             Error::Input { file: path.display().to_string(), field, value, reason }
         }
@@ -313,7 +336,9 @@ pub fn problem(doc: &Doc) -> Result<Problem> {
 pub fn gauss_points(doc: &Doc) -> Result<Vec<[f64; 2]>> {
     let p = problem(doc)?;
     let mesh = p.build_mesh().map_err(|e| p.relabel(e))?;
+    crate::app::fe2::check_memory(&p, &mesh)?;
     let solver = crate::fem::Solver::new(mesh, p.loads(), p.quadrature_degree).map_err(|e| p.relabel(e))?;
+    p.check_rows(solver.n_points())?;
     Ok(solver.gauss_points().to_vec())
 }
 
@@ -328,10 +353,20 @@ pub fn scene(doc: &Doc) -> Result<crate::io::scene::Scene> {
     }
 }
 
+/// An error about the CLI's `--out` named as this module's callers know it: the argument `out`.
+fn out_argument(e: Error) -> Error {
+    match e {
+        Error::Input { file, field, value, reason } if file == "(command line)" && field == "--out" => {
+            Error::Input { file: ARG.into(), field: "out".into(), value, reason }
+        }
+        e => e,
+    }
+}
+
 /// `femxdem rev SCENE --out DIR`: runs the scene's path into `out` (`path.csv`, `final.json`).
 pub fn run_rev(doc: &Doc, out: &Path) -> Result<crate::app::run::RunSummary> {
     let sc = scene(doc)?;
-    crate::app::run::run_scene(&sc, out, crate::app::run::RunOptions::default(), &Silent)
+    crate::app::run::run_scene(&sc, out, crate::app::run::RunOptions::default(), &Silent).map_err(out_argument)
 }
 
 /// `femxdem prepare`: prepares the packing of a scene — a `femxdem rev` scene, or else the
@@ -343,7 +378,8 @@ pub fn prepare(doc: &Doc, out: &Path) -> Result<crate::dem::prepare::PrepReport>
         Err(e) => rev_spec(doc).map_err(|_| e)?.scene(),
     };
     let note = format!("prepared: n={} seed={}", sc.sample.n, sc.sample.seed);
-    crate::app::run::prepare_packing(&sc, out, &note, &Silent)
+    crate::io::atomic::check_output_file(out, "--out").map_err(out_argument)?;
+    crate::app::run::prepare_packing(&sc, out, &note, &Silent).map_err(out_argument)
 }
 
 #[cfg(test)]

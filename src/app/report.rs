@@ -23,6 +23,9 @@ pub fn prepared(n: u32, rep: &PrepReport, out: &Path) {
 
 /// The summary of `femxdem rev` and `femxdem demo`.
 pub fn run(s: &RunSummary, out: &Path) {
+    if s.already_finished {
+        println!("the run in {} is finished: nothing to resume (its summary follows)", out.display());
+    }
     if let Some(k) = s.resumed_at_step {
         println!("resumed from the checkpoint at step {k}");
     }
@@ -54,6 +57,9 @@ pub fn run(s: &RunSummary, out: &Path) {
 
 /// The summary of `femxdem fe2`.
 pub fn fe2(s: &crate::app::fe2::Fe2Summary, out: &Path) {
+    if s.already_finished {
+        println!("the run in {} is finished: nothing to resume (its summary follows)", out.display());
+    }
     if let Some(k) = s.resumed_at_step {
         println!("resumed from the checkpoint after step {k}");
     }

@@ -7,18 +7,19 @@ use crate::dem::{Simulation, Workspace};
 use crate::error::{Error, Result};
 use crate::io::checkpoint::{self, RevCheckpoint};
 use crate::io::csv::{remove_if_present, PathWriter};
+use crate::io::manifest::{self, Manifest, Resume};
 use crate::io::packing;
 use crate::io::scene::Scene;
 use crate::progress::Progress;
 use crate::rev::onset::{Onset, OnsetTracker};
 use crate::rev::path::{advance_path, output_row, start_path, PathCursor, PathSpec};
 use crate::rev::tangent::TangentRow;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
 
 /// What a run reports.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct RunSummary {
     pub n: usize,
     pub prep: Option<PrepReport>,
@@ -31,6 +32,9 @@ pub struct RunSummary {
     pub resumed_at_step: Option<u64>,
     /// Onset of det Q ≤ 0 along the path (runs with tangents).
     pub onset: Option<Onset>,
+    /// Set when a `--resume` found the run finished (nothing was rerun; not written).
+    #[serde(skip)]
+    pub already_finished: bool,
 }
 
 /// How often a run writes `checkpoint.json`.
@@ -139,7 +143,8 @@ fn clear_outputs(out: &Path) -> Result<()> {
     if v.is_dir() {
         std::fs::remove_dir_all(&v).map_err(|e| Error::io(&v, e))?;
     }
-    for f in ["final.json", "onset.json", "prepared.json", checkpoint::FILE, "path.csv", "warnings.txt"] {
+    for f in ["final.json", "onset.json", "prepared.json", checkpoint::FILE, "path.csv", "warnings.txt", manifest::FILE]
+    {
         remove_if_present(&out.join(f))?;
     }
     let entries = std::fs::read_dir(out).map_err(|e| Error::io(out, e))?;
@@ -304,7 +309,7 @@ impl Run {
     }
 
     fn checkpoint(&self, scene: &Scene, sim: &Simulation, cur: &PathCursor, out: &Path) -> Result<()> {
-        let ck = RevCheckpoint {
+        let mut ck = RevCheckpoint {
             format: checkpoint::FORMAT.into(),
             scene: scene.clone(),
             cursor: *cur,
@@ -313,8 +318,9 @@ impl Run {
             state: sim.clone(),
             onset: self.onset.onset.clone(),
             variant_onsets: self.variants.iter().map(|v| v.onset.onset.clone()).collect(),
+            content_hash: String::new(),
         };
-        checkpoint::write(out, &ck)
+        checkpoint::write(out, &mut ck)
     }
 
     /// The path to its end, with checkpoints every `opts.checkpoint_seconds` (and a stop at
@@ -366,7 +372,14 @@ impl Run {
     /// The finished run's files, in an order that a kill at any point leaves resumable:
     /// `path.csv`, the variants' `path.csv` and `onset.json`, `onset.json`, then `final.json`
     /// (which marks the run finished), then the checkpoint goes.
-    fn finish(self, scene: &Scene, spec: &PathSpec, out: &Path, steps: u64, secs: f64) -> Result<RunSummary> {
+    fn finish(
+        self,
+        scene: &Scene,
+        spec: &PathSpec,
+        out: &Path,
+        (steps, secs): (u64, f64),
+        manifest: &mut Manifest,
+    ) -> Result<RunSummary> {
         self.writer.finish()?;
         for (v, run) in spec.tangent.variants.iter().zip(self.variants) {
             run.writer.finish()?;
@@ -379,9 +392,8 @@ impl Run {
         }
         let file = packing::to_file(&self.sim, scene.preparation.sigma0, "final state of the path");
         packing::write(&out.join("final.json"), &file)?;
-        remove_if_present(&out.join(checkpoint::FILE))?;
         let n = self.sim.n();
-        Ok(RunSummary {
+        let summary = RunSummary {
             n,
             prep: self.prep,
             peak_q_over_p: self.peak,
@@ -392,7 +404,11 @@ impl Run {
             ns_per_particle_step: secs * 1e9 / (steps.max(1) as f64 * n as f64),
             resumed_at_step: self.resumed_at,
             onset: self.onset.onset,
-        })
+            already_finished: false,
+        };
+        manifest.finish(out, &summary)?;
+        remove_if_present(&out.join(checkpoint::FILE))?;
+        Ok(summary)
     }
 }
 
@@ -418,10 +434,28 @@ pub fn run_scene_from(
     for w in scene.accuracy_warnings() {
         progress.warn(&w);
     }
-    let resumed = if opts.resume { checkpoint::read(out, scene)? } else { None };
+    let files: Vec<(String, std::path::PathBuf)> =
+        scene.packing.iter().map(|p| ("packing".to_string(), p.clone())).collect();
+    let mut manifest = Manifest::new("rev", scene, &files, "(scene)")?;
+    let found = if opts.resume { manifest.resume(out)? } else { Resume::Fresh };
+    let resumed = match found {
+        Resume::Finished(v) => {
+            let mut s: RunSummary = serde_json::from_value(v).map_err(|e| {
+                Error::input(&out.join(manifest::FILE).display().to_string(), "summary", "", &e.to_string())
+            })?;
+            s.already_finished = true;
+            return Ok(s);
+        }
+        Resume::Continue => checkpoint::read(out, scene)?,
+        Resume::Fresh => None,
+    };
     let mut run = match resumed {
         Some(ck) => Run::resumed(ck, out, &spec)?,
-        None => Run::start(scene, given, out, &spec, progress)?,
+        None => {
+            let run = Run::start(scene, given, out, &spec, progress)?;
+            manifest.write(out)?;
+            run
+        }
     };
     let (steps, secs) = run.advance(scene, &spec, out, opts, progress).map_err(|e| match e {
         // A full disk or a lost folder mid-run: what was flushed and checkpointed is kept.
@@ -444,7 +478,7 @@ pub fn run_scene_from(
     } else {
         crate::io::atomic::write(&warn_file, (warnings.join("\n") + "\n").as_bytes())?;
     }
-    run.finish(scene, &spec, out, steps, secs)
+    run.finish(scene, &spec, out, (steps, secs), &mut manifest)
 }
 
 /// The stress-controlled components whose final stress misses the target by more than 5 % of

@@ -68,7 +68,24 @@ pub struct Simulation {
     pub net: NetForces,
 }
 
+/// A bound on the heap bytes of a state per disc (persistent columns, the contact list with its
+/// Verlet candidates, the net forces), with the slack of grown vectors: what the memory
+/// estimates of REV batches count (`tests/invariants.rs` checks prepared packings against it).
+pub const STATE_BYTES_PER_DISC: usize = 700;
+
 impl Simulation {
+    /// The heap bytes of the state's vectors (their capacities).
+    pub fn heap_bytes(&self) -> usize {
+        fn v<T>(x: &Vec<T>) -> usize {
+            x.capacity() * std::mem::size_of::<T>()
+        }
+        let p = &self.particles;
+        let cols = v(&p.radius) + v(&p.mass) + v(&p.inertia) + v(&p.s) + v(&p.s1) + v(&p.s2) + v(&p.s3);
+        let angles = v(&p.th) + v(&p.th1) + v(&p.th2) + v(&p.th3);
+        let nl = &self.nlist;
+        cols + angles + v(&nl.pairs) + v(&nl.walls) + v(&nl.s_ref) + v(&self.net.force) + v(&self.net.torque)
+    }
+
     /// A periodic simulation of discs `particles` in cell `cell` with time step `dt`, held fixed.
     pub fn new(particles: Particles, cell: Cell, law: ContactLaw, dt: f64, skin: f64) -> Self {
         Self::with_boundary(particles, cell, law, Boundary::Periodic, dt, skin)

@@ -51,7 +51,12 @@ pub fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
     for i in 0..n {
         for (field, v) in [("radius", p.radius[i]), ("mass", p.mass[i]), ("inertia", p.inertia[i])] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::input(file, &format!("state.particles.{field}[{i}]"), v, "must be finite and > 0"));
+                return Err(Error::input_num(
+                    file,
+                    &format!("state.particles.{field}[{i}]"),
+                    v,
+                    "must be finite and > 0",
+                ));
             }
         }
         for (field, v) in [("s", p.s[i]), ("s1", p.s1[i]), ("s2", p.s2[i]), ("s3", p.s3[i])] {
@@ -66,7 +71,7 @@ pub fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
         }
         for (field, v) in [("th", p.th[i]), ("th1", p.th1[i]), ("th2", p.th2[i]), ("th3", p.th3[i])] {
             if !v.is_finite() {
-                return Err(Error::input(file, &format!("state.particles.{field}[{i}]"), v, "must be finite"));
+                return Err(Error::input_num(file, &format!("state.particles.{field}[{i}]"), v, "must be finite"));
             }
         }
     }
@@ -89,7 +94,7 @@ pub fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
         ("state.nlist.skin", sim.nlist.skin, sim.nlist.skin > 0.0),
     ] {
         if !(v.is_finite() && ok) {
-            return Err(Error::input(file, field, v, "out of range"));
+            return Err(Error::input_num(file, field, v, "out of range"));
         }
     }
     for (k, pr) in sim.nlist.pairs.iter().enumerate() {
@@ -113,6 +118,7 @@ pub fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
             ));
         }
     }
+    check_geometry(sim, file)?;
     let s_ref = &sim.nlist.s_ref;
     if !(s_ref.is_empty() || s_ref.len() == n) || !s_ref.iter().all(|s| s.x.is_finite() && s.y.is_finite()) {
         return Err(Error::input(
@@ -121,6 +127,119 @@ pub fn validate_state(sim: &Simulation, file: &str) -> Result<()> {
             format!("length {}", s_ref.len()),
             &format!("must be empty or have {n} finite entries"),
         ));
+    }
+    Ok(())
+}
+
+/// Discs in one bin of side 2·r_max beyond which they must overlap (a bin holds about ten
+/// discs of a dense packing): the geometry check stops there, so it costs O(N) whatever the input.
+const MAX_PER_BIN: usize = 200;
+
+/// The largest overlap `r_i + r_j − d` a state may have, relative to the smaller radius: the
+/// contact law is a small-overlap law (δ/d ≈ 1/κ at the paper's κ = 1000), so half a radius is
+/// far outside it, and coincident discs have no contact normal.
+pub const MAX_OVERLAP: f64 = 0.5;
+
+/// The geometry: every disc smaller than the cell (a periodic disc wider than the cell touches
+/// its own image; a walled one does not fit), and no two discs overlapping by more than
+/// [`MAX_OVERLAP`] of the smaller radius (minimum image in a periodic cell), found with bins of
+/// side 2·r_max in the box's reduced coordinates.
+fn check_geometry(sim: &Simulation, file: &str) -> Result<()> {
+    use crate::math::Vec2;
+    let p = &sim.particles;
+    let n = p.len();
+    let h = sim.cell.h();
+    let area = h.determinant().abs();
+    let widths = [area / h.column(1).norm(), area / h.column(0).norm()];
+    let (imax, rmax) = p.radius.iter().enumerate().fold((0, 0.0f64), |a, (i, &r)| if r > a.1 { (i, r) } else { a });
+    let wmin = widths[0].min(widths[1]);
+    if !(2.0 * rmax <= wmin) {
+        return Err(Error::input_num(
+            file,
+            &format!("state.particles.radius[{imax}]"),
+            rmax,
+            &format!("a disc's diameter must be at most the cell's width ({})", crate::error::num(wmin)),
+        ));
+    }
+    let periodic = sim.boundary == crate::dem::Boundary::Periodic;
+    let (frame, _) = sim.frame();
+    let hinv = h.try_inverse().unwrap_or_else(crate::math::Mat2::zeros);
+    let u: Vec<Vec2> =
+        p.s.iter()
+            .map(|s| {
+                let u = hinv * (frame * s);
+                if periodic {
+                    Vec2::new(u.x - u.x.floor(), u.y - u.y.floor())
+                } else {
+                    Vec2::new(u.x.clamp(0.0, 1.0 - 1e-12), u.y.clamp(0.0, 1.0 - 1e-12))
+                }
+            })
+            .collect();
+    let nb = [0, 1].map(|a| ((widths[a] / (2.0 * rmax)).floor() as usize).clamp(1, 4096));
+    let bin = |v: &Vec2| {
+        let bx = ((v.x * nb[0] as f64) as usize).min(nb[0] - 1);
+        let by = ((v.y * nb[1] as f64) as usize).min(nb[1] - 1);
+        by * nb[0] + bx
+    };
+    let mut members: Vec<Vec<usize>> = vec![Vec::new(); nb[0] * nb[1]];
+    for (i, v) in u.iter().enumerate() {
+        let b = bin(v);
+        members[b].push(i);
+        if members[b].len() > MAX_PER_BIN {
+            return Err(Error::input(
+                file,
+                "state.particles.s",
+                format!("disc {i}"),
+                &format!(
+                    "more than {MAX_PER_BIN} discs lie within {} of each other: the discs overlap (at one point?)",
+                    crate::error::num(2.0 * rmax)
+                ),
+            ));
+        }
+    }
+    let mut near: Vec<usize> = Vec::with_capacity(9);
+    for i in 0..n {
+        let b = bin(&u[i]);
+        let (bx, by) = ((b % nb[0]) as i64, (b / nb[0]) as i64);
+        near.clear();
+        for (dx, dy) in (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (dx, dy))) {
+            let (x, y) = (bx + dx, by + dy);
+            let (w, hh) = (nb[0] as i64, nb[1] as i64);
+            let (x, y) = if periodic { (x.rem_euclid(w), y.rem_euclid(hh)) } else { (x, y) };
+            if x < 0 || y < 0 || x >= w || y >= hh {
+                continue;
+            }
+            let k = (y * w + x) as usize;
+            if !near.contains(&k) {
+                near.push(k);
+            }
+        }
+        for &k in &near {
+            for &j in members[k].iter().filter(|&&j| j > i) {
+                let mut d = u[j] - u[i];
+                if periodic {
+                    d.x -= d.x.round();
+                    d.y -= d.y.round();
+                }
+                let dist = (h * d).norm();
+                let (ri, rj) = (p.radius[i], p.radius[j]);
+                let overlap = ri + rj - dist;
+                if overlap > MAX_OVERLAP * ri.min(rj) {
+                    return Err(Error::input(
+                        file,
+                        "state.particles.s",
+                        format!("discs {i} and {j}"),
+                        &format!(
+                            "overlap by {} ({:.0} % of the smaller radius; at most {:.0} % is allowed): the packing is \
+                             not a valid disc assembly",
+                            crate::error::num(overlap),
+                            100.0 * overlap / ri.min(rj),
+                            100.0 * MAX_OVERLAP
+                        ),
+                    ));
+                }
+            }
+        }
     }
     Ok(())
 }

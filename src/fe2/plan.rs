@@ -67,6 +67,8 @@ pub struct Plan {
     pub sources: Vec<Source>,
     pub point_source: Vec<usize>,
     pub point_mu: Vec<Option<f64>>,
+    /// Per zone, the points it holds (a zone that holds none changes nothing: a warning).
+    pub zone_points: Vec<usize>,
 }
 
 /// SplitMix64: the seeded, platform-stable hash behind the draws.
@@ -131,15 +133,18 @@ pub fn plan(
         point_source.push(index(s, &mut sources));
     }
     let mut point_mu = vec![None; points.len()];
+    let mut zone_points = vec![0; zones.len()];
     for (k, xk) in x.iter().enumerate() {
-        if let Some((_, mu, src)) = zones.iter().find(|(r, _, _)| r.contains(*xk)) {
+        if let Some(z) = zones.iter().position(|(r, _, _)| r.contains(*xk)) {
+            let (_, mu, src) = &zones[z];
+            zone_points[z] += 1;
             point_mu[k] = *mu;
             if let Some(s) = src {
                 point_source[k] = index(s.clone(), &mut sources);
             }
         }
     }
-    Ok(Plan { sources, point_source, point_mu })
+    Ok(Plan { sources, point_source, point_mu, zone_points })
 }
 
 #[cfg(test)]
@@ -167,5 +172,6 @@ mod tests {
         assert_eq!(p.point_mu, vec![Some(0.3), None, Some(0.3)]);
         assert_eq!(p.sources, vec![Source::Given(0), Source::Seed(77)]);
         assert_eq!(p.point_source, vec![1, 0, 1]);
+        assert_eq!(p.zone_points, vec![2]);
     }
 }

@@ -110,15 +110,7 @@ impl Mesh {
         }
         let mut mesh = Mesh { kind, nodes, cells, tags: BTreeMap::new(), source: source.into() };
         mesh.check_jacobians(kind.default_degree())?;
-        // Each edge by its sorted end nodes: (cell, local edge).
-        let mut edges: HashMap<(usize, usize), (usize, usize)> = HashMap::new();
-        for e in 0..mesh.n_cells() {
-            let c = mesh.cell(e);
-            for (le, ed) in kind.edges().iter().enumerate() {
-                let (a, b) = (c[ed[0]], c[ed[1]]);
-                edges.entry((a.min(b), a.max(b))).or_insert((e, le));
-            }
-        }
+        let edges = mesh.edges()?;
         for (name, facets) in tags {
             let mut oriented = Vec::with_capacity(facets.len());
             let mut set = BTreeSet::new();
@@ -152,6 +144,45 @@ impl Mesh {
             mesh.tags.insert(name, BoundaryTag { nodes: set.into_iter().collect(), facets: oriented });
         }
         Ok(mesh)
+    }
+
+    /// Each edge by its sorted end nodes: the first cell that has it and its local edge. A
+    /// conforming mesh of counter-clockwise cells has every edge in one cell (the boundary) or
+    /// in two that run along it in opposite directions; an edge in three cells, or in two on the
+    /// same side of it, means overlapping (folded or duplicated) elements: an input error naming
+    /// both cells.
+    fn edges(&self) -> Result<HashMap<(usize, usize), (usize, usize)>> {
+        let mut edges: HashMap<(usize, usize), (usize, usize)> = HashMap::with_capacity(2 * self.n_cells() + 4);
+        let mut second: HashMap<(usize, usize), usize> = HashMap::new();
+        for e in 0..self.n_cells() {
+            let c = self.cell(e);
+            for (le, ed) in self.kind.edges().iter().enumerate() {
+                let (a, b) = (c[ed[0]], c[ed[1]]);
+                let key = (a.min(b), a.max(b));
+                let Some(&(f, lf)) = edges.get(&key) else {
+                    edges.insert(key, (e, le));
+                    continue;
+                };
+                let fe = self.kind.edges()[lf];
+                let same_way = self.cell(f)[fe[0]] == a;
+                let overlap = if let Some(g) = second.insert(key, e) {
+                    Some((g, format!("is the third cell on the edge of nodes {a} and {b} (with cells {f} and {g})")))
+                } else if same_way {
+                    Some((f, format!("lies on the same side of its edge of nodes {a} and {b} as cell {f}")))
+                } else {
+                    None
+                };
+                if let Some((_, why)) = overlap {
+                    return Err(Error::input(
+                        &self.source,
+                        &format!("cells[{e}]"),
+                        format!("{c:?}"),
+                        &format!("{why}: the elements overlap (a folded mesh, or an element given twice)"),
+                    ));
+                }
+            }
+        }
+        Ok(edges)
     }
 
     /// Checks `det ∂X/∂ξ > 0` at the corners and at the quadrature points of degree `degree`.
@@ -327,7 +358,6 @@ impl Mesh {
     pub fn tags(&self) -> &BTreeMap<String, BoundaryTag> {
         &self.tags
     }
-    /// The boundary tag `name`; an unknown name is an input error listing the known ones.
     /// Adds a tag of one node: the node of tag `of` nearest to `x` (for a point support, such as
     /// the middle of a smooth bottom platen). It has no facets, so no pressure acts on it.
     /// Returns the node.
@@ -342,10 +372,33 @@ impl Mesh {
             .copied()
             .min_by(|&a, &b| d2(a).total_cmp(&d2(b)).then(a.cmp(&b)))
             .ok_or_else(|| Error::input(&self.source, "tag", of, "has no nodes"))?;
+        // The length of the tag's edges at that node (the element size there): a point farther
+        // than that from its nearest node is not on the tag.
+        let len = |f: &Vec<usize>| d2_between(self.nodes[f[0]], self.nodes[f[1]]).sqrt();
+        let facets = &self.tag(of)?.facets;
+        let h = facets.iter().filter(|f| f.contains(&node)).map(len).fold(0.0f64, f64::max);
+        let h = if h > 0.0 { h } else { facets.iter().map(len).fold(0.0f64, f64::max) };
+        let d = d2(node).sqrt();
+        if h > 0.0 && d > h {
+            return Err(Error::input(
+                &self.source,
+                "at",
+                format!("[{}, {}]", crate::error::num(x[0]), crate::error::num(x[1])),
+                &format!(
+                    "is {} from the nearest node of tag `{of}` (node {node} at [{}, {}]), more than the element size {} \
+                     there: a point support must lie on its tag",
+                    crate::error::num(d),
+                    crate::error::num(self.nodes[node][0]),
+                    crate::error::num(self.nodes[node][1]),
+                    crate::error::num(h)
+                ),
+            ));
+        }
         self.tags.insert(name.to_string(), BoundaryTag { nodes: vec![node], facets: Vec::new() });
         Ok(node)
     }
 
+    /// The boundary tag `name`; an unknown name is an input error listing the known ones.
     pub fn tag(&self, name: &str) -> Result<&BoundaryTag> {
         self.tags.get(name).ok_or_else(|| {
             let known: Vec<&str> = self.tags.keys().map(|s| s.as_str()).collect();
@@ -378,4 +431,8 @@ impl Mesh {
         }
         x
     }
+}
+
+fn d2_between(a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)
 }

@@ -11,6 +11,7 @@
 //! times g moved to the right-hand side, dolfinx's "lifting"), later iterations a zero one.
 
 use super::bc::{Constraints, Loads};
+use super::checks;
 use super::element::facet_shape;
 use super::lu::{Pattern, SparseLu};
 use super::mesh::Mesh;
@@ -26,7 +27,10 @@ use serde::{Deserialize, Serialize};
 /// `‖R_k‖ ≤ max(residual_rtol · ‖R_0‖, residual_atol)` (residual over the free dofs; `R_0` is
 /// the right-hand side of the step's first solve, which includes the prescribed increment) or
 /// when `‖δu_k‖ ≤ increment_rtol · ‖u_k‖` (the last correction, for residuals stuck at
-/// round-off). It fails after `max_iterations` solves, or on a non-finite residual.
+/// round-off) while `‖R_k‖` is within [`INCREMENT_RESIDUAL_FACTOR`] of its tolerance or at its
+/// round-off floor (1e-12 of the internal forces' norm). It fails after `max_iterations` solves,
+/// on a non-finite residual, or on a correction that moves a node by more than
+/// [`MAX_CORRECTION`] times the mesh's size (a singular tangent).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NewtonSettings {
@@ -98,21 +102,25 @@ pub struct NewtonReport {
 }
 
 /// Load-stepping settings: `steps` equal increments of λ from 0 to 1; a failed increment is
-/// halved down to `min_fraction` of the nominal one, then the run fails.
+/// halved down to `min_fraction` of the nominal one, then the run fails; so does a nominal step
+/// that needs more than `max_cutbacks` cut-backs (a step that fails, is halved, passes, regrows
+/// and fails again would otherwise loop for ever).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Stepping {
     /// Default 1.
     pub steps: usize,
-    /// Default 2⁻¹⁰.
+    /// Default 2⁻¹⁰; at least [`MIN_FRACTION_FLOOR`].
     pub min_fraction: f64,
+    /// Default [`MAX_CUTBACKS`].
+    pub max_cutbacks: usize,
     /// Newton settings of each increment.
     pub newton: NewtonSettings,
 }
 
 impl Default for Stepping {
     fn default() -> Self {
-        Stepping { steps: 1, min_fraction: 1.0 / 1024.0, newton: NewtonSettings::default() }
+        Stepping { steps: 1, min_fraction: 1.0 / 1024.0, max_cutbacks: MAX_CUTBACKS, newton: NewtonSettings::default() }
     }
 }
 
@@ -252,7 +260,22 @@ pub struct Solver {
     reactions: Vec<Reaction>,
     /// Seconds of material evaluation since the last Newton iteration (for [`Iteration`]).
     material_seconds: f64,
+    /// The diagonal of the mesh's bounding box.
+    size: f64,
 }
+
+/// The increment test accepts a step only when the residual is within this factor of its
+/// tolerance ([`NewtonSettings`]).
+pub const INCREMENT_RESIDUAL_FACTOR: f64 = 10.0;
+/// The residual's round-off floor, relative to the norm of the internal forces.
+const ROUNDOFF: f64 = 1e-12;
+/// A Newton correction that moves a node by more than this many times the mesh's size (the
+/// diagonal of its bounding box) is refused as the answer of a singular tangent.
+pub const MAX_CORRECTION: f64 = 1e3;
+/// Cut-backs allowed in one nominal load step by default ([`Stepping::max_cutbacks`]).
+pub const MAX_CUTBACKS: usize = 40;
+/// The smallest `min_fraction` a run may ask for: 20 halvings of a nominal step.
+pub const MIN_FRACTION_FLOOR: f64 = 1e-6;
 
 fn norm(v: impl Iterator<Item = f64>) -> f64 {
     v.map(|x| x * x).sum::<f64>().sqrt()
@@ -264,7 +287,13 @@ impl Solver {
     /// pattern and its symbolic LU. The state starts at u = 0, λ = 0.
     pub fn new(mesh: Mesh, loads: Loads, quadrature_degree: Option<usize>) -> Result<Solver> {
         let space = Space::new(&mesh, quadrature_degree)?;
+        let degree = quadrature_degree.unwrap_or(mesh.kind().default_degree());
+        checks::check_rule(mesh.kind(), degree, space.points_per_cell())?;
         let cons = Constraints::new(&mesh, &loads.dirichlet)?;
+        for pl in &loads.pressure {
+            mesh.tag(&pl.tag)?;
+        }
+        checks::check_supports(&mesh, &cons.dofs)?;
         let ndof = 2 * mesh.n_nodes();
         let mut is_bc = vec![false; ndof];
         for &d in &cons.dofs {
@@ -319,6 +348,10 @@ impl Solver {
             pressures.push(PressureFacets { load: k, facets, scatter });
         }
         let lu = SparseLu::new(&pattern)?;
+        let (lo, hi) = mesh.nodes().iter().fold(([f64::MAX; 2], [f64::MIN; 2]), |(lo, hi), x| {
+            ([lo[0].min(x[0]), lo[1].min(x[1])], [hi[0].max(x[0]), hi[1].max(x[1])])
+        });
+        let size = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2)).sqrt().max(f64::MIN_POSITIVE);
         let ng = space.len();
         let ncell = mesh.n_cells();
         let nnz = pattern.nnz();
@@ -359,9 +392,70 @@ impl Solver {
             dlambda: 0.0,
             reactions: Vec::new(),
             material_seconds: 0.0,
+            size,
         };
         s.reactions = s.reaction_tags().into_iter().map(|tag| Reaction { tag, force: [0.0; 2] }).collect();
+        s.check_reference_stiffness()?;
         Ok(s)
+    }
+
+    /// Refuses data whose stiffness is singular for any material (`fem::checks`, "Reference
+    /// stiffness"): the isotropic reference tangent at every Gauss point, the supports applied,
+    /// a factorisation and two inverse iterations from a fixed vector. Leaves the solver as
+    /// [`Solver::new`] made it (the next assembly overwrites what this one wrote).
+    fn check_reference_stiffness(&mut self) -> Result<()> {
+        let t = checks::reference_tangent();
+        self.b.iter_mut().for_each(|b| *b = t);
+        self.p.iter_mut().for_each(|p| *p = [0.0; 4]);
+        self.integrate(true);
+        let diag = (0..self.rhs.len())
+            .filter(|&i| !self.is_bc[i])
+            .filter_map(|i| self.pattern.position(i, i).map(|p| self.values[p].abs()))
+            .fold(0.0f64, f64::max);
+        self.apply_bc();
+        let (kind, nq) = (self.mesh.kind(), self.space.points_per_cell());
+        if self.lu.factor(&self.pattern, &self.values).is_err() {
+            return Err(checks::singular(None, kind, nq));
+        }
+        // A fixed vector with no symmetry (so that it is not orthogonal to a mechanism).
+        let mut x: Vec<f64> = (0..self.rhs.len())
+            .map(|i| if self.is_bc[i] { 0.0 } else { 1.0 + ((i as f64 * 0.618_033_988_75).fract() - 0.5) })
+            .collect();
+        let mut growth = 0.0;
+        for _ in 0..2 {
+            let n0 = norm(x.iter().copied()).max(f64::MIN_POSITIVE);
+            x.iter_mut().for_each(|v| *v /= n0);
+            if self.lu.solve_in_place(&mut x).is_err() {
+                return Err(checks::singular(None, kind, nq));
+            }
+            x.iter_mut().zip(&self.is_bc).for_each(|(v, &bc)| *v = if bc { 0.0 } else { *v });
+            growth = norm(x.iter().copied());
+        }
+        let cond = growth * diag;
+        if !(cond <= checks::SINGULAR_CONDITION) {
+            return Err(checks::singular(Some(cond), kind, nq));
+        }
+        self.b.iter_mut().for_each(|b| *b = [0.0; 16]);
+        self.fint.iter_mut().for_each(|v| *v = 0.0);
+        Ok(())
+    }
+
+    /// The estimated memory of a solver of `mesh` with Gauss rule `quadrature_degree`, in bytes:
+    /// per Gauss point its F, P, B and their converged copies and its shape-function gradients;
+    /// per cell its element vector, matrix and scatter; the sparse pattern (at most `nde²`
+    /// entries per cell, values and row indices); the LU factors at `max(8, log₂ ndof)` times the
+    /// pattern's entries (the fill of a nested-dissection order on a 2D mesh); ten dof vectors.
+    pub fn estimate_bytes(mesh: &Mesh, quadrature_degree: Option<usize>) -> Result<f64> {
+        let kind = mesh.kind();
+        let nq = kind.rule(quadrature_degree.unwrap_or(kind.default_degree()))?.len() as f64;
+        let (nen, ncell) = (kind.nodes() as f64, mesh.n_cells() as f64);
+        let nde = 2.0 * nen;
+        let ndof = 2.0 * mesh.n_nodes() as f64;
+        let per_point = 4.0 * 32.0 + 2.0 * 128.0 + nen * 16.0 + 24.0;
+        let per_cell = 8.0 * (nde + 2.0 * nde * nde) + 24.0 * nde;
+        let nnz = ncell * nde * nde;
+        let lu = 16.0 * nnz * ndof.log2().max(8.0);
+        Ok(ncell * nq * per_point + ncell * per_cell + 16.0 * nnz + lu + 80.0 * ndof)
     }
 
     /// Tells `f` of every Newton iteration and cut-back from now on.
@@ -478,9 +572,6 @@ impl Solver {
     /// Assembles `fint`, `fext` (constant part plus follower pressures) and, when `tangent`,
     /// the stiffness into `values`, at the displacement `u`. Material failures propagate.
     fn assemble(&mut self, batch: &mut dyn MaterialBatch, lambda: f64, tangent: bool) -> Result<()> {
-        let kind = self.mesh.kind();
-        let nen = kind.nodes();
-        let nde = 2 * nen;
         let nq = self.space.points_per_cell();
         let (mesh, space, u) = (&self.mesh, &self.space, &self.u);
         // F = I + Σ_a u_a ⊗ ∇₀N_a at every Gauss point.
@@ -506,6 +597,30 @@ impl Solver {
         if let Some(g) = self.p.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
             return Err(Error::AtPoint { point: g, source: Box::new(Error::NonFinite("P is not finite".into())) });
         }
+        self.integrate(tangent);
+        self.fext.copy_from_slice(&self.fext_const);
+        for pf in &self.pressures {
+            let pl = &self.loads.pressure[pf.load];
+            if pl.follower {
+                let s = if pl.ramp { lambda * pl.p } else { pl.p };
+                for (f, sc) in pf.facets.iter().zip(&pf.scatter) {
+                    let k = if tangent { Some((sc.as_slice(), self.values.as_mut_slice())) } else { None };
+                    facet_pressure(self.mesh.nodes(), Some(&self.u), f, s, &mut self.fext, k);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The internal forces `fint` and, when `tangent`, the stiffness `values` from the stresses
+    /// `p` and tangents `b` at the Gauss points: element vectors and matrices, cells in
+    /// parallel, summed in a fixed order.
+    fn integrate(&mut self, tangent: bool) {
+        let kind = self.mesh.kind();
+        let nen = kind.nodes();
+        let nde = 2 * nen;
+        let nq = self.space.points_per_cell();
+        let space = &self.space;
         // Element vectors and matrices, cells in parallel; summed in a fixed order below.
         let (p, b) = (&self.p, &self.b);
         self.fe.par_chunks_mut(nde).zip(self.ke.par_chunks_mut(nde * nde)).enumerate().for_each(|(e, (fe, ke))| {
@@ -558,18 +673,6 @@ impl Solver {
                 }
             }
         }
-        self.fext.copy_from_slice(&self.fext_const);
-        for pf in &self.pressures {
-            let pl = &self.loads.pressure[pf.load];
-            if pl.follower {
-                let s = if pl.ramp { lambda * pl.p } else { pl.p };
-                for (f, sc) in pf.facets.iter().zip(&pf.scatter) {
-                    let k = if tangent { Some((sc.as_slice(), self.values.as_mut_slice())) } else { None };
-                    facet_pressure(self.mesh.nodes(), Some(&self.u), f, s, &mut self.fext, k);
-                }
-            }
-        }
-        Ok(())
     }
 
     /// Row and column replacement of the constrained dofs, unit diagonal.
@@ -655,6 +758,7 @@ impl Solver {
             let t_it = std::time::Instant::now();
             self.lu.solve_in_place(&mut self.rhs)?;
             let solve_s = t_it.elapsed().as_secs_f64();
+            self.check_correction(lambda, it)?;
             self.material_seconds = 0.0;
             if s.aitken {
                 omega = self.aitken_factor(it, omega);
@@ -701,7 +805,13 @@ impl Solver {
                 rep.criterion = Criterion::Residual;
                 return Ok(rep);
             }
-            if du <= s.increment_rtol * norm(self.u.iter().copied()) {
+            // The increment test stands in for the residual test only where the residual is
+            // near its tolerance (or at its round-off floor): a correction that vanishes while
+            // the residual stays large is a stall (or a singular system), not a solution.
+            let floor = ROUNDOFF * norm(self.fint.iter().copied());
+            if du <= s.increment_rtol * norm(self.u.iter().copied())
+                && r <= INCREMENT_RESIDUAL_FACTOR * (s.residual_rtol * r0).max(s.residual_atol).max(floor)
+            {
                 rep.criterion = Criterion::Increment;
                 return Ok(rep);
             }
@@ -717,6 +827,21 @@ impl Solver {
             s.max_iterations,
             rep.residuals.iter().map(|r| format!("{r:.3e}")).collect::<Vec<_>>().join(", "),
             (s.residual_rtol * r0).max(s.residual_atol)
+        )))
+    }
+
+    /// A correction larger than [`MAX_CORRECTION`] times the mesh's size comes from a singular
+    /// (or nearly singular) tangent: a [`Error::NonFinite`] failure, which a smaller step may cure.
+    fn check_correction(&self, lambda: f64, it: usize) -> Result<()> {
+        let big = self.rhs.iter().zip(&self.is_bc).filter(|(_, &bc)| !bc).fold(0.0f64, |m, (v, _)| m.max(v.abs()));
+        if big <= MAX_CORRECTION * self.size {
+            return Ok(());
+        }
+        Err(Error::NonFinite(format!(
+            "Newton at λ = {lambda:.6}, iteration {it}: the correction moves a node by {} ({} times the mesh's size              {}): the tangent is singular or nearly so",
+            crate::error::num(big),
+            crate::error::num(big / self.size),
+            crate::error::num(self.size)
         )))
     }
 
@@ -785,8 +910,8 @@ impl Solver {
 
     /// Accepts the last converged trial at `lambda`: commits the batch, stores u, F, P and
     /// the reactions.
-    pub fn accept(&mut self, batch: &mut dyn MaterialBatch, lambda: f64) {
-        batch.commit();
+    pub fn accept(&mut self, batch: &mut dyn MaterialBatch, lambda: f64) -> Result<()> {
+        batch.commit()?;
         self.u_conv.copy_from_slice(&self.u);
         self.f_conv.copy_from_slice(&self.f);
         self.p_conv.copy_from_slice(&self.p);
@@ -801,6 +926,7 @@ impl Solver {
             }
             r.force = f;
         }
+        Ok(())
     }
 
     /// The initial state at u = 0, λ = 0, for the outputs of step 0: the material's stresses
@@ -816,7 +942,7 @@ impl Solver {
         self.constant_loads(0.0);
         self.assemble(batch, 0.0, false)?;
         batch.analyze()?;
-        self.accept(batch, 0.0);
+        self.accept(batch, 0.0)?;
         Ok(())
     }
 
@@ -843,8 +969,11 @@ impl Solver {
         if st.steps == 0 || st.steps > 1_000_000 {
             return Err(Error::input("(fem)", "steps", st.steps, "must be in 1..=1000000"));
         }
-        if !(st.min_fraction > 0.0 && st.min_fraction <= 1.0) {
-            return Err(Error::input_num("(fem)", "min_fraction", st.min_fraction, "must be in (0, 1]"));
+        if !(st.min_fraction >= MIN_FRACTION_FLOOR && st.min_fraction <= 1.0) {
+            return Err(Error::input_num("(fem)", "min_fraction", st.min_fraction, "must be in [1e-6, 1]"));
+        }
+        if !(1..=1000).contains(&st.max_cutbacks) {
+            return Err(Error::input("(fem)", "max_cutbacks", st.max_cutbacks, "must be in [1, 1000]"));
         }
         if self.steps != 0 && self.steps != st.steps {
             return Err(Error::input(
@@ -861,7 +990,7 @@ impl Solver {
             self.dlambda = h;
         }
         let mut accepted = Vec::new();
-        let mut cutbacks = 0;
+        let (mut cutbacks, mut in_step) = (0, 0);
         while self.step < n {
             let boundary = (self.step + 1) as f64 / n as f64;
             let mut target = self.lambda + self.dlambda;
@@ -878,9 +1007,10 @@ impl Solver {
                         }
                     }
                     let dl = target - self.lambda;
-                    self.accept(batch, target);
+                    self.accept(batch, target)?;
                     let nominal = if target == boundary {
                         self.step += 1;
+                        in_step = 0;
                         Some(self.step)
                     } else {
                         None
@@ -902,6 +1032,17 @@ impl Solver {
                 Err(e) if e.is_recoverable() => {
                     self.reject(batch);
                     cutbacks += 1;
+                    in_step += 1;
+                    if in_step > st.max_cutbacks {
+                        return Err(Error::Runtime(format!(
+                            "load step {} of {n} failed: {in_step} cut-backs (max_cutbacks = {}) without reaching                              λ = {:.6} from λ = {:.6}; the last attempt, towards λ = {target:.6}, failed{}: {e}",
+                            self.step + 1,
+                            st.max_cutbacks,
+                            boundary,
+                            self.lambda,
+                            self.where_failed(&e)
+                        )));
+                    }
                     if let Some(obs) = self.observer.as_mut() {
                         obs(&Event::CutBack { from: self.lambda, to: target, reason: e.to_string() });
                     }

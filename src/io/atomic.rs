@@ -51,8 +51,17 @@ pub fn check_output_dir(dir: &Path, option: &str) -> Result<()> {
     std::fs::remove_file(&probe).map_err(refuse)
 }
 
-/// As [`check_output_dir`] for the folder of an output file.
+/// As [`check_output_dir`] for the folder of an output file; a path that is a folder is refused
+/// (before any work, not after it).
 pub fn check_output_file(path: &Path, option: &str) -> Result<()> {
+    if path.is_dir() {
+        return Err(Error::input(
+            "(command line)",
+            option,
+            path.display(),
+            "is a folder: give the name of the file to write (e.g. DIR/packing.json)",
+        ));
+    }
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),

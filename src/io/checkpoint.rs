@@ -11,7 +11,7 @@ use crate::rev::path::PathCursor;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-pub const FORMAT: &str = "femxdem-checkpoint-1";
+pub const FORMAT: &str = "femxdem-checkpoint-2";
 pub const FILE: &str = "checkpoint.json";
 
 /// A resumable point of a run.
@@ -31,10 +31,30 @@ pub struct RevCheckpoint {
     /// whose scenes have no variants, have none).
     #[serde(default)]
     pub variant_onsets: Vec<Option<Onset>>,
+    /// The FNV-1a hash (`io::seal`) of this checkpoint's JSON written with an empty
+    /// `content_hash`: a checkpoint changed in any value is refused.
+    #[serde(default)]
+    pub content_hash: String,
 }
 
-/// Writes `out/checkpoint.json` atomically.
-pub fn write(out: &Path, ck: &RevCheckpoint) -> Result<()> {
+impl RevCheckpoint {
+    /// The hash of the checkpoint's JSON with an empty `content_hash`.
+    fn digest(&mut self) -> Result<String> {
+        let kept = std::mem::take(&mut self.content_hash);
+        let text = serde_json::to_string(&*self).map_err(|e| Error::Runtime(format!("serialising checkpoint: {e}")));
+        self.content_hash = kept;
+        Ok(crate::io::seal::hex(crate::io::seal::fnv1a(text?.as_bytes())))
+    }
+    /// Sets `content_hash` (before writing; tools that make checkpoints call it too).
+    pub fn seal(&mut self) -> Result<()> {
+        self.content_hash = self.digest()?;
+        Ok(())
+    }
+}
+
+/// Writes `out/checkpoint.json` atomically, with its content hash.
+pub fn write(out: &Path, ck: &mut RevCheckpoint) -> Result<()> {
+    ck.seal()?;
     let s = serde_json::to_string(ck).map_err(|e| Error::Runtime(format!("serialising checkpoint: {e}")))?;
     crate::io::atomic::write(&out.join(FILE), s.as_bytes())
 }
@@ -50,8 +70,26 @@ pub fn read(out: &Path, scene: &Scene) -> Result<Option<RevCheckpoint>> {
     if ck.format != FORMAT {
         return Err(Error::input(&name, "format", &ck.format, &format!("expected \"{FORMAT}\"")));
     }
+    if ck.digest()? != ck.content_hash {
+        return Err(Error::input(
+            &name,
+            "content_hash",
+            &ck.content_hash,
+            "does not match the checkpoint's content: it was changed or corrupted since it was written",
+        ));
+    }
     if &ck.scene != scene {
-        return Err(Error::input(&name, "scene", "", "the checkpoint was written for a different scene"));
+        let (a, b) = (serde_json::to_value(&ck.scene), serde_json::to_value(scene));
+        let diff = a.ok().zip(b.ok()).and_then(|(a, b)| crate::diff::difference(&a, &b));
+        return Err(match diff {
+            Some((field, was, now)) => Error::input(
+                &name,
+                &format!("scene.{field}"),
+                "",
+                &format!("the checkpoint was written for another scene: `{field}` was {was}, now {now}"),
+            ),
+            None => Error::input(&name, "scene", "", "the checkpoint was written for a different scene"),
+        });
     }
     crate::dem::validate::validate_state(&ck.state, &name)?;
     ck.state.after_load();

@@ -2,8 +2,11 @@
 //! elements, all of one supported type (3- or 6-node triangles, 4-, 8- or 9-node
 //! quadrilaterals; Gmsh's local node order is the solver's), and the physical groups of
 //! dimension 1 as boundary tags, by name (by number when unnamed). Only nodes used by the 2D
-//! elements are kept, in the file's order; z is ignored. A clockwise element (a surface meshed
-//! with normal −z) is listed counter-clockwise; a tangled one is an input error.
+//! elements are kept, in the file's order; z is ignored. Orientation is decided for the whole
+//! mesh: a mesh whose elements are all clockwise (a surface meshed with normal −z) is listed
+//! counter-clockwise; a mesh that mixes both orientations (a folded mesh) is an input error naming
+//! the first element against the majority, as is a tangled element, a node tag given twice and
+//! an element given twice.
 
 use crate::error::{Error, Result};
 use crate::fem::{ElementKind, Mesh};
@@ -65,6 +68,62 @@ fn reversed(kind: ElementKind) -> &'static [usize] {
     }
 }
 
+/// The signed doubled area of a cell's corner polygon (positive counter-clockwise).
+fn area2(kind: ElementKind, nodes: &[[f64; 2]], idx: &[usize]) -> f64 {
+    (0..kind.corners())
+        .map(|a| {
+            let (p, q) = (nodes[idx[a]], nodes[idx[(a + 1) % kind.corners()]]);
+            p[0] * q[1] - q[0] * p[1]
+        })
+        .sum()
+}
+
+/// Whether the whole mesh must be listed the other way round: every element clockwise. A mesh
+/// with elements of both orientations is folded (one element overlaps its neighbours), and an
+/// element of zero area is degenerate: both are refused, naming the first such element by its
+/// Gmsh tag; so is an element listed twice (the same nodes), which would double the stiffness.
+fn orientation(
+    kind: ElementKind,
+    nodes: &[[f64; 2]],
+    cells: &[Vec<usize>],
+    tags: &[u64],
+) -> std::result::Result<bool, (&'static str, String, String)> {
+    let signs: Vec<f64> = cells.iter().map(|c| area2(kind, nodes, c)).collect();
+    if let Some(k) = signs.iter().position(|a| !(a.abs() > 0.0)) {
+        return Err(("elements", format!("element {}", tags[k]), "has zero area (a degenerate element)".into()));
+    }
+    let cw = signs.iter().filter(|a| **a < 0.0).count();
+    let flip = 2 * cw > signs.len();
+    if cw != 0 && cw != signs.len() {
+        let k = signs.iter().position(|a| (*a < 0.0) != flip).unwrap_or(0);
+        return Err((
+            "elements",
+            format!("element {}", tags[k]),
+            format!(
+                "is {} while {} of the mesh's {} elements are {}: a mesh must have one orientation (this one is \
+                 folded; re-mesh it, or reverse that element's nodes)",
+                if flip { "counter-clockwise" } else { "clockwise" },
+                if flip { cw } else { signs.len() - cw },
+                signs.len(),
+                if flip { "clockwise" } else { "counter-clockwise" }
+            ),
+        ));
+    }
+    let mut seen: HashMap<Vec<usize>, usize> = HashMap::with_capacity(cells.len());
+    for (k, c) in cells.iter().enumerate() {
+        let mut key = c.clone();
+        key.sort_unstable();
+        if let Some(first) = seen.insert(key, k) {
+            return Err((
+                "elements",
+                format!("element {}", tags[k]),
+                format!("has the same nodes as element {}: an element given twice doubles the stiffness", tags[first]),
+            ));
+        }
+    }
+    Ok(flip)
+}
+
 /// Reads a Gmsh MSH 4.1 file as a mesh (see the module doc). A missing or unparsable file,
 /// no 2D elements, unsupported or mixed 2D element types are input errors naming the file.
 pub fn read(path: &Path) -> Result<Mesh> {
@@ -91,9 +150,20 @@ pub fn read(path: &Path) -> Result<Mesh> {
                 }),
             }
             for (t, n) in tags.into_iter().zip(&b.nodes) {
-                if coords.insert(t, [n.x, n.y]).is_none() {
-                    order.push(t);
+                if let Some(old) = coords.insert(t, [n.x, n.y]) {
+                    return Err(bad(
+                        "nodes",
+                        format!("node {t}"),
+                        &format!(
+                            "the node tag is given twice (at ({}, {}) and at ({}, {})): each node must have one tag",
+                            crate::error::num(old[0]),
+                            crate::error::num(old[1]),
+                            crate::error::num(n.x),
+                            crate::error::num(n.y)
+                        ),
+                    ));
                 }
+                order.push(t);
             }
         }
     }
@@ -107,6 +177,7 @@ pub fn read(path: &Path) -> Result<Mesh> {
     let blocks = data.elements.as_ref().map(|e| e.element_blocks.as_slice()).unwrap_or(&[]);
     let mut kind: Option<(ElementKind, ElementType)> = None;
     let mut cells_t: Vec<Vec<u64>> = Vec::new();
+    let mut elem_tags: Vec<u64> = Vec::new();
     for b in blocks.iter().filter(|b| b.entity_dim == 2) {
         let Some(k) = kind_of(b.element_type) else {
             return Err(bad(
@@ -126,6 +197,7 @@ pub fn read(path: &Path) -> Result<Mesh> {
             _ => kind = Some((k, b.element_type)),
         }
         cells_t.extend(b.elements.iter().map(|e| e.nodes.clone()));
+        elem_tags.extend(b.elements.iter().map(|e| e.element_tag));
     }
     let Some((kind, _)) = kind else {
         return Err(bad("elements", String::new(), "no 2D elements (mesh the surface: gmsh -2)"));
@@ -148,22 +220,20 @@ pub fn read(path: &Path) -> Result<Mesh> {
         }
     }
     let nen = kind.nodes();
-    let mut cells = Vec::with_capacity(cells_t.len() * nen);
+    let mut idx_cells: Vec<Vec<usize>> = Vec::with_capacity(cells_t.len());
     for c in &cells_t {
         if c.len() != nen {
             return Err(bad("elements", format!("{} nodes", c.len()), &format!("a {} element has {nen}", kind.name())));
         }
-        let idx: Vec<usize> = c.iter().map(|t| used[t]).collect();
-        let area2: f64 = (0..kind.corners())
-            .map(|a| {
-                let (p, q) = (nodes[idx[a]], nodes[idx[(a + 1) % kind.corners()]]);
-                p[0] * q[1] - q[0] * p[1]
-            })
-            .sum();
-        if area2 < 0.0 {
+        idx_cells.push(c.iter().map(|t| used[t]).collect());
+    }
+    let flip = orientation(kind, &nodes, &idx_cells, &elem_tags).map_err(|(f, v, r)| bad(f, v, &r))?;
+    let mut cells = Vec::with_capacity(cells_t.len() * nen);
+    for idx in &idx_cells {
+        if flip {
             cells.extend(reversed(kind).iter().map(|&a| idx[a]));
         } else {
-            cells.extend(idx);
+            cells.extend(idx.iter().copied());
         }
     }
     // Boundary tags from the line elements of dimension-1 physical groups.

@@ -37,43 +37,6 @@ pub fn read<T: DeserializeOwned>(path: &std::path::Path, field: &str) -> Result<
     parse(&text, &name)
 }
 
-/// The path (`a.b[2]`) of the first place where two JSON values differ.
-pub fn first_difference(a: &serde_json::Value, b: &serde_json::Value) -> Option<String> {
-    use serde_json::Value;
-    match (a, b) {
-        (Value::Object(x), Value::Object(y)) => {
-            for (k, va) in x {
-                match y.get(k) {
-                    Some(vb) => {
-                        if let Some(p) = first_difference(va, vb) {
-                            return Some(if p.is_empty() { k.clone() } else { format!("{k}{}{p}", sep(&p)) });
-                        }
-                    }
-                    None => return Some(k.clone()),
-                }
-            }
-            y.keys().find(|k| !x.contains_key(*k)).cloned()
-        }
-        (Value::Array(x), Value::Array(y)) => {
-            for (i, (va, vb)) in x.iter().zip(y).enumerate() {
-                if let Some(p) = first_difference(va, vb) {
-                    return Some(format!("[{i}]{}{p}", sep(&p)));
-                }
-            }
-            (x.len() != y.len()).then(|| format!("[{}]", x.len().min(y.len())))
-        }
-        _ => (a != b).then(String::new),
-    }
-}
-
-fn sep(p: &str) -> &'static str {
-    if p.is_empty() || p.starts_with('[') {
-        ""
-    } else {
-        "."
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -94,14 +57,5 @@ mod tests {
         assert!(e.contains("`a`") && !e.contains("malformed"), "{e}");
         let e = parse::<T>("{\"a\": 1", "t").unwrap_err().to_string();
         assert!(e.contains("malformed JSON"), "{e}");
-    }
-    #[test]
-    fn the_first_difference_is_named() {
-        let a = serde_json::json!({"contact": {"mu": 0.5, "kappa": 1000}, "g": [[1, 2], [3, 4]]});
-        let b = serde_json::json!({"contact": {"mu": 0.3, "kappa": 1000}, "g": [[1, 2], [3, 4]]});
-        assert_eq!(first_difference(&a, &b).as_deref(), Some("contact.mu"));
-        let c = serde_json::json!({"contact": {"mu": 0.5, "kappa": 1000}, "g": [[1, 2], [3, 5]]});
-        assert_eq!(first_difference(&a, &c).as_deref(), Some("g[1][1]"));
-        assert_eq!(first_difference(&a, &a), None);
     }
 }

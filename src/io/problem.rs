@@ -192,6 +192,27 @@ impl RevSpec {
             }
         }
     }
+    /// Where the section does not state `sample.n`, the size of its given packing (the first of
+    /// `packing`, `pool_packings` and the weak zones' packings), so that every packing of the
+    /// batch, given or prepared, has the same size; given packings that differ from `sample.n`
+    /// are refused when the batch is built.
+    pub fn fill_sample_n(&mut self) -> Result<()> {
+        let first = match &self.packing {
+            Some(p) => Some(p.clone()),
+            None => self
+                .pool_packings
+                .first()
+                .or(self.weak_zones.iter().find_map(|z| z.packing.as_ref()))
+                .map(|f| PackingRef::File(f.clone())),
+        };
+        if let Some(p) = first {
+            if let Some(n) = size_of_ref(&p)? {
+                self.sample.n = n;
+            }
+        }
+        Ok(())
+    }
+
     /// How the REV answers as a material point.
     pub fn settings(&self) -> RevSettings {
         RevSettings {
@@ -215,6 +236,15 @@ fn min_fraction() -> f64 {
     Stepping::default().min_fraction
 }
 
+fn max_cutbacks() -> usize {
+    Stepping::default().max_cutbacks
+}
+
+/// `step_<k>.vtu` files one run may write.
+pub const MAX_VTU_FILES: usize = 10_000;
+/// Rows one `gauss.csv` may hold (about 2.5 GB).
+pub const MAX_GAUSS_ROWS: f64 = 1e7;
+
 /// A whole FE² problem.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -235,9 +265,12 @@ pub struct Problem {
     /// Equal increments of the load factor λ from 0 to 1.
     #[serde(default = "one")]
     pub steps: usize,
-    /// A cut-back halves the step, down to this fraction of a nominal step.
+    /// A cut-back halves the step, down to this fraction of a nominal step (at least 1e-6).
     #[serde(default = "min_fraction")]
     pub min_fraction: f64,
+    /// Cut-backs allowed in one nominal step before the run fails.
+    #[serde(default = "max_cutbacks")]
+    pub max_cutbacks: usize,
     #[serde(default)]
     pub newton: NewtonSettings,
     /// `step_<k>.vtu` every this many nominal steps (0: none).
@@ -279,6 +312,9 @@ impl Problem {
         }
         if let MaterialSpec::Rev(r) = &mut p.material {
             r.resolve_paths(dir);
+            if !sample_n_stated(text, &["material", "rev"]) {
+                r.fill_sample_n()?;
+            }
         }
         p.validate(name)?;
         p.file = name.into();
@@ -428,9 +464,12 @@ impl Problem {
             file,
             "min_fraction",
             self.min_fraction,
-            self.min_fraction > 0.0 && self.min_fraction <= 1.0,
-            "must be in (0, 1]",
+            self.min_fraction >= crate::fem::solver::MIN_FRACTION_FLOOR && self.min_fraction <= 1.0,
+            "must be in [1e-6, 1] (20 halvings of a nominal step at most)",
         )?;
+        if !(1..=1000).contains(&self.max_cutbacks) {
+            return Err(Error::input(file, "max_cutbacks", self.max_cutbacks, "must be in [1, 1000]"));
+        }
         let n = &self.newton;
         if !(1..=1000).contains(&n.max_iterations) {
             return Err(Error::input(file, "newton.max_iterations", n.max_iterations, "must be in [1, 1000]"));
@@ -445,7 +484,70 @@ impl Problem {
         if self.output_every > 1_000_000 {
             return Err(Error::input(file, "output_every", self.output_every, "must be in [0, 1000000]"));
         }
+        let vtu = self.vtu_files();
+        if vtu > MAX_VTU_FILES {
+            return Err(Error::input(
+                file,
+                "output_every",
+                self.output_every,
+                &format!(
+                    "asks for {vtu} step_<k>.vtu files over {} steps (at most {MAX_VTU_FILES}); use output_every >= {} \
+                     or 0 for none",
+                    self.steps,
+                    self.steps.div_ceil(MAX_VTU_FILES - 1)
+                ),
+            ));
+        }
         Ok(())
+    }
+
+    /// The `step_<k>.vtu` files a run writes: step 0, every `output_every`-th step, the last.
+    pub fn vtu_files(&self) -> usize {
+        match self.output_every {
+            0 => 0,
+            k => 1 + self.steps / k + usize::from(!self.steps.is_multiple_of(k)),
+        }
+    }
+
+    /// Refuses a run whose `gauss.csv` would hold more than [`MAX_GAUSS_ROWS`] rows with
+    /// `points` Gauss points (one row per point and step, step 0 included).
+    pub fn check_rows(&self, points: usize) -> Result<()> {
+        let rows = points as f64 * (self.steps as f64 + 1.0);
+        if rows > MAX_GAUSS_ROWS {
+            return Err(Error::input(
+                &self.file,
+                "steps",
+                self.steps,
+                &format!(
+                    "with {points} Gauss points, gauss.csv would hold {rows:.3e} rows (one per point and step; at \
+                     most {MAX_GAUSS_ROWS:.0e})"
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Every file the problem reads, with the field that names it: the mesh, the REV's packing,
+    /// its pool's packings and its weak zones' packings.
+    pub fn input_files(&self) -> Vec<(String, PathBuf)> {
+        let mut v = Vec::new();
+        if let MeshSpec::Gmsh(f) = &self.mesh {
+            v.push(("mesh.gmsh".to_string(), f.clone()));
+        }
+        if let MaterialSpec::Rev(r) = &self.material {
+            if let Some(PackingRef::File(f)) = &r.packing {
+                v.push(("material.rev.packing".into(), f.clone()));
+            }
+            for (k, f) in r.pool_packings.iter().enumerate() {
+                v.push((format!("material.rev.pool_packings[{k}]"), f.clone()));
+            }
+            for (k, z) in r.weak_zones.iter().enumerate() {
+                if let Some(f) = &z.packing {
+                    v.push((format!("material.rev.weak_zones[{k}].packing"), f.clone()));
+                }
+            }
+        }
+        v
     }
 
     /// An input error found while building the mesh or the loads names this problem's file.
@@ -471,11 +573,16 @@ impl Problem {
             })?,
             MeshSpec::Gmsh(f) => crate::io::gmsh::read(f)?,
         };
-        for d in &self.dirichlet {
+        for (k, d) in self.dirichlet.iter().enumerate() {
             if let Some(x) = d.at {
                 let name = point_tag(&d.on, x);
                 if mesh.tag(&name).is_err() {
-                    mesh.add_point_tag(&name, &d.on, x)?;
+                    mesh.add_point_tag(&name, &d.on, x).map_err(|e| match e {
+                        Error::Input { file, field, value, reason } if field == "at" => {
+                            Error::Input { file, field: format!("dirichlet[{k}].at"), value, reason }
+                        }
+                        e => e,
+                    })?;
                 }
             }
         }
@@ -506,13 +613,31 @@ impl Problem {
 
     /// Load stepping and Newton.
     pub fn stepping(&self) -> Stepping {
-        Stepping { steps: self.steps, min_fraction: self.min_fraction, newton: self.newton.clone() }
+        Stepping {
+            steps: self.steps,
+            min_fraction: self.min_fraction,
+            max_cutbacks: self.max_cutbacks,
+            newton: self.newton.clone(),
+        }
     }
 }
 
-/// The name of the point tag of a support `"at": x` on tag `on`.
+/// Whether the JSON document `text` has a `sample.n` under the object at `path`.
+pub fn sample_n_stated(text: &str, path: &[&str]) -> bool {
+    let Ok(mut v) = serde_json::from_str::<serde_json::Value>(text) else { return false };
+    for k in path {
+        match v.get(*k) {
+            Some(x) => v = x.clone(),
+            None => return false,
+        }
+    }
+    v.get("sample").and_then(|s| s.get("n")).is_some()
+}
+
+/// The name of the point tag of a support `"at": x` on tag `on`: `bottom@(0.5 0)` (no comma, so
+/// that it stays one field of `reaction.csv`).
 fn point_tag(on: &str, x: [f64; 2]) -> String {
-    format!("{on}@({},{})", x[0], x[1])
+    format!("{on}@({} {})", x[0], x[1])
 }
 
 /// Checks every value of an `"rev"` material section (field names under `material.rev.`).
@@ -630,4 +755,28 @@ pub fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The number of discs of a packing reference (its summary's `n`), None for an inline value
+/// without one (its reader then says why).
+pub fn size_of_ref(p: &PackingRef) -> Result<Option<u32>> {
+    #[derive(serde::Deserialize)]
+    struct Head {
+        summary: HeadSummary,
+    }
+    #[derive(serde::Deserialize)]
+    struct HeadSummary {
+        n: u32,
+    }
+    match p {
+        // A missing file is left to the validation that names its field.
+        PackingRef::File(f) if !f.is_file() => Ok(None),
+        PackingRef::File(f) => {
+            let head: Head = crate::io::json::read(f, "packing")?;
+            Ok(Some(head.summary.n))
+        }
+        PackingRef::Inline(v) => {
+            Ok(v.get("summary").and_then(|s| s.get("n")).and_then(|n| n.as_u64()).map(|n| n as u32))
+        }
+    }
 }

@@ -19,6 +19,9 @@ pub fn parse(text: &str, name: &str, dir: &Path) -> Result<RevSpec> {
     };
     let mut r: RevSpec = crate::io::json::parse(&section.to_string(), name)?;
     r.resolve_paths(dir);
+    if section.get("sample").and_then(|s| s.get("n")).is_none() {
+        r.fill_sample_n()?;
+    }
     validate_rev(&r, name)?;
     Ok(r)
 }

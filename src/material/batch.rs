@@ -29,8 +29,9 @@ pub trait MaterialBatch: Send {
     /// Computes every trial point's analysis tangent (see `Material::analysis_tangent`), in
     /// parallel; the det Q maps use it once committed.
     fn analyze(&mut self) -> Result<()>;
-    /// Accepts every point's last trial.
-    fn commit(&mut self);
+    /// Accepts every point's last trial. After an evaluation that failed (some points then hold
+    /// new trials, others not) it commits nothing and says so: a [`Error::Runtime`].
+    fn commit(&mut self) -> Result<()>;
     /// Discards every point's last trial.
     fn rollback(&mut self);
     /// `(min det Q, θ*)` of each point's last committed tangent (NaN before any).
@@ -43,11 +44,13 @@ pub trait MaterialBatch: Send {
     fn restore(&mut self, bytes: &[u8]) -> Result<()>;
 }
 
-const FORMAT: &str = "femxdem-batch-3";
+const FORMAT: &str = "femxdem-batch-4";
 
 #[derive(Serialize, Deserialize)]
 struct Saved {
     format: String,
+    /// Each point's [`Material::identity`], as JSON text.
+    identities: Vec<String>,
     points: Vec<Vec<u8>>,
     tangents: Vec<Option<Tensor4>>,
     analysis: Vec<Option<Tensor4>>,
@@ -63,6 +66,9 @@ pub struct Batch<M: Material> {
     trial_a: Vec<Option<Tensor4>>,
     committed_a: Vec<Option<Tensor4>>,
     evaluations: u64,
+    /// The lowest point whose last evaluation failed, until the next successful evaluation
+    /// or rollback: a commit then commits nothing.
+    failed: Option<usize>,
 }
 
 impl<M: Material> Batch<M> {
@@ -75,6 +81,7 @@ impl<M: Material> Batch<M> {
             trial_a: vec![None; n],
             committed_a: vec![None; n],
             evaluations: 0,
+            failed: None,
         }
     }
     pub fn points(&self) -> &[M] {
@@ -141,6 +148,21 @@ impl<M: Material> MaterialBatch for Batch<M> {
         self.evaluations += answers.len() as u64;
         let mut first_err = None;
         for (i, k, r) in answers {
+            // A non-finite answer (a law evaluated far outside its range) is a failure of the
+            // point, never a number handed on.
+            let r = r.and_then(|resp| {
+                let finite = resp.p.iter().all(|v| v.is_finite())
+                    && (!want.tangent() || resp.b.is_none_or(|b| b.iter().all(|v| v.is_finite())));
+                if finite {
+                    Ok(resp)
+                } else {
+                    Err(Error::NonFinite(format!(
+                        "the answer at F = {:?} is not finite (P = {:?})",
+                        f[k],
+                        flat(&resp.p)
+                    )))
+                }
+            });
             match r {
                 Ok(resp) => {
                     p[k] = flat(&resp.p);
@@ -160,6 +182,10 @@ impl<M: Material> MaterialBatch for Batch<M> {
                 }
             }
         }
+        self.failed = match &first_err {
+            Some(Error::AtPoint { point, .. }) => Some(*point),
+            _ => None,
+        };
         first_err.map_or(Ok(()), Err)
     }
 
@@ -176,13 +202,21 @@ impl<M: Material> MaterialBatch for Batch<M> {
         Ok(())
     }
 
-    fn commit(&mut self) {
+    fn commit(&mut self) -> Result<()> {
+        if let Some(k) = self.failed {
+            return Err(Error::Runtime(format!(
+                "commit: the last evaluation failed (at point {k}), so nothing was committed; roll back, or evaluate \
+                 again and commit once it succeeds"
+            )));
+        }
         self.points.iter_mut().for_each(|m| m.commit());
         self.committed_b.clone_from(&self.trial_b);
         self.committed_a.clone_from(&self.trial_a);
+        Ok(())
     }
 
     fn rollback(&mut self) {
+        self.failed = None;
         self.points.iter_mut().for_each(|m| m.rollback());
         self.trial_b.clone_from(&self.committed_b);
         self.trial_a.clone_from(&self.committed_a);
@@ -209,6 +243,7 @@ impl<M: Material> MaterialBatch for Batch<M> {
         let points = self.points.iter().map(|m| m.save()).collect::<Result<Vec<_>>>()?;
         let s = Saved {
             format: FORMAT.into(),
+            identities: self.points.iter().map(|m| m.identity().to_string()).collect(),
             points,
             tangents: self.committed_b.clone(),
             analysis: self.committed_a.clone(),
@@ -223,8 +258,27 @@ impl<M: Material> MaterialBatch for Batch<M> {
             return Err(Error::input("(batch state)", "format", &s.format, &format!("expected {FORMAT}")));
         }
         let n = self.points.len();
-        if s.points.len() != n || s.tangents.len() != n || s.analysis.len() != n {
+        if s.points.len() != n || s.tangents.len() != n || s.analysis.len() != n || s.identities.len() != n {
             return Err(Error::input("(batch state)", "points", s.points.len(), &format!("this batch has {n}")));
+        }
+        for (k, (m, saved)) in self.points.iter().zip(&s.identities).enumerate() {
+            let now = m.identity();
+            let was: serde_json::Value = serde_json::from_str(saved).unwrap_or(serde_json::Value::Null);
+            if now.is_null() || was == now {
+                continue;
+            }
+            let (field, a, b) = crate::diff::difference(&was, &now).unwrap_or_default();
+            return Err(Error::input(
+                "(batch state)",
+                &format!("points[{k}]{}{field}", if field.is_empty() { "" } else { "." }),
+                "",
+                &format!(
+                    "the state was saved from another material ({} there, {} here): it restores only into a batch \
+                     of the same material",
+                    if a.is_empty() { was.to_string() } else { a },
+                    if b.is_empty() { now.to_string() } else { b }
+                ),
+            ));
         }
         for (k, (m, bytes)) in self.points.iter_mut().zip(&s.points).enumerate() {
             m.restore(bytes).map_err(|e| Error::AtPoint { point: k, source: Box::new(e) })?;
@@ -253,7 +307,7 @@ mod tests {
         assert_eq!(b[1], nh.tangent(&unflat(&f[1])));
         assert!(batch.evaluate(Some(&[1, 1]), &f, Want::Stress, &mut p, &mut b).is_err());
         assert!(batch.evaluate(Some(&[4, 1]), &f, Want::Stress, &mut p, &mut b).is_err());
-        batch.commit();
+        batch.commit().unwrap();
         let dq = batch.det_q();
         assert!(dq[0].0.is_nan() && dq[3].0 > 0.0);
     }

@@ -17,6 +17,8 @@ fn delta(a: usize, c: usize) -> f64 {
 /// whose commit and rollback do nothing and whose tangent costs nothing extra.
 pub trait Law: Send {
     fn stress_tangent(&self, f: &Mat2) -> Result<(Mat2, Tensor4)>;
+    /// The law and its parameters (see [`Material::identity`]).
+    fn identity(&self) -> serde_json::Value;
 }
 
 impl<L: Law> Material for L {
@@ -27,6 +29,9 @@ impl<L: Law> Material for L {
     }
     fn commit(&mut self) {}
     fn rollback(&mut self) {}
+    fn identity(&self) -> serde_json::Value {
+        Law::identity(self)
+    }
     fn save(&self) -> Result<Vec<u8>> {
         Ok(Vec::new())
     }
@@ -77,6 +82,9 @@ impl NeoHookean {
 }
 
 impl Law for NeoHookean {
+    fn identity(&self) -> serde_json::Value {
+        serde_json::json!({"neo_hookean": {"mu": self.mu, "lambda": self.lambda}})
+    }
     fn stress_tangent(&self, f: &Mat2) -> Result<(Mat2, Tensor4)> {
         check_admissible(f)?;
         Ok((self.stress(f), self.tangent(f)))
@@ -114,6 +122,9 @@ impl LinearElastic {
 }
 
 impl Law for LinearElastic {
+    fn identity(&self) -> serde_json::Value {
+        serde_json::json!({"linear_elastic": {"lambda": self.lambda, "mu": self.mu}})
+    }
     fn stress_tangent(&self, f: &Mat2) -> Result<(Mat2, Tensor4)> {
         // Small strain: any finite F is admissible.
         if !f.iter().all(|v| v.is_finite()) {

@@ -58,6 +58,12 @@ pub trait Material: Send {
     fn analysis_tangent(&mut self, _scratch: &mut Self::Scratch) -> Result<Option<Tensor4>> {
         Ok(None)
     }
+    /// What the point is, as JSON (its law and its parameters, an REV's contact law, size,
+    /// boundary and settings): a saved state restores only into a point of the same identity, so
+    /// that a state saved from another material never answers for this one. Null: not checked.
+    fn identity(&self) -> serde_json::Value {
+        serde_json::Value::Null
+    }
     /// The committed state, serialised (empty for a law without history).
     fn save(&self) -> Result<Vec<u8>>;
     /// Restores a committed state written by [`Material::save`]; the trial is discarded.

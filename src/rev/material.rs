@@ -108,6 +108,13 @@ struct Saved {
 }
 
 impl RevMaterial {
+    /// The estimated memory of one REV point of `n` discs in a batch: its committed and trial
+    /// states, and its share of a checkpoint's serialised copy, at
+    /// [`crate::dem::sim::STATE_BYTES_PER_DISC`] per disc and state.
+    pub fn estimate_bytes(n: usize) -> f64 {
+        (3 * n * crate::dem::sim::STATE_BYTES_PER_DISC + std::mem::size_of::<RevMaterial>() + 512) as f64
+    }
+
     /// An REV material from an equilibrium state, taken as the reference (F = I).
     pub fn new(mut sim: Simulation, settings: Arc<RevSettings>) -> Self {
         sim.cell.rebase();
@@ -229,6 +236,23 @@ impl Material for RevMaterial {
     }
     fn rollback(&mut self) {
         self.trial = None;
+    }
+    /// The REV's size, boundary, contact law and the settings that decide its answers (not
+    /// `parallel_perturbations`, which changes only how they are computed).
+    fn identity(&self) -> serde_json::Value {
+        let s = &*self.settings;
+        serde_json::json!({"rev": {
+            "n": self.committed.n(),
+            "boundary": self.committed.boundary,
+            "law": self.committed.law,
+            "sigma0": s.sigma0,
+            "inertial": s.inertial,
+            "equilibrium": s.equilibrium,
+            "protocol": s.protocol,
+            "tangent": s.tangent,
+            "analysis": s.analysis,
+            "accept_unsettled": s.accept_unsettled,
+        }})
     }
     fn save(&self) -> Result<Vec<u8>> {
         let s = Saved { state: self.committed.clone(), tangent: self.committed_b, last_increment: self.last_increment };

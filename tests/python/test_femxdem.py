@@ -187,12 +187,19 @@ def test_prepare_and_packings(tmp_path, cache):
     f = tmp_path / "p.json"
     p2 = femxdem.prepare(SCENE, out=f, n=40, seed=9)
     assert p2 == p and f.is_file()
-    a = femxdem.RevBatch(SCENE, 2, packings=[p])
-    b = femxdem.RevBatch(SCENE, 2, packings=[str(f)])
+    scene40 = {**SCENE, "sample": {"n": 40, "seed": 3}}
+    a = femxdem.RevBatch(scene40, 2, packings=[p])
+    b = femxdem.RevBatch(scene40, 2, packings=[str(f)])
     F = stretch(2)
     assert np.array_equal(a.evaluate(F)[0], b.evaluate(F)[0])
+    # A scene that leaves sample.n out takes the packing's size.
+    unsized = {k: v for k, v in SCENE.items() if k != "sample"}
+    assert np.array_equal(femxdem.RevBatch(unsized, 2, packings=[p]).evaluate(F)[0], a.evaluate(F)[0])
     with pytest.raises(ValueError, match="packings"):
-        femxdem.RevBatch(SCENE, 2, packings=[p, p])
+        femxdem.RevBatch(scene40, 2, packings=[p, p])
+    # A packing of another size than the scene states is refused, as `femxdem rev` refuses it.
+    with pytest.raises(femxdem.InputError, match="summary.n"):
+        femxdem.RevBatch(SCENE, 2, packings=[p])
 
 
 def test_run_rev_returns_the_path_columns(tmp_path):
@@ -219,4 +226,4 @@ def test_dolfinx_helper_matches_points_loudly():
     assert fd.match_points(xg[[2, 0, 1]] + 1e-14, xg).tolist() == [2, 0, 1]
     with pytest.raises(RuntimeError, match="within"):
         fd.match_points(np.array([[0.5, 0.5]]), xg)
-    assert fd.point_tag("bottom", [0.5, 0.0]) == "bottom@(0.5,0)"
+    assert fd.point_tag("bottom", [0.5, 0.0]) == "bottom@(0.5 0)"
