@@ -28,7 +28,7 @@ pub enum Error {
     /// A run stopped on request (a chunk limit) after writing its checkpoint.
     #[error("{0}")]
     Stopped(String),
-    #[error("i/o error on {path}: {source}")]
+    #[error("i/o error on {path}: {}", io_detail(source))]
     Io { path: String, source: std::io::Error },
 }
 
@@ -96,14 +96,46 @@ impl Error {
     }
 }
 
-/// A number as a person reads it: the shortest round-trip form, in exponent notation when it is
-/// very large or very small.
+/// What an I/O error says, never empty (some carry no message: then their kind).
+fn io_detail(e: &std::io::Error) -> String {
+    let m = e.to_string();
+    if m.trim().is_empty() {
+        format!("{:?}", e.kind())
+            .chars()
+            .flat_map(|c| if c.is_uppercase() { vec![' ', c.to_ascii_lowercase()] } else { vec![c] })
+            .collect::<String>()
+            .trim()
+            .to_string()
+    } else {
+        m
+    }
+}
+
+/// A number as a person reads it: at most 12 significant digits (so that 1e-5 computed as
+/// 9.999999999999999e-6 reads 1e-5), the shortest form that says them, in exponent notation
+/// when it is very large or very small; a zero of either sign is `0`.
 pub fn num(v: f64) -> String {
-    if v != 0.0 && v.is_finite() && !(1e-4..1e6).contains(&v.abs()) {
+    if v == 0.0 {
+        return "0".into();
+    }
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    let v: f64 = format!("{v:.11e}").parse().unwrap_or(v);
+    if !(1e-4..1e6).contains(&v.abs()) {
         format!("{v:e}")
     } else {
         format!("{v}")
     }
+}
+
+/// A computed number for a message, to `digits` significant digits (as [`num`] writes it).
+pub fn sig(v: f64, digits: usize) -> String {
+    if v == 0.0 || !v.is_finite() {
+        return num(v);
+    }
+    let d = digits.clamp(1, 12) - 1;
+    num(format!("{v:.d$e}").parse().unwrap_or(v))
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -117,6 +149,14 @@ mod tests {
         assert_eq!(num(-2.5e-7), "-2.5e-7");
         assert_eq!(num(0.25), "0.25");
         assert_eq!(num(f64::INFINITY), "inf");
+        assert_eq!(num(-0.0), "0");
+        assert_eq!(num(9.999999999999999e-6), "1e-5");
+        assert_eq!(num(0.1 + 0.2), "0.3");
+        assert_eq!(num(1e300), "1e300");
+        assert_eq!(sig(4.300960234660001, 4), "4.301");
+        assert_eq!(sig(-1.36834531645e-9, 3), "-1.37e-9");
+        let e = Error::io(std::path::Path::new("f"), std::io::Error::new(std::io::ErrorKind::UnexpectedEof, ""));
+        assert_eq!(e.to_string(), "i/o error on f: unexpected eof");
     }
     #[test]
     fn recoverable_failures_are_typed() {

@@ -185,6 +185,10 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Rev { scene, out, resume, checkpoint_seconds, max_rows } => {
             let sc = Scene::read(&scene)?;
+            femxdem::app::signals::watch(
+                format!("femxdem rev {} --out {} --resume", scene.display(), out.display()),
+                "row",
+            );
             let b = Bar::new();
             let s = run_scene(&sc, &out, RunOptions { resume, checkpoint_seconds, max_rows }, &b)?;
             b.finish();
@@ -213,8 +217,16 @@ fn run(cli: Cli) -> Result<()> {
                 sc.sample.n = n;
                 sc.validate("(command line --sizes)")?;
             }
-            if samples == 0 {
-                return Err(femxdem::Error::input("(command line)", "--samples", samples, "must be >= 1"));
+            if !(1..=femxdem::app::ensemble::MAX_SAMPLES).contains(&samples) {
+                return Err(femxdem::Error::input(
+                    "(command line)",
+                    "--samples",
+                    samples,
+                    &format!(
+                        "must be in [1, {}] (each sample is a run with a folder of its own)",
+                        femxdem::app::ensemble::MAX_SAMPLES
+                    ),
+                ));
             }
             if let Some(v) = &inertial {
                 for &i in v {
@@ -233,6 +245,10 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Fe2 { problem, out, resume, threads, max_steps } => {
             femxdem::app::set_threads(threads)?;
             let p = femxdem::io::problem::Problem::read(&problem)?;
+            femxdem::app::signals::watch(
+                format!("femxdem fe2 {} --out {} --resume", problem.display(), out.display()),
+                "load step",
+            );
             let b = Bar::new();
             let s = femxdem::app::fe2::run_problem(&p, &out, femxdem::app::fe2::Fe2Options { resume, max_steps }, &b)?;
             b.finish();

@@ -43,6 +43,8 @@ const BAD: &[(&str, &str)] = &[
     ("not_an_object.json", "must be a JSON object"),
     ("number_out_of_range.json", "contact.kappa"),
     ("output_beyond_end.json", "loading.output_every"),
+    ("packing_all_at_one_point.json", "state.particles.s"),
+    ("packing_huge_radius.json", "state.particles.radius[3]"),
     ("packing_wall_contact_beyond_discs.json", "state.nlist.walls[0]"),
     ("paired_main_unbalanced_negative.json", "tangent.main_unbalanced"),
     ("paired_steps_zero.json", "tangent.paired_steps"),
@@ -51,6 +53,8 @@ const BAD: &[(&str, &str)] = &[
     ("servo_cap_below_one.json", "loading.servo_cap"),
     ("servo_gain_above_one.json", "preparation.servo_gain"),
     ("string_for_number.json", "sample.n"),
+    ("tangent_every_beyond_path.json", "tangent.every"),
+    ("tangent_field_ignored_by_kind.json", "tangent.df"),
     ("tensile_stress_target.json", "loading.stress[0][0]"),
     ("tiny_density.json", "sample.density"),
     ("tiny_mean_diameter.json", "sample.mean_diameter"),
@@ -67,6 +71,7 @@ const BAD: &[(&str, &str)] = &[
     ("unknown_tangent_reference.json", "tangent.reference"),
     ("unreachable_stress_target.json", "loading.stress[0][0]"),
     ("unstable_dt_factor.json", "numerics.dt_factor"),
+    ("utf8_bom.json", "byte-order mark"),
     ("variant_bad_name.json", "tangent.variants[0].name"),
     ("variant_duplicate_name.json", "tangent.variants[1].name"),
     ("variant_zero_eps.json", "tangent.variants[0].eps"),
@@ -336,7 +341,11 @@ fn a_noisy_perturbation_tangent_warns() {
     assert!(!warns(r#"{"every": 2, "unbalanced": 1e-5}"#));
     assert!(!warns(r#"{"every": 0, "unbalanced": 1e-4}"#));
     assert!(!warns(r#"{"every": 2, "unbalanced": 1e-4, "eps": 1e-4}"#));
-    assert!(!warns(r#"{"every": 2, "unbalanced": 1e-3, "kind": "contact_stiffness"}"#));
-    // Paired runs do not relax: their `unbalanced` is unused.
-    assert!(!warns(r#"{"every": 2, "unbalanced": 1e-4, "reference": "paired"}"#));
+    // A contact-stiffness tangent does not relax, nor do paired runs: `unbalanced` is refused
+    // there (a field its kind ignores), and they do not warn.
+    let refused = |t: &str| Scene::parse(&format!(r#"{{"sample": {{"n": 100}}, "tangent": {t}}}"#), "(test)").is_err();
+    assert!(refused(r#"{"every": 2, "unbalanced": 1e-3, "kind": "contact_stiffness"}"#));
+    assert!(refused(r#"{"every": 2, "unbalanced": 1e-4, "reference": "paired"}"#));
+    assert!(!warns(r#"{"every": 2, "kind": "contact_stiffness"}"#));
+    assert!(!warns(r#"{"every": 2, "reference": "paired"}"#));
 }

@@ -83,3 +83,33 @@ fn bad_files_are_input_errors_naming_the_file() {
     let msg = input_error(&tri9);
     assert!(msg.contains("unsupported"), "{msg}");
 }
+
+/// Node tags are the file's own, whatever their order: a `$Nodes` block listed out of tag order
+/// gives the same cells (by their corner coordinates) as the sorted one; `mshio` alone reads a
+/// dense block's tags as min, min + 1, … and would move coordinates between nodes.
+#[test]
+fn node_tags_listed_out_of_order_keep_their_coordinates() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/bad/data/square_2x2.msh");
+    let text = std::fs::read_to_string(&root).unwrap();
+    let (head, rest) = text.split_once("$Nodes\n").unwrap();
+    let (nodes, tail) = rest.split_once("$EndNodes\n").unwrap();
+    let lines: Vec<&str> = nodes.lines().collect();
+    let n = lines.len() - 2;
+    let k = n / 2;
+    let (tags, xyz) = (&lines[2..2 + k], &lines[2 + k..]);
+    let order: Vec<usize> = (0..k).rev().collect();
+    let shuffled: Vec<&str> =
+        lines[..2].iter().copied().chain(order.iter().map(|&i| tags[i])).chain(order.iter().map(|&i| xyz[i])).collect();
+    let moved = format!("{head}$Nodes\n{}\n$EndNodes\n{tail}", shuffled.join("\n"));
+    let path = std::env::temp_dir().join(format!("femxdem_gmsh_order_{}.msh", std::process::id()));
+    std::fs::write(&path, moved).unwrap();
+    let cells = |m: &femxdem::fem::Mesh| {
+        let mut v: Vec<Vec<[u64; 2]>> =
+            (0..m.n_cells()).map(|e| m.cell(e).iter().map(|&a| m.nodes()[a].map(|x| x.to_bits())).collect()).collect();
+        v.sort();
+        v
+    };
+    let (a, b) = (gmsh::read(&root).unwrap(), gmsh::read(&path).unwrap());
+    std::fs::remove_file(&path).ok();
+    assert_eq!(cells(&a), cells(&b));
+}

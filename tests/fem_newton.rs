@@ -135,3 +135,25 @@ fn all_round_pressure_gives_the_exact_homogeneous_solution() {
         }
     }
 }
+
+/// The increment test does not stand in for a residual far from its tolerance: with an
+/// increment tolerance so loose that the first correction passes it, Newton goes on until the
+/// residual itself is met.
+#[test]
+fn the_increment_test_alone_does_not_accept_a_far_residual() {
+    let mesh = rect(ElementKind::Q4, [1.0, 1.0], [3, 3]);
+    let loads = Loads {
+        dirichlet: vec![
+            Dirichlet::components("bottom", Some(0.0), Some(0.0)),
+            Dirichlet::components("top", Some(0.3), Some(-0.2)),
+        ],
+        ..Default::default()
+    };
+    let mut s = Solver::new(mesh, loads, None).unwrap();
+    let mut batch = Batch::new(vec![LAW; s.n_points()]);
+    let newton = NewtonSettings { increment_rtol: 0.9, residual_rtol: 1e-12, ..tight() };
+    let rep = s.solve_increment(&mut batch as &mut dyn MaterialBatch, 1.0, &newton).unwrap();
+    let tol = 1e-12 * rep.residuals[0];
+    assert!(*rep.residuals.last().unwrap() <= 10.0 * tol, "{:?}", rep.residuals);
+    assert!(rep.iterations >= 3, "{rep:?}");
+}

@@ -207,3 +207,52 @@ fn a_rule_too_weak_for_the_element_is_refused() {
     assert!(matches!(&e, Error::Input { field, .. } if field == "quadrature_degree"), "{e}");
     assert!(Solver::new(mesh, Loads { dirichlet: fix, ..Default::default() }, Some(2)).is_ok());
 }
+
+/// A point whose tangent vanishes (a mechanism of the material, not of the data): the Newton
+/// solve meets a singular matrix, every cut-back meets it again, and the run fails with a
+/// runtime error (exit 1) naming the load step, never with displacements of 1e11.
+#[derive(Clone)]
+struct Floppy;
+
+impl Material for Floppy {
+    type Scratch = ();
+    fn evaluate(&mut self, f: &Mat2, _: Want, _: &mut ()) -> Result<Response> {
+        Ok(Response { p: (f - Mat2::identity()) * 1e-3, b: Some([0.0; 16]) })
+    }
+    fn commit(&mut self) {}
+    fn rollback(&mut self) {}
+    fn save(&self) -> Result<Vec<u8>> {
+        Ok(Vec::new())
+    }
+    fn restore(&mut self, _: &[u8]) -> Result<()> {
+        Ok(())
+    }
+}
+
+#[test]
+fn a_singular_material_tangent_fails_with_a_runtime_error_naming_the_step() {
+    let mut s = problem();
+    let mut batch = Batch::new(vec![Floppy; s.n_points()]);
+    let st = Stepping { steps: 2, ..Default::default() };
+    let e = s.run(&mut batch as &mut dyn MaterialBatch, &st, |_, _, _| Ok(())).unwrap_err();
+    assert_eq!(e.exit_code(), 1, "{e}");
+    assert!(e.to_string().contains("load step 1 of 2") && e.to_string().contains("singular"), "{e}");
+    assert!(s.displacement().iter().all(|u| *u == 0.0), "no step was accepted");
+}
+
+/// A step that fails again and again is given up after `max_cutbacks` cut-backs, naming the
+/// step and the setting: a `min_fraction` of 1e-6 with regrowth would otherwise loop for long.
+#[test]
+fn cut_backs_are_bounded_per_step() {
+    let mut s = problem();
+    let mut batch = Batch::new(vec![Fragile::new(1e-9); s.n_points()]);
+    let st = Stepping { steps: 2, min_fraction: 1e-6, max_cutbacks: 5, ..Default::default() };
+    let e = s.run(&mut batch as &mut dyn MaterialBatch, &st, |_, _, _| Ok(())).unwrap_err();
+    assert_eq!(e.exit_code(), 1, "{e}");
+    assert!(
+        e.to_string().contains("6 cut-backs (max_cutbacks = 5)") && e.to_string().contains("load step 1 of 2"),
+        "{e}"
+    );
+    let st = Stepping { steps: 2, min_fraction: 1e-7, ..Default::default() };
+    assert_eq!(s.run(&mut batch as &mut dyn MaterialBatch, &st, |_, _, _| Ok(())).unwrap_err().exit_code(), 2);
+}

@@ -110,15 +110,21 @@ def load_scene(path):
         return json.load(f)
 
 
+REMOVE = object()
+
+
 def set_fields(d, fields):
     """Sets each dotted key of `fields` ({"loading.alpha_end": 0.1, ...}, in order) in the scene dict d;
-    a missing last key is added at the end of its section."""
+    a missing last key is added at the end of its section; the value REMOVE deletes the key."""
     for key, value in fields.items():
         *sections, last = key.split(".")
         node = d
         for s in sections:
             node = node[s]
-        node[last] = value
+        if value is REMOVE:
+            node.pop(last, None)
+        else:
+            node[last] = value
     return d
 
 
@@ -185,11 +191,14 @@ def save_figure(plt, fig, path, files, dpi=110):
 
 # ---------------------------------------------------------------------------------------------- shell entry
 def _cli(argv):
-    usage = ("usage: common.py scene SRC.json OUT.json KEY=JSON ...\n"
+    usage = ("usage: common.py scene SRC.json OUT.json KEY=JSON|-KEY ...\n"
              "       common.py timed TIMINGS.csv NAME CMD [ARG ...]")
     if len(argv) >= 3 and argv[0] == "scene":
         fields = {}
         for a in argv[3:]:
+            if a.startswith("-") and "=" not in a:
+                fields[a[1:]] = REMOVE
+                continue
             key, sep, value = a.partition("=")
             if not sep:
                 print("common.py scene: %r is not KEY=VALUE\n%s" % (a, usage), file=sys.stderr)

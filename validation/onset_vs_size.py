@@ -43,6 +43,8 @@ def log(msg):
 def scene(out, proto, alpha_end):
     fields = {"loading.alpha_end": alpha_end, "loading.equilibrium.max_steps": 300000}
     fields.update(PROTOCOLS[proto][1])
+    if fields.get("tangent.reference") == "paired":
+        fields["tangent.unbalanced"] = common.REMOVE  # paired runs do not relax (femxdem refuses it)
     return common.patch_scene(os.path.join(ROOT, "examples", "tangent_shear_400.json"),
                               os.path.join(out, proto + ".json"), fields)
 

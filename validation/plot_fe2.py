@@ -6,7 +6,9 @@ Gauss point where det Q <= 0 marked.
     python3 validation/plot_fe2.py DIR [OUT_DIR]
 
 Reads DIR/reaction.csv, DIR/gauss.csv, DIR/summary.json and the last DIR/step_<k>.vtu (meshio);
-writes OUT_DIR/fe2_load.png and OUT_DIR/fe2_maps.png (OUT_DIR defaults to DIR).
+writes OUT_DIR/fe2_load.png and OUT_DIR/fe2_maps.png (OUT_DIR defaults to DIR). A run still in
+progress (or stopped with --max-steps) has reaction.csv.part and gauss.csv.part: those are read
+instead, and the plots say "in progress".
 """
 import glob
 import json
@@ -46,8 +48,17 @@ def main():
     d = sys.argv[1]
     out = sys.argv[2] if len(sys.argv) > 2 else d
     os.makedirs(out, exist_ok=True)
-    react = common.read_csv(os.path.join(d, "reaction.csv"))
-    gauss = common.read_csv(os.path.join(d, "gauss.csv"))
+    def table(name):
+        f = os.path.join(d, name)
+        if os.path.isfile(f):
+            return common.read_csv(f), False
+        if os.path.isfile(f + ".part"):
+            return common.read_csv(f + ".part"), True
+        print("plot_fe2: no %s in %s (is it the folder of a `femxdem fe2` run?)" % (name, d))
+        sys.exit(1)
+
+    react, partial = table("reaction.csv")
+    gauss, _ = table("gauss.csv")
     summary = json.load(open(os.path.join(d, "summary.json"))) if os.path.isfile(os.path.join(d, "summary.json")) else {}
     vtus = sorted(glob.glob(os.path.join(d, "step_*.vtu")))
     if not vtus:
@@ -66,7 +77,7 @@ def main():
     ax.set_xlabel("load factor lambda")
     ax.set_ylabel("reaction (force per unit thickness)")
     ax.legend(fontsize=7)
-    ax.set_title(os.path.basename(os.path.normpath(d)))
+    ax.set_title(os.path.basename(os.path.normpath(d)) + (" (in progress)" if partial else ""))
     fig.tight_layout()
     fig.savefig(os.path.join(out, "fe2_load.png"), dpi=130)
     plt.close(fig)

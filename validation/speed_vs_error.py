@@ -340,6 +340,15 @@ def path_errors(run, ref, early):
     return out
 
 
+def kind_fields(t):
+    """A tangent section without the fields its kind ignores (femxdem refuses them)."""
+    if t.get("kind") == "contact_stiffness":
+        return {k: v for k, v in t.items() if k in ("every", "kind", "sliding", "bisect")}
+    if t.get("reference") == "paired":
+        return {k: v for k, v in t.items() if k != "unbalanced"}
+    return {k: v for k, v in t.items() if k not in ("paired_steps", "main_unbalanced")}
+
+
 def tangent_rows(run):
     return [(num(r, "alpha"), num(r, "detq_min")) for r in run["rows"] if r.get("detq_min", "") != ""]
 
@@ -433,7 +442,7 @@ def study_onset(runs, cfg, rev_cfg):
     n, seed = cfg["n"], cfg["seed"]
     pk, _ = runs.prepare(n, seed)
     pcfg = dict(rev_cfg, alpha_end=cfg["alpha_end"])
-    tan = lambda extra: dict(PAPER_TANGENT, every=cfg["every"], **extra)  # noqa: E731
+    tan = lambda extra: kind_fields(dict(PAPER_TANGENT, every=cfg["every"], **extra))  # noqa: E731
     res = {"variants": [], "extension": []}
     plain = runs.rev("onset path without tangents", rev_scene(pk, n, pcfg, BASE))
     res["path_seconds"] = plain["seconds"] if plain else float("nan")

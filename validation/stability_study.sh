@@ -35,9 +35,12 @@ BIN=target/release/femxdem
 echo "stage,seconds" > "$OUT/timings.csv"
 common() { "$PY" validation/common.py "$@"; } # scene patching and stage timing (validation/common.py)
 scene() { # name df eps [kind] [bisect]
-  # A tangent run that cannot settle within max_steps is reported as NaN, not waited for.
+  # A tangent run that cannot settle within max_steps is reported as NaN, not waited for. A
+  # contact-stiffness tangent takes no df, eps or relaxation (femxdem refuses fields a kind ignores).
+  local kind=${4:-perturbation} pert=()
+  if [ "$kind" = perturbation ]; then pert=("tangent.df=$2" "tangent.eps=$3"); else pert=("-tangent.df" "-tangent.eps" "-tangent.inertial" "-tangent.unbalanced" "-tangent.scheme"); fi
   common scene examples/tangent_shear_400.json "$OUT/$1.json" "loading.alpha_end=$ALPHA" \
-    "tangent.every=$EVERY" "tangent.df=$2" "tangent.eps=$3" "tangent.kind=\"${4:-perturbation}\"" \
+    "tangent.every=$EVERY" "${pert[@]}" "tangent.kind=\"$kind\"" \
     "tangent.bisect=${5:-0}" "loading.equilibrium.max_steps=300000"
 }
 run() { # dir scene sizes seeds: one ensemble, its wall seconds appended to timings.csv

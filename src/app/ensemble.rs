@@ -98,6 +98,9 @@ fn finished_for(dir: &Path, scene: &Scene) -> Result<bool> {
     ))
 }
 
+/// Samples one ensemble may run per size (each a run with a folder of its own).
+pub const MAX_SAMPLES: u32 = 10_000;
+
 fn run_job(scene: &Scene, spec: &EnsembleSpec, out: &Path, n: u32, k: u32) -> Result<Vec<SampleResult>> {
     let levels: Vec<Option<f64>> = match &spec.inertial {
         Some(v) => v.iter().map(|&i| Some(i)).collect(),
@@ -194,6 +197,9 @@ pub fn run_ensemble(
     }
     crate::io::atomic::check_output_dir(out, "--out")?;
     // Largest first, so that two threads finish together.
+    if !(1..=MAX_SAMPLES).contains(&spec.samples) {
+        return Err(Error::input("(ensemble)", "samples", spec.samples, &format!("must be in [1, {MAX_SAMPLES}]")));
+    }
     let mut jobs: Vec<(u32, u32)> = spec.sizes.iter().flat_map(|&n| (0..spec.samples).map(move |k| (n, k))).collect();
     jobs.sort_by_key(|&(n, k)| (std::cmp::Reverse(n), k));
     progress.set_length(jobs.len() as u64);

@@ -448,6 +448,7 @@ impl Outputs {
         let bytes = bincode::serialize(&ck).map_err(|e| Error::Runtime(format!("serialising the checkpoint: {e}")))?;
         crate::io::atomic::write(&out.join(CHECKPOINT), &seal_checkpoint(&bytes))?;
         self.checkpointed = s.step();
+        crate::app::signals::checkpointed(s.step() as u64);
         Ok(())
     }
 }
@@ -519,7 +520,8 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             clear_outputs(out)?;
             manifest.write(out)?;
             if !warnings.is_empty() {
-                crate::io::atomic::write(&out.join("warnings.txt"), (warnings.join("\n") + "\n").as_bytes())?;
+                let text = crate::app::run::warnings_text(&warnings);
+                crate::io::atomic::write(&out.join("warnings.txt"), text.as_bytes())?;
             }
             let mut o = Outputs::create(out)?;
             solver.initial(batch.as_mut())?;

@@ -2,6 +2,7 @@
 //! bench), progress bars and printing. The CLI (`main.rs`) and the Python module are thin
 //! shells over these calls.
 
+pub mod alloc;
 pub mod bench;
 pub mod ensemble;
 pub mod fe2;
@@ -10,6 +11,7 @@ pub mod points;
 pub mod progress;
 pub mod report;
 pub mod run;
+pub mod signals;
 
 /// Sets the number of threads of the global pool (None: RAYON_NUM_THREADS, else all cores).
 pub fn set_threads(threads: Option<usize>) -> crate::Result<()> {

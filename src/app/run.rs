@@ -320,7 +320,9 @@ impl Run {
             variant_onsets: self.variants.iter().map(|v| v.onset.onset.clone()).collect(),
             content_hash: String::new(),
         };
-        checkpoint::write(out, &mut ck)
+        checkpoint::write(out, &mut ck)?;
+        crate::app::signals::checkpointed(self.rows as u64);
+        Ok(())
     }
 
     /// The path to its end, with checkpoints every `opts.checkpoint_seconds` (and a stop at
@@ -476,9 +478,14 @@ pub fn run_scene_from(
     if warnings.is_empty() {
         remove_if_present(&warn_file)?;
     } else {
-        crate::io::atomic::write(&warn_file, (warnings.join("\n") + "\n").as_bytes())?;
+        crate::io::atomic::write(&warn_file, warnings_text(&warnings).as_bytes())?;
     }
     run.finish(scene, &spec, out, (steps, secs), &mut manifest)
+}
+
+/// `warnings.txt`: one `warning: ...` line per warning (the text `Progress::warn` prints).
+pub fn warnings_text(warnings: &[String]) -> String {
+    warnings.iter().map(|w| format!("warning: {w}\n")).collect()
 }
 
 /// The stress-controlled components whose final stress misses the target by more than 5 % of
@@ -492,7 +499,7 @@ pub fn unreached_targets(spec: &PathSpec, stress: &crate::math::Mat2, sigma0: f6
             let got = stress[(i, j)];
             if (got - target).abs() > 0.05 * target.abs().max(sigma0) {
                 out.push(format!(
-                    "warning: the stress target loading.stress[{i}][{j}] = {} was not reached: the path ended at \
+                    "the stress target loading.stress[{i}][{j}] = {} was not reached: the path ended at \
                      {got:.4} (the servo follows at most servo_cap times the loading rate; an unreachable target stalls)",
                     crate::error::num(*target)
                 ));

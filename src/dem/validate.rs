@@ -158,7 +158,7 @@ fn check_geometry(sim: &Simulation, file: &str) -> Result<()> {
             file,
             &format!("state.particles.radius[{imax}]"),
             rmax,
-            &format!("a disc's diameter must be at most the cell's width ({})", crate::error::num(wmin)),
+            &format!("a disc's diameter must be at most the cell's width ({})", crate::error::sig(wmin, 4)),
         ));
     }
     let periodic = sim.boundary == crate::dem::Boundary::Periodic;
@@ -232,7 +232,7 @@ fn check_geometry(sim: &Simulation, file: &str) -> Result<()> {
                         &format!(
                             "overlap by {} ({:.0} % of the smaller radius; at most {:.0} % is allowed): the packing is \
                              not a valid disc assembly",
-                            crate::error::num(overlap),
+                            crate::error::sig(overlap, 4),
                             100.0 * overlap / ri.min(rj),
                             100.0 * MAX_OVERLAP
                         ),

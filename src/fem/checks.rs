@@ -166,7 +166,7 @@ pub(crate) fn reference_tangent() -> crate::math::Tensor4 {
 /// factorisation when None).
 pub(crate) fn singular(cond: Option<f64>, kind: ElementKind, points: usize) -> Error {
     let est = match cond {
-        Some(c) => format!("a condition estimate of {}", crate::error::num(c)),
+        Some(c) => format!("a condition estimate of {c:.2e}"),
         None => "a singular factorisation".into(),
     };
     let full = kind.rule(kind.default_degree()).map(|r| r.len()).unwrap_or(points);

@@ -30,6 +30,34 @@ fn physical_names(text: &[u8]) -> HashMap<(i32, i32), String> {
     out
 }
 
+/// The node tags of an ASCII file's `$Nodes` section, in file order (None for a binary file or a
+/// section this reader does not follow). `mshio` reads the tags of a block whose tags are dense
+/// (max − min + 1 = count) as min, min + 1, …: a block listed out of order, or a tag given twice,
+/// would silently move or drop a coordinate. These tags are the file's own.
+fn ascii_node_tags(bytes: &[u8]) -> Option<Vec<u64>> {
+    let s = std::str::from_utf8(bytes).ok()?;
+    let start = s.find("$Nodes")?;
+    let end = s[start..].find("$EndNodes")? + start;
+    let mut lines = s[start..end].lines().skip(1).map(str::trim).filter(|l| !l.is_empty());
+    let head: Vec<u64> = lines.next()?.split_whitespace().map(|t| t.parse().ok()).collect::<Option<_>>()?;
+    let blocks = *head.first()?;
+    let mut tags = Vec::new();
+    for _ in 0..blocks {
+        let b: Vec<i64> = lines.next()?.split_whitespace().map(|t| t.parse().ok()).collect::<Option<_>>()?;
+        let (parametric, count) = (*b.get(2)?, usize::try_from(*b.get(3)?).ok()?);
+        if parametric != 0 {
+            return None;
+        }
+        for _ in 0..count {
+            tags.push(lines.next()?.parse().ok()?);
+        }
+        for _ in 0..count {
+            lines.next()?;
+        }
+    }
+    Some(tags)
+}
+
 /// The `$MeshFormat` line, checked before `mshio` parses it (`mshio` 0.4.2 panics on a data
 /// size that does not fit its integer): `4.1`, file type 0 or 1, data size 4 or 8.
 fn check_format_line(bytes: &[u8]) -> std::result::Result<(), String> {
@@ -138,11 +166,25 @@ pub fn read(path: &Path) -> Result<Mesh> {
     // Node tag → coordinates.
     let mut coords: HashMap<u64, [f64; 2]> = HashMap::new();
     let mut order: Vec<u64> = Vec::new();
+    let own = ascii_node_tags(&bytes);
     if let Some(nodes) = &data.nodes {
+        let total: usize = nodes.node_blocks.iter().map(|b| b.nodes.len()).sum();
+        let mut own = own.filter(|t| t.len() == total).map(Vec::into_iter);
         let mut next = nodes.min_node_tag;
         for b in &nodes.node_blocks {
             let mut tags = vec![0u64; b.nodes.len()];
             match &b.node_tags {
+                _ if own.is_some() => {
+                    tags.iter_mut().zip(own.as_mut().into_iter().flatten()).for_each(|(t, o)| *t = o);
+                }
+                // `mshio` keeps a block's tags in a map: a tag given twice leaves fewer entries.
+                Some(map) if map.len() != b.nodes.len() => {
+                    return Err(bad(
+                        "nodes",
+                        format!("{} nodes, {} distinct tags", b.nodes.len(), map.len()),
+                        "a node block gives a node tag twice: each node must have one tag (a coordinate would be lost)",
+                    ))
+                }
                 Some(map) => map.iter().for_each(|(&t, &i)| tags[i] = t),
                 None => tags.iter_mut().for_each(|t| {
                     *t = next;

@@ -7,6 +7,14 @@ use serde::de::DeserializeOwned;
 /// with nothing after it. A syntax error is reported as malformed JSON with its line and
 /// column; a value of the wrong type or an unknown field names the field's path.
 pub fn parse<T: DeserializeOwned>(text: &str, name: &str) -> Result<T> {
+    if text.starts_with('\u{feff}') {
+        return Err(Error::input(
+            name,
+            "(document)",
+            "",
+            "starts with a UTF-8 byte-order mark (BOM), which JSON does not allow: save the file as UTF-8 without BOM",
+        ));
+    }
     let first = text.trim_start().chars().next();
     if first.is_some_and(|c| c != '{') {
         let what = match first {
@@ -57,5 +65,7 @@ mod tests {
         assert!(e.contains("`a`") && !e.contains("malformed"), "{e}");
         let e = parse::<T>("{\"a\": 1", "t").unwrap_err().to_string();
         assert!(e.contains("malformed JSON"), "{e}");
+        let e = parse::<T>("\u{feff}{\"a\": 1}", "t").unwrap_err().to_string();
+        assert!(e.contains("byte-order mark"), "{e}");
     }
 }

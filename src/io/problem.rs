@@ -8,7 +8,9 @@ use crate::fe2::plan::{Assign, Region};
 use crate::fem::{
     BodyForce, Diagonal, Dirichlet, ElementKind, Loads, Mesh, NewtonSettings, Pressure, Rectangle, Stepping,
 };
-use crate::io::scene::{check_equilibrium, validate_tangent, LawSpec, Numerics, PrepSpec, SampleSpec, Scene};
+use crate::io::scene::{
+    check_equilibrium, check_tangent_fields, validate_tangent, LawSpec, Numerics, PrepSpec, SampleSpec, Scene,
+};
 use crate::rev::material::{Protocol, RevSettings};
 use crate::rev::tangent::TangentSpec;
 use serde::{Deserialize, Serialize};
@@ -317,6 +319,11 @@ impl Problem {
             }
         }
         p.validate(name)?;
+        let v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
+        let rev = v.get("material").and_then(|m| m.get("rev"));
+        for t in ["tangent", "detq_tangent"] {
+            check_tangent_fields(rev.and_then(|r| r.get(t)), &format!("material.rev.{t}"), name)?;
+        }
         p.file = name.into();
         Ok(p)
     }
@@ -622,6 +629,59 @@ impl Problem {
     }
 }
 
+/// Every packing the section gives (`packing`, `pool_packings`, the weak zones' packings) is read
+/// and checked as `femxdem rev` checks a scene's packing (a valid disc assembly: no deep
+/// overlaps, discs smaller than the cell), and must fit the section: its boundary, and
+/// `sample.n` discs (which the readers set from the first given packing when the section does
+/// not state it). Refused before any work, naming the field that gives the packing.
+fn check_given_packings(r: &RevSpec, file: &str) -> Result<()> {
+    let mut given: Vec<(String, PackingRef)> = Vec::new();
+    if let Some(p) = &r.packing {
+        given.push(("material.rev.packing".into(), p.clone()));
+    }
+    for (k, f) in r.pool_packings.iter().enumerate() {
+        given.push((format!("material.rev.pool_packings[{k}]"), PackingRef::File(f.clone())));
+    }
+    for (k, z) in r.weak_zones.iter().enumerate() {
+        if let Some(f) = &z.packing {
+            given.push((format!("material.rev.weak_zones[{k}].packing"), PackingRef::File(f.clone())));
+        }
+    }
+    for (field, p) in given {
+        let (read, name) = match &p {
+            PackingRef::File(f) => (crate::io::packing::read(f), f.display().to_string()),
+            PackingRef::Inline(v) => (crate::io::packing::from_value(v, "(inline packing)"), "inline".into()),
+        };
+        let sim = read.map_err(|e| crate::io::scene::within(e, file, &field, &name))?.0;
+        if sim.boundary.name() != r.boundary.name() {
+            return Err(Error::input(
+                file,
+                &field,
+                &name,
+                &format!(
+                    "is a packing with boundary \"{}\" but the REV section asks for \"{}\" (material.rev.boundary)",
+                    sim.boundary.name(),
+                    r.boundary.name()
+                ),
+            ));
+        }
+        if sim.n() != r.sample.n as usize {
+            return Err(Error::input(
+                file,
+                &field,
+                &name,
+                &format!(
+                    "is a packing of {} discs but material.rev.sample.n is {}: every packing of the batch, given or \
+                     prepared, must have as many discs",
+                    sim.n(),
+                    r.sample.n
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// Whether the JSON document `text` has a `sample.n` under the object at `path`.
 pub fn sample_n_stated(text: &str, path: &[&str]) -> bool {
     let Ok(mut v) = serde_json::from_str::<serde_json::Value>(text) else { return false };
@@ -723,6 +783,7 @@ pub fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
             ));
         }
     }
+    check_given_packings(r, file)?;
     for (k, z) in r.weak_zones.iter().enumerate() {
         let at = format!("material.rev.weak_zones[{k}]");
         if let Some(mu) = z.mu {

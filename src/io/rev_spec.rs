@@ -23,6 +23,9 @@ pub fn parse(text: &str, name: &str, dir: &Path) -> Result<RevSpec> {
         r.fill_sample_n()?;
     }
     validate_rev(&r, name)?;
+    for t in ["tangent", "detq_tangent"] {
+        crate::io::scene::check_tangent_fields(section.get(t), t, name)?;
+    }
     Ok(r)
 }
 

@@ -204,7 +204,20 @@ struct PackingSummaryHead {
     boundary: String,
 }
 
-/// A range check: `v` finite and in `[lo, hi]` (`(lo, hi]` when `lo_open`).
+/// An input error in a file that `file` names at `field` (= `value`), as an error of `file`: its
+/// message keeps the inner file, field and reason.
+pub fn within(e: Error, file: &str, field: &str, value: &str) -> Error {
+    match e {
+        Error::Input { file: inner, field: f, value: v, reason } => Error::input(
+            file,
+            field,
+            value,
+            &format!("{inner}: field `{f}`{}: {reason}", if v.is_empty() { String::new() } else { format!(" = {v}") }),
+        ),
+        e => e,
+    }
+}
+
 /// Steps one path may take (about 10 h for 400 discs at 35 ns per particle-step).
 pub const PATH_STEP_BUDGET: f64 = 1e9;
 /// Rows one path.csv may hold.
@@ -239,6 +252,7 @@ pub fn check_output_rows(file: &str, alpha_end: f64, output_every: f64, steps: f
     Ok(())
 }
 
+/// A range check: `v` finite and in `[lo, hi]` (`(lo, hi]` when `lo_open`).
 fn check_range(file: &str, field: &str, v: f64, lo: f64, hi: f64, lo_open: bool) -> Result<()> {
     let ok = v.is_finite() && (if lo_open { v > lo } else { v >= lo }) && v <= hi;
     if ok {
@@ -278,6 +292,11 @@ impl Scene {
                 .ok()
                 .is_some_and(|v| v.get("sample").and_then(|s| s.get("n")).is_some());
             scene.check_packing(&full, &name, sample_given)?;
+            // The whole packing, checked as a state now rather than after the output folder is
+            // set up: its error is the scene's, naming the packing file and its field.
+            if let Err(e) = crate::io::packing::read(&full) {
+                return Err(within(e, &name, "packing", &full.display().to_string()));
+            }
             scene.packing = Some(full);
         }
         Ok(scene)
@@ -311,6 +330,8 @@ impl Scene {
     pub fn parse(text: &str, name: &str) -> Result<Scene> {
         let scene: Scene = crate::io::json::parse(text, name)?;
         scene.validate(name)?;
+        let v: serde_json::Value = serde_json::from_str(text).unwrap_or_default();
+        check_tangent_fields(v.get("tangent"), "tangent", name)?;
         Ok(scene)
     }
 
@@ -524,6 +545,22 @@ impl Scene {
         if self.tangent.bisect > 30 {
             return Err(Error::input(file, "tangent.bisect", self.tangent.bisect, "must be in [0, 30]"));
         }
+        // A tangent's main step spans `every` output intervals of the path: more than the
+        // whole path would drive the REV beyond the path's end (minutes of DEM, then NaN).
+        let l = &self.loading;
+        let rows = (l.alpha_end / l.output_every).round().max(1.0);
+        if self.tangent.every > 0 && f64::from(self.tangent.every) > rows {
+            return Err(Error::input(
+                file,
+                "tangent.every",
+                self.tangent.every,
+                &format!(
+                    "asks for a tangent every {} output rows, but the path has {rows:.0} (alpha_end / output_every): \
+                     a tangent's main step spans `every` rows of the path, so `every` must be at most {rows:.0}",
+                    self.tangent.every
+                ),
+            ));
+        }
         validate_variants(&self.tangent, file)
     }
 
@@ -653,6 +690,42 @@ pub fn validate_tangent(t: &TangentSpec, at: &str, file: &str) -> Result<()> {
         return Err(Error::input(file, &format!("{at}.paired_steps"), t.paired_steps, "must be in [1, 1000000000]"));
     }
     Ok(())
+}
+
+/// Refuses the fields of a tangent section (the JSON object `t`, at `at`) that its kind ignores:
+/// a contact-stiffness tangent has no main step, perturbations or relaxation (`df`, `eps`,
+/// `scheme`, `inertial`, `unbalanced`, `reference`, `paired_steps`, `main_unbalanced`); the
+/// relaxed reference of a perturbation tangent has no paired runs (`paired_steps`,
+/// `main_unbalanced`), and paired runs do not relax (`unbalanced`). A field given and ignored
+/// would let a user believe it acts.
+pub fn check_tangent_fields(t: Option<&serde_json::Value>, at: &str, file: &str) -> Result<()> {
+    let Some(obj) = t.and_then(|t| t.as_object()) else { return Ok(()) };
+    let kind = obj.get("kind").and_then(|k| k.as_str()).unwrap_or("perturbation");
+    let reference = obj.get("reference").and_then(|k| k.as_str()).unwrap_or("relaxed");
+    let (ignored, what): (&[&str], String) = match kind {
+        "contact_stiffness" => (
+            &["df", "eps", "scheme", "inertial", "unbalanced", "reference", "paired_steps", "main_unbalanced"],
+            "a contact_stiffness tangent (it has no main step, perturbations or relaxation)".into(),
+        ),
+        "perturbation" if reference == "relaxed" => (
+            &["paired_steps", "main_unbalanced"],
+            "the relaxed reference of a perturbation tangent (they belong to \"reference\": \"paired\")".into(),
+        ),
+        "perturbation" => (
+            &["unbalanced"],
+            "paired perturbation runs (they do not relax; the main step relaxes to main_unbalanced)".into(),
+        ),
+        _ => (&[], String::new()),
+    };
+    match ignored.iter().find(|f| obj.contains_key(**f)) {
+        Some(f) => Err(Error::input(
+            file,
+            &format!("{at}.{f}"),
+            obj[*f].to_string(),
+            &format!("is ignored by {what}: remove it"),
+        )),
+        None => Ok(()),
+    }
 }
 
 /// Checks `tangent.variants`: perturbation tangents on a path only, each with a folder name

@@ -53,8 +53,9 @@ pub enum TangentKind {
 
 /// How a tangent is computed (the scene section `"tangent"`, and the tangent of an REV
 /// material point). `every` and `bisect` schedule tangents along a path; a material point
-/// ignores them.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+/// ignores them. It serialises the fields its kind uses only (the readers refuse the others), so
+/// that a written scene reads back as the same scene.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct TangentSpec {
     /// A tangent at every `every`-th output row of a path (0: none).
@@ -116,6 +117,39 @@ impl Default for TangentSpec {
             bisect: 0,
             variants: Vec::new(),
         }
+    }
+}
+
+impl Serialize for TangentSpec {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let pert = self.kind == TangentKind::Perturbation;
+        let paired = pert && self.reference == Reference::Paired;
+        let mut m = s.serialize_map(None)?;
+        m.serialize_entry("every", &self.every)?;
+        m.serialize_entry("kind", &self.kind)?;
+        if pert {
+            m.serialize_entry("df", &self.df)?;
+            m.serialize_entry("eps", &self.eps)?;
+            m.serialize_entry("scheme", &self.scheme)?;
+            m.serialize_entry("inertial", &self.inertial)?;
+        }
+        m.serialize_entry("sliding", &self.sliding)?;
+        if pert && !paired {
+            m.serialize_entry("unbalanced", &self.unbalanced)?;
+        }
+        if pert {
+            m.serialize_entry("reference", &self.reference)?;
+        }
+        if paired {
+            m.serialize_entry("paired_steps", &self.paired_steps)?;
+            m.serialize_entry("main_unbalanced", &self.main_unbalanced)?;
+        }
+        m.serialize_entry("bisect", &self.bisect)?;
+        if !self.variants.is_empty() {
+            m.serialize_entry("variants", &self.variants)?;
+        }
+        m.end()
     }
 }
 

@@ -198,7 +198,7 @@ def test_prepare_and_packings(tmp_path, cache):
     with pytest.raises(ValueError, match="packings"):
         femxdem.RevBatch(scene40, 2, packings=[p, p])
     # A packing of another size than the scene states is refused, as `femxdem rev` refuses it.
-    with pytest.raises(femxdem.InputError, match="summary.n"):
+    with pytest.raises(femxdem.InputError, match="40 discs but material.rev.sample.n is 60"):
         femxdem.RevBatch(SCENE, 2, packings=[p])
 
 
