@@ -257,3 +257,51 @@ fn a_weak_zone_without_gauss_points_warns() {
     let w = std::fs::read_to_string(out.join("warnings.txt")).unwrap();
     assert!(w.starts_with("warning: material.rev.weak_zones[0]"), "{w}");
 }
+
+/// The same for `femxdem rev`: a description edit resumes, another value is named, a finished
+/// run resumes as finished.
+#[test]
+fn rev_resumes_name_what_changed_and_finished_runs_stay_finished() {
+    let d = tmp("rev");
+    let scene = |desc: &str, alpha_end: f64| {
+        let f = d.join("s.json");
+        std::fs::write(
+            &f,
+            format!(
+                r#"{{"description": "{desc}", "sample": {{"n": 20, "seed": 3}},
+                    "preparation": {{"equilibrium": {{"unbalanced": 1e-2, "stress": 1e-2}}}},
+                    "loading": {{"alpha_end": {alpha_end}, "output_every": 0.01, "inertial_number": 1e-2}}}}"#
+            ),
+        )
+        .unwrap();
+        f
+    };
+    let out = d.join("o");
+    let rev = |f: &Path, extra: &[&str]| bin().arg("rev").arg(f).arg("--out").arg(&out).args(extra).output().unwrap();
+    let s = scene("a", 0.05);
+    assert_eq!(rev(&s, &["--max-rows", "3", "--checkpoint-seconds", "0"]).status.code(), Some(1));
+    let o = rev(&scene("a", 0.06), &["--resume"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`loading.alpha_end` was 0.05, now 0.06"), "{}", stderr(&o));
+    let o = rev(&scene("b", 0.05), &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let before = std::fs::read(out.join("path.csv")).unwrap();
+    let o = rev(&scene("b", 0.05), &["--resume"]);
+    assert!(o.status.success() && String::from_utf8_lossy(&o.stdout).contains("is finished"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(out.join("path.csv")).unwrap(), before);
+}
+
+/// An allocation the system refuses anyway (a preparation of 200 000 discs in 60 MB of address
+/// space) ends with a message and exit code 1, not with Rust's abort (134).
+#[test]
+fn a_failed_allocation_ends_with_a_message_not_an_abort() {
+    let d = tmp("oom");
+    let cmd = format!(
+        "ulimit -v 60000; exec {} prepare --n 200000 --out {}",
+        env!("CARGO_BIN_EXE_femxdem"),
+        d.join("p.json").display()
+    );
+    let o = std::process::Command::new("sh").arg("-c").arg(cmd).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("out of memory: an allocation of"), "{}", stderr(&o));
+}

@@ -78,7 +78,10 @@ pub fn read(out: &Path, scene: &Scene) -> Result<Option<RevCheckpoint>> {
             "does not match the checkpoint's content: it was changed or corrupted since it was written",
         ));
     }
-    if &ck.scene != scene {
+    // The description is a note, not part of the run: an edit of it is no change.
+    let same = Scene { description: String::new(), ..ck.scene.clone() }
+        == Scene { description: String::new(), ..scene.clone() };
+    if !same {
         let (a, b) = (serde_json::to_value(&ck.scene), serde_json::to_value(scene));
         let diff = a.ok().zip(b.ok()).and_then(|(a, b)| crate::diff::difference(&a, &b));
         return Err(match diff {
