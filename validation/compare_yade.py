@@ -365,7 +365,7 @@ def main():
                 os.makedirs(d, exist_ok=True)
                 tag = "%s_N%d_s%d" % (boundary, n, s)
                 el = scene(os.path.join(d, "elastic_%s.json" % tag), pk, boundary, 1e-6,
-                           tangent=dict(TANGENT_PATH, every=2, df=0.0, eps=TOL["elastic_eps"]), output_every=1e-6)
+                           tangent=dict(TANGENT_PATH, every=1, df=0.0, eps=TOL["elastic_eps"]), output_every=1e-6)
                 elastic.append(("%s s%d" % (grp, s),) + pair("elastic/" + tag, el, boundary))
                 ps = scene(os.path.join(d, "path_%s.json" % tag), pk, boundary, cfg["alpha_end"])
                 paths[grp].append(pair("path/" + tag, ps, boundary))
