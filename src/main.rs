@@ -89,6 +89,34 @@ enum Cmd {
         #[arg(long = "max-rows")]
         max_rows: Option<usize>,
     },
+    /// Which tangent predicts what the REV does: the scene's path, and at every K-th output row
+    /// the state relaxed, driven by ±h of axial strain along and against the path (relaxed
+    /// again), and each tangent kind's B:ΔF compared with the measured ΔP. Writes DIR/path.csv,
+    /// DIR/probe.csv (ΔF, ΔP and each kind's relative error per row, h and direction) and
+    /// DIR/tangents.csv (B, min det Q and θ* per row and kind). Restarts rather than resumes.
+    Probe {
+        /// Scene file (JSON); its tangent section is not used.
+        scene: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Probe every K output rows (the initial row included).
+        #[arg(long = "every-rows", default_value_t = 1)]
+        every_rows: u64,
+        /// Axial strains of the drives, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1e-5,1e-4,1e-3")]
+        h: Vec<f64>,
+        /// Tangent kinds compared, comma-separated (default: all of paper, paired, converged,
+        /// affine_keep, affine_drop, condensed_{keep,drop,coulomb}[_geo]).
+        #[arg(long, value_delimiter = ',')]
+        kinds: Option<Vec<String>>,
+        /// Unbalanced ratio the probe's relaxations reach.
+        #[arg(long, default_value_t = 1e-6)]
+        unbalanced: f64,
+        /// Inertial number of the probe's drives.
+        #[arg(long, default_value_t = 1e-4)]
+        inertial: f64,
+    },
     /// The main job on embedded defaults: a 400-disc periodic sample, the paper's isochoric
     /// biaxial path F = I + α·diag(0.2, −0.2) to α = 1 at I = 1e-3, into DIR/path.csv.
     Demo {
@@ -193,6 +221,22 @@ fn run(cli: Cli) -> Result<()> {
             let s = run_scene(&sc, &out, RunOptions { resume, checkpoint_seconds, max_rows }, &b)?;
             b.finish();
             report::run(&s, &out);
+            Ok(())
+        }
+        Cmd::Probe { scene, out, every_rows, h, kinds, unbalanced, inertial } => {
+            let sc = Scene::read(&scene)?;
+            let opts = femxdem::app::probe::ProbeOptions { every_rows, h, kinds, unbalanced, inertial };
+            let b = Bar::new();
+            let s = femxdem::app::probe::run_probe(&sc, &out, &opts, &b)?;
+            b.finish();
+            println!(
+                "probe: {} rows, {} probed in {:.1} s; {}/probe.csv, {}/tangents.csv",
+                s.rows,
+                s.probed,
+                s.wall_seconds,
+                out.display(),
+                out.display()
+            );
             Ok(())
         }
         Cmd::Demo { out } => {

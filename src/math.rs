@@ -68,6 +68,21 @@ pub fn piola(sigma: &Mat2, f: &Mat2) -> Mat2 {
     sigma * finv.transpose() * j
 }
 
+/// The double contraction `(B:A)_ij = B_iJkL A_kL` of a flat tangent (index `8i + 4J + 2k + L`).
+pub fn contract(b: &Tensor4, a: &Mat2) -> Mat2 {
+    let mut p = Mat2::zeros();
+    for i in 0..2 {
+        for j in 0..2 {
+            for k in 0..2 {
+                for l in 0..2 {
+                    p[(i, j)] += b[8 * i + 4 * j + 2 * k + l] * a[(k, l)];
+                }
+            }
+        }
+    }
+    p
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

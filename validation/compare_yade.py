@@ -156,7 +156,9 @@ def scene(path, packing, boundary, alpha_end, tangent=None, dt_factor=None, outp
 
 
 TANGENT_PATH = {"every": 5, "kind": "perturbation", "df": 0.1, "eps": 2e-6, "scheme": "forward",
-                "inertial": 1e-4, "sliding": "keep_kt", "unbalanced": 1e-4}
+                "inertial": 1e-4, "sliding": "keep_kt", "unbalanced": 1e-4,
+                # YADE's saveTmp/loadTmp runs leave the rattlers as the relaxation left them.
+                "rattlers": "moving"}
 
 
 def engine_bench(out, scenes, steps=4000):

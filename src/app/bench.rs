@@ -201,19 +201,28 @@ pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     use crate::rev::tangent::{Reference, TangentKind, TangentSpec};
     let contact = TangentSpec { kind: TangentKind::ContactStiffness, ..TangentSpec::default() };
     let paired = TangentSpec { reference: Reference::Paired, ..TangentSpec::default() };
-    for (what, want, parallel, tangent) in [
-        ("stress", Want::Stress, false, TangentSpec::default()),
-        ("tangent (parallel perturbations)", Want::StressAndTangent, true, TangentSpec::default()),
-        ("tangent (serial perturbations)", Want::StressAndTangent, false, TangentSpec::default()),
-        ("tangent (paired perturbations)", Want::StressAndTangent, true, paired.clone()),
-        ("tangent (contact stiffness)", Want::StressAndTangent, false, contact.clone()),
+    let condensed = |sliding| TangentSpec { kind: TangentKind::Condensed, sliding, ..TangentSpec::default() };
+    use crate::dem::Sliding;
+    // The stress-only and condensed rows, whose ratio is the condensation's cost, are the best of
+    // five evaluations (these machines are noisy); the perturbation rows one each.
+    for (what, want, parallel, tangent, repeats) in [
+        ("stress", Want::Stress, false, TangentSpec::default(), 5),
+        ("tangent (condensed, coulomb, geometric)", Want::StressAndTangent, false, condensed(Sliding::Coulomb), 5),
+        ("tangent (condensed, keep_kt, geometric)", Want::StressAndTangent, false, condensed(Sliding::KeepKt), 5),
+        ("tangent (parallel perturbations)", Want::StressAndTangent, true, TangentSpec::default(), 1),
+        ("tangent (serial perturbations)", Want::StressAndTangent, false, TangentSpec::default(), 1),
+        ("tangent (paired perturbations)", Want::StressAndTangent, true, paired.clone(), 1),
+        ("tangent (contact stiffness)", Want::StressAndTangent, false, contact.clone(), 1),
     ] {
         let settings =
             std::sync::Arc::new(RevSettings { parallel_perturbations: parallel, tangent, ..RevSettings::default() });
-        let mut batch = Batch::new(vec![RevMaterial::new(sim.clone(), settings); points]);
-        let t0 = Instant::now();
-        batch.evaluate(None, &f, want, &mut p, &mut b)?;
-        let seconds = t0.elapsed().as_secs_f64();
+        let mut seconds = f64::INFINITY;
+        for _ in 0..repeats {
+            let mut batch = Batch::new(vec![RevMaterial::new(sim.clone(), settings.clone()); points]);
+            let t0 = Instant::now();
+            batch.evaluate(None, &f, want, &mut p, &mut b)?;
+            seconds = seconds.min(t0.elapsed().as_secs_f64());
+        }
         rows.push(MaterialRow {
             n: sim.n(),
             points,

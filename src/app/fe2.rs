@@ -84,11 +84,12 @@ pub struct Fe2Summary {
     pub evaluations: u64,
     pub evaluations_per_second: f64,
     pub first_loss: Option<FirstLoss>,
-    /// REV perturbation tangents that could not settle and were replaced (see
-    /// `rev::material::tangent_fallbacks`); they change the Newton path, not the solution.
-    pub tangent_fallbacks: u64,
-    /// REV evaluations answered from a state that had not settled (`accept_unsettled`).
-    pub unsettled_evaluations: u64,
+    /// What the material points counted in this run: REV perturbation tangents that could not
+    /// settle and were replaced, evaluations answered unsettled (`accept_unsettled`), condensed
+    /// tangents of states far from equilibrium answered with their affine part. They change
+    /// the Newton path, not the solution.
+    #[serde(flatten)]
+    pub counters: crate::material::Counters,
     /// Where the Newton iterations of this run spent their time, summed over iterations.
     #[serde(default)]
     pub time_split: TimeSplit,
@@ -569,8 +570,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     progress.set_length(n as u64);
     progress.set_position(solver.step() as u64);
     let evals0 = batch.evaluations();
-    let fallbacks0 = crate::rev::material::tangent_fallbacks();
-    let unsettled0 = crate::rev::material::unsettled_evaluations();
+    let counters0 = batch.counters();
     let t_run = Instant::now();
     let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
     let ran = solver.run(batch.as_mut(), &stepping, |s, b, a: &AcceptedStep| {
@@ -599,13 +599,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             if cuts > 0 { format!(", {cuts} cut-back(s)") } else { String::new() },
             wall,
             rate,
-            match (
-                crate::rev::material::tangent_fallbacks() - fallbacks0,
-                crate::rev::material::unsettled_evaluations() - unsettled0
-            ) {
-                (0, 0) => String::new(),
-                (f, u) => format!(", so far {f} tangent fallback(s) and {u} unsettled evaluation(s)"),
-            },
+            counters_note(b.counters() - counters0),
             outputs.first_loss.as_ref().filter(|f| f.step == k).map_or(String::new(), |f| format!(
                 ", det Q <= 0 first at point {} ({:.4}, {:.4})",
                 f.point, f.x, f.y
@@ -644,8 +638,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         evaluations,
         evaluations_per_second: evaluations as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
         first_loss,
-        tangent_fallbacks: crate::rev::material::tangent_fallbacks() - fallbacks0,
-        unsettled_evaluations: crate::rev::material::unsettled_evaluations() - unsettled0,
+        counters: batch.counters() - counters0,
         time_split: split.lock().map(|t| *t).unwrap_or_default(),
         resumed_at_step: resumed_at,
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
@@ -656,4 +649,23 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     manifest.finish(out, &summary)?;
     remove_if_present(&out.join(CHECKPOINT))?;
     Ok(summary)
+}
+
+/// What a progress line says of the counters: nothing when none counted.
+fn counters_note(c: crate::material::Counters) -> String {
+    let mut parts = Vec::new();
+    if c.tangent_fallbacks > 0 {
+        parts.push(format!("{} tangent fallback(s)", c.tangent_fallbacks));
+    }
+    if c.unsettled_evaluations > 0 {
+        parts.push(format!("{} unsettled evaluation(s)", c.unsettled_evaluations));
+    }
+    if c.unrelaxed_condensations > 0 {
+        parts.push(format!("{} condensation(s) of unrelaxed states answered affine", c.unrelaxed_condensations));
+    }
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!(", so far {}", parts.join(", "))
+    }
 }

@@ -8,6 +8,7 @@ pub mod ensemble;
 pub mod fe2;
 pub mod memory;
 pub mod points;
+pub mod probe;
 pub mod progress;
 pub mod report;
 pub mod run;

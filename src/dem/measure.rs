@@ -125,6 +125,21 @@ pub fn rattlers(sim: &Simulation, min_contacts: u32) -> Vec<bool> {
     rattler
 }
 
+/// Stops the rattlers of `sim` (discs with fewer than 2 force-carrying contacts after the peel
+/// of [`rattlers`]; 3 when frictionless): their velocities and Gear derivatives set to zero. A
+/// relaxed REV still has rattlers drifting in their cages (the equilibrium criterion does not
+/// see them); one that touches a neighbour during a perturbation run puts a collision force of
+/// ~1e-5 σ0 into the Love stress, ~1e-5/ε into a perturbation tangent.
+pub fn rest_rattlers(sim: &mut Simulation) {
+    let min = if sim.law.mu == 0.0 { 3 } else { 2 };
+    let r = rattlers(sim, min);
+    let p = &mut sim.particles;
+    for i in (0..r.len()).filter(|&i| r[i]) {
+        (p.s1[i], p.s2[i], p.s3[i]) = (Vec2::zeros(), Vec2::zeros(), Vec2::zeros());
+        (p.th1[i], p.th2[i], p.th3[i]) = (0.0, 0.0, 0.0);
+    }
+}
+
 /// All measurements of the current state.
 pub fn measure(sim: &Simulation) -> Measure {
     let (frame, _) = sim.frame();

@@ -6,6 +6,7 @@
 //! step is a [`Workspace`] owned by the caller.
 
 pub mod cell;
+pub mod condensed;
 pub mod contact;
 pub mod equilibrium;
 pub mod forces;
@@ -22,6 +23,7 @@ pub mod walls;
 pub mod workspace;
 
 pub use cell::{Cell, Comp, Control};
+pub use condensed::{Condensed, CondensedOptions, CondensedReport, CondensedScratch};
 pub use contact::ContactLaw;
 pub use equilibrium::{equilibrate, Equilibrium};
 pub use measure::{measure, Measure};

@@ -515,7 +515,7 @@ impl Simulation {
 
 /// [`contact_forces`] with the law's options as constants (static dispatch, once per step).
 #[allow(clippy::too_many_arguments)]
-fn contact_sum<const PERIODIC: bool>(
+pub(crate) fn contact_sum<const PERIODIC: bool>(
     law: &ContactLaw,
     pairs: &mut [super::neighbours::Pair],
     p: &Particles,

@@ -17,6 +17,9 @@ pub enum Sliding {
     KeepKt,
     /// Sliding contacts contribute no tangential stiffness.
     DropKt,
+    /// Sliding contacts' tangential force follows μ·fn (the condensed tangent only: the loading
+    /// branch of Hill's comparison solid; the contact-stiffness operator refuses it).
+    Coulomb,
 }
 
 /// `B_iJkL = (1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L` over the touching pairs, with the
@@ -36,7 +39,7 @@ pub fn contact_stiffness(
         let l = frame * (p.s[pr.j as usize] + k - p.s[pr.i as usize]);
         let n = l.normalize();
         let t = perp(n);
-        let ktc = if sliding == Sliding::DropKt && law.is_sliding(pr.ft, pr.fnorm) { 0.0 } else { kt };
+        let ktc = if sliding != Sliding::KeepKt && law.is_sliding(pr.ft, pr.fnorm) { 0.0 } else { kt };
         for i in 0..2 {
             for jj in 0..2 {
                 for kk in 0..2 {

@@ -64,6 +64,9 @@ pub struct Workspace {
     pub bins: BinScratch,
     /// Stage timers, when asked for (`femxdem bench`): off, they cost nothing.
     pub timers: Option<StageTimers>,
+    /// The condensed tangent's last pattern and symbolic factorisation (reused while an REV's
+    /// contact network keeps its pattern).
+    pub condensed: CondensedScratch,
 }
 
 impl Workspace {
@@ -78,4 +81,16 @@ impl Workspace {
             self.kin.resize(n, Kin::default());
         }
     }
+}
+
+/// Scratch of the condensation: the last pattern of K and its symbolic factorisation, reused
+/// while the network keeps its pattern.
+#[derive(Clone, Debug, Default)]
+pub struct CondensedScratch {
+    pub(crate) col_ptr: Vec<usize>,
+    pub(crate) row_idx: Vec<usize>,
+    pub(crate) lu: Option<faer::sparse::linalg::solvers::SymbolicLu<usize>>,
+    pub(crate) llt: Option<faer::sparse::linalg::solvers::SymbolicLlt<usize>>,
+    /// Symbolic analyses done (for the tests of the reuse).
+    pub analyses: u64,
 }

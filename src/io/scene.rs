@@ -704,19 +704,44 @@ pub fn check_tangent_fields(t: Option<&serde_json::Value>, at: &str, file: &str)
     let reference = obj.get("reference").and_then(|k| k.as_str()).unwrap_or("relaxed");
     let (ignored, what): (&[&str], String) = match kind {
         "contact_stiffness" => (
-            &["df", "eps", "scheme", "inertial", "unbalanced", "reference", "paired_steps", "main_unbalanced"],
+            &[
+                "df",
+                "eps",
+                "scheme",
+                "inertial",
+                "unbalanced",
+                "reference",
+                "rattlers",
+                "paired_steps",
+                "main_unbalanced",
+                "geometric",
+            ],
             "a contact_stiffness tangent (it has no main step, perturbations or relaxation)".into(),
         ),
+        "condensed" => (
+            &["df", "eps", "scheme", "inertial", "reference", "rattlers", "paired_steps", "main_unbalanced"],
+            "a condensed tangent (it has no main step or perturbations)".into(),
+        ),
         "perturbation" if reference == "relaxed" => (
-            &["paired_steps", "main_unbalanced"],
-            "the relaxed reference of a perturbation tangent (they belong to \"reference\": \"paired\")".into(),
+            &["paired_steps", "main_unbalanced", "geometric"],
+            "the relaxed reference of a perturbation tangent (paired_steps and main_unbalanced belong to \
+             \"reference\": \"paired\", geometric to the condensed kind)"
+                .into(),
         ),
         "perturbation" => (
-            &["unbalanced"],
+            &["unbalanced", "geometric"],
             "paired perturbation runs (they do not relax; the main step relaxes to main_unbalanced)".into(),
         ),
         _ => (&[], String::new()),
     };
+    if kind == "contact_stiffness" && obj.get("sliding").and_then(|v| v.as_str()) == Some("coulomb") {
+        return Err(Error::input(
+            file,
+            &format!("{at}.sliding"),
+            "\"coulomb\"",
+            "is for the condensed tangent: the contact-stiffness operator keeps kt (keep_kt) or drops it (drop_kt)",
+        ));
+    }
     match ignored.iter().find(|f| obj.contains_key(**f)) {
         Some(f) => Err(Error::input(
             file,

@@ -3,7 +3,7 @@
 //! point's answer depends on its own state only, so the results are bitwise identical for any
 //! thread count; a failure is reported for the lowest-numbered failing point.
 
-use super::{Material, Want};
+use super::{Counters, Material, Want};
 use crate::error::{Error, Result};
 use crate::math::{flat, unflat, Tensor4};
 use rayon::prelude::*;
@@ -38,6 +38,8 @@ pub trait MaterialBatch: Send {
     fn det_q(&self) -> Vec<(f64, f64)>;
     /// Material-point evaluations so far.
     fn evaluations(&self) -> u64;
+    /// The points' [`Counters`], summed.
+    fn counters(&self) -> Counters;
     /// The committed states (and tangents) of every point, serialised.
     fn save(&self) -> Result<Vec<u8>>;
     /// Restores what [`MaterialBatch::save`] wrote; trials are discarded.
@@ -237,6 +239,10 @@ impl<M: Material> MaterialBatch for Batch<M> {
 
     fn evaluations(&self) -> u64 {
         self.evaluations
+    }
+
+    fn counters(&self) -> Counters {
+        self.points.iter().fold(Counters::default(), |a, m| a + m.counters())
     }
 
     fn save(&self) -> Result<Vec<u8>> {

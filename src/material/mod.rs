@@ -64,10 +64,49 @@ pub trait Material: Send {
     fn identity(&self) -> serde_json::Value {
         serde_json::Value::Null
     }
+    /// What this point's evaluations have counted since it was made (an REV's fallbacks).
+    fn counters(&self) -> Counters {
+        Counters::default()
+    }
     /// The committed state, serialised (empty for a law without history).
     fn save(&self) -> Result<Vec<u8>>;
     /// Restores a committed state written by [`Material::save`]; the trial is discarded.
     fn restore(&mut self, bytes: &[u8]) -> Result<()>;
+}
+
+/// Events of material-point evaluations a run reports (summed over a batch by
+/// [`MaterialBatch::counters`]): none of them changes a converged answer, each says how it was had.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Counters {
+    /// Perturbation tangents that could not settle, replaced by the committed tangent (or the
+    /// contact-stiffness operator).
+    pub tangent_fallbacks: u64,
+    /// Evaluations answered from a state that had not settled (`accept_unsettled`).
+    pub unsettled_evaluations: u64,
+    /// Condensed tangents asked of states far from equilibrium, answered with their affine part.
+    pub unrelaxed_condensations: u64,
+}
+
+impl std::ops::Add for Counters {
+    type Output = Counters;
+    fn add(self, o: Counters) -> Counters {
+        Counters {
+            tangent_fallbacks: self.tangent_fallbacks + o.tangent_fallbacks,
+            unsettled_evaluations: self.unsettled_evaluations + o.unsettled_evaluations,
+            unrelaxed_condensations: self.unrelaxed_condensations + o.unrelaxed_condensations,
+        }
+    }
+}
+
+impl std::ops::Sub for Counters {
+    type Output = Counters;
+    fn sub(self, o: Counters) -> Counters {
+        Counters {
+            tangent_fallbacks: self.tangent_fallbacks - o.tangent_fallbacks,
+            unsettled_evaluations: self.unsettled_evaluations - o.unsettled_evaluations,
+            unrelaxed_condensations: self.unrelaxed_condensations - o.unrelaxed_condensations,
+        }
+    }
 }
 
 /// Checks that a trial F is admissible: finite, with det F > 0.

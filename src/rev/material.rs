@@ -6,28 +6,12 @@
 use crate::dem::equilibrium::Equilibrium;
 use crate::dem::{Control, Simulation, Workspace};
 use crate::error::{Error, Result};
-use crate::material::{check_admissible, Material, Response, Want};
+use crate::material::{check_admissible, Counters, Material, Response, Want};
 use crate::math::{Mat2, Tensor4};
 use crate::rev::drive::{drive_in_steps, piola_of, settle};
 use crate::rev::tangent::{perturbation_tangent, TangentKind, TangentSpec};
 use serde::{Deserialize, Serialize};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-
-static FALLBACKS: AtomicU64 = AtomicU64::new(0);
-static UNSETTLED: AtomicU64 = AtomicU64::new(0);
-
-/// Evaluations answered from a state that had not settled (settings `accept_unsettled`) since
-/// the process started.
-pub fn unsettled_evaluations() -> u64 {
-    UNSETTLED.load(Ordering::Relaxed)
-}
-
-/// Perturbation tangents that could not settle and were replaced by the committed tangent (or
-/// the contact-stiffness operator) since the process started.
-pub fn tangent_fallbacks() -> u64 {
-    FALLBACKS.load(Ordering::Relaxed)
-}
 
 /// How an evaluation takes the REV from its committed F to the trial F.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
@@ -90,6 +74,8 @@ pub struct RevMaterial {
     last_increment: Mat2,
     trial: Option<Trial>,
     pub settings: Arc<RevSettings>,
+    /// What this point's evaluations counted (not saved: a run counts its own).
+    counters: Counters,
 }
 
 /// A trial: the settled state and, when it was computed there, its tangent.
@@ -119,7 +105,14 @@ impl RevMaterial {
     pub fn new(mut sim: Simulation, settings: Arc<RevSettings>) -> Self {
         sim.cell.rebase();
         sim.control = Control::hold(sim.cell.f);
-        RevMaterial { committed: sim, committed_b: None, last_increment: Mat2::zeros(), trial: None, settings }
+        RevMaterial {
+            committed: sim,
+            committed_b: None,
+            last_increment: Mat2::zeros(),
+            trial: None,
+            settings,
+            counters: Counters::default(),
+        }
     }
     /// The committed state.
     pub fn state(&self) -> &Simulation {
@@ -138,23 +131,44 @@ impl RevMaterial {
     /// `increment` (the direction of the paper's main step). When the perturbation runs cannot
     /// settle within their budget (an REV that flows after the main step), the Newton solve still
     /// needs a matrix: the committed tangent serves, else the contact-stiffness operator; the
-    /// converged solution does not depend on it, and [`tangent_fallbacks`] counts these.
-    fn tangent_of(&self, sim: &Simulation, increment: &Mat2) -> Result<Tensor4> {
+    /// converged solution does not depend on it, and [`Counters::tangent_fallbacks`] counts these.
+    fn tangent_of(&mut self, sim: &Simulation, increment: &Mat2, ws: &mut Workspace) -> Result<Tensor4> {
         let s = &*self.settings;
         Ok(match s.tangent.kind {
             TangentKind::ContactStiffness => sim.contact_stiffness(s.tangent.sliding),
+            TangentKind::Condensed => condensed_of(sim, &s.tangent, ws, &mut self.counters)?,
             TangentKind::Perturbation => {
                 let eq = s.tangent.run_equilibrium(&s.equilibrium);
                 match perturbation_tangent(sim, increment, &s.tangent, &eq, s.sigma0, s.parallel_perturbations) {
                     Ok(d) => d.b,
                     Err(Error::NotSettled(_)) => {
-                        FALLBACKS.fetch_add(1, Ordering::Relaxed);
+                        self.counters.tangent_fallbacks += 1;
                         self.committed_b.unwrap_or_else(|| sim.contact_stiffness(s.tangent.sliding))
                     }
                     Err(e) => return Err(e),
                 }
             }
         })
+    }
+}
+
+/// The unbalanced-force ratio above which an REV state is not condensed: far from
+/// equilibrium, the discs have had no time to follow their fluctuations.
+pub const CONDENSE_UNBALANCED: f64 = 1e-2;
+
+/// The condensed tangent of an REV state (`dem::condensed`). The condensation is of an
+/// equilibrium: a state farther from one than [`CONDENSE_UNBALANCED`] — the end of a
+/// fixed-steps evaluation, whose contacts are still opening and closing and whose network would
+/// condense to a near-mechanism — answers with the affine part `B_aff` of the same operator
+/// (the network's response before its fluctuations follow: with keep_kt and no geometric terms,
+/// the contact stiffness), which is what such an REV does over its next steps. A state at an
+/// evaluation's equilibrium (the equilibrium protocol's criterion is tighter) is condensed.
+fn condensed_of(sim: &Simulation, spec: &TangentSpec, ws: &mut Workspace, counters: &mut Counters) -> Result<Tensor4> {
+    if crate::dem::measure::balance(sim).unbalanced <= CONDENSE_UNBALANCED {
+        Ok(sim.condensed_tangent(spec.condensed(), &mut ws.condensed)?.b)
+    } else {
+        counters.unrelaxed_condensations += 1;
+        sim.affine_tangent(spec.condensed())
     }
 }
 
@@ -175,7 +189,10 @@ impl Material for RevMaterial {
             let b = match (want, self.committed_b) {
                 (Want::Stress, _) => None,
                 (Want::StressAndTangent, Some(b)) => Some(b),
-                (Want::StressAndTangent, None) => Some(self.tangent_of(&sim, &self.last_increment)?),
+                (Want::StressAndTangent, None) => {
+                    let last = self.last_increment;
+                    Some(self.tangent_of(&sim, &last, ws)?)
+                }
             };
             self.trial = Some(Trial { sim, b: b.or(self.committed_b) });
             return Ok(Response { p: piola_of(&self.committed), b });
@@ -183,7 +200,7 @@ impl Material for RevMaterial {
         let driven = match s.protocol {
             Protocol::Equilibrium => match settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0) {
                 Err(Error::NotSettled(_)) if s.accept_unsettled => {
-                    UNSETTLED.fetch_add(1, Ordering::Relaxed);
+                    self.counters.unsettled_evaluations += 1;
                     Ok(())
                 }
                 r => r.map(|_| ()),
@@ -194,7 +211,7 @@ impl Material for RevMaterial {
         driven.map_err(|e| e.context(&format!("at an increment max|dF| = {size:.3e} from the committed F")))?;
         let b = match want {
             Want::Stress => None,
-            Want::StressAndTangent => Some(self.tangent_of(&sim, &increment)?),
+            Want::StressAndTangent => Some(self.tangent_of(&sim, &increment, ws)?),
         };
         let p = piola_of(&sim);
         if !p.iter().all(|v| v.is_finite()) {
@@ -217,12 +234,17 @@ impl Material for RevMaterial {
     }
     /// The analysis tangent (settings `analysis`) of the trial state, with the main step along
     /// its increment; NaN entries when its runs cannot settle (as on a path's tangent rows).
-    fn analysis_tangent(&mut self, _: &mut Workspace) -> Result<Option<Tensor4>> {
+    fn analysis_tangent(&mut self, ws: &mut Workspace) -> Result<Option<Tensor4>> {
         let s = &*self.settings;
         let (Some(spec), Some(t)) = (&s.analysis, &self.trial) else { return Ok(None) };
         let increment = t.sim.cell.f - self.committed.cell.f;
         let b = match spec.kind {
             TangentKind::ContactStiffness => t.sim.contact_stiffness(spec.sliding),
+            TangentKind::Condensed => match condensed_of(&t.sim, spec, ws, &mut self.counters) {
+                Ok(b) => b,
+                Err(Error::NonFinite(_) | Error::NotSettled(_)) => [f64::NAN; 16],
+                Err(e) => return Err(e),
+            },
             TangentKind::Perturbation => {
                 let eq = spec.run_equilibrium(&s.equilibrium);
                 match perturbation_tangent(&t.sim, &increment, spec, &eq, s.sigma0, s.parallel_perturbations) {
@@ -236,6 +258,9 @@ impl Material for RevMaterial {
     }
     fn rollback(&mut self) {
         self.trial = None;
+    }
+    fn counters(&self) -> Counters {
+        self.counters
     }
     /// The REV's size, boundary, contact law and the settings that decide its answers (not
     /// `parallel_perturbations`, which changes only how they are computed).

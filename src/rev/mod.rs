@@ -6,4 +6,5 @@ pub mod drive;
 pub mod material;
 pub mod onset;
 pub mod path;
+pub mod probe;
 pub mod tangent;

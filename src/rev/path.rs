@@ -83,7 +83,7 @@ pub fn start_path(sim: &mut Simulation, spec: &PathSpec) -> Result<PathCursor> {
 
 /// The tangent at the current state of a path run, on a copy: the path itself is untouched.
 /// Perturbation kind: relax the copy (F held), main step δf·Δα·dF/dα over `every` output
-/// intervals, then the perturbations.
+/// intervals, then the perturbations. Condensed kind: relax the copy, then condense.
 pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec) -> Result<TangentRow> {
     let t = &spec.tangent;
     Ok(match t.kind {
@@ -93,6 +93,12 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec) -> Result<TangentRow> 
         TangentKind::Perturbation => {
             let (base, increment, eq) = relaxed_base(sim, spec)?;
             TangentRow::from_detail(perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, true)?)
+        }
+        // The condensation is of an equilibrium: the copy relaxed to `unbalanced` first.
+        TangentKind::Condensed => {
+            let (base, _, _) = relaxed_base(sim, spec)?;
+            let c = base.condensed_tangent(t.condensed(), &mut crate::dem::CondensedScratch::default())?;
+            TangentRow::new(c.b, f64::NAN, f64::NAN, Vec::new())
         }
     })
 }
@@ -132,7 +138,7 @@ pub fn tangents_on_path(
         progress.warn(&why);
         Ok(TangentRow::failed(why))
     };
-    if t.kind == TangentKind::ContactStiffness || t.variants.is_empty() {
+    if t.kind != TangentKind::Perturbation || t.variants.is_empty() {
         return Ok((tangent_on_path(sim, spec).or_else(|e| failed("tangent", e))?, Vec::new()));
     }
     let (base, increment, eq) = match relaxed_base(sim, spec) {

@@ -2,7 +2,8 @@
 //! along the increment, then four perturbations `ε·Δ^{kL}` from its end state, each relaxed,
 //! `B_iJkL = (P_iJ(main + εΔ^{kL}) − P_iJ(main))/ε` (or the central difference; or paired runs
 //! of equal length differenced against a null run, [`Reference::Paired`]) — or the
-//! uniform-strain contact-stiffness operator; then min det Q over directions.
+//! uniform-strain contact-stiffness operator, or the condensed tangent of the contact network
+//! (`dem::condensed`); then min det Q over directions.
 
 use crate::dem::equilibrium::Equilibrium;
 use crate::dem::measure::{fluctuations, mean_square};
@@ -40,6 +41,19 @@ pub enum Reference {
     Paired,
 }
 
+/// The rattlers of a perturbation tangent's runs.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Rattlers {
+    /// Stopped before the main step (`dem::measure::rest_rattlers`): the runs measure the
+    /// network's response, not the collisions of discs drifting in their cages.
+    #[default]
+    AtRest,
+    /// As the relaxation left them, drifting (the paper's protocol as first implemented, and
+    /// YADE's saveTmp/loadTmp runs).
+    Moving,
+}
+
 /// Which tangent.
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -49,6 +63,9 @@ pub enum TangentKind {
     Perturbation,
     /// `(1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`, no relaxation, no pre-stress terms.
     ContactStiffness,
+    /// The contact network's own stiffness, condensed over the discs' motion
+    /// (`dem::condensed`): `sliding` and `geometric` say how.
+    Condensed,
 }
 
 /// How a tangent is computed (the scene section `"tangent"`, and the tangent of an REV
@@ -75,11 +92,16 @@ pub struct TangentSpec {
     pub unbalanced: f64,
     /// What the runs are differenced against (the paper's relaxed runs, or paired runs).
     pub reference: Reference,
+    /// Perturbation kind: the rattlers at rest for the runs, or moving.
+    pub rattlers: Rattlers,
     /// Paired reference: the steps every run takes with F held after its drive.
     pub paired_steps: u64,
     /// Paired reference: the unbalanced ratio the main step relaxes to before the runs (the
     /// pairing cancels a slow residual motion, not the rattle of a state just driven).
     pub main_unbalanced: f64,
+    /// Condensed kind: keep the terms of the present forces on the moving geometry (normals,
+    /// branches, arms, the Piola transform), so that B is ∂P/∂F of the whole state.
+    pub geometric: bool,
     /// Bisection steps that locate the onset (first α with min det Q ≤ 0) between the two
     /// tangent rows that bracket it (0: the onset is the first such row).
     pub bisect: u32,
@@ -112,8 +134,10 @@ impl Default for TangentSpec {
             sliding: Sliding::KeepKt,
             unbalanced: 1e-4,
             reference: Reference::Relaxed,
+            rattlers: Rattlers::AtRest,
             paired_steps: 400,
             main_unbalanced: 1e-3,
+            geometric: true,
             bisect: 0,
             variants: Vec::new(),
         }
@@ -124,6 +148,7 @@ impl Serialize for TangentSpec {
     fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
         use serde::ser::SerializeMap;
         let pert = self.kind == TangentKind::Perturbation;
+        let condensed = self.kind == TangentKind::Condensed;
         let paired = pert && self.reference == Reference::Paired;
         let mut m = s.serialize_map(None)?;
         m.serialize_entry("every", &self.every)?;
@@ -135,11 +160,15 @@ impl Serialize for TangentSpec {
             m.serialize_entry("inertial", &self.inertial)?;
         }
         m.serialize_entry("sliding", &self.sliding)?;
-        if pert && !paired {
+        if (pert && !paired) || condensed {
             m.serialize_entry("unbalanced", &self.unbalanced)?;
+        }
+        if condensed {
+            m.serialize_entry("geometric", &self.geometric)?;
         }
         if pert {
             m.serialize_entry("reference", &self.reference)?;
+            m.serialize_entry("rattlers", &self.rattlers)?;
         }
         if paired {
             m.serialize_entry("paired_steps", &self.paired_steps)?;
@@ -154,6 +183,10 @@ impl Serialize for TangentSpec {
 }
 
 impl TangentSpec {
+    /// The options of the condensed kind.
+    pub fn condensed(&self) -> crate::dem::CondensedOptions {
+        crate::dem::CondensedOptions { sliding: self.sliding, geometric: self.geometric }
+    }
     /// The equilibrium criterion of the perturbation runs: `base` with this spec's unbalanced.
     pub fn run_equilibrium(&self, base: &Equilibrium) -> Equilibrium {
         Equilibrium { unbalanced: self.unbalanced, ..base.clone() }
@@ -214,6 +247,9 @@ pub fn main_step(
     sigma0: f64,
 ) -> Result<MainStep> {
     let mut main = base.clone();
+    if t.rattlers == Rattlers::AtRest {
+        crate::dem::measure::rest_rattlers(&mut main);
+    }
     let p = if t.df > 0.0 && increment.norm() > 0.0 {
         let target = main.cell.f + increment * t.df;
         let paired = t.reference == Reference::Paired;

@@ -1,0 +1,713 @@
+//! The condensed tangent: `B = ∂P/∂F` of an REV at equilibrium, from its contact network, by
+//! static condensation of the discs' motion.
+//!
+//! **Unknowns.** Per disc (rattlers removed: the discs left with fewer than 2 force-carrying
+//! contacts, 3 when frictionless, after the peel of [`super::measure::rattlers`]; walls count as
+//! supports) its lab displacement and its rotation. In a periodic cell the displacement is the
+//! fluctuation `Δw` about the affine motion, `Δx_i = L x_i + Δw_i` with `L = ΔF F⁻¹`, and one disc's
+//! `Δw` is fixed (the two rigid translations); in a wall box it is the whole `Δx_i` and the walls
+//! move with the box.
+//!
+//! **The force update it linearises** is the DEM's quasi-static one (no dashpot, forces as the
+//! last step left them): for a contact of branch `d` (i → j through its image), `n = d/|d|`,
+//! `t = perp(n)`, normal force `fn`, tangential spring `ft`,
+//! - `Δd = L d + Δw_j − Δw_i`, the normal approach `Δun = n·Δd`, the slip
+//!   `Δus = t·Δd − r_i Δθ_i − r_j Δθ_j`;
+//! - `Δfn = −kn Δun`; `Δft = −kt Δus` for a stuck contact; for one at the Coulomb limit
+//!   (`|ft| ≥ μ fn`) `sliding` decides: `keep_kt` as stuck, `drop_kt` `Δft = 0`, `coulomb`
+//!   `Δft = μ sgn(ft) Δfn` (the loading branch of Hill's comparison solid, non-symmetric); a
+//!   frictionless contact has no tangential spring;
+//! - the force on j `f = fn n + ft t` (on i its opposite), the torques `τ = −arm·ft` with the
+//!   law's arm (`r`, or `r − δ/2`);
+//! - the Love sum `Σ = −Σ_c f ⊗ d` (walls: `f ⊗ (x_c − x_i)` with the wall's material point
+//!   `x_c`), and `P = Σ F⁻ᵀ / S₀`.
+//!
+//! With `geometric`, the terms of the present forces on the moving geometry are kept: the
+//! rotation of `n` and `t` (`Δn = t (t·Δd)/|d|`; a wall's normal turns with the box), the change
+//! of the arm `r − δ/2`, the stretch of the branches in the Love sum (`f ⊗ Δd`) and the Piola
+//! transform of the area and of `F⁻ᵀ` (`−P_iL F⁻¹_Jk`). Then B is ∂P/∂F of the whole state; without
+//! them, of the springs alone (and with `keep_kt` it has major symmetry).
+//!
+//! **Condensation.** With the forces on the unknowns `R = A_u Δu + A_F ΔF` and the sum
+//! `ΔΣ = Σ_u Δu + Σ_F ΔF`, equilibrium `R = 0` gives `Δu = K⁻¹ A_F ΔF` with `K = −A_u`, so
+//! `∂Σ/∂F = Σ_F + Σ_u K⁻¹ A_F`: `B = B_aff − Lᵀ K⁻¹ L` in the usual notation. K is sparse (one
+//! 6 × 6 block per contact) and solved by faer's sparse Cholesky where it is symmetric
+//! (`keep_kt`, `drop_kt`, no geometric terms) and sparse LU otherwise, the symbolic analysis
+//! kept in the scratch and reused while the network keeps its pattern.
+//!
+//! **Mechanisms.** A dof without stiffness (a disc whose contacts all slide or are frictionless
+//! has a free rotation) would make K singular. K is regularised by `1e-10·kn` on every
+//! translation and `1e-10·kn·r²` on every rotation, which changes B by about 1e-10 relatively;
+//! the report counts the dofs without stiffness (`floppy`) and the relative residual of the
+//! unregularised equations. A mechanism that the load excites (possible only without symmetry)
+//! leaves a large residual: reported, and B stays finite.
+
+use super::measure::rattlers;
+use super::sim::{Boundary, Simulation};
+use super::stiffness::Sliding;
+use super::walls::{inward_normals, wall_point};
+pub use super::workspace::CondensedScratch;
+use crate::error::{Error, Result};
+use crate::math::{perp, Mat2, Tensor4, Vec2};
+use faer::sparse::linalg::solvers::{Llt, Lu, SymbolicLlt, SymbolicLu};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use serde::{Deserialize, Serialize};
+
+/// Regularisation of K, relative to kn (translations) and kn·r² (rotations).
+pub const REGULARISATION: f64 = 1e-10;
+
+/// How the condensed tangent treats sliding contacts, and whether it keeps the geometric terms.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CondensedOptions {
+    pub sliding: Sliding,
+    pub geometric: bool,
+}
+
+/// What a condensation found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct CondensedReport {
+    /// Force-carrying contacts condensed (between discs and with walls).
+    pub contacts: usize,
+    /// Of which at the Coulomb limit.
+    pub sliding: usize,
+    /// Discs left out as rattlers.
+    pub rattlers: usize,
+    /// Unknowns.
+    pub dofs: usize,
+    /// Unknowns without stiffness (regularised).
+    pub floppy: usize,
+    /// max over the four load columns of `‖K X − A_F‖ / ‖A_F‖`, unregularised.
+    pub residual: f64,
+    /// Whether K was symmetric (Cholesky) or not (LU).
+    pub symmetric: bool,
+}
+
+/// The condensed tangent and its report.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Condensed {
+    pub b: Tensor4,
+    pub report: CondensedReport,
+}
+
+/// The linearised network before condensation (see the module doc): `A_u` as triplets (not
+/// summed, not regularised), `A_F`, `Σ_u`, `Σ_F`, and which unknown is which.
+#[derive(Clone, Debug, Default)]
+pub struct Operator {
+    pub dofs: usize,
+    /// Per disc, the unknowns of its (Δx, Δy, Δθ): None for a rattler or a pinned component.
+    pub dof: Vec<[Option<usize>; 3]>,
+    pub au: Vec<(usize, usize, f64)>,
+    /// `A_F`: per unknown, its force per `ΔF_kL` (column 2k + L).
+    pub af: Vec<[f64; 4]>,
+    /// `Σ_u`: per unknown, `[ΔΣ_xx, ΔΣ_xy, ΔΣ_yx, ΔΣ_yy]` per unit of it.
+    pub su: Vec<[f64; 4]>,
+    /// `Σ_F[m][kL]`: ΔΣ_m per ΔF_kL.
+    pub sf: [[f64; 4]; 4],
+    /// Per unknown, its regularisation.
+    pub reg: Vec<f64>,
+    pub report: CondensedReport,
+}
+
+/// The tangential law of one contact in the linearisation.
+#[derive(Clone, Copy, Debug)]
+enum Tangential {
+    /// `Δft = −kt Δus`.
+    Stuck(f64),
+    /// `Δft = 0`.
+    Free,
+    /// `Δft = c Δfn` with `c = μ sgn(ft)`.
+    Follows(f64),
+}
+
+/// A disc–disc contact's geometry and forces.
+struct PairGeom {
+    n: Vec2,
+    t: Vec2,
+    d: Vec2,
+    dist: f64,
+    fnorm: f64,
+    ft: f64,
+    ri: f64,
+    rj: f64,
+    arm_i: f64,
+    arm_j: f64,
+    contact_arm: bool,
+    tang: Tangential,
+}
+
+/// The linear response of a disc–disc contact to `q = [Δd_x, Δd_y, Δθ_i, Δθ_j]`:
+/// `[Δf_x, Δf_y, Δτ_i, Δτ_j, ΔΣ_xx, ΔΣ_xy, ΔΣ_yx, ΔΣ_yy]` (f on j).
+fn pair_response(g: &PairGeom, kn: f64, geo: bool, q: [f64; 4]) -> [f64; 8] {
+    let dd = Vec2::new(q[0], q[1]);
+    let (un, ug) = (g.n.dot(&dd), g.t.dot(&dd));
+    let us = ug - g.ri * q[2] - g.rj * q[3];
+    let dfn = -kn * un;
+    let dft = match g.tang {
+        Tangential::Stuck(kt) => -kt * us,
+        Tangential::Free => 0.0,
+        Tangential::Follows(c) => c * dfn,
+    };
+    let mut df = g.n * dfn + g.t * dft;
+    let mut dti = -g.arm_i * dft;
+    let mut dtj = -g.arm_j * dft;
+    let f = g.n * g.fnorm + g.t * g.ft;
+    let mut ds = -(df * g.d.transpose());
+    if geo {
+        let turn = (g.t * g.fnorm - g.n * g.ft) * (ug / g.dist);
+        df += turn;
+        ds -= turn * g.d.transpose() + f * dd.transpose();
+        if g.contact_arm {
+            // arm = r − δ/2 and δ = r_i + r_j − |d|: Δarm = Δun/2.
+            dti -= 0.5 * un * g.ft;
+            dtj -= 0.5 * un * g.ft;
+        }
+    }
+    [df.x, df.y, dti, dtj, ds[(0, 0)], ds[(0, 1)], ds[(1, 0)], ds[(1, 1)]]
+}
+
+/// A disc–wall contact's geometry and forces.
+struct WallGeom {
+    n: Vec2,
+    t: Vec2,
+    xi: Vec2,
+    xc: Vec2,
+    /// The wall's along-wall reduced coordinate: 1 (u_y) for walls 0, 1; 0 (u_x) for 2, 3.
+    along: usize,
+    fnorm: f64,
+    ft: f64,
+    r: f64,
+    arm: f64,
+    contact_arm: bool,
+    tang: Tangential,
+}
+
+/// The linear response of a disc–wall contact to `q = [Δx_x, Δx_y, Δθ, ΔF_11, ΔF_12, ΔF_21,
+/// ΔF_22]`: `[Δf_x, Δf_y, Δτ, ΔΣ_xx, ΔΣ_xy, ΔΣ_yx, ΔΣ_yy]` (f on the disc). The wall point
+/// `x_c = H u_c` moves with the box and slides along the wall with the disc; the inward normal
+/// turns with the wall: `Δn = −(n·L t) t`.
+fn wall_response(g: &WallGeom, kn: f64, geo: bool, h: &Mat2, finv: &Mat2, q: [f64; 7]) -> [f64; 7] {
+    let dx = Vec2::new(q[0], q[1]);
+    let l = Mat2::new(q[3], q[4], q[5], q[6]) * finv;
+    let dn = g.t * -g.n.dot(&(l * g.t));
+    let dtv = perp(dn);
+    let drel = dx - l * g.xc;
+    // dist = n·(x_i − x_c): the wall point's along-wall motion is normal to n.
+    let ddist = g.n.dot(&drel) + dn.dot(&(g.xi - g.xc));
+    let us = drel.dot(&g.t) - g.r * q[2];
+    let dfn = -kn * ddist;
+    let dft = match g.tang {
+        Tangential::Stuck(kt) => -kt * us,
+        Tangential::Free => 0.0,
+        Tangential::Follows(c) => c * dfn,
+    };
+    let mut df = g.n * dfn + g.t * dft;
+    let mut dtau = -g.arm * dft;
+    let mut ds = df * (g.xc - g.xi).transpose();
+    if geo {
+        let turn = dn * g.fnorm + dtv * g.ft;
+        df += turn;
+        let f = g.n * g.fnorm + g.t * g.ft;
+        let hinv = h.try_inverse().unwrap_or_else(Mat2::zeros);
+        let du = hinv * (dx - l * g.xi);
+        let mut slide = Vec2::zeros();
+        slide[g.along] = du[g.along];
+        let dxc = l * g.xc + h * slide;
+        ds += turn * (g.xc - g.xi).transpose() + f * (dxc - dx).transpose();
+        if g.contact_arm {
+            // arm = r − δ/2 and δ = r − dist: Δarm = Δdist/2.
+            dtau -= 0.5 * ddist * g.ft;
+        }
+    }
+    [df.x, df.y, dtau, ds[(0, 0)], ds[(0, 1)], ds[(1, 0)], ds[(1, 1)]]
+}
+
+/// The tangential law of a contact with spring `ft`, normal force `fn` and friction `mu`.
+fn tangential(kt: f64, mu: f64, ft: f64, fnorm: f64, sliding: Sliding) -> (Tangential, bool) {
+    if mu == 0.0 || kt == 0.0 {
+        return (Tangential::Free, mu == 0.0);
+    }
+    let at_limit = ft.abs() >= mu * fnorm * (1.0 - 1e-12);
+    if !at_limit {
+        return (Tangential::Stuck(kt), false);
+    }
+    let t = match sliding {
+        Sliding::KeepKt => Tangential::Stuck(kt),
+        Sliding::DropKt => Tangential::Free,
+        Sliding::Coulomb => Tangential::Follows(mu * if ft < 0.0 { -1.0 } else { 1.0 }),
+    };
+    (t, true)
+}
+
+impl Simulation {
+    /// The linearised network of the current state (see the module doc).
+    pub fn condensation_operator(&self, o: CondensedOptions) -> Operator {
+        let n = self.n();
+        let p = &self.particles;
+        let law = &self.law;
+        let (frame, _) = self.frame();
+        let h = self.cell.h();
+        let f = self.cell.f;
+        let finv = f.try_inverse().unwrap_or_else(Mat2::zeros);
+        let periodic = self.boundary == Boundary::Periodic;
+        let min = if law.mu == 0.0 { 3 } else { 2 };
+        let rattler = rattlers(self, min);
+        let mut op = Operator { dof: vec![[None; 3]; n], ..Default::default() };
+        let mut pinned = !periodic;
+        for i in 0..n {
+            if rattler[i] {
+                continue;
+            }
+            let k = op.dofs;
+            op.dof[i] = if pinned {
+                op.dofs += 3;
+                [Some(k), Some(k + 1), Some(k + 2)]
+            } else {
+                pinned = true;
+                op.dofs += 1;
+                [None, None, Some(k)]
+            };
+            let rr = p.radius[i] * p.radius[i];
+            for (c, d) in op.dof[i].iter().enumerate() {
+                if d.is_some() {
+                    op.reg.push(REGULARISATION * law.kn * if c == 2 { rr } else { 1.0 });
+                }
+            }
+        }
+        op.report.rattlers = rattler.iter().filter(|&&r| r).count();
+        op.af = vec![[0.0; 4]; op.dofs];
+        op.su = vec![[0.0; 4]; op.dofs];
+        let contact_arm = law.torque_arm == super::contact::TorqueArm::ContactPoint;
+        for pr in self.nlist.pairs.iter().filter(|c| c.fnorm > 0.0) {
+            let (i, j) = (pr.i as usize, pr.j as usize);
+            if rattler[i] || rattler[j] {
+                continue;
+            }
+            let k = Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
+            let d = frame * (p.s[j] + k - p.s[i]);
+            let dist = d.norm();
+            let nn = d / dist;
+            let delta = p.radius[i] + p.radius[j] - dist;
+            let (tang, sliding) = tangential(law.kt, law.mu, pr.ft, pr.fnorm, o.sliding);
+            op.report.contacts += 1;
+            op.report.sliding += usize::from(sliding && law.mu > 0.0);
+            let g = PairGeom {
+                n: nn,
+                t: perp(nn),
+                d,
+                dist,
+                fnorm: pr.fnorm,
+                ft: pr.ft,
+                ri: p.radius[i],
+                rj: p.radius[j],
+                arm_i: law.torque_arm.arm(p.radius[i], delta),
+                arm_j: law.torque_arm.arm(p.radius[j], delta),
+                contact_arm,
+                tang,
+            };
+            let resp = |q: [f64; 4]| pair_response(&g, law.kn, o.geometric, q);
+            // Forces on the unknowns of i and j from a response.
+            let scatter = |out: &[f64; 8]| -> [(Option<usize>, f64); 6] {
+                let (a, b) = (op.dof[i], op.dof[j]);
+                [(a[0], -out[0]), (a[1], -out[1]), (a[2], out[2]), (b[0], out[0]), (b[1], out[1]), (b[2], out[3])]
+            };
+            // The unknowns of the contact and the q each moves.
+            let cols: [(Option<usize>, [f64; 4]); 6] = [
+                (op.dof[i][0], [-1.0, 0.0, 0.0, 0.0]),
+                (op.dof[i][1], [0.0, -1.0, 0.0, 0.0]),
+                (op.dof[i][2], [0.0, 0.0, 1.0, 0.0]),
+                (op.dof[j][0], [1.0, 0.0, 0.0, 0.0]),
+                (op.dof[j][1], [0.0, 1.0, 0.0, 0.0]),
+                (op.dof[j][2], [0.0, 0.0, 0.0, 1.0]),
+            ];
+            for (col, q) in cols {
+                let Some(c) = col else { continue };
+                let out = resp(q);
+                for (row, v) in scatter(&out) {
+                    if let Some(r) = row {
+                        op.au.push((r, c, v));
+                    }
+                }
+                for m in 0..4 {
+                    op.su[c][m] += out[4 + m];
+                }
+            }
+            if periodic {
+                // Δd = ΔF F⁻¹ d: ΔF_kL moves component k of Δd by (F⁻¹d)_L.
+                let a = finv * d;
+                for kl in 0..4 {
+                    let (kk, ll) = (kl / 2, kl % 2);
+                    let mut q = [0.0; 4];
+                    q[kk] = a[ll];
+                    let out = resp(q);
+                    for (row, v) in scatter(&out) {
+                        if let Some(r) = row {
+                            op.af[r][kl] += v;
+                        }
+                    }
+                    for m in 0..4 {
+                        op.sf[m][kl] += out[4 + m];
+                    }
+                }
+            }
+        }
+        if let Boundary::Walls { mu } = self.boundary {
+            let normals = inward_normals(&h);
+            let hinv = h.try_inverse().unwrap_or_else(Mat2::zeros);
+            for wp in self.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
+                let i = wp.i as usize;
+                if rattler[i] {
+                    continue;
+                }
+                let xi = p.s[i];
+                let uc = wall_point(hinv * xi, wp.wall);
+                let nn = normals[wp.wall as usize];
+                let r = p.radius[i];
+                let dist = nn.dot(&(xi - h * uc));
+                let (tang, sliding) = tangential(law.kt, mu, wp.ft, wp.fnorm, o.sliding);
+                op.report.contacts += 1;
+                op.report.sliding += usize::from(sliding && mu > 0.0);
+                let g = WallGeom {
+                    n: nn,
+                    t: perp(nn),
+                    xi,
+                    xc: h * uc,
+                    along: if wp.wall < 2 { 1 } else { 0 },
+                    fnorm: wp.fnorm,
+                    ft: wp.ft,
+                    r,
+                    arm: law.torque_arm.arm(r, r - dist),
+                    contact_arm,
+                    tang,
+                };
+                let resp = |q: [f64; 7]| wall_response(&g, law.kn, o.geometric, &h, &finv, q);
+                let dofs = op.dof[i];
+                for (c, col) in dofs.iter().enumerate() {
+                    let Some(cidx) = *col else { continue };
+                    let mut q = [0.0; 7];
+                    q[c] = 1.0;
+                    let out = resp(q);
+                    for (rc, row) in dofs.iter().enumerate() {
+                        if let Some(r) = row {
+                            op.au.push((*r, cidx, out[rc]));
+                        }
+                    }
+                    for m in 0..4 {
+                        op.su[cidx][m] += out[3 + m];
+                    }
+                }
+                for kl in 0..4 {
+                    let mut q = [0.0; 7];
+                    q[3 + kl] = 1.0;
+                    let out = resp(q);
+                    for (rc, row) in dofs.iter().enumerate() {
+                        if let Some(r) = row {
+                            op.af[*r][kl] += out[rc];
+                        }
+                    }
+                    for m in 0..4 {
+                        op.sf[m][kl] += out[3 + m];
+                    }
+                }
+            }
+        }
+        op.report.dofs = op.dofs;
+        op.report.symmetric = !o.geometric && o.sliding != Sliding::Coulomb;
+        op
+    }
+
+    /// The condensed tangent of the current state (see the module doc), with the scratch that
+    /// keeps the symbolic factorisation between calls.
+    pub fn condensed_tangent(&self, o: CondensedOptions, scratch: &mut CondensedScratch) -> Result<Condensed> {
+        let op = self.condensation_operator(o);
+        let (dsig, residual, floppy) = condense(&op, scratch)?;
+        let report = CondensedReport { residual, floppy, ..op.report };
+        let b = self.piola_tangent(&dsig, o.geometric)?;
+        if !b.iter().all(|v| v.is_finite()) {
+            return Err(Error::NonFinite(format!("condensed tangent not finite ({report:?})")));
+        }
+        Ok(Condensed { b, report })
+    }
+
+    /// The affine part `B_aff` of the condensed tangent: the same linearised network with the
+    /// discs moving affinely (no condensation), the response of a network whose fluctuations
+    /// have had no time to follow. With `keep_kt` and no geometric terms it is the
+    /// contact-stiffness operator of the current network, to round-off.
+    pub fn affine_tangent(&self, o: CondensedOptions) -> Result<Tensor4> {
+        let op = self.condensation_operator(o);
+        self.piola_tangent(&op.sf, o.geometric)
+    }
+
+    /// `B_iJkL = (1/S₀) Σ_m ∂Σ_im/∂F_kL F⁻¹_Jm − P_iL F⁻¹_Jk` (the second term with the
+    /// geometric ones), from `dsig[m][kL] = ∂Σ_m/∂F_kL`.
+    fn piola_tangent(&self, dsig: &[[f64; 4]; 4], geometric: bool) -> Result<Tensor4> {
+        let f = self.cell.f;
+        let finv = f.try_inverse().ok_or_else(|| Error::NonFinite("condensed tangent: det F = 0".into()))?;
+        let s0 = self.cell.area() / f.determinant().abs();
+        // P = J σ F⁻ᵀ, the REV's first Piola–Kirchhoff stress.
+        let pio = self.stress * finv.transpose() * f.determinant();
+        let mut b = [0.0; 16];
+        for i in 0..2 {
+            for jj in 0..2 {
+                for kl in 0..4 {
+                    let (k, l) = (kl / 2, kl % 2);
+                    // (ΔΣ F⁻ᵀ)_iJ = Σ_m ΔΣ_im F⁻¹_Jm.
+                    let mut v = 0.0;
+                    for m in 0..2 {
+                        v += dsig[2 * i + m][kl] * finv[(jj, m)];
+                    }
+                    v /= s0;
+                    if geometric {
+                        v -= pio[(i, l)] * finv[(jj, k)];
+                    }
+                    b[8 * i + 4 * jj + kl] = v;
+                }
+            }
+        }
+        Ok(b)
+    }
+}
+
+/// `∂Σ/∂F = Σ_F + Σ_u K⁻¹ A_F` (row m = Σ component, column kL), the relative residual of the
+/// unregularised equations, and the unknowns without stiffness.
+fn condense(op: &Operator, scratch: &mut CondensedScratch) -> Result<([[f64; 4]; 4], f64, usize)> {
+    let n = op.dofs;
+    if n == 0 {
+        return Ok((op.sf, 0.0, 0));
+    }
+    // K = −A_u, summed per entry (sorted by column, then row), regularised on the diagonal.
+    let mut trip: Vec<(usize, usize, f64)> = op.au.iter().map(|&(r, c, v)| (c, r, -v)).collect();
+    trip.extend((0..n).map(|k| (k, k, 0.0)));
+    trip.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    let mut col_ptr = vec![0usize; n + 1];
+    let (mut row_idx, mut vals): (Vec<usize>, Vec<f64>) = (Vec::with_capacity(trip.len()), Vec::new());
+    let mut last = (usize::MAX, usize::MAX);
+    for &(c, r, v) in &trip {
+        if (c, r) == last {
+            *vals.last_mut().expect("an entry") += v;
+        } else {
+            row_idx.push(r);
+            vals.push(v);
+            col_ptr[c + 1] = row_idx.len();
+            last = (c, r);
+        }
+    }
+    for c in 0..n {
+        col_ptr[c + 1] = col_ptr[c + 1].max(col_ptr[c]);
+    }
+    let diag: Vec<usize> =
+        (0..n).map(|c| (col_ptr[c]..col_ptr[c + 1]).find(|&k| row_idx[k] == c).expect("a diagonal entry")).collect();
+    // Unknowns without stiffness (below 1e-8 of kn, or kn·r² for a rotation).
+    let floppy: Vec<bool> = (0..n).map(|c| !(vals[diag[c]].abs() > 1e2 * op.reg[c])).collect();
+    let n_floppy = floppy.iter().filter(|&&f| f).count();
+    let same = scratch.col_ptr == col_ptr && scratch.row_idx == row_idx;
+    if !same {
+        scratch.col_ptr.clone_from(&col_ptr);
+        scratch.row_idx.clone_from(&row_idx);
+        scratch.lu = None;
+        scratch.llt = None;
+    }
+    let sym = SymbolicSparseColMat::new_checked(n, n, col_ptr.clone(), None, row_idx.clone());
+    // Regularise the floppy unknowns only (the others keep the exact equations, and B its exact
+    // symmetry); if K is singular even so (a mechanism of several unknowns), every unknown.
+    let mut x = Vec::new();
+    let mut everywhere = false;
+    for all in [false, true] {
+        let mut kreg = vals.clone();
+        for c in 0..n {
+            if all || floppy[c] {
+                kreg[diag[c]] += op.reg[c];
+            }
+        }
+        match solve_refined(scratch, op, &sym, &kreg) {
+            Ok((v, res)) if v.iter().all(|x| x.is_finite()) && (all || res <= 1e-8) => {
+                x = v;
+                everywhere = all;
+                break;
+            }
+            _ if !all => continue,
+            Ok(_) => {
+                return Err(Error::NonFinite(
+                    "condensed tangent: the network's equations have no finite solution".into(),
+                ))
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    // Residual of the unregularised equations K X = A_F.
+    let mut res: f64 = 0.0;
+    for kl in 0..4 {
+        let xs = &x[kl * n..(kl + 1) * n];
+        let mut r: Vec<f64> = op.af.iter().map(|a| -a[kl]).collect();
+        for c in 0..n {
+            for k in col_ptr[c]..col_ptr[c + 1] {
+                r[row_idx[k]] += vals[k] * xs[c];
+            }
+        }
+        let num = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let den = op.af.iter().map(|a| a[kl] * a[kl]).sum::<f64>().sqrt();
+        if den > 0.0 {
+            res = res.max(num / den);
+        }
+    }
+    let mut out = op.sf;
+    for kl in 0..4 {
+        let xs = &x[kl * n..(kl + 1) * n];
+        for (c, su) in op.su.iter().enumerate() {
+            for m in 0..4 {
+                out[m][kl] += su[m] * xs[c];
+            }
+        }
+    }
+    Ok((out, res, n_floppy + if everywhere { n } else { 0 }))
+}
+
+/// `kreg X = A_F` (four columns, column-major), with one step of iterative refinement (the
+/// solve's round-off, which cond(K) amplifies, would otherwise show in B), and the relative
+/// residual left.
+fn solve_refined(
+    scratch: &mut CondensedScratch,
+    op: &Operator,
+    sym: &SymbolicSparseColMat<usize>,
+    kreg: &[f64],
+) -> Result<(Vec<f64>, f64)> {
+    use faer::linalg::solvers::Solve;
+    let n = op.dofs;
+    let a = SparseColMatRef::new(sym.as_ref(), kreg);
+    let f = factor(scratch, op.report.symmetric, sym, a)?;
+    let solve = |v: &mut [f64]| {
+        let m = faer::MatMut::from_column_major_slice_mut(v, n, 4);
+        match &f {
+            Factor::Llt(l) => l.solve_in_place(m),
+            Factor::Lu(l) => l.solve_in_place(m),
+        }
+    };
+    let rhs: Vec<f64> = (0..4).flat_map(|kl| op.af.iter().map(move |r| r[kl])).collect();
+    let mut x = rhs.clone();
+    solve(&mut x);
+    let (col_ptr, row_idx) = (sym.col_ptr(), sym.row_idx());
+    // r = A_F − kreg X, column by column.
+    let residual = |x: &[f64]| {
+        let mut r = rhs.clone();
+        for kl in 0..4 {
+            let (xs, rs) = (&x[kl * n..(kl + 1) * n], &mut r[kl * n..(kl + 1) * n]);
+            for c in 0..n {
+                for k in col_ptr[c]..col_ptr[c + 1] {
+                    rs[row_idx[k]] -= kreg[k] * xs[c];
+                }
+            }
+        }
+        r
+    };
+    let mut d = residual(&x);
+    solve(&mut d);
+    x.iter_mut().zip(&d).for_each(|(xv, dv)| *xv += dv);
+    let left = residual(&x);
+    let den = rhs.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
+    let res = left.iter().map(|v| v * v).sum::<f64>().sqrt() / den;
+    Ok((x, if res.is_finite() { res } else { f64::INFINITY }))
+}
+
+/// A numeric factorisation of K.
+enum Factor {
+    Llt(Llt<usize, f64>),
+    Lu(Lu<usize, f64>),
+}
+
+/// The factorisation of `a`: Cholesky where `symmetric` (LU if it is not positive definite
+/// after all, e.g. a tensile unclipped contact), else LU; the symbolic analyses kept in `scratch`.
+fn factor(
+    scratch: &mut CondensedScratch,
+    symmetric: bool,
+    sym: &SymbolicSparseColMat<usize>,
+    a: SparseColMatRef<'_, usize, f64>,
+) -> Result<Factor> {
+    let bad = |e: String| Error::NonFinite(format!("condensed tangent: {e}"));
+    if symmetric {
+        if scratch.llt.is_none() {
+            scratch.llt =
+                Some(SymbolicLlt::try_new(sym.as_ref(), faer::Side::Lower).map_err(|e| bad(format!("{e:?}")))?);
+            scratch.analyses += 1;
+        }
+        let s = scratch.llt.clone().expect("a symbolic factorisation");
+        if let Ok(llt) = Llt::try_new_with_symbolic(s, a, faer::Side::Lower) {
+            return Ok(Factor::Llt(llt));
+        }
+    }
+    if scratch.lu.is_none() {
+        scratch.lu = Some(SymbolicLu::try_new(sym.as_ref()).map_err(|e| bad(format!("{e:?}")))?);
+        scratch.analyses += 1;
+    }
+    let s = scratch.lu.clone().expect("a symbolic factorisation");
+    Lu::try_new_with_symbolic(s, a).map(Factor::Lu).map_err(|e| bad(format!("singular network ({e:?})")))
+}
+
+/// The DEM's own force update for a quasi-static increment from the current state, through
+/// the step's force kernels (what [`Simulation::condensation_operator`] linearises; for its
+/// tests): disc displacements `dx` (the fluctuations about the affine motion `ΔF F⁻¹ x` in a
+/// periodic cell, the lab displacements in a wall box), rotations `dth`, and `ΔF = df`, applied
+/// as one step of the incremental springs with the dashpots off. Returns the net forces and
+/// torques on the discs and the Love sum Σ (walls included) after it; the state is not changed.
+pub fn force_update(sim: &Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2) -> (Vec<Vec2>, Vec<f64>, Mat2) {
+    let mut s = sim.clone();
+    let sum = kernels(&mut s, dx, dth, df);
+    (s.net.force, s.net.torque, sum)
+}
+
+/// The state with its contact forces set to what the force update gives at zero increment
+/// (the springs' own forces, no dashpot), its Love stress and net forces with them: the base
+/// of [`force_update`]'s finite differences.
+pub fn static_forces(sim: &Simulation) -> Simulation {
+    let n = sim.n();
+    let mut s = sim.clone();
+    let sum = kernels(&mut s, &vec![Vec2::zeros(); n], &vec![0.0; n], &Mat2::zeros());
+    s.stress = sum / s.cell.area();
+    s.cell.fdot = Mat2::zeros();
+    s
+}
+
+/// [`force_update`] on `s` itself: its springs, forces and net forces updated, the cell moved
+/// by `df`; returns the Love sum.
+fn kernels(s: &mut Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2) -> Mat2 {
+    use super::walls::wall_forces;
+    let n = s.n();
+    let dt = s.dt;
+    let (frame, _) = s.frame();
+    let f = s.cell.f;
+    let l = df * f.try_inverse().unwrap_or_else(Mat2::zeros);
+    s.cell.f = f + df;
+    s.cell.fdot = df / dt;
+    let (h, hdot) = (s.cell.h(), s.cell.hdot());
+    s.nlist.pairs.iter_mut().for_each(|p| p.cn = 0.0);
+    s.nlist.walls.iter_mut().for_each(|w| w.cn = 0.0);
+    let periodic = s.boundary == Boundary::Periodic;
+    let mut ws = super::Workspace::default();
+    ws.kin.resize(n, Default::default());
+    for i in 0..n {
+        let x = frame * s.particles.s[i];
+        let x1 = if periodic { x + l * x + dx[i] } else { x + dx[i] };
+        ws.kin[i].set_motion(x1, (x1 - x) / dt);
+        ws.kin[i].r = s.particles.radius[i];
+        ws.kin[i].wr = dth[i] / dt * s.particles.radius[i];
+        s.particles.th1[i] = dth[i] / dt;
+    }
+    let mut net = super::NetForces::default();
+    let (law, p) = (s.law, &s.particles);
+    let sum = if periodic {
+        super::sim::contact_sum::<true>(&law, &mut s.nlist.pairs, p, &h, &hdot, dt, &ws, &mut net)
+    } else {
+        super::sim::contact_sum::<false>(&law, &mut s.nlist.pairs, p, &h, &hdot, dt, &ws, &mut net)
+    };
+    let walls = &mut s.nlist.walls;
+    let love = match s.boundary {
+        Boundary::Walls { mu } if law.clip_tension => {
+            wall_forces::<true>(&law, mu, walls, p, &h, &hdot, dt, &ws, &mut net).0
+        }
+        Boundary::Walls { mu } => wall_forces::<false>(&law, mu, walls, p, &h, &hdot, dt, &ws, &mut net).0,
+        Boundary::Periodic => Mat2::zeros(),
+    };
+    s.net = net;
+    s.cell.f = f;
+    s.cell.fdot = Mat2::zeros();
+    s.particles.th1.iter_mut().for_each(|w| *w = 0.0);
+    sum + love
+}
