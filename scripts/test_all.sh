@@ -17,6 +17,10 @@ bash validation/stability_study.sh quick
 .venv/bin/python validation/speed_vs_error.py --quick
 # Onset against size for the paper's and the paired tangent, quick form (N = 100, 200, 2 seeds, ≈ 10 s).
 .venv/bin/python validation/onset_vs_size.py --quick
+# Which tangent predicts the REV, quick form (N = 400, one seed, both paths to 3 %, h = 1e-4, ≈ 30 s),
+# and FE² Newton with each REV tangent, quick form (8 Gauss points, 2 steps, ≈ 15 s).
+.venv/bin/python validation/tangent_consistency.py --quick
+.venv/bin/python validation/fe2_tangents.py --quick
 # The YADE cross-validation, quick form (N = 400, 2 seeds, 2 % strain, elastic and dt checks).
 .venv/bin/python validation/compare_yade.py --quick
 # The dolfinx cross-validation, quick form (native FE/FE² against dolfinx with femxdem's material

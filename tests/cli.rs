@@ -17,6 +17,7 @@ fn tmp(name: &str) -> PathBuf {
 
 /// Each file in examples/bad and the field its error must name.
 const BAD: &[(&str, &str)] = &[
+    ("condensed_tangent_field_ignored.json", "tangent.eps"),
     ("constant_area_not_diagonal.json", "loading.g0"),
     ("damping_too_high.json", "contact.damping_ratio"),
     ("dense_gas.json", "sample.initial_solid_fraction"),
@@ -337,15 +338,15 @@ fn a_noisy_perturbation_tangent_warns() {
         let s = Scene::parse(&format!(r#"{{"sample": {{"n": 100}}, "tangent": {tangent}}}"#), "(test)").unwrap();
         s.accuracy_warnings().iter().any(|w| w.contains("tangent.unbalanced"))
     };
-    assert!(warns(r#"{"every": 2, "unbalanced": 1e-4}"#));
-    assert!(!warns(r#"{"every": 2, "unbalanced": 1e-5}"#));
-    assert!(!warns(r#"{"every": 0, "unbalanced": 1e-4}"#));
-    assert!(!warns(r#"{"every": 2, "unbalanced": 1e-4, "eps": 1e-4}"#));
+    assert!(warns(r#"{"every": 2, "kind": "perturbation", "unbalanced": 1e-4}"#));
+    assert!(!warns(r#"{"every": 2, "kind": "perturbation", "unbalanced": 1e-5}"#));
+    assert!(!warns(r#"{"every": 0, "kind": "perturbation", "unbalanced": 1e-4}"#));
+    assert!(!warns(r#"{"every": 2, "kind": "perturbation", "unbalanced": 1e-4, "eps": 1e-4}"#));
     // A contact-stiffness tangent does not relax, nor do paired runs: `unbalanced` is refused
     // there (a field its kind ignores), and they do not warn.
     let refused = |t: &str| Scene::parse(&format!(r#"{{"sample": {{"n": 100}}, "tangent": {t}}}"#), "(test)").is_err();
     assert!(refused(r#"{"every": 2, "unbalanced": 1e-3, "kind": "contact_stiffness"}"#));
-    assert!(refused(r#"{"every": 2, "unbalanced": 1e-4, "reference": "paired"}"#));
+    assert!(refused(r#"{"every": 2, "kind": "perturbation", "unbalanced": 1e-4, "reference": "paired"}"#));
     assert!(!warns(r#"{"every": 2, "kind": "contact_stiffness"}"#));
-    assert!(!warns(r#"{"every": 2, "reference": "paired"}"#));
+    assert!(!warns(r#"{"every": 2, "kind": "perturbation", "reference": "paired"}"#));
 }

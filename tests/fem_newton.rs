@@ -43,7 +43,7 @@ fn run_one(mesh: femxdem::fem::Mesh, loads: Loads) -> (Solver, NewtonReport) {
     let mut s = Solver::new(mesh, loads, None).unwrap();
     let mut batch = Batch::new(vec![LAW; s.n_points()]);
     let rep = s.solve_increment(&mut batch as &mut dyn MaterialBatch, 1.0, &tight()).unwrap();
-    s.accept(&mut batch, 1.0);
+    s.accept(&mut batch, 1.0).unwrap();
     (s, rep)
 }
 

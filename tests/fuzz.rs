@@ -1533,7 +1533,7 @@ fn batch_fixture() -> &'static BatchFixture {
         let f = [[1.0, 0.0, 0.0, 1.0], [1.0005, 0.0, 0.0, 0.9995]];
         let (mut p, mut b) = (vec![[0.0; 4]; 2], vec![[0.0; 16]; 2]);
         batch.evaluate(None, &f, femxdem::material::Want::StressAndTangent, &mut p, &mut b).unwrap();
-        batch.commit();
+        batch.commit().unwrap();
         BatchFixture { saved: batch.save().unwrap(), spec }
     })
 }

@@ -140,6 +140,18 @@ def patch_scene(src, out, fields):
 
 
 # ---------------------------------------------------------------------------------------------- timing
+def cpu_model():
+    """The CPU's model name (/proc/cpuinfo), for the line of a report that says where it was measured."""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+    return platform.machine()
+
+
 def run_timed(cmd, **kwargs):
     """Runs cmd (subprocess.call with kwargs); returns (exit code, wall seconds)."""
     t0 = time.time()

@@ -61,24 +61,26 @@ def sample_dir(cfg, path, n, seed):
 def run_sample(path, n, seed, cfg, report_only):
     """One probe run (or its kept result); returns its folder and wall seconds."""
     d = sample_dir(cfg, path, n, seed)
-    os.makedirs(d, exist_ok=True)
     s = common.load_scene(os.path.join(ROOT, "examples", PATHS[path]))
     s.pop("description", None)
     s["sample"]["n"], s["sample"]["seed"] = n, seed
     s["loading"]["alpha_end"] = cfg["strain_end"] / STRAIN_PER_ALPHA
     s["loading"]["equilibrium"]["max_steps"] = 3000000
-    sc = common.write_scene(s, os.path.join(d, "scene.json"))
+    sc = os.path.join(d, "scene.json")
     every = int(round(ROW_STRAIN / STRAIN_PER_ALPHA / s["loading"]["output_every"]))
     cmd = [BIN, "probe", sc, "--out", d, "--every-rows", str(every), "--h", ",".join("%g" % h for h in cfg["h"])]
-    key = {"cmd": cmd[1:], "scene": s}
+    # What makes the result: the options and the scene, not where the folder is.
+    key = {"cmd": [a for a in cmd[1:] if a not in (sc, d)], "scene": s}
     done = os.path.join(d, "args.json")
     if os.path.isfile(done) and json.load(open(done)).get("key") == key and \
             all(os.path.isfile(os.path.join(d, f)) for f in ("probe.csv", "tangents.csv", "path.csv")):
         return d, json.load(open(done))["seconds"]
     if report_only:
         raise RuntimeError("%s: no kept probe (--report-only)" % d)
+    os.makedirs(d, exist_ok=True)
     if os.path.isfile(done):
         os.remove(done)
+    common.write_scene(s, sc)
     t0 = time.time()
     with open(os.path.join(d, "stderr.log"), "w") as err:
         rc = subprocess.call(cmd, stdout=subprocess.DEVNULL, stderr=err, env=dict(os.environ, RAYON_NUM_THREADS="1"))
@@ -148,6 +150,41 @@ def onsets(samples, path, n):
     return res, peaks
 
 
+def conclusions(samples, cfg, sizes):
+    """The report's statements, each computed from the tables: which kind predicts the REV at which h, and
+    which det Q onsets stand."""
+    out = []
+    regs = ("before", "at", "after")
+    for h in cfg["h"]:
+        t = error_table(samples, h)
+        worst = {k: max(median(t.get((k, r, d), [])) for r in regs for d in ("loading", "unloading")) for k in KINDS}
+        ranked = sorted(KINDS, key=lambda k: worst[k])
+        out.append("At h = %g of axial strain the smallest worst-regime median error is `%s`'s, %s %% (then `%s` "
+                   "%s %%, `%s` %s %%); the paper's protocol %s %%, paired %s %%, the affine operator %s %%." % (
+                       h, ranked[0], pct(worst[ranked[0]]), ranked[1], pct(worst[ranked[1]]), ranked[2],
+                       pct(worst[ranked[2]]), pct(worst["paper"]), pct(worst["paired"]), pct(worst["affine_keep"])))
+    same = all(abs(median(error_table(samples, h).get(("condensed_keep_geo", r, d), [])) -
+                   median(error_table(samples, h).get(("condensed_coulomb_geo", r, d), []))) < 1e-3
+               for h in cfg["h"] for r in regs for d in ("loading", "unloading"))
+    if same:
+        out.append("keep_kt, drop_kt and coulomb give the same condensed tangent at every probed state: relaxed to "
+                   "1e-6, no contact is at its Coulomb limit, so the sliding rule acts only on states that are not "
+                   "relaxed.")
+    for path in PATHS:
+        hits = {}
+        for n in sizes:
+            res, peaks = onsets(samples, path, n)
+            for k in KINDS:
+                hits.setdefault(k, [0, 0])
+                hits[k][0] += sum(1 for o, _ in res[k] if o is not None)
+                hits[k][1] += len(peaks)
+        noisy = [k for k in KINDS if hits[k][0] > 0]
+        out.append("%s path: det Q ≤ 0 before 10 %% axial strain with %s; with every other kind det Q stays > 0 on "
+                   "every sample." % (path, ", ".join("`%s` in %d of %d samples" % (k, hits[k][0], hits[k][1])
+                                                      for k in noisy) or "no kind"))
+    return out
+
+
 def mean_se(xs):
     xs = [x for x in xs if x is not None and x == x]
     if not xs:
@@ -209,11 +246,11 @@ def report(samples, cfg, args, files, wall, secs):
     L = []
     w = L.append
     w("# Which tangent predicts the REV's own response\n")
-    w("Made by `python validation/tangent_consistency.py%s` on %s, %s (%s), in %.0f s of wall time (the probe "
-      "runs: %.0f s on one thread each, %d at a time).\n" % (" --quick" if args.quick else "",
-                                                            time.strftime("%Y-%m-%d"), platform.processor() or
-                                                            platform.machine(), common_cpu(), wall, sum(secs),
-                                                            args.jobs))
+    w("Made by `python validation/tangent_consistency.py%s` on %s, %s (%s); the probe runs took %.0f s on one "
+      "thread each%s.\n" % (" --quick" if args.quick else "", time.strftime("%Y-%m-%d"), platform.processor() or
+                            platform.machine(), common.cpu_model(), sum(secs),
+                            " (this report was remade from them in %.0f s)" % wall if args.report_only else
+                            ", %d at a time, %.0f s of wall time" % (args.jobs, wall)))
     w("The probe (`femxdem probe`): at rows every 1 %% of axial strain the state is relaxed (unbalanced ratio "
       "≤ 1e-6), copies of it are driven by h of axial strain along the path (loading) and against it "
       "(unloading) at I = 1e-4 and relaxed again, and each tangent kind's B:ΔF, with B computed at the relaxed "
@@ -256,6 +293,10 @@ def report(samples, cfg, args, files, wall, secs):
                      for n in sizes for r in regs]
             w("| %s | %s |" % (k, " | ".join(cells)))
         w("")
+    w("## Conclusions\n")
+    for line in conclusions(samples, cfg, sizes):
+        w("- " + line)
+    w("")
     w("## Onset of det Q ≤ 0 against the peak of q/p\n")
     w("The first probed row after the start with min det Q ≤ 0 (axial strain, mean ± SE over the seeds that "
       "have one), with θ* there, against the strain of the peak of q/p.\n")
@@ -283,16 +324,6 @@ def report(samples, cfg, args, files, wall, secs):
                "onsets": onset_summary, "best": {"%s %s" % key: v[0] for key, v in best.items()}}
     json.dump(summary, open(os.path.join(out, "tangent_consistency.json"), "w"), indent=1)
     return md, summary
-
-
-def common_cpu():
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 def main():

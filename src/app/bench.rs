@@ -200,7 +200,8 @@ pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     let mut rows = Vec::new();
     use crate::rev::tangent::{Reference, TangentKind, TangentSpec};
     let contact = TangentSpec { kind: TangentKind::ContactStiffness, ..TangentSpec::default() };
-    let paired = TangentSpec { reference: Reference::Paired, ..TangentSpec::default() };
+    let paper = TangentSpec { kind: TangentKind::Perturbation, ..TangentSpec::default() };
+    let paired = TangentSpec { reference: Reference::Paired, ..paper.clone() };
     let condensed = |sliding| TangentSpec { kind: TangentKind::Condensed, sliding, ..TangentSpec::default() };
     use crate::dem::Sliding;
     // The stress-only and condensed rows, whose ratio is the condensation's cost, are the best of
@@ -209,8 +210,8 @@ pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
         ("stress", Want::Stress, false, TangentSpec::default(), 5),
         ("tangent (condensed, coulomb, geometric)", Want::StressAndTangent, false, condensed(Sliding::Coulomb), 5),
         ("tangent (condensed, keep_kt, geometric)", Want::StressAndTangent, false, condensed(Sliding::KeepKt), 5),
-        ("tangent (parallel perturbations)", Want::StressAndTangent, true, TangentSpec::default(), 1),
-        ("tangent (serial perturbations)", Want::StressAndTangent, false, TangentSpec::default(), 1),
+        ("tangent (parallel perturbations)", Want::StressAndTangent, true, paper.clone(), 1),
+        ("tangent (serial perturbations)", Want::StressAndTangent, false, paper.clone(), 1),
         ("tangent (paired perturbations)", Want::StressAndTangent, true, paired.clone(), 1),
         ("tangent (contact stiffness)", Want::StressAndTangent, false, contact.clone(), 1),
     ] {

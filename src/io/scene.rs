@@ -700,7 +700,7 @@ pub fn validate_tangent(t: &TangentSpec, at: &str, file: &str) -> Result<()> {
 /// would let a user believe it acts.
 pub fn check_tangent_fields(t: Option<&serde_json::Value>, at: &str, file: &str) -> Result<()> {
     let Some(obj) = t.and_then(|t| t.as_object()) else { return Ok(()) };
-    let kind = obj.get("kind").and_then(|k| k.as_str()).unwrap_or("perturbation");
+    let kind = obj.get("kind").and_then(|k| k.as_str()).unwrap_or("condensed");
     let reference = obj.get("reference").and_then(|k| k.as_str()).unwrap_or("relaxed");
     let (ignored, what): (&[&str], String) = match kind {
         "contact_stiffness" => (
@@ -720,7 +720,9 @@ pub fn check_tangent_fields(t: Option<&serde_json::Value>, at: &str, file: &str)
         ),
         "condensed" => (
             &["df", "eps", "scheme", "inertial", "reference", "rattlers", "paired_steps", "main_unbalanced"],
-            "a condensed tangent (it has no main step or perturbations)".into(),
+            "a condensed tangent, the default kind (it has no main step or perturbations; \"kind\": \"perturbation\" \
+             is the paper's protocol)"
+                .into(),
         ),
         "perturbation" if reference == "relaxed" => (
             &["paired_steps", "main_unbalanced", "geometric"],

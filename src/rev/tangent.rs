@@ -46,11 +46,12 @@ pub enum Reference {
 #[serde(rename_all = "snake_case")]
 pub enum Rattlers {
     /// Stopped before the main step (`dem::measure::rest_rattlers`): the runs measure the
-    /// network's response, not the collisions of discs drifting in their cages.
-    #[default]
+    /// network's response, not the collisions of discs drifting in their cages (with runs
+    /// relaxed to 1e-8 the tangent then equals the condensed one to about 1e-4).
     AtRest,
-    /// As the relaxation left them, drifting (the paper's protocol as first implemented, and
-    /// YADE's saveTmp/loadTmp runs).
+    /// As the relaxation left them, drifting: the paper's protocol, and YADE's saveTmp/loadTmp
+    /// runs.
+    #[default]
     Moving,
 }
 
@@ -58,13 +59,17 @@ pub enum Rattlers {
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum TangentKind {
-    /// The paper's: main step δf·ΔF, then 4 (or 8) relaxed perturbations ε·Δ^{kL}.
-    #[default]
+    /// The paper's: main step δf·ΔF, then 4 (or 8) relaxed perturbations ε·Δ^{kL}; with its
+    /// defaults, the paper's protocol (validation/TANGENT_CONSISTENCY.md: its det Q onsets are
+    /// the noise of runs relaxed to 1e-4).
     Perturbation,
     /// `(1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`, no relaxation, no pre-stress terms.
     ContactStiffness,
     /// The contact network's own stiffness, condensed over the discs' motion
-    /// (`dem::condensed`): `sliding` and `geometric` say how.
+    /// (`dem::condensed`): `sliding` and `geometric` say how. The default: exact for the
+    /// network, free of relaxation noise, and about the cost of one DEM evaluation
+    /// (validation/TANGENT_CONSISTENCY.md).
+    #[default]
     Condensed,
 }
 
@@ -126,7 +131,7 @@ impl Default for TangentSpec {
     fn default() -> Self {
         TangentSpec {
             every: 0,
-            kind: TangentKind::Perturbation,
+            kind: TangentKind::Condensed,
             df: 0.1,
             eps: 2e-6,
             scheme: Scheme::Forward,
@@ -134,7 +139,7 @@ impl Default for TangentSpec {
             sliding: Sliding::KeepKt,
             unbalanced: 1e-4,
             reference: Reference::Relaxed,
-            rattlers: Rattlers::AtRest,
+            rattlers: Rattlers::Moving,
             paired_steps: 400,
             main_unbalanced: 1e-3,
             geometric: true,
