@@ -38,7 +38,7 @@ CHOICES = [
     ("contact stiffness", {"kind": "contact_stiffness", "sliding": "keep_kt"}, False),
     ("paper's perturbation", {"kind": "perturbation", "df": 0.1, "eps": 2e-6, "inertial": 1e-4, "unbalanced": 1e-4,
                               "rattlers": "moving"}, False),
-    ("paired", {"kind": "perturbation", "reference": "paired"}, False),
+    ("paired", {"kind": "perturbation", "reference": "paired", "rattlers": "moving"}, False),
     ("condensed keep_kt", {"kind": "condensed", "sliding": "keep_kt", "geometric": True}, False),
     ("condensed keep_kt + Aitken", {"kind": "condensed", "sliding": "keep_kt", "geometric": True}, True),
     ("condensed drop_kt", {"kind": "condensed", "sliding": "drop_kt", "geometric": True}, False),

@@ -200,7 +200,11 @@ pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     let mut rows = Vec::new();
     use crate::rev::tangent::{Reference, TangentKind, TangentSpec};
     let contact = TangentSpec { kind: TangentKind::ContactStiffness, ..TangentSpec::default() };
-    let paper = TangentSpec { kind: TangentKind::Perturbation, ..TangentSpec::default() };
+    let paper = TangentSpec {
+        kind: TangentKind::Perturbation,
+        rattlers: crate::rev::tangent::Rattlers::Moving,
+        ..TangentSpec::default()
+    };
     let paired = TangentSpec { reference: Reference::Paired, ..paper.clone() };
     let condensed = |sliding| TangentSpec { kind: TangentKind::Condensed, sliding, ..TangentSpec::default() };
     use crate::dem::Sliding;

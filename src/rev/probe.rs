@@ -35,9 +35,9 @@ pub struct ProbeSpec {
 pub fn study_kinds() -> Vec<(String, TangentSpec)> {
     let pert = TangentSpec { kind: TangentKind::Perturbation, ..TangentSpec::default() };
     let mut v = vec![
-        ("paper".to_string(), pert.clone()),
+        ("paper".to_string(), TangentSpec { rattlers: Rattlers::Moving, ..pert.clone() }),
         ("paired".to_string(), TangentSpec { reference: Reference::Paired, ..pert.clone() }),
-        ("converged".to_string(), TangentSpec { unbalanced: 1e-8, rattlers: Rattlers::AtRest, ..pert }),
+        ("converged".to_string(), TangentSpec { unbalanced: 1e-8, ..pert }),
     ];
     for (name, sliding) in [("keep", Sliding::KeepKt), ("drop", Sliding::DropKt)] {
         let t = TangentSpec { kind: TangentKind::ContactStiffness, sliding, ..TangentSpec::default() };

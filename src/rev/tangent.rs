@@ -47,11 +47,11 @@ pub enum Reference {
 pub enum Rattlers {
     /// Stopped before the main step (`dem::measure::rest_rattlers`): the runs measure the
     /// network's response, not the collisions of discs drifting in their cages (with runs
-    /// relaxed to 1e-8 the tangent then equals the condensed one to about 1e-4).
+    /// relaxed to 1e-8 the tangent then equals the condensed one to 0.5 %).
+    #[default]
     AtRest,
     /// As the relaxation left them, drifting: the paper's protocol, and YADE's saveTmp/loadTmp
     /// runs.
-    #[default]
     Moving,
 }
 
@@ -60,8 +60,8 @@ pub enum Rattlers {
 #[serde(rename_all = "snake_case")]
 pub enum TangentKind {
     /// The paper's: main step δf·ΔF, then 4 (or 8) relaxed perturbations ε·Δ^{kL}; with its
-    /// defaults, the paper's protocol (validation/TANGENT_CONSISTENCY.md: its det Q onsets are
-    /// the noise of runs relaxed to 1e-4).
+    /// defaults and `"rattlers": "moving"`, the paper's protocol (validation/TANGENT_CONSISTENCY.md:
+    /// its det Q onsets are the noise of runs relaxed to 1e-4).
     Perturbation,
     /// `(1/S)Σ_c kn n_i l_J n_k l_L + kt t_i l_J t_k l_L`, no relaxation, no pre-stress terms.
     ContactStiffness,
@@ -139,7 +139,7 @@ impl Default for TangentSpec {
             sliding: Sliding::KeepKt,
             unbalanced: 1e-4,
             reference: Reference::Relaxed,
-            rattlers: Rattlers::Moving,
+            rattlers: Rattlers::AtRest,
             paired_steps: 400,
             main_unbalanced: 1e-3,
             geometric: true,
