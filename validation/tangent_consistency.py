@@ -204,6 +204,14 @@ def strain_pm(m, se, k, of):
     return "%.2f %%%s (%d of %d)" % (100 * m, "" if se is None else " ± %.2f" % (100 * se), k, of)
 
 
+def style(k):
+    """One colour per kind (the default cycle has 10), dashed for the variants without geometric terms."""
+    import matplotlib
+    i = KINDS.index(k)
+    strong = matplotlib.colormaps["tab20"].colors[0::2] + matplotlib.colormaps["tab20"].colors[1::2]
+    return dict(color=strong[i], ls="--" if k.startswith("condensed") and not k.endswith("_geo") else "-")
+
+
 def figures(samples, cfg, out, files):
     plt = common.pyplot(log)
     if plt is None:
@@ -215,7 +223,7 @@ def figures(samples, cfg, out, files):
         for k in KINDS:
             ys = [median(sum((v for (kk, reg, dd), v in error_table(samples, h).items() if kk == k and dd == dirn),
                              [])) for h in cfg["h"]]
-            ax.plot(cfg["h"], ys, "o-", label=k)
+            ax.plot(cfg["h"], ys, marker="o", label=k, **style(k))
         ax.set_xscale("log"), ax.set_yscale("log")
         ax.set_xlabel("h (axial strain)"), ax.set_ylabel("median |B:dF - dP| / |dP|"), ax.set_title(dirn)
     axes[1].legend(fontsize=7)
@@ -228,7 +236,7 @@ def figures(samples, cfg, out, files):
         for k in KINDS:
             rows = [r for r in s["tangents"] if r["kind"] == k]
             ax.plot([float(r["alpha"]) * STRAIN_PER_ALPHA * 100 for r in rows],
-                    [float(r["detq_min"]) for r in rows], "o-", label=k)
+                    [float(r["detq_min"]) for r in rows], marker="o", label=k, **style(k))
         ax.axvline(100 * s["peak"], color="k", lw=0.8, ls=":")
         ax.axhline(0.0, color="k", lw=0.5)
         ax.set_yscale("symlog", linthresh=1e2)
