@@ -7,26 +7,12 @@ mod common;
 use common::*;
 use femxdem::dem::condensed::{force_update, static_forces};
 use femxdem::dem::{CondensedOptions, CondensedScratch, Simulation, Sliding};
-use femxdem::math::{rotation, Mat2, Tensor4, Vec2};
+use femxdem::math::{contract, rotation, Mat2, Tensor4, Vec2};
 
 const KEEP_GEO: CondensedOptions = CondensedOptions { sliding: Sliding::KeepKt, geometric: true };
 
 fn condensed(sim: &Simulation, o: CondensedOptions) -> Tensor4 {
     sim.condensed_tangent(o, &mut CondensedScratch::default()).unwrap().b
-}
-
-fn contract(b: &Tensor4, e: &Mat2) -> Mat2 {
-    let mut p = Mat2::zeros();
-    for i in 0..2 {
-        for j in 0..2 {
-            for k in 0..2 {
-                for l in 0..2 {
-                    p[(i, j)] += b[8 * i + 4 * j + 2 * k + l] * e[(k, l)];
-                }
-            }
-        }
-    }
-    p
 }
 
 fn norm(b: &Tensor4) -> f64 {

@@ -119,6 +119,17 @@ enum Tangential {
     Follows(f64),
 }
 
+impl Tangential {
+    /// The change of the tangential force for a slip `us` and a normal change `dfn`.
+    fn dft(self, us: f64, dfn: f64) -> f64 {
+        match self {
+            Tangential::Stuck(kt) => -kt * us,
+            Tangential::Free => 0.0,
+            Tangential::Follows(c) => c * dfn,
+        }
+    }
+}
+
 /// A disc–disc contact's geometry and forces.
 struct PairGeom {
     n: Vec2,
@@ -142,11 +153,7 @@ fn pair_response(g: &PairGeom, kn: f64, geo: bool, q: [f64; 4]) -> [f64; 8] {
     let (un, ug) = (g.n.dot(&dd), g.t.dot(&dd));
     let us = ug - g.ri * q[2] - g.rj * q[3];
     let dfn = -kn * un;
-    let dft = match g.tang {
-        Tangential::Stuck(kt) => -kt * us,
-        Tangential::Free => 0.0,
-        Tangential::Follows(c) => c * dfn,
-    };
+    let dft = g.tang.dft(us, dfn);
     let mut df = g.n * dfn + g.t * dft;
     let mut dti = -g.arm_i * dft;
     let mut dtj = -g.arm_j * dft;
@@ -195,11 +202,7 @@ fn wall_response(g: &WallGeom, kn: f64, geo: bool, h: &Mat2, finv: &Mat2, q: [f6
     let ddist = g.n.dot(&drel) + dn.dot(&(g.xi - g.xc));
     let us = drel.dot(&g.t) - g.r * q[2];
     let dfn = -kn * ddist;
-    let dft = match g.tang {
-        Tangential::Stuck(kt) => -kt * us,
-        Tangential::Free => 0.0,
-        Tangential::Follows(c) => c * dfn,
-    };
+    let dft = g.tang.dft(us, dfn);
     let mut df = g.n * dfn + g.t * dft;
     let mut dtau = -g.arm * dft;
     let mut ds = df * (g.xc - g.xi).transpose();
@@ -477,7 +480,7 @@ fn condense(op: &Operator, scratch: &mut CondensedScratch) -> Result<([[f64; 4];
     // K = −A_u, summed per entry (sorted by column, then row), regularised on the diagonal.
     let mut trip: Vec<(usize, usize, f64)> = op.au.iter().map(|&(r, c, v)| (c, r, -v)).collect();
     trip.extend((0..n).map(|k| (k, k, 0.0)));
-    trip.sort_by(|a, b| (a.0, a.1).cmp(&(b.0, b.1)));
+    trip.sort_by_key(|a| (a.0, a.1));
     let mut col_ptr = vec![0usize; n + 1];
     let (mut row_idx, mut vals): (Vec<usize>, Vec<f64>) = (Vec::with_capacity(trip.len()), Vec::new());
     let mut last = (usize::MAX, usize::MAX);
