@@ -117,6 +117,21 @@ enum Cmd {
         #[arg(long, default_value_t = 1e-4)]
         inertial: f64,
     },
+    /// The condensed tangent of states written by another code (lab states, such as the YADE
+    /// scripts export at tangent rows), read onto the scene's packing with the scene's law and
+    /// condensed tangent settings: one line per state in OUT (α, F, how the import agrees with
+    /// the file, B, min det Q, θ*).
+    Condense {
+        /// Scene file (JSON) whose packing the states were written from; its tangent kind is
+        /// "condensed".
+        scene: PathBuf,
+        /// Lab state files (format femxdem-lab-state-1).
+        #[arg(required = true)]
+        states: Vec<PathBuf>,
+        /// Output table (CSV).
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// The main job on embedded defaults: a 400-disc periodic sample, the paper's isochoric
     /// biaxial path F = I + α·diag(0.2, −0.2) to α = 1 at I = 1e-3, into DIR/path.csv.
     Demo {
@@ -237,6 +252,14 @@ fn run(cli: Cli) -> Result<()> {
                 out.display(),
                 out.display()
             );
+            Ok(())
+        }
+        Cmd::Condense { scene, states, out } => {
+            let sc = Scene::read(&scene)?;
+            let b = Bar::new();
+            let n = femxdem::app::condense::run_condense(&sc, &scene.display().to_string(), &states, &out, &b)?;
+            b.finish();
+            println!("condense: {n} states -> {}", out.display());
             Ok(())
         }
         Cmd::Demo { out } => {

@@ -4,7 +4,12 @@
     python validation/compare_yade.py --quick     # N = 400, 2 seeds, to 2 % strain, elastic check (CI)
     python validation/compare_yade.py --full      # N = 1024 and 3025, 8 seeds, periodic and walls, to alpha = 1
     options: --jobs J (parallel runs, default 2), --out DIR, --report-only (run nothing: report the runs
-    already finished; a group with a missing run is listed as pending, not as passed)
+    already finished; a group with a missing run is listed as pending, not as passed), --only condensed
+    (the condensed group alone, and its report only)
+
+Groups: elastic, paths, onset (full), dt convergence, and condensed: YADE exports its relaxed states at the
+tangent rows, `femxdem condense` condenses them, and their det Q is compared with femxdem's own condensed rows
+(YADE_CONDENSED.md).
 
 femxdem prepares every packing (`femxdem prepare`); YADE loads it through yade_scripts/rev_*.py, which
 take the same scene file. femxdem runs with "clip_tension": false and "torque_arm": "contact_point", the settings that reproduce YADE's
@@ -17,20 +22,24 @@ The tolerances below are fixed before anything runs; a failure is reported, not 
 """
 import argparse
 import concurrent.futures as cf
+import glob
 import json
 import math
 import os
 import shutil
 import subprocess
 import sys
+import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common  # noqa: E402
 from common import (combined_se, load_scene, mean_std, num, onset_alpha, read_csv, read_header,  # noqa: E402
                     run_timed, set_fields, write_scene)
 
+NAN = float("nan")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-BIN = os.path.join(ROOT, "target", "release", "femxdem")
+# FEMXDEM_BIN: a copy of the binary for a long run, so that a rebuild meanwhile does not change it.
+BIN = os.environ.get("FEMXDEM_BIN") or os.path.join(ROOT, "target", "release", "femxdem")
 
 # ---------------------------------------------------------------------------------------------- tolerances
 TOL = {
@@ -47,14 +56,27 @@ TOL = {
     "final_rel": 0.05,
     # (iii) onset of det Q <= 0 (first tangent row, same protocol): |mean difference| <= 2 x ensemble std.
     "onset_std_factor": 2.0,
+    # (v) the condensed tangent across codes: YADE's states at the tangent rows, relaxed as femxdem relaxes its
+    # own (unbalanced <= 1e-4), read onto the same packing by `femxdem condense` (every contact found, none
+    # extra, normal forces within 1 % of the mean |fn|, Love stress within 1e-3 relative) and condensed with
+    # femxdem's operator; against femxdem's own condensed rows: at the start (the same packing relaxed by each
+    # code) min det Q and B within 5 % in each sample; at every row the ensemble means of min det Q within
+    # 2 x combined standard error; the onset (first row with min det Q <= 0) in as many samples and its mean
+    # within 2 x combined standard error.
+    "condensed_fn_diff": 0.01,
+    "condensed_stress_diff": 1e-3,
+    "condensed_start_rel": 0.05,
+    "condensed_se_factor": 2.0,
 }
 
 MODES = {
     "quick": dict(sizes=[400], seeds=2, boundaries=["periodic", "walls"], alpha_end=0.1,
-                  onset=None, dt_conv=dict(n=400, factors=[0.08, 0.04, 0.02, 0.01, 0.005], alpha_end=0.02)),
+                  onset=None, dt_conv=dict(n=400, factors=[0.08, 0.04, 0.02, 0.01, 0.005], alpha_end=0.02),
+                 condensed=dict(n=400, seeds=2, alpha_end=0.1)),
     "full": dict(sizes=[1024, 3025], seeds=8, boundaries=["periodic", "walls"], alpha_end=1.0,
                  onset=dict(n=1024, seeds=8, alpha_end=1.0),
-                 dt_conv=dict(n=1024, factors=[0.08, 0.04, 0.02, 0.01], alpha_end=0.02)),
+                 dt_conv=dict(n=1024, factors=[0.08, 0.04, 0.02, 0.01], alpha_end=0.02),
+                 condensed=dict(n=1024, seeds=8, alpha_end=1.0)),
 }
 STRAIN_PER_ALPHA = 0.2
 OUTPUT_EVERY = 0.01  # rows every 0.2 % strain; compared at every 1 % (every 5th row)
@@ -159,6 +181,10 @@ TANGENT_PATH = {"every": 5, "kind": "perturbation", "df": 0.1, "eps": 2e-6, "sch
                 "inertial": 1e-4, "sliding": "keep_kt", "unbalanced": 1e-4,
                 # YADE's saveTmp/loadTmp runs leave the rattlers as the relaxation left them.
                 "rattlers": "moving"}
+
+
+# femxdem's default tangent; YADE exports its relaxed states at these rows for `femxdem condense`.
+TANGENT_CONDENSED = {"every": 5, "kind": "condensed", "sliding": "keep_kt", "geometric": True, "unbalanced": 1e-4}
 
 
 def engine_bench(out, scenes, steps=4000):
@@ -290,6 +316,154 @@ def onset_check(ff, yy, v):
     return of, oy, (mf, sf, nf), (my, sy, ny), ok
 
 
+# ---------------------------------------------------------------------------------------------- (v) condensed
+B_COLS = ["B%d%d%d%d" % (i, j, k, l) for i in (1, 2) for j in (1, 2) for k in (1, 2) for l in (1, 2)]
+
+
+def condense_yade(job, scene_path):
+    """femxdem's condensed tangent of the states a YADE run exported, into its condensed.csv. Always
+    recomputed (a second per state): a table left by another build is never read."""
+    states = sorted(glob.glob(os.path.join(job.out, "states", "row_*.json")))
+    table = os.path.join(job.out, "condensed.csv")
+    if os.path.exists(table):
+        os.remove(table)
+    if not states:
+        return []
+    rc, _ = run_cmd([BIN, "condense", scene_path] + states + ["--out", table], table + ".log")
+    if rc != 0:
+        raise RuntimeError("femxdem condense failed on %s: see %s.log" % (job.name, table))
+    return read_csv(table)
+
+
+def first_onset(rows):
+    """alpha of the first row (in alpha order) with min det Q <= 0; NaN when none."""
+    for a in sorted(rows):
+        if num(rows[a], "detq_min") <= 0.0:
+            return a
+    return NAN
+
+
+def condensed_check(samples, v):
+    """samples: per seed, (femxdem's path rows, the condensed rows of YADE's states). Returns the report's
+    tables: the per-sample start comparison, the per-row ensemble table and the onsets."""
+    key = lambda r: round(num(r, "alpha"), 9)  # noqa: E731
+    fx = [{key(r): r for r in ff if r["detq_min"] != ""} for ff, _ in samples]
+    yd = [{key(r): r for r in yy} for _, yy in samples]
+    imp = [r for y in yd for r in y.values()]
+    worst = lambda c: max((num(r, c) for r in imp), default=NAN)  # noqa: E731
+    lost = sum(int(r["contacts"]) - int(r["matched"]) for r in imp)
+    extra = sum(int(r["extra"]) for r in imp)
+    ok = bool(imp) and lost == 0 and extra == 0 and worst("fn_diff") <= TOL["condensed_fn_diff"] \
+        and worst("stress_diff") <= TOL["condensed_stress_diff"]
+    v.add("condensed: YADE states read", ok,
+          "%d states: %d contacts not found, %d extra; max fn difference %.2e of the mean |fn| (tol %g), max Love "
+          "stress difference %.2e (tol %g); unbalanced ratio of the states %.1e to %.1e in femxdem (YADE %.1e to %.1e)"
+          % (len(imp), lost, extra, worst("fn_diff"), TOL["condensed_fn_diff"], worst("stress_diff"),
+             TOL["condensed_stress_diff"], min((num(r, "unbalanced") for r in imp), default=NAN), worst("unbalanced"),
+             min((num(r, "unbalanced_file") for r in imp), default=NAN), worst("unbalanced_file")))
+    start = []
+    for f, y in zip(fx, yd):
+        a0 = min(f) if f else None
+        if a0 is None or a0 not in y:
+            start.append((NAN, NAN, NAN, NAN))
+            continue
+        bf = [num(f[a0], c) for c in B_COLS]
+        by = [num(y[a0], c) for c in B_COLS]
+        qf, qy = num(f[a0], "detq_min"), num(y[a0], "detq_min")
+        rb = math.sqrt(sum((a - b) ** 2 for a, b in zip(bf, by))) / math.sqrt(sum(a * a for a in bf))
+        start.append((qf, qy, abs(qy - qf) / abs(qf), rb))
+    w = max((max(t[2], t[3]) for t in start), default=NAN)
+    ok = bool(start) and all(t[2] == t[2] for t in start) and w <= TOL["condensed_start_rel"]
+    v.add("condensed: start", ok, "%d samples: max relative difference of min det Q or B %.2e (tol %g)"
+          % (len(start), w, TOL["condensed_start_rel"]))
+    table, bad = [], 0
+    fac = TOL["condensed_se_factor"]
+    for a in sorted(set().union(*[set(f) for f in fx])):
+        mf = mean_std([num(f[a], "detq_min") for f in fx if a in f])
+        my = mean_std([num(y[a], "detq_min") for y in yd if a in y])
+        complete = mf[2] == my[2] == len(samples) and len(samples) > 1
+        se = combined_se(mf, my) if complete else NAN
+        d = abs(mf[0] - my[0])
+        ok_a = complete and d <= fac * se
+        bad += not ok_a
+        table.append((a, mf, my, d, fac * se, ok_a))
+    v.add("condensed: det Q along the path", bool(table) and bad == 0,
+          "%d rows, %d outside %g combined SE (or with a sample missing)" % (len(table), bad, fac))
+    of, oy = [first_onset(f) for f in fx], [first_onset(y) for y in yd]
+    mo_f, mo_y = mean_std(of), mean_std(oy)
+    end = max((max(f) for f in fx if f), default=NAN)
+    if mo_f[2] == 0 and mo_y[2] == 0:
+        ok, detail = True, "no row with min det Q <= 0 in either code up to alpha = %g (%d samples)" % (end, len(fx))
+    else:
+        se = combined_se(mo_f, mo_y) if mo_f[2] and mo_y[2] else NAN
+        ok = mo_f[2] == mo_y[2] and abs(mo_f[0] - mo_y[0]) <= fac * se + 1e-12
+        detail = "femxdem %.3f +- %.3f (%d of %d samples), YADE states %.3f +- %.3f (%d of %d); 2 SE %.3f" % (
+            mo_f[0], mo_f[1], mo_f[2], len(of), mo_y[0], mo_y[1], mo_y[2], len(oy), fac * se)
+    v.add("condensed: onset", ok, detail)
+    return {"start": start, "rows": table, "onsets": (of, oy, ok, detail)}
+
+
+def plot_condensed(res, figdir, plt):
+    os.makedirs(figdir, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    a = [r[0] for r in res["rows"]]
+    for k, lab, mk in ((1, "femxdem's states", "o"), (2, "YADE's states", "s")):
+        m = [r[k][0] for r in res["rows"]]
+        e = [r[k][1] / math.sqrt(max(r[k][2], 1)) for r in res["rows"]]
+        ax.errorbar(a, m, yerr=e, marker=mk, capsize=3, label=lab + " (mean ± SE)")
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_xlabel("α (axial strain 0.2 α)")
+    ax.set_ylabel("min det Q / σ0²")
+    ax.set_title("Condensed tangent (keep_kt, geometric) of each code's relaxed states")
+    ax.legend()
+    fig.tight_layout()
+    f = os.path.join(figdir, "yade_condensed_detq.png")
+    fig.savefig(f, dpi=120)
+    plt.close(fig)
+    return f
+
+
+def write_condensed_report(path, mode, cfg, res, v, fig):
+    c = cfg["condensed"]
+    L = []
+    w = L.append
+    w("# The condensed tangent across codes: femxdem's operator on YADE's states\n")
+    w("Generated by `python validation/compare_yade.py --%s` (%s, %s). Periodic cell, N = %d, %d seeds, the "
+      "biaxial path F = I + α·diag(0.2, −0.2) at I = 1e-3 to α = %g, the same packings and law in both codes "
+      "(see YADE_REPORT.md). At every tangent row (Δα = 0.05) each code relaxes a copy of its path state to an "
+      "unbalanced ratio ≤ 1e-4 with F held; YADE writes its copy (positions, velocities, spins, cell, every contact "
+      "with fn and its tangential spring: `yade_scripts/femxdem_yade.py`), `femxdem condense` reads it onto the "
+      "packing (the contact network and springs kept, fn recomputed from the geometry) and condenses it with "
+      "`%s`; femxdem's own rows are the same tangent of its own relaxed copy.\n"
+      % (mode, time.strftime("%Y-%m-%d"), common.cpu_model(), c["n"], c["seeds"], c["alpha_end"],
+         json.dumps(TANGENT_CONDENSED)))
+    w("## Verdicts\n\n| check | verdict | detail |\n|---|---|---|")
+    for name, ok, detail in v.items:
+        if name.startswith("condensed"):
+            w("| %s | %s | %s |" % (name, "pass" if ok else "**FAIL**", detail))
+    w("\n## At the start: the same packing relaxed by each code\n")
+    w("| seed | min det Q femxdem | min det Q YADE state | rel. diff | ‖ΔB‖/‖B‖ |\n|---|---|---|---|---|")
+    for k, t in enumerate(res["start"]):
+        w("| %d | %.1f | %.1f | %.2e | %.2e |" % ((k + 1,) + t))
+    w("\n## min det Q along the path (σ0², mean ± std over seeds)\n")
+    w("| α | femxdem | YADE states | abs. diff | 2 SE | |\n|---|---|---|---|---|---|")
+    for a, mf, my, d, se2, ok in res["rows"]:
+        w("| %.2f | %.1f ± %.1f | %.1f ± %.1f | %.1f | %.1f | %s |" % (a, mf[0], mf[1], my[0], my[1], d, se2,
+                                                                      "pass" if ok else "**FAIL**"))
+    of, oy, ok, detail = res["onsets"]
+    w("\n## Onset (first row with min det Q ≤ 0)\n")
+    w("| seed | femxdem | YADE states |\n|---|---|---|")
+    for k, (a, b) in enumerate(zip(of, oy)):
+        w("| %d | %s | %s |" % (k + 1, "none" if a != a else "%.2f" % a, "none" if b != b else "%.2f" % b))
+    w("\n%s: %s\n" % ("pass" if ok else "**FAIL**", detail))
+    if fig:
+        w("![min det Q](%s)\n" % os.path.relpath(fig, os.path.dirname(path)))
+    w("The states of the two codes part along the path (a granular packing's trajectory depends on round-off), "
+      "so past the start they are compared as ensembles, as the stress paths are.")
+    with open(path, "w") as f:
+        f.write("\n".join(L) + "\n")
+
+
 # ---------------------------------------------------------------------------------------------- plots
 def plot_paths(groups, figdir):
     plt = common.pyplot(log)
@@ -332,6 +506,8 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", default=None)
     ap.add_argument("--report-only", action="store_true")
+    ap.add_argument("--only", choices=["condensed"], default=None,
+                    help="run only this group and write only its report (YADE_REPORT.md is left as it is)")
     args = ap.parse_args()
     mode = "full" if args.full else "quick"
     cfg = MODES[mode]
@@ -349,7 +525,7 @@ def main():
             print("compare_yade: cargo build failed (see %s/build.log)" % out, file=sys.stderr)
             return 1
     log("mode %s, tolerances %s" % (mode, json.dumps(TOL)))
-    jobs, elastic, paths, onset, dtc = [], [], {}, [], []
+    jobs, elastic, paths, onset, dtc, cond = [], [], {}, [], [], []
 
     def pair(name, sc, boundary):
         a = Job(name + " femxdem", "femxdem", sc, os.path.join(out, name, "femxdem"), boundary)
@@ -357,7 +533,15 @@ def main():
         jobs.extend([a, b])
         return a, b
 
-    for boundary in cfg["boundaries"]:
+    c = cfg["condensed"]
+    os.makedirs(os.path.join(out, "scenes"), exist_ok=True)
+    for seed in range(1, c["seeds"] + 1):
+        pk = prepare(out, c["n"], seed, "periodic", args.report_only)
+        tag = "periodic_N%d_s%d" % (c["n"], seed)
+        sc = scene(os.path.join(out, "scenes", "condensed_%s.json" % tag), pk, "periodic", c["alpha_end"],
+                   tangent=TANGENT_CONDENSED)
+        cond.append((sc,) + pair("condensed/" + tag, sc, "periodic"))
+    for boundary in ([] if args.only else cfg["boundaries"]):
         for n in cfg["sizes"]:
             grp = "%s N=%d" % (boundary, n)
             paths[grp] = []
@@ -371,7 +555,7 @@ def main():
                 elastic.append(("%s s%d" % (grp, s),) + pair("elastic/" + tag, el, boundary))
                 ps = scene(os.path.join(d, "path_%s.json" % tag), pk, boundary, cfg["alpha_end"])
                 paths[grp].append(pair("path/" + tag, ps, boundary))
-    if cfg["onset"]:
+    if cfg["onset"] and not args.only:
         o = cfg["onset"]
         for s in range(1, o["seeds"] + 1):
             pk = prepare(out, o["n"], s, "periodic", args.report_only)
@@ -381,13 +565,13 @@ def main():
             onset.append(pair("onset/" + tag, sc, "periodic"))
     c = cfg["dt_conv"]
     pk = prepare(out, c["n"], 1, "periodic", args.report_only)
-    for fct in c["factors"]:
+    for fct in ([] if args.only else c["factors"]):
         sc = scene(os.path.join(out, "scenes", "dt_%g.json" % fct), pk, "periodic", c["alpha_end"], dt_factor=fct)
         dtc.append((fct,) + pair("dt/c%g" % fct, sc, "periodic"))
     # Cheap and most informative first (elastic, dt, the smaller size, onset, then the largest size), so
     # that an interrupted study has whole groups to report; a rerun resumes.
     stage = lambda j: (not j.name.startswith("elastic"), not j.name.startswith("dt"), "N3025" in j.name,  # noqa: E731
-                       j.name.startswith("onset"))
+                       j.name.startswith("onset"), j.name.startswith("condensed"))
     jobs.sort(key=stage)
     if args.report_only:
         timing = {}
@@ -408,8 +592,22 @@ def main():
     paths = {g: prs for g, prs in paths.items() if all(have(a, b) for a, b in prs)}
     onset = onset if all(have(a, b) for a, b in onset) else []
     dtc = dtc if all(have(a, b) for _, a, b in dtc) else []
+    cond = cond if cond and all(have(a, b) for _, a, b in cond) else []
 
     v = Verdicts()
+    cond_res = None
+    if cond:
+        cond_res = condensed_check([(rows(a.out), condense_yade(b, sc)) for sc, a, b in cond], v)
+        plt = common.pyplot(log)
+        cdir = os.path.join(ROOT, "validation", "figures") if mode == "full" else os.path.join(out, "figures")
+        cfig = plot_condensed(cond_res, cdir, plt) if plt else None
+        crep = os.path.join(ROOT, "validation", "YADE_CONDENSED.md") if mode == "full" else os.path.join(out, "YADE_CONDENSED.md")
+        write_condensed_report(crep, mode, cfg, cond_res, v, cfig)
+    if args.only:
+        bad = v.failed()
+        print("compare_yade %s %s --only %s: %d checks, %d failed, %d runs pending" % (
+            "FAIL" if bad or not v.items else "PASS", mode, args.only, len(v.items), len(bad), len(pending)))
+        return 1 if bad or not v.items else 0
     # The YADE scripts keep their own copy of femxdem's column list: both tables must agree.
     for _, a, b in (elastic + [(None,) + p for prs in paths.values() for p in prs])[:1]:
         v.add("path.csv columns", header(a.out) == header(b.out), "YADE's header %s femxdem's"
@@ -545,6 +743,9 @@ def write_report(path, mode, cfg, v, el_table, path_tables, onset_res, dt_rows, 
                                                                         "pass" if ok else "**FAIL**"))
     else:
         w("## (iii) Onset\n\nNot in the quick mode (`--full` runs it).\n")
+    w("## (v) The condensed tangent across codes\n\nfemxdem's condensed operator on YADE's relaxed states against "
+      "femxdem's own, at the tangent rows of a periodic path (the `condensed:` verdicts above): YADE_CONDENSED.md "
+      "beside this report.\n")
     w("## dt convergence (short path to strain %g %%, periodic, seed 1)\n" % (100 * STRAIN_PER_ALPHA * cfg["dt_conv"]["alpha_end"]))
     if dt_rows:
         w("c is the time-step factor in dt = c·sqrt(m_min/kn); differences are ‖Δσ‖/‖σ‖ of the final stress.\n")

@@ -2,7 +2,8 @@
 
 It reads a femxdem scene and the packing that femxdem wrote (`prepare` or `final.json`; it never
 generates one), builds the same 2D REV in YADE and runs the same path, equilibrium criterion and
-4-perturbation tangent, writing `path.csv` with femxdem's columns wherever YADE can compute them.
+4-perturbation tangent (or, for a scene whose tangent kind is "condensed", exports its relaxed states at the
+tangent rows for `femxdem condense`), writing `path.csv` with femxdem's columns wherever YADE can compute them.
 Threads are YADE's: `yade -j N` when it starts (one without it); the scripts take no thread option.
 
 Mapping (printed and written to OUT/yade_params.json by every run):
@@ -177,8 +178,14 @@ class Params:
         self.t_scheme = t.get("scheme", "forward")
         self.t_inertial = float(t.get("inertial", 1e-4))
         self.t_unbalanced = float(t.get("unbalanced", 1e-4))
-        if t.get("kind", "perturbation") != "perturbation" and self.t_every > 0:
-            raise InputError("tangent.kind = %r: the YADE scripts run the perturbation tangent" % t.get("kind"))
+        # "condensed": YADE has no condensed operator; at the tangent rows the script relaxes a copy
+        # and exports it (OUT/states/row_K.json) for `femxdem condense`.
+        self.t_kind = t.get("kind", "condensed")
+        if self.t_kind not in ("perturbation", "condensed") and self.t_every > 0:
+            raise InputError("tangent.kind = %r: the YADE scripts run the perturbation tangent or export the states "
+                             "of the condensed one" % self.t_kind)
+        if self.t_kind == "condensed" and self.t_every > 0 and boundary != "periodic":
+            raise InputError("tangent.kind = 'condensed' with walls: the states are exported from periodic cells only")
         if boundary == "walls" and (self.g0[1] != 0.0 or self.g0[2] != 0.0):
             raise InputError("loading.g0 = %s: YADE's walls are axis-aligned, a wall box takes a diagonal G0" % g)
         # femxdem's path_steps: outputs land on exact steps, the last on alpha_end.
@@ -206,7 +213,7 @@ class Params:
             "mass": "rho*pi*r^2 from the packing; inertia m r^2/2; blockedDOFs zXY",
             "g0": self.g0, "alpha_rate": self.alpha_rate, "steps": self.steps, "output_every_steps": self.every,
             "inertial_number": self.inertial,
-            "tangent": {"every": self.t_every, "df": self.t_df, "eps": self.t_eps, "scheme": self.t_scheme,
+            "tangent": {"kind": self.t_kind, "every": self.t_every, "df": self.t_df, "eps": self.t_eps, "scheme": self.t_scheme,
                         "inertial": self.t_inertial, "unbalanced": self.t_unbalanced},
         }
 
@@ -559,6 +566,46 @@ class Rev:
                 v[name] = repr(b[k])
         return ",".join(v.get(c, "") for c in COLUMNS)
 
+    # ---- states for femxdem's condensed tangent
+    def lab_state(self, alpha):
+        """The relaxed state in femxdem's lab-state format (io::lab_state): F, the cell, positions,
+        fluctuating velocities, spins and every touching contact with fn and the tangential spring ft
+        (along t = perp(n), on id2; YADE's shearForce acts on id2), YADE's unbalanced ratio and stress."""
+        cs = self.contacts()
+        idx = {b: k for k, b in enumerate(self.ids)}
+        h = O.cell.hSize
+        contacts = []
+        for I in O.interactions:
+            if not I.isReal or I.geom.penetrationDepth < 0:
+                continue
+            n = I.geom.normal
+            t = Vector3(-n[1], n[0], 0.0)
+            cd = I.cellDist
+            contacts.append({"i": idx[I.id1], "j": idx[I.id2], "image": [int(cd[0]), int(cd[1])],
+                             "fn_": I.phys.normalForce.dot(n), "ft": I.phys.shearForce.dot(t)})
+        vf = self.fluctuating_velocities()
+        bodies = [O.bodies[i].state for i in self.ids]
+        return {
+            "format": "femxdem-lab-state-1", "code": "yade", "alpha": alpha, "f": self.F(),
+            "unbalanced": self.unbalanced(cs)[0], "stress": self.stress(cs),
+            "lab": {"cell": [h[0, 0], h[0, 1], h[1, 0], h[1, 1]], "radius": self.prm.radius, "mass": self.prm.mass,
+                    "x": [[st.pos[0], st.pos[1]] for st in bodies], "v": [list(v) for v in vf],
+                    "omega": [st.angVel[2] for st in bodies], "contacts": contacts, "wall_contacts": []},
+        }
+
+    def export_state(self, path, alpha):
+        """Relaxes a copy of the path state as femxdem's condensed path rows do (F held, to the tangent's
+        unbalanced ratio), writes it to `path` (atomically) and restores the path state."""
+        f_saved, l_saved = list(self.f), list(self.l_eff)
+        O.saveTmp("femxdem_path")
+        self.relax(self.prm.t_unbalanced)
+        tmp = path + ".tmp"
+        with open(tmp, "w") as fh:
+            json.dump(self.lab_state(alpha), fh)
+        os.replace(tmp, path)
+        O.loadTmp("femxdem_path")
+        self.f, self.l_eff = f_saved, l_saved
+
     # ---- the paper's tangent (femxdem's rev::material::tangent)
     def tangent(self, increment):
         """Relax (tangent criterion), main step df*increment, 4 perturbations eps*Delta^{kL}, each
@@ -678,7 +725,14 @@ def run(boundary, argv):
         def emit(k, row):
             alpha = prm.alpha_end if k == prm.steps else prm.alpha_end * k / prm.steps
             tan = None
-            if prm.t_every > 0 and row % prm.t_every == 0:
+            if prm.t_every > 0 and row % prm.t_every == 0 and prm.t_kind == "condensed":
+                states = os.path.join(out, "states")
+                os.makedirs(states, exist_ok=True)
+                try:
+                    rev.export_state(os.path.join(states, "row_%04d.json" % row), alpha)
+                except RuntimeError as e:
+                    print("femxdem_yade: state at alpha = %g not exported: %s" % (alpha, e), file=sys.stderr)
+            elif prm.t_every > 0 and row % prm.t_every == 0:
                 inc = [g * prm.output_every * max(prm.t_every, 1) for g in prm.g0]
                 try:
                     tan = rev.tangent(inc)

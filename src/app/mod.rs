@@ -4,6 +4,7 @@
 
 pub mod alloc;
 pub mod bench;
+pub mod condense;
 pub mod ensemble;
 pub mod fe2;
 pub mod memory;

@@ -8,6 +8,7 @@ pub mod csv;
 pub mod fault;
 pub mod gmsh;
 pub mod json;
+pub mod lab_state;
 pub mod manifest;
 pub mod packing;
 pub mod problem;

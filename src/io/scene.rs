@@ -187,8 +187,8 @@ pub struct Scene {
     /// `"periodic"` (PLC) or `{"walls": {"mu": μ_w}}` (WLC, frictionless walls for μ_w = 0).
     pub boundary: Boundary,
     pub loading: LoadingSpec,
-    /// Tangent evaluations along the path: `{"every": K, "df", "eps", "scheme", "inertial",
-    /// "kind": "perturbation"|"contact_stiffness", "sliding": "keep_kt"|"drop_kt"}`.
+    /// Tangent evaluations along the path: `{"every": K, "kind": "condensed"|"perturbation"|
+    /// "contact_stiffness", ...}` with each kind's settings (docs/tangents.md).
     pub tangent: TangentSpec,
 }
 
