@@ -338,6 +338,7 @@ fn main() {
             std::process::exit(code);
         }
     };
+    femxdem::app::environment::apply();
     // A panic is a bug: report it as a runtime failure, never as a crash.
     std::panic::set_hook(Box::new(|info| {
         eprintln!("femxdem: internal error (please report): {info}");

@@ -1,4 +1,4 @@
-//! Small-tensor aliases and the fixed index conventions (README, "Conventions").
+//! Small-tensor aliases and the fixed index conventions (docs/model.md, "Conventions").
 //!
 //! A 2×2 tensor is flattened row-major as `[11, 12, 21, 22]`; a fourth-order tensor
 //! `B_iJkL` is stored at `8i + 4J + 2k + L` (0-based), the order dolfinx quadrature

@@ -437,6 +437,21 @@ fn _run_rev(py: Python<'_>, scene: &Bound<'_, PyAny>, out: &Bound<'_, PyAny>) ->
     detached(py, || points::run_rev(&d, &out).map(|s| summary_json(&s)))
 }
 
+/// _run_fe2(problem, out, threads=None) -> str: solves an FE² problem into the folder out (the
+/// files of `femxdem fe2`); its summary as JSON.
+#[pyfunction]
+#[pyo3(signature = (problem, out, threads=None))]
+fn _run_fe2(
+    py: Python<'_>,
+    problem: &Bound<'_, PyAny>,
+    out: &Bound<'_, PyAny>,
+    threads: Option<usize>,
+) -> PyResult<String> {
+    let d = doc(py, problem, "problem")?;
+    let out = path_arg(py, out, "out")?;
+    detached(py, || points::run_fe2(&d, &out, threads).map(|s| summary_json(&s)))
+}
+
 /// _prepare(scene, out) -> str: prepares a scene's packing into the file out; the report as
 /// JSON.
 #[pyfunction]
@@ -454,12 +469,14 @@ fn _panic(py: Python<'_>) -> PyResult<()> {
 
 #[pymodule]
 fn _femxdem(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    crate::app::environment::apply();
     m.add_class::<PyBatch>()?;
     m.add_class::<PyRevBatch>()?;
     m.add_class::<PyNeoHookeanBatch>()?;
     m.add_class::<PyLinearElasticBatch>()?;
     m.add_function(wrap_pyfunction!(gauss_points, m)?)?;
     m.add_function(wrap_pyfunction!(_run_rev, m)?)?;
+    m.add_function(wrap_pyfunction!(_run_fe2, m)?)?;
     m.add_function(wrap_pyfunction!(_prepare, m)?)?;
     m.add_function(wrap_pyfunction!(_panic, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;

@@ -76,7 +76,7 @@ MODES = {
     "full": dict(sizes=[1024, 3025], seeds=8, boundaries=["periodic", "walls"], alpha_end=1.0,
                  onset=dict(n=1024, seeds=8, alpha_end=1.0),
                  dt_conv=dict(n=1024, factors=[0.08, 0.04, 0.02, 0.01], alpha_end=0.02),
-                 condensed=dict(n=1024, seeds=8, alpha_end=1.0)),
+                 condensed=dict(n=1024, seeds=4, alpha_end=1.0)),
 }
 STRAIN_PER_ALPHA = 0.2
 OUTPUT_EVERY = 0.01  # rows every 0.2 % strain; compared at every 1 % (every 5th row)

@@ -77,6 +77,16 @@ def run_rev(scene, out=None):
     return read_table(_os.path.join(_os.fspath(out), "path.csv"))
 
 
+def run_fe2(problem, out, threads=None):
+    """Solves an FE² (or FE) problem (a path or a dict, as ``femxdem fe2`` reads it; a dict's
+    relative paths start from the working folder) into the folder ``out``, writing the files of
+    ``femxdem fe2`` (``reaction.csv``, ``gauss.csv``, ``step_<k>.vtu``, ``summary.json``), and
+    returns the summary as a dict. ``threads``: the run's own pool of that many threads (None:
+    rayon's global pool, ``RAYON_NUM_THREADS``). Invalid input raises ``InputError``.
+    """
+    return _json.loads(_femxdem._run_fe2(problem, _os.fspath(out), threads))
+
+
 def prepare(scene=None, out=None, **sample):
     """Prepares a packing (``femxdem prepare``) and returns it as a dict (the packing file's
     JSON: ``format``, ``summary``, ``lab``, ``state``), which ``RevBatch(..., packings=[p])``
@@ -114,6 +124,7 @@ __all__ = [
     "LinearElasticBatch",
     "gauss_points",
     "run_rev",
+    "run_fe2",
     "prepare",
     "read_table",
     "Error",

@@ -103,5 +103,8 @@ def read_table(path: PathLike) -> dict[str, Array]:
 def run_rev(scene: Document, out: Optional[PathLike] = None) -> dict[str, Array]:
     """Runs a `femxdem rev` scene; its path.csv columns (into out, or a temporary folder)."""
 
+def run_fe2(problem: Document, out: PathLike, threads: Optional[int] = None) -> dict[str, Any]:
+    """Solves an FE² problem into out (the files of `femxdem fe2`); returns its summary."""
+
 def prepare(scene: Optional[Document] = None, out: Optional[PathLike] = None, **sample: Any) -> dict:
     """Prepares a packing; returns it as a dict (also written to out when given)."""

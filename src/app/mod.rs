@@ -6,6 +6,7 @@ pub mod alloc;
 pub mod bench;
 pub mod condense;
 pub mod ensemble;
+pub mod environment;
 pub mod fe2;
 pub mod memory;
 pub mod points;

@@ -369,6 +369,25 @@ pub fn run_rev(doc: &Doc, out: &Path) -> Result<crate::app::run::RunSummary> {
     crate::app::run::run_scene(&sc, out, crate::app::run::RunOptions::default(), &Silent).map_err(out_argument)
 }
 
+/// `femxdem fe2 PROBLEM --out DIR [--threads N]`: solves the FE² (or FE) problem into `out` with
+/// the CLI's files (`reaction.csv`, `gauss.csv`, `step_<k>.vtu`, `summary.json`) and returns the
+/// summary. `threads`: the run's own pool of that many threads (None: the global pool).
+pub fn run_fe2(doc: &Doc, out: &Path, threads: Option<usize>) -> Result<crate::app::fe2::Fe2Summary> {
+    let (text, name, dir) = doc.load()?;
+    let p = crate::io::problem::Problem::parse(&text, &name, &dir)?;
+    let run = || crate::app::fe2::run_problem(&p, out, crate::app::fe2::Fe2Options::default(), &Silent);
+    match threads {
+        None => run().map_err(out_argument),
+        Some(n) if (1..=1024).contains(&n) => rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build()
+            .map_err(|e| Error::Runtime(format!("thread pool: {e}")))?
+            .install(run)
+            .map_err(out_argument),
+        Some(n) => Err(Error::input(ARG, "threads", n, "must be in [1, 1024]")),
+    }
+}
+
 /// `femxdem prepare`: prepares the packing of a scene — a `femxdem rev` scene, or else the
 /// `"rev"` section of an FE² problem (its sample, contact, preparation, numerics, boundary) —
 /// and writes it to `out`.

@@ -286,7 +286,7 @@ impl Control {
         // Effective gain: β; a wall box at rest (no strain-controlled motion) is given at most
         // WAVE_GAIN corrections per wave crossing, or its servo and its elastic modes feed each
         // other (a 3025-disc box never settles at β = 0.01). Under loading, sliding damps
-        // those modes and the full β tracks the target (measured, README "Cell control").
+        // those modes and the full β tracks the target (measured: docs/model.md, "Cell control").
         let at_rest = self.alpha_rate == 0.0;
         let gain = if at_rest && self.response_time > 0.0 {
             self.gain.min(WAVE_GAIN * dt / self.response_time)

@@ -56,25 +56,30 @@ fn detected() -> Isa {
     Isa::Baseline
 }
 
-/// The level in use: the detected one, or `FEMXDEM_ISA` if it asks for a lower one (an
-/// unknown value is reported on stderr and ignored: the kernels give the same bits at every
-/// level anyway).
+static ISA: OnceLock<Isa> = OnceLock::new();
+
+/// The level in use: the detected one, or the lower one a [`limit`] asked for before the first
+/// kernel ran (the kernels give the same bits at every level; the limit is for tests and
+/// benchmarks).
 pub fn isa() -> Isa {
-    static ISA: OnceLock<Isa> = OnceLock::new();
-    *ISA.get_or_init(|| {
-        let best = detected();
-        let asked = match std::env::var("FEMXDEM_ISA").as_deref() {
-            Ok("baseline") => Isa::Baseline,
-            Ok("v3") => Isa::V3,
-            Ok("v4") => Isa::V4,
-            Ok(other) => {
-                eprintln!("warning: FEMXDEM_ISA={other:?} is not one of baseline, v3, v4; ignored");
-                best
-            }
-            Err(_) => best,
-        };
-        asked.min(best)
-    })
+    *ISA.get_or_init(detected)
+}
+
+/// Caps the level for the whole process at `asked` (`min(asked, detected)`), if no kernel has
+/// run yet; returns the level in use. The application reads the cap from `FEMXDEM_ISA`
+/// (`app::environment`).
+pub fn limit(asked: Isa) -> Isa {
+    *ISA.get_or_init(|| asked.min(detected()))
+}
+
+/// The level named `baseline`, `v3` or `v4`.
+pub fn parse(name: &str) -> Option<Isa> {
+    match name {
+        "baseline" => Some(Isa::Baseline),
+        "v3" => Some(Isa::V3),
+        "v4" => Some(Isa::V4),
+        _ => None,
+    }
 }
 
 /// Defines `fn $name` dispatching on [`isa`] to three compilations of the

@@ -1,5 +1,5 @@
-//! Fault injection for the robustness tests (issue 13 §4): `FEMXDEM_FAULT=KIND:FILE[:N]`
-//! makes the N-th write (1 by default) to the file named `FILE` fail half-way:
+//! Fault injection for the robustness tests: a [`Spec`] `KIND:FILE[:N]` (the application
+//! reads it from `FEMXDEM_FAULT`) makes the N-th write (1 by default) to the file named `FILE` fail half-way:
 //!
 //! - `kill`: the process aborts after half the bytes reach the disk, as a SIGKILL during the
 //!   write would leave it (no destructor, no clean-up, no message);
@@ -7,8 +7,8 @@
 //!
 //! `FILE` is a file name (no folder): a table's final name (`reaction.csv`, `path.csv`, …; one
 //! write is one flush of its rows) or an atomically written file (`checkpoint.bin`,
-//! `checkpoint.json`, `final.json`, a saved batch, …). Unset, a write pays one check of a
-//! value read once.
+//! `checkpoint.json`, `final.json`, a saved batch, …). Unarmed, a write pays one check of a
+//! value set once.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -21,44 +21,45 @@ pub enum Fault {
     NoSpace,
 }
 
-struct Spec {
-    fault: Fault,
-    file: String,
-    nth: u64,
+/// An injected fault: `fault` at the `nth` write to files named `file`.
+#[derive(Debug)]
+pub struct Spec {
+    pub fault: Fault,
+    pub file: String,
+    pub nth: u64,
+    /// Writes to `file` so far.
+    seen: AtomicU64,
 }
 
-fn spec() -> Option<&'static Spec> {
-    static SPEC: OnceLock<Option<Spec>> = OnceLock::new();
-    SPEC.get_or_init(|| {
-        let v = std::env::var("FEMXDEM_FAULT").ok()?;
-        let mut it = v.splitn(3, ':');
-        let fault = match it.next()? {
-            "kill" => Fault::Kill,
-            "enospc" => Fault::NoSpace,
-            other => {
-                eprintln!("warning: FEMXDEM_FAULT kind `{other}` is neither kill nor enospc; ignored");
-                return None;
-            }
-        };
-        let file = it.next().filter(|f| !f.is_empty())?.to_string();
-        let nth = it.next().map_or(Some(1), |n| n.parse().ok().filter(|&n| n >= 1));
-        let Some(nth) = nth else {
-            eprintln!("warning: FEMXDEM_FAULT `{v}`: N must be an integer >= 1; ignored");
-            return None;
-        };
-        Some(Spec { fault, file, nth })
-    })
-    .as_ref()
+static SPEC: OnceLock<Spec> = OnceLock::new();
+
+/// Parses `KIND:FILE[:N]`; the error says what is wrong.
+pub fn parse(v: &str) -> Result<Spec, String> {
+    let mut it = v.splitn(3, ':');
+    let fault = match it.next().unwrap_or("") {
+        "kill" => Fault::Kill,
+        "enospc" => Fault::NoSpace,
+        other => return Err(format!("kind `{other}` is neither kill nor enospc")),
+    };
+    let file = it.next().filter(|f| !f.is_empty()).ok_or("no FILE")?.to_string();
+    let nth = it.next().map_or(Some(1), |n| n.parse().ok().filter(|&n| n >= 1));
+    let nth = nth.ok_or("N must be an integer >= 1")?;
+    Ok(Spec { fault, file, nth, seen: AtomicU64::new(0) })
+}
+
+/// Arms `spec` for the rest of the process (the application reads it from `FEMXDEM_FAULT`,
+/// `app::environment`); false if one was armed already.
+pub fn install(spec: Spec) -> bool {
+    SPEC.set(spec).is_ok()
 }
 
 /// The fault to inject into this write to `path` (named by its final file name), if any.
 pub fn at_write(path: &Path) -> Option<Fault> {
-    static COUNT: AtomicU64 = AtomicU64::new(0);
-    let s = spec()?;
+    let s = SPEC.get()?;
     if path.file_name()?.to_str()? != s.file {
         return None;
     }
-    (COUNT.fetch_add(1, Ordering::SeqCst) + 1 == s.nth).then_some(s.fault)
+    (s.seen.fetch_add(1, Ordering::SeqCst) + 1 == s.nth).then_some(s.fault)
 }
 
 /// Writes the first half of `bytes` with `write`, then aborts (`Kill`) or returns the

@@ -37,7 +37,8 @@ pub enum Reference {
     /// (the perturbation's drive, then `paired_steps` with F held), `B = (P(pert) − P(null))/ε`
     /// with each P averaged over the last half of its run. The main state's residual motion is
     /// common to both and cancels to first order, so no perturbation run waits for equilibrium
-    /// (README, "Speed and hard cases", gives its error and cost).
+    /// (docs/validation.md, "Tangent accuracy at material points", and validation/PERFORMANCE.md
+    /// give its error and cost).
     Paired,
 }
 

@@ -29,7 +29,7 @@ def cache(tmp_path_factory):
 
 
 def test_api_names():
-    for name in ["RevBatch", "NeoHookeanBatch", "LinearElasticBatch", "Batch", "run_rev", "prepare", "gauss_points",
+    for name in ["RevBatch", "NeoHookeanBatch", "LinearElasticBatch", "Batch", "run_rev", "run_fe2", "prepare", "gauss_points",
                  "Error", "InputError", "MaterialError", "InternalError", "__version__"]:
         assert hasattr(femxdem, name), name
     assert issubclass(femxdem.InputError, ValueError) and issubclass(femxdem.InputError, femxdem.Error)
@@ -227,3 +227,31 @@ def test_dolfinx_helper_matches_points_loudly():
     with pytest.raises(RuntimeError, match="within"):
         fd.match_points(np.array([[0.5, 0.5]]), xg)
     assert fd.point_tag("bottom", [0.5, 0.0]) == "bottom@(0.5 0)"
+
+
+def test_run_fe2_writes_the_clis_files_and_returns_the_summary(tmp_path):
+    """run_fe2 with a dict, a path and threads=1 writes the CLI's reaction.csv (to its wall-time column)."""
+    import subprocess
+    problem = os.path.join(ROOT, "examples", "fe_neohookean.json")
+    cli = tmp_path / "cli"
+    exe = os.path.join(ROOT, "target", "release", "femxdem")
+    subprocess.run([exe, "fe2", problem, "--out", str(cli)], check=True, capture_output=True, cwd=ROOT)
+    cut = lambda f: [",".join(line.split(",")[:-1]) for line in open(f)]  # noqa: E731
+    with open(problem) as fh:
+        d = json.load(fh)
+    cwd = os.getcwd()
+    os.chdir(os.path.join(ROOT, "examples"))
+    try:
+        s = femxdem.run_fe2(d, tmp_path / "dict", threads=1)
+    finally:
+        os.chdir(cwd)
+    assert s["steps"] == d["steps"] and len(s["newton_iterations"]) == d["steps"]
+    assert cut(tmp_path / "dict" / "reaction.csv") == cut(cli / "reaction.csv")
+    s2 = femxdem.run_fe2(problem, tmp_path / "path")
+    assert s2["reactions"] == s["reactions"]
+    with open(tmp_path / "path" / "summary.json") as fh:
+        assert json.load(fh)["reactions"] == s["reactions"]
+    with pytest.raises(femxdem.InputError, match="threads"):
+        femxdem.run_fe2(problem, tmp_path / "t", threads=0)
+    with pytest.raises(femxdem.InputError):
+        femxdem.run_fe2({"mesh": {"rectangle": {"size": [1, 1], "cells": [1, 1]}}, "nonsense": 1}, tmp_path / "bad")
