@@ -260,7 +260,7 @@ fn same_seed_same_numbers_other_seed_other_numbers() {
     assert_ne!(a, c);
 }
 
-/// Dense preparation targets of the issue: φ ≥ 0.82 and rattler-free z ≥ 3.8 with μ_prep = 0, κ = 1000.
+/// Dense preparation targets: φ ≥ 0.82 and rattler-free z ≥ 3.8 with μ_prep = 0, κ = 1000.
 #[test]
 fn prepare_reaches_dense_targets() {
     let dir = tmp("prep");

@@ -1,4 +1,4 @@
-//! Faults mid-run (issue 13 §4): a run killed during a write — of its checkpoint, of a table's
+//! Faults mid-run: a run killed during a write — of its checkpoint, of a table's
 //! rows, of a sample's final file — resumes to the files of an uninterrupted run, bit for bit;
 //! a full disk stops it with exit 1, a message naming the file and how to resume, and the last
 //! good checkpoint kept. The faults are injected at an exact write with `FEMXDEM_FAULT`

@@ -1,4 +1,4 @@
-//! Property-based fuzzing of every reader of outside input (issue 13 §3), with `proptest` on the
+//! Property-based fuzzing of every reader of outside input, with `proptest` on the
 //! stable toolchain. `cargo fuzz` (libFuzzer, coverage-guided) needs a nightly toolchain, which
 //! this project's machines do not have; these targets are structured random mutation instead.
 //!

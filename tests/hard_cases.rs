@@ -2,7 +2,7 @@
 //! contact), large periodic shear (γ = 2 in a skewed cell), friction extremes (μ = 0, μ = 10),
 //! stiff contacts (κ = 1e4, 1e5: dt scales, nothing blows up, overlaps scale as 1/κ) and a gas
 //! at p = 0 (the stress ratio defined, no division by zero). The slow forms (paths to the rigid
-//! limit, ensembles) are validation runs; see the README's hard-case table.
+//! limit, ensembles) are validation runs; see the hard-case table in docs/model.md.
 
 mod common;
 use common::*;

@@ -1,5 +1,5 @@
-//! Integrity of resumed and reused results (issue 9 §7): each test reproduces a defect found
-//! by a probe of the CLI and checks that it is gone. A resume or a reuse must never hand back
+//! Integrity of resumed and reused results: each test reproduces a defect once found by a
+//! probe of the CLI and checks that it is gone. A resume or a reuse must never hand back
 //! stale results, and a killed run must never leave a file that looks complete.
 
 use std::path::{Path, PathBuf};

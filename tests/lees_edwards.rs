@@ -1,4 +1,4 @@
-//! Lees–Edwards-style remaps of a sheared periodic cell (issue 13 §2): past the reduced skew
+//! Lees–Edwards-style remaps of a sheared periodic cell: past the reduced skew
 //! `|a1·a2| > ½min(|a1|², |a2|²)` the lattice basis becomes the Lagrange–Gauss reduced one,
 //! `h0 ← h0·M`, with F untouched. The remap changes nothing physical (branch vectors, forces,
 //! stress, lab kinematics), lets a periodic simple shear run far past the width limit of the

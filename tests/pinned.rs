@@ -1,6 +1,6 @@
 //! Unchanged results: strain-controlled paths from committed packings give the committed
 //! `path.csv` byte for byte (tests/data/pin). The expected files were written by the code as it
-//! stood before the core reshape (issue 9); the only intended change is the α = 0 row of a loaded
+//! stood before the core reshape; the only intended change is the α = 0 row of a loaded
 //! packing, whose unbalanced-force ratios used to read the empty scratch of a force pass that had
 //! not run (0.0) and now come from the state's own net forces.
 //!

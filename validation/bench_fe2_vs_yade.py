@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Times YADE's own FEMxDEM (Guo & Zhao: escript + YADE) against femxdem's native FE² on the same
-biaxial configuration, on this machine (issue 12).
+biaxial configuration, on the machine it runs on.
 
     .venv/bin/python validation/bench_fe2_vs_yade.py [--quick]
 

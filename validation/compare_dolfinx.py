@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The dolfinx cross-validation (issue 11): the same problems in femxdem's native FE² solver
+"""The dolfinx cross-validation: the same problems in femxdem's native FE² solver
 (`femxdem fe2`) and in dolfinx 0.5.2 with femxdem's material points (fenics/femxdem_dolfinx.py).
 
 Checks, with tolerances stated before anything runs:

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Cross-validation of femxdem's REV against YADE on the same packings (issue 5).
+"""Cross-validation of femxdem's REV against YADE on the same packings.
 
     python validation/compare_yade.py --quick     # N = 400, 2 seeds, to 2 % strain, elastic check (CI)
     python validation/compare_yade.py --full      # N = 1024 and 3025, 8 seeds, periodic and walls, to alpha = 1

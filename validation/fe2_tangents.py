@@ -9,7 +9,7 @@ Problems (each run to its first steps, the same increment per step as the exampl
     platens, weak zone), 4 of its 16 steps, without its det Q tangent (the Newton solve does not use it);
   - fe2_biaxial_yade: examples/fe2_biaxial_yade.json on 2 x 4 Q8 elements (32 points, 400-disc REVs,
     fixed_steps 100, Newton to 1e-2 as YADE), 4 of its 100 steps;
-  - dolfinx_readme: the README's dolfinx example with DEM REVs (2 x 4 Q4, 32 points, one 100-disc packing
+  - dolfinx_readme: the dolfinx example of docs/python.md with DEM REVs (2 x 4 Q4, 32 points, one 100-disc packing
     per point, fixed_steps 100, Newton to 1e-10 with Aitken), 4 steps, natively and in dolfinx 0.5.2.
 Tangent choices: the contact stiffness with and without Aitken, the paper's perturbation protocol, the
 paired one, the condensed tangent (keep_kt, with and without Aitken; drop_kt, coulomb; geometric terms on). The reactions of every

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Onset of det Q <= 0 against sample size, with standard errors over many seeds, for the paper's
-tangent protocol and for the paired reference (issue 12, section 3: "does the paper's trend hold?").
+tangent protocol and for the paired reference: does the paper's trend (larger samples, later onset) hold?
 
     python validation/onset_vs_size.py [--quick] [--sizes 400,1024,3025] [--seeds 10]
         [--seeds-at 4900=4,paper:4900=2] [--protocols paper,paired]

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Speed against error (issue 12): what each numerical knob costs in wall time and what it buys in accuracy.
+"""Speed against error: what each numerical knob costs in wall time and what it buys in accuracy.
 
     .venv/bin/python validation/speed_vs_error.py           # full: validation/SPEED_VS_ERROR.md, figures/speed_vs_error_*.png
     .venv/bin/python validation/speed_vs_error.py --quick   # a handful of small runs (<= 3 min): validation/out/speed_vs_error_quick/

@@ -1,4 +1,4 @@
-"""The bad-input corpus (examples/bad, one case a file) through the Python API (issue 13 §1):
+"""The bad-input corpus (examples/bad, one case a file) through the Python API:
 every scene raises femxdem.InputError (a ValueError) from ``run_rev``, every FE² problem from
 ``gauss_points`` (which checks a problem as ``femxdem fe2`` does before any work), naming the
 field the CLI names; no panic crosses into Python."""

@@ -1,4 +1,4 @@
-"""A Python-driven dolfinx FE² run that saves its batch (issue 13 §4): killed at any instant —
+"""A Python-driven dolfinx FE² run that saves its batch: killed at any instant —
 by SIGKILL between steps, during femxdem's save of the REV batch, during the driver's own
 state and index writes — and resumed with ``--resume``, it writes the files of an uninterrupted
 run, bit for bit (wall times aside); also under ``mpirun -n 2``. The faults are injected at an
