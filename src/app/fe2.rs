@@ -8,7 +8,8 @@ use crate::dem::Simulation;
 use crate::error::{Error, Result};
 use crate::fe2::maps::{cauchy, cell_maps, p_q};
 use crate::fe2::plan::{plan, Source};
-use crate::fem::{AcceptedStep, Event, Solver, State};
+use crate::fe2::run::{Checkpointer, Fe2Events, History, StepDone};
+use crate::fem::{Event, Observer, Solver, State};
 use crate::io::csv::{fmt, remove_if_present, Table};
 use crate::io::manifest::{Manifest, Resume};
 use crate::io::packing;
@@ -44,30 +45,7 @@ pub struct Fe2Options {
     pub max_steps: Option<usize>,
 }
 
-/// Where det Q first reached ≤ 0.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct FirstLoss {
-    pub step: usize,
-    pub load: f64,
-    pub point: usize,
-    pub x: f64,
-    pub y: f64,
-    pub detq_min: f64,
-    pub theta_crit: f64,
-}
-
-/// Wall seconds of the Newton iterations of a run, by stage: the material-point evaluations
-/// (the REVs), the deformation gradients and the assembly (with the residual), the numeric LU
-/// factorisations (not part of an iteration's `seconds`: done after it, for the next one) and the
-/// triangular solves; `iterations` counts them.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
-pub struct TimeSplit {
-    pub iterations: u64,
-    pub material: f64,
-    pub assembly: f64,
-    pub factor: f64,
-    pub solve: f64,
-}
+pub use crate::fe2::run::{FirstLoss, TimeSplit};
 
 /// What a run reports (and writes to `DIR/summary.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -115,17 +93,21 @@ struct Checkpoint {
     first_loss: Option<FirstLoss>,
 }
 
-/// A run's tables, their row counts, and what the summary gathers.
-struct Outputs {
+/// A run's files — its tables with their row counts, the VTU fields, the checkpoint — and its
+/// progress reports: what the FE² loop (`fe2::run`) reports to.
+struct Outputs<'a> {
+    out: &'a Path,
+    /// The run's key, which the checkpoint carries.
+    key: &'a str,
+    /// Fields every this many steps (0: none).
+    output_every: usize,
     reaction: Table,
     gauss: Table,
     reaction_rows: usize,
     gauss_rows: usize,
-    newton_iterations: Vec<usize>,
-    cutbacks: Vec<usize>,
-    first_loss: Option<FirstLoss>,
     /// The load step of the last checkpoint written (for the failure message).
     checkpointed: usize,
+    progress: &'a dyn Progress,
 }
 
 /// Checks that `out` can be written before any work is done.
@@ -375,37 +357,45 @@ fn clear_outputs(out: &Path) -> Result<()> {
     Ok(())
 }
 
-impl Outputs {
-    fn create(out: &Path) -> Result<Self> {
+impl<'a> Outputs<'a> {
+    fn create(out: &'a Path, key: &'a str, output_every: usize, progress: &'a dyn Progress) -> Result<Self> {
         Ok(Outputs {
+            out,
+            key,
+            output_every,
             reaction: Table::create(&out.join("reaction.csv"), REACTION_HEADER)?,
             gauss: Table::create(&out.join("gauss.csv"), GAUSS_HEADER)?,
             reaction_rows: 0,
             gauss_rows: 0,
-            newton_iterations: Vec::new(),
-            cutbacks: Vec::new(),
-            first_loss: None,
             checkpointed: 0,
+            progress,
         })
     }
 
-    fn resume(out: &Path, ck: &Checkpoint) -> Result<Self> {
+    fn resume(
+        out: &'a Path,
+        key: &'a str,
+        output_every: usize,
+        progress: &'a dyn Progress,
+        ck: &Checkpoint,
+    ) -> Result<Self> {
         let (reaction, _) = Table::resume(&out.join("reaction.csv"), REACTION_HEADER, ck.reaction_rows)?;
         let (gauss, _) = Table::resume(&out.join("gauss.csv"), GAUSS_HEADER, ck.gauss_rows)?;
         Ok(Outputs {
+            out,
+            key,
+            output_every,
             reaction,
             gauss,
             reaction_rows: ck.reaction_rows,
             gauss_rows: ck.gauss_rows,
-            newton_iterations: ck.newton_iterations.clone(),
-            cutbacks: ck.cutbacks.clone(),
-            first_loss: ck.first_loss.clone(),
             checkpointed: ck.state.step,
+            progress,
         })
     }
 
-    /// The rows of nominal step `step` (λ = `load`), and the first loss of ellipticity.
-    fn record(&mut self, s: &Solver, batch: &dyn MaterialBatch, step: usize, newton: usize, wall: f64) -> Result<()> {
+    /// The rows of nominal step `step` (λ = the solver's load).
+    fn rows(&mut self, s: &Solver, batch: &dyn MaterialBatch, step: usize, newton: usize, wall: f64) -> Result<()> {
         let load = s.lambda();
         let rows: Vec<String> = s
             .reactions()
@@ -424,30 +414,80 @@ impl Outputs {
             v.extend(f[g].iter().chain(&p[g]).map(|c| fmt(*c)));
             v.extend([pp, q, dq[g].0, dq[g].1].iter().map(|c| fmt(*c)));
             rows.push(v.join(","));
-            if self.first_loss.is_none() && dq[g].0 <= 0.0 {
-                let fl =
-                    FirstLoss { step, load, point: g, x: x[g][0], y: x[g][1], detq_min: dq[g].0, theta_crit: dq[g].1 };
-                self.first_loss = Some(fl);
-            }
         }
         self.gauss.lines(&rows)?;
         self.gauss_rows += rows.len();
         Ok(())
     }
+}
 
-    fn checkpoint(&mut self, out: &Path, key: &str, s: &Solver, batch: &dyn MaterialBatch) -> Result<()> {
+impl Fe2Events for Outputs<'_> {
+    fn solver_events(&mut self) -> Option<Observer> {
+        let print = self.progress.printer();
+        Some(Box::new(move |ev| match ev {
+            Event::Iteration(it) => print(&format!(
+                "fe2:   load {:.4} iteration {}: residual {:.3e} ({:.2e} of the first), correction {:.3e}, {:.1} s \
+             (material {:.3e} s, F and assembly {:.3e} s, LU factor {:.3e} s + solve {:.3e} s)",
+                it.lambda,
+                it.iteration,
+                it.residual,
+                it.residual / it.first_residual.max(f64::MIN_POSITIVE),
+                it.increment,
+                it.seconds,
+                it.material_seconds,
+                it.seconds - it.material_seconds - it.solve_seconds,
+                it.factor_seconds,
+                it.solve_seconds
+            )),
+            Event::CutBack { from, to, reason } => {
+                print(&format!("fe2:   cut back: the increment {from:.6} -> {to:.6} failed: {reason}"))
+            }
+        }))
+    }
+
+    fn step(&mut self, s: &Solver, b: &dyn MaterialBatch, d: &StepDone, h: &History) -> Result<()> {
+        let k = d.step;
+        self.rows(s, b, k, d.newton_iterations, d.wall)?;
+        if self.output_every > 0 && (k == 0 || k.is_multiple_of(self.output_every) || k == d.steps) {
+            write_vtu(self.out, k, s, b)?;
+        }
+        let Some(a) = d.accepted else { return Ok(()) };
+        let res = &a.newton.residuals;
+        self.progress.note(&format!(
+            "fe2: step {k}/{} load {:.4} newton {} (residual {:.2e} -> {:.2e}){} {:.1} s, {:.1} evaluations/s{}{}",
+            d.steps,
+            a.lambda,
+            d.newton_iterations,
+            res.first().copied().unwrap_or(0.0),
+            res.last().copied().unwrap_or(0.0),
+            if d.cutbacks > 0 { format!(", {} cut-back(s)", d.cutbacks) } else { String::new() },
+            d.wall,
+            d.evaluations_per_second,
+            counters_note(d.counters),
+            h.first_loss
+                .as_ref()
+                .filter(|f| f.step == k)
+                .map_or(String::new(), |f| format!(", det Q <= 0 first at point {} ({:.4}, {:.4})", f.point, f.x, f.y))
+        ));
+        self.progress.set_position(k as u64);
+        Ok(())
+    }
+}
+
+impl Checkpointer for Outputs<'_> {
+    fn checkpoint(&mut self, s: &Solver, batch: &dyn MaterialBatch, h: &History) -> Result<()> {
         let ck = Checkpoint {
             format: FORMAT.into(),
-            problem: key.into(),
+            problem: self.key.into(),
             state: s.state(batch)?,
             reaction_rows: self.reaction_rows,
             gauss_rows: self.gauss_rows,
-            newton_iterations: self.newton_iterations.clone(),
-            cutbacks: self.cutbacks.clone(),
-            first_loss: self.first_loss.clone(),
+            newton_iterations: h.newton_iterations.clone(),
+            cutbacks: h.cutbacks.clone(),
+            first_loss: h.first_loss.clone(),
         };
         let bytes = bincode::serialize(&ck).map_err(|e| Error::Runtime(format!("serialising the checkpoint: {e}")))?;
-        crate::io::atomic::write(&out.join(CHECKPOINT), &seal_checkpoint(&bytes))?;
+        crate::io::atomic::write(&self.out.join(CHECKPOINT), &seal_checkpoint(&bytes))?;
         self.checkpointed = s.step();
         crate::app::signals::checkpointed(s.step() as u64);
         Ok(())
@@ -480,7 +520,8 @@ fn write_vtu(out: &Path, step: usize, s: &Solver, batch: &dyn MaterialBatch) -> 
 /// Runs a problem into `out`. With `opts.resume`, a folder whose `run.json` holds this
 /// problem unfinished continues from its checkpoint; one that holds it finished returns its
 /// summary with `already_finished` (nothing is rerun); one that holds another problem, or the
-/// outputs of another command, is refused naming what differs.
+/// outputs of another command, is refused naming what differs. The loop is `fe2::run`; this
+/// layer keeps the files, the progress reports and the packing cache.
 pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &dyn Progress) -> Result<Fe2Summary> {
     if opts.max_steps == Some(0) {
         return Err(Error::input("(command line)", "--max-steps", 0, "must be >= 1"));
@@ -491,31 +532,18 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let key = manifest.key();
     let found = if opts.resume { manifest.resume(out)? } else { Resume::Fresh };
     if let Resume::Finished(v) = found {
-        let mut s: Fe2Summary = serde_json::from_value(v).map_err(|e| {
-            Error::input(&out.join(crate::io::manifest::FILE).display().to_string(), "summary", "", &e.to_string())
-        })?;
-        s.already_finished = true;
-        return Ok(s);
+        return finished_summary(out, v);
     }
-    let mesh = problem.build_mesh().map_err(|e| problem.relabel(e))?;
-    check_memory(problem, &mesh)?;
-    let mut solver = Solver::new(mesh, problem.loads(), problem.quadrature_degree).map_err(|e| problem.relabel(e))?;
-    problem.check_rows(solver.n_points())?;
-    let warnings = match &problem.material {
-        MaterialSpec::Rev(r) => empty_zones(r, solver.gauss_points()),
-        _ => Vec::new(),
-    };
-    for w in &warnings {
-        progress.warn(w);
-    }
-    let cache: PathBuf = out.join("packings");
-    let mut batch = material_batch(&problem.material, solver.gauss_points(), Some(&cache), progress)?;
+    let (mut solver, mut batch, warnings) = set_up(problem, out, progress)?;
     let resumed = if matches!(found, Resume::Continue) { read_checkpoint(out, &key)? } else { None };
+    let mut history = History::default();
     let (mut outputs, resumed_at) = match resumed {
         Some(ck) => {
             solver.restore(&ck.state, batch.as_mut())?;
-            let at = ck.state.step;
-            (Outputs::resume(out, &ck)?, Some(at))
+            history.newton_iterations.clone_from(&ck.newton_iterations);
+            history.cutbacks.clone_from(&ck.cutbacks);
+            history.first_loss.clone_from(&ck.first_loss);
+            (Outputs::resume(out, &key, problem.output_every, progress, &ck)?, Some(ck.state.step))
         }
         None => {
             clear_outputs(out)?;
@@ -524,122 +552,32 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
                 let text = crate::app::run::warnings_text(&warnings);
                 crate::io::atomic::write(&out.join("warnings.txt"), text.as_bytes())?;
             }
-            let mut o = Outputs::create(out)?;
-            solver.initial(batch.as_mut())?;
-            o.record(&solver, batch.as_ref(), 0, 0, t0.elapsed().as_secs_f64())?;
-            if problem.output_every > 0 {
-                write_vtu(out, 0, &solver, batch.as_ref())?;
-            }
-            o.checkpoint(out, &key, &solver, batch.as_ref())?;
+            let mut o = Outputs::create(out, &key, problem.output_every, progress)?;
+            crate::fe2::run::initial(&mut solver, batch.as_mut(), &mut history, &mut o, t0.elapsed().as_secs_f64())?;
             (o, None)
         }
     };
-    let print = progress.printer();
-    let split = std::sync::Arc::new(std::sync::Mutex::new(TimeSplit::default()));
-    let split_obs = split.clone();
-    solver.observe(Box::new(move |ev| match ev {
-        Event::Iteration(it) => {
-            if let Ok(mut t) = split_obs.lock() {
-                t.iterations += 1;
-                t.material += it.material_seconds;
-                t.assembly += it.seconds - it.material_seconds - it.solve_seconds;
-                t.factor += it.factor_seconds;
-                t.solve += it.solve_seconds;
-            }
-            print(&format!(
-                "fe2:   load {:.4} iteration {}: residual {:.3e} ({:.2e} of the first), correction {:.3e}, {:.1} s \
-             (material {:.3e} s, F and assembly {:.3e} s, LU factor {:.3e} s + solve {:.3e} s)",
-                it.lambda,
-                it.iteration,
-                it.residual,
-                it.residual / it.first_residual.max(f64::MIN_POSITIVE),
-                it.increment,
-                it.seconds,
-                it.material_seconds,
-                it.seconds - it.material_seconds - it.solve_seconds,
-                it.factor_seconds,
-                it.solve_seconds
-            ))
-        }
-        Event::CutBack { from, to, reason } => {
-            print(&format!("fe2:   cut back: the increment {from:.6} -> {to:.6} failed: {reason}"))
-        }
-    }));
     let stepping = problem.stepping();
-    let n = stepping.steps;
-    progress.set_length(n as u64);
+    progress.set_length(stepping.steps as u64);
     progress.set_position(solver.step() as u64);
-    let evals0 = batch.evaluations();
-    let counters0 = batch.counters();
-    let t_run = Instant::now();
-    let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
-    let ran = solver.run(batch.as_mut(), &stepping, |s, b, a: &AcceptedStep| {
-        iters += a.newton.iterations;
-        cuts += a.cutbacks;
-        let Some(k) = a.nominal else { return Ok(()) };
-        let wall = since.elapsed().as_secs_f64();
-        outputs.newton_iterations.push(iters);
-        outputs.cutbacks.push(cuts);
-        outputs.record(s, b, k, iters, wall)?;
-        if problem.output_every > 0 && (k % problem.output_every == 0 || k == n) {
-            write_vtu(out, k, s, b)?;
-        }
-        outputs.checkpoint(out, &key, s, b)?;
-        if opts.max_steps.is_some_and(|m| k >= m) && k < n {
-            return Err(Error::Stopped(format!("stopped after step {k} of {n}; continue with --resume")));
-        }
-        let evals = b.evaluations() - evals0;
-        let rate = evals as f64 / t_run.elapsed().as_secs_f64().max(1e-9);
-        let res = &a.newton.residuals;
-        progress.note(&format!(
-            "fe2: step {k}/{n} load {:.4} newton {iters} (residual {:.2e} -> {:.2e}){} {:.1} s, {:.1} evaluations/s{}{}",
-            a.lambda,
-            res.first().copied().unwrap_or(0.0),
-            res.last().copied().unwrap_or(0.0),
-            if cuts > 0 { format!(", {cuts} cut-back(s)") } else { String::new() },
-            wall,
-            rate,
-            counters_note(b.counters() - counters0),
-            outputs.first_loss.as_ref().filter(|f| f.step == k).map_or(String::new(), |f| format!(
-                ", det Q <= 0 first at point {} ({:.4}, {:.4})",
-                f.point, f.x, f.y
-            ))
-        ));
-        progress.set_position(k as u64);
-        (since, iters, cuts) = (Instant::now(), 0, 0);
-        Ok(())
-    });
-    if let Err(e) = ran {
-        let note = format!(
-            "the last good checkpoint, after load step {}, is kept in {}; `femxdem fe2 PROBLEM --out {} --resume` \
-             with the same problem retries from it",
-            outputs.checkpointed,
-            out.join(CHECKPOINT).display(),
-            out.display()
-        );
-        return Err(match e {
-            Error::Stopped(_) | Error::Input { .. } => e,
-            // A full disk or a lost folder mid-run: what failed, then how to go on.
-            Error::Io { .. } => Error::Runtime(format!("{e}; {note}")),
-            e => e.context_after(&note),
-        });
-    }
-    let evaluations = batch.evaluations() - evals0;
-    let Outputs { reaction, gauss, newton_iterations, cutbacks, first_loss, .. } = outputs;
+    let ran = crate::fe2::run::run(&mut solver, batch.as_mut(), &stepping, opts.max_steps, &mut history, &mut outputs);
+    let stats = ran.map_err(|e| failure(e, outputs.checkpointed, out))?;
+    let Outputs { reaction, gauss, .. } = outputs;
     reaction.finish()?;
     gauss.finish()?;
+    let History { newton_iterations, cutbacks, first_loss } = history;
     let summary = Fe2Summary {
         points: solver.n_points(),
         cells: solver.mesh().n_cells(),
-        steps: n,
+        steps: stepping.steps,
         newton_iterations,
         cutbacks,
         wall_seconds: t0.elapsed().as_secs_f64(),
-        evaluations,
-        evaluations_per_second: evaluations as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
+        evaluations: stats.evaluations,
+        evaluations_per_second: stats.evaluations_per_second,
         first_loss,
-        counters: batch.counters() - counters0,
-        time_split: split.lock().map(|t| *t).unwrap_or_default(),
+        counters: stats.counters,
+        time_split: stats.time_split,
         resumed_at_step: resumed_at,
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
         already_finished: false,
@@ -649,6 +587,54 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     manifest.finish(out, &summary)?;
     remove_if_present(&out.join(CHECKPOINT))?;
     Ok(summary)
+}
+
+/// The summary of a finished run that `run.json` keeps, marked `already_finished`.
+fn finished_summary(out: &Path, v: serde_json::Value) -> Result<Fe2Summary> {
+    let mut s: Fe2Summary = serde_json::from_value(v).map_err(|e| {
+        Error::input(&out.join(crate::io::manifest::FILE).display().to_string(), "summary", "", &e.to_string())
+    })?;
+    s.already_finished = true;
+    Ok(s)
+}
+
+/// The mesh, the solver (its Gauss rows and memory checked), the warnings of empty zones
+/// (reported) and the material batch (REV packings cached in `out/packings`).
+fn set_up(
+    problem: &Problem,
+    out: &Path,
+    progress: &dyn Progress,
+) -> Result<(Solver, Box<dyn MaterialBatch>, Vec<String>)> {
+    let mesh = problem.build_mesh().map_err(|e| problem.relabel(e))?;
+    check_memory(problem, &mesh)?;
+    let solver = Solver::new(mesh, problem.loads(), problem.quadrature_degree).map_err(|e| problem.relabel(e))?;
+    problem.check_rows(solver.n_points())?;
+    let warnings = match &problem.material {
+        MaterialSpec::Rev(r) => empty_zones(r, solver.gauss_points()),
+        _ => Vec::new(),
+    };
+    for w in &warnings {
+        progress.warn(w);
+    }
+    let cache: PathBuf = out.join("packings");
+    let batch = material_batch(&problem.material, solver.gauss_points(), Some(&cache), progress)?;
+    Ok((solver, batch, warnings))
+}
+
+/// A failed or stopped loop's error, with where its last good checkpoint is and how to go on.
+fn failure(e: Error, checkpointed: usize, out: &Path) -> Error {
+    let note = format!(
+        "the last good checkpoint, after load step {checkpointed}, is kept in {}; `femxdem fe2 PROBLEM --out {} --resume` \
+         with the same problem retries from it",
+        out.join(CHECKPOINT).display(),
+        out.display()
+    );
+    match e {
+        Error::Stopped(_) | Error::Input { .. } => e,
+        // A full disk or a lost folder mid-run: what failed, then how to go on.
+        Error::Io { .. } => Error::Runtime(format!("{e}; {note}")),
+        e => e.context_after(&note),
+    }
 }
 
 /// What a progress line says of the counters: nothing when none counted.

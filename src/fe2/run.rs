@@ -1,0 +1,206 @@
+//! The FE² loop as a library: load steps over a [`Solver`] and a material batch (commit on an
+//! accepted step, rollback and cut-back on a failed one: `fem::solver`), the history a run
+//! carries across a checkpoint ([`History`]: Newton iterations and cut-backs per step, where
+//! det Q first reached ≤ 0), and what it reports ([`Fe2Events`]: every Newton iteration and
+//! cut-back as it happens, every converged nominal step; [`Checkpointer`]: the state after every step).
+//! Files, printing and the packing cache belong to the caller (`app::fe2` writes the CLI's).
+
+use crate::error::{Error, Result};
+use crate::fem::{AcceptedStep, Event, Iteration, Observer, Solver, Stepping};
+use crate::material::{Counters, MaterialBatch};
+use serde::{Deserialize, Serialize};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// Where det Q first reached ≤ 0.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct FirstLoss {
+    pub step: usize,
+    pub load: f64,
+    pub point: usize,
+    pub x: f64,
+    pub y: f64,
+    pub detq_min: f64,
+    pub theta_crit: f64,
+}
+
+/// Wall seconds of the Newton iterations of a run, by stage: the material-point evaluations
+/// (the REVs), the deformation gradients and the assembly (with the residual), the numeric LU
+/// factorisations (not part of an iteration's `seconds`: done after it, for the next one) and the
+/// triangular solves; `iterations` counts them.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize)]
+pub struct TimeSplit {
+    pub iterations: u64,
+    pub material: f64,
+    pub assembly: f64,
+    pub factor: f64,
+    pub solve: f64,
+}
+
+impl TimeSplit {
+    /// Adds an iteration: `assembly = seconds − material − solve`.
+    fn add(&mut self, it: &Iteration) {
+        self.iterations += 1;
+        self.material += it.material_seconds;
+        self.assembly += it.seconds - it.material_seconds - it.solve_seconds;
+        self.factor += it.factor_seconds;
+        self.solve += it.solve_seconds;
+    }
+}
+
+/// What a run carries across a checkpoint: per nominal step its Newton iterations (all its
+/// sub-steps) and cut-backs, and the first loss of ellipticity.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct History {
+    pub newton_iterations: Vec<usize>,
+    pub cutbacks: Vec<usize>,
+    pub first_loss: Option<FirstLoss>,
+}
+
+impl History {
+    /// Records the first Gauss point of `s` whose committed det Q (`batch.det_q()`) is ≤ 0, at
+    /// nominal step `step`, unless one is recorded already.
+    pub fn observe_loss(&mut self, step: usize, s: &Solver, batch: &dyn MaterialBatch) {
+        if self.first_loss.is_some() {
+            return;
+        }
+        let (x, dq) = (s.gauss_points(), batch.det_q());
+        if let Some(g) = (0..x.len()).find(|&g| dq[g].0 <= 0.0) {
+            let (load, [px, py]) = (s.lambda(), x[g]);
+            self.first_loss =
+                Some(FirstLoss { step, load, point: g, x: px, y: py, detq_min: dq[g].0, theta_crit: dq[g].1 });
+        }
+    }
+}
+
+/// A converged nominal step, as [`Fe2Events::step`] sees it.
+#[derive(Clone, Copy, Debug)]
+pub struct StepDone<'a> {
+    /// The nominal step (0: the initial state) of `steps`.
+    pub step: usize,
+    pub steps: usize,
+    /// Newton iterations and cut-backs of the step (all its sub-steps).
+    pub newton_iterations: usize,
+    pub cutbacks: usize,
+    /// Wall seconds since the previous nominal step.
+    pub wall: f64,
+    /// The last sub-step's accepted step (None for the initial state).
+    pub accepted: Option<&'a AcceptedStep>,
+    /// Material-point evaluations per second since the run started.
+    pub evaluations_per_second: f64,
+    /// What the batch counted since the run started.
+    pub counters: Counters,
+}
+
+/// What a run tells its caller.
+pub trait Fe2Events {
+    /// Where the Newton iterations and cut-backs go as they happen (the solver calls it from
+    /// inside a step, so it owns what it uses): None, nowhere.
+    fn solver_events(&mut self) -> Option<Observer> {
+        None
+    }
+    /// A nominal step converged and was committed (and the history updated): its outputs.
+    fn step(&mut self, s: &Solver, batch: &dyn MaterialBatch, done: &StepDone, history: &History) -> Result<()>;
+}
+
+/// Keeps the state of a run after each converged nominal step (`Solver::state` and the history).
+pub trait Checkpointer {
+    fn checkpoint(&mut self, s: &Solver, batch: &dyn MaterialBatch, history: &History) -> Result<()>;
+}
+
+/// What a finished (or stopped) loop measured.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RunStats {
+    /// Material-point evaluations of this run, and their rate.
+    pub evaluations: u64,
+    pub evaluations_per_second: f64,
+    /// What the batch counted in this run.
+    pub counters: Counters,
+    pub time_split: TimeSplit,
+}
+
+/// Step 0: the initial state (u = 0, λ = 0) evaluated and committed, reported as nominal step 0
+/// and checkpointed.
+pub fn initial<O: Fe2Events + Checkpointer + ?Sized>(
+    s: &mut Solver,
+    batch: &mut dyn MaterialBatch,
+    history: &mut History,
+    sink: &mut O,
+    wall: f64,
+) -> Result<()> {
+    s.initial(batch)?;
+    history.observe_loss(0, s, batch);
+    let done = StepDone {
+        step: 0,
+        steps: 0,
+        newton_iterations: 0,
+        cutbacks: 0,
+        wall,
+        accepted: None,
+        evaluations_per_second: 0.0,
+        counters: Counters::default(),
+    };
+    sink.step(s, batch, &done, history)?;
+    sink.checkpoint(s, batch, history)
+}
+
+/// Runs (or resumes: the solver restored from a checkpoint, the history with it) the load
+/// stepping to λ = 1 (`Solver::run`), reporting each nominal step to `sink` and
+/// checkpointing it there. With `max_steps`, stops with [`Error::Stopped`] after that many nominal
+/// steps (the checkpoint written): a run in chunks.
+pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
+    s: &mut Solver,
+    batch: &mut dyn MaterialBatch,
+    stepping: &Stepping,
+    max_steps: Option<usize>,
+    history: &mut History,
+    sink: &mut O,
+) -> Result<RunStats> {
+    let split = Arc::new(Mutex::new(TimeSplit::default()));
+    let n = stepping.steps;
+    let (evals0, counters0) = (batch.evaluations(), batch.counters());
+    let t_run = Instant::now();
+    let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
+    let (sp, mut forward) = (split.clone(), sink.solver_events());
+    s.observe(Box::new(move |ev| {
+        if let (Event::Iteration(it), Ok(mut t)) = (ev, sp.lock()) {
+            t.add(it);
+        }
+        if let Some(f) = forward.as_mut() {
+            f(ev);
+        }
+    }));
+    let ran = s.run(batch, stepping, |s, b, a: &AcceptedStep| {
+        iters += a.newton.iterations;
+        cuts += a.cutbacks;
+        let Some(k) = a.nominal else { return Ok(()) };
+        history.newton_iterations.push(iters);
+        history.cutbacks.push(cuts);
+        history.observe_loss(k, s, b);
+        let done = StepDone {
+            step: k,
+            steps: n,
+            newton_iterations: iters,
+            cutbacks: cuts,
+            wall: since.elapsed().as_secs_f64(),
+            accepted: Some(a),
+            evaluations_per_second: (b.evaluations() - evals0) as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
+            counters: b.counters() - counters0,
+        };
+        sink.step(s, b, &done, history)?;
+        sink.checkpoint(s, b, history)?;
+        if max_steps.is_some_and(|m| k >= m) && k < n {
+            return Err(Error::Stopped(format!("stopped after step {k} of {n}; continue with --resume")));
+        }
+        (since, iters, cuts) = (Instant::now(), 0, 0);
+        Ok(())
+    });
+    ran?;
+    let evaluations = batch.evaluations() - evals0;
+    Ok(RunStats {
+        evaluations,
+        evaluations_per_second: evaluations as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
+        counters: batch.counters() - counters0,
+        time_split: split.lock().map(|t| *t).unwrap_or_default(),
+    })
+}
