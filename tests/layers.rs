@@ -1,29 +1,32 @@
-//! The layer rule, read off the source: every `crate::X` that a module of layer L names must be
-//! of a layer below L; within a layer the files import each other without cycles; the CLI
-//! (`main.rs`) and the Python shell (`python.rs`) call the application layer and hold no
-//! physics. The rule keeps the shape of the tree without anyone having to be told.
+//! The layer rule, read off the source: each module of src/ may name only the modules its row
+//! of [`ALLOWED`] lists (`crate::X`), so a new dependency is a decision written here, not an
+//! accident; within a module the files import each other without cycles; the CLI (`main.rs`)
+//! and the Python shell (`python.rs`) call the application layer and hold no physics.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-/// The layers, from the ground up. Modules of the lowest tier import nothing of the crate.
-const LAYERS: &[(&str, u32)] = &[
-    ("math", 0),
-    ("error", 0),
-    ("progress", 0),
-    ("diff", 0),
-    ("dem", 1),
-    ("material", 2),
-    ("rev", 3),
-    ("fem", 4),
-    ("fe2", 5),
-    ("io", 6),
-    ("app", 7),
-    ("python", 8),
+/// Per module, the modules it may import. The ground (math, error, progress, diff) imports
+/// nothing of the crate; the DEM only the ground; materials only math; the macro FE layer only
+/// the material interface (fem never sees an REV); the FE² coupling the FE layer, the REV and
+/// its DEM; io the formats' subjects; app everything below it; python only the app layer.
+const ALLOWED: &[(&str, &[&str])] = &[
+    ("math", &[]),
+    ("error", &[]),
+    ("progress", &[]),
+    ("diff", &[]),
+    ("dem", &["math", "error", "progress"]),
+    ("material", &["math", "error", "diff"]),
+    ("rev", &["dem", "material", "math", "error", "progress"]),
+    ("fem", &["material", "math", "error"]),
+    ("fe2", &["fem", "rev", "dem", "material", "math", "error"]),
+    ("io", &["fe2", "fem", "rev", "dem", "math", "error", "diff"]),
+    ("app", &["io", "fe2", "fem", "rev", "dem", "material", "math", "error", "progress", "diff"]),
+    ("python", &["app", "io", "material", "error", "progress"]),
 ];
 
-fn rank(m: &str) -> Option<u32> {
-    LAYERS.iter().find(|(n, _)| *n == m).map(|&(_, r)| r)
+fn allowed(m: &str) -> Option<&'static [&'static str]> {
+    ALLOWED.iter().find(|(n, _)| *n == m).map(|&(_, a)| a)
 }
 
 /// Rust sources under `dir`, as (path relative to src, text).
@@ -58,7 +61,7 @@ fn paths_after<'a>(text: &'a str, prefix: &str) -> Vec<&'a str> {
 }
 
 #[test]
-fn no_module_imports_from_a_layer_above_its_own() {
+fn every_module_imports_only_what_its_row_allows() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let mut files = Vec::new();
     sources(&src, &src, &mut files);
@@ -68,8 +71,8 @@ fn no_module_imports_from_a_layer_above_its_own() {
         if top == "main" || top == "lib" {
             continue;
         }
-        let Some(r) = rank(top) else {
-            violations.push(format!("{rel}: module `{top}` has no layer; add it to tests/layers.rs"));
+        let Some(ok) = allowed(top) else {
+            violations.push(format!("{rel}: module `{top}` has no row; add it to ALLOWED in tests/layers.rs"));
             continue;
         };
         for p in paths_after(&code(text), "crate::") {
@@ -77,13 +80,30 @@ fn no_module_imports_from_a_layer_above_its_own() {
             if m == top || m.is_empty() || m == "Error" || m == "Result" {
                 continue;
             }
-            match rank(m) {
-                Some(rm) if rm < r => {}
-                _ => violations.push(format!("{rel} (layer {r}, {top}) imports crate::{p}")),
+            if !ok.contains(&m) {
+                violations.push(format!("{rel} ({top}, allowed {ok:?}) imports crate::{p}"));
             }
         }
     }
-    assert!(violations.is_empty(), "imports that go up (or across) a layer:\n{}", violations.join("\n"));
+    assert!(violations.is_empty(), "imports outside the allowed table:\n{}", violations.join("\n"));
+}
+
+/// The table is a strict order: no two modules may import each other, directly or through
+/// others (a cycle would make the rows meaningless).
+#[test]
+fn the_allowed_table_has_no_cycle() {
+    fn reach(m: &str, seen: &mut BTreeSet<String>) {
+        for d in allowed(m).unwrap_or(&[]) {
+            if seen.insert(d.to_string()) {
+                reach(d, seen);
+            }
+        }
+    }
+    for (m, _) in ALLOWED {
+        let mut seen = BTreeSet::new();
+        reach(m, &mut seen);
+        assert!(!seen.contains(*m), "module {m} reaches itself through ALLOWED");
+    }
 }
 
 #[test]

@@ -25,7 +25,7 @@ multiversion! {
     /// images and skip that arithmetic. The torque arm is `r` (`CONTACT_ARM = false`) or
     /// `r − δ/2` (true), see [`super::contact::TorqueArm`].
     ///
-    /// On baseline x86-64 the pairs go one at a time through [`pair_loop`]; where the CPU has
+    /// On baseline x86-64 the pairs go one at a time through `pair_loop`; where the CPU has
     /// AVX2 (x86-64-v3 and v4, [`super::isa`]), four at a time through `avx2::body`. Both give
     /// the same bits (`tests` below, and `tests/pinned.rs` at each level).
     pub fn contact_forces<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(

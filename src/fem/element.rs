@@ -1,5 +1,5 @@
 //! Lagrange elements on basix's reference cells: the triangle (0,0), (1,0), (0,1) and the
-//! square [0,1]². Local node order is Gmsh's (= VTK's): corners counter-clockwise, then the
+//! square `[0,1]²`. Local node order is Gmsh's (= VTK's): corners counter-clockwise, then the
 //! mid-edge nodes of edges 01, 12, 20 (triangle) or 01, 12, 23, 30 (square), then the centre
 //! (Q9).
 
@@ -222,7 +222,7 @@ fn lagrange2(e: f64, a: f64) -> (f64, f64) {
     }
 }
 
-/// Shape functions of an edge with `n` = 2 or 3 nodes (end, end, middle) on s ∈ [0,1]: values
+/// Shape functions of an edge with `n` = 2 or 3 nodes (end, end, middle) on `s ∈ [0,1]`: values
 /// and `dN/ds`.
 pub fn facet_shape(n: usize, s: f64) -> ([f64; 3], [f64; 3]) {
     if n == 2 {

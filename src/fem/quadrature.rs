@@ -4,7 +4,7 @@
 //! tensor Gauss–Jacobi (= Gauss–Legendre) on the square, the first coordinate varying slowest.
 //!
 //! The tables are basix 0.5's `make_quadrature(CellType, degree)` (default type) on the reference
-//! cells [0,1]² (triangle (0,0), (1,0), (0,1)), printed with 17 significant digits; a degree-m
+//! cells `[0,1]²` (triangle (0,0), (1,0), (0,1)), printed with 17 significant digits; a degree-m
 //! square rule has ⌈(m+1)/2⌉ points per direction (degree 2 or 3: 2×2, degree 4 or 5: 3×3).
 
 use crate::error::{Error, Result};
@@ -41,7 +41,7 @@ pub fn triangle(degree: usize) -> Result<Rule> {
     table(&TRIANGLE, degree)
 }
 
-/// basix's default rule of degree `degree` on the reference square [0,1]² (exact for
+/// basix's default rule of degree `degree` on the reference square `[0,1]²` (exact for
 /// polynomials of degree ≤ `degree` in each variable).
 pub fn quadrilateral(degree: usize) -> Result<Rule> {
     table(&QUADRILATERAL, degree)

@@ -35,7 +35,7 @@ pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
     std::fs::rename(tmp, path).map_err(|e| Error::io(path, e))
 }
 
-/// The temporary name that [`write`] uses for `path`.
+/// The temporary name that [`write()`] uses for `path`.
 pub fn tmp_path(path: &Path) -> PathBuf {
     tmp_of(path)
 }

@@ -42,7 +42,7 @@ pub struct RevSettings {
     pub analysis: Option<TangentSpec>,
     /// An evaluation whose relaxation does not reach the criterion within `equilibrium.max_steps`
     /// answers with the state it reached (a point that flows, as in YADE FEMxDEM's fixed-step
-    /// protocol) instead of failing; [`unsettled_evaluations`] counts these.
+    /// protocol) instead of failing; `Counters::unsettled_evaluations` counts these.
     pub accept_unsettled: bool,
     /// Run the perturbations of one point in parallel (best when few points are evaluated at
     /// once; a parallel batch of many points is better served by serial perturbations).
