@@ -28,18 +28,16 @@ import os
 import sys
 import time
 
+# Before `from yade import *`, which rebinds __file__.
+_HERE = os.path.dirname(os.path.abspath(__file__))
+
 from yade import *  # noqa: F401,F403  (O, engines, Vector3, Matrix3 ...)
 from yade import utils
 from yade.minieigenHP import Matrix3, Vector3
 
-COLUMNS = [
-    "step", "time", "alpha", "F11", "F12", "F21", "F22", "sxx", "sxy", "syx", "syy",
-    "P11", "P12", "P21", "P22", "p", "q", "q_over_p", "z", "phi", "unbalanced", "kinetic",
-    "z_all", "rattlers", "n_contacts", "sliding", "kxx", "kxy", "kyx", "kyy",
-    "unbalanced_torque", "wxx", "wxy", "wyx", "wyy", "fluct_main", "fluct_pert", "detq_min", "theta_crit",
-    "B1111", "B1112", "B1121", "B1122", "B1211", "B1212", "B1221", "B1222",
-    "B2111", "B2112", "B2121", "B2122", "B2211", "B2212", "B2221", "B2222",
-]
+# femxdem's path.csv columns, from the one list both codes read.
+with open(os.path.join(_HERE, "..", "src", "io", "path_columns.csv")) as _f:
+    COLUMNS = _f.read().strip().split(",")
 
 
 class InputError(Exception):
@@ -562,7 +560,7 @@ class Rev:
             b, detq, theta = tangent
             v["detq_min"] = repr(detq)
             v["theta_crit"] = repr(theta)
-            for k, name in enumerate(COLUMNS[39:]):
+            for k, name in enumerate(COLUMNS[COLUMNS.index("B1111"):]):
                 v[name] = repr(b[k])
         return ",".join(v.get(c, "") for c in COLUMNS)
 

@@ -13,7 +13,7 @@ use crate::rev::tangent::TangentKind;
 use std::path::{Path, PathBuf};
 
 /// The columns of the table `femxdem condense` writes.
-pub const COLUMNS: &str = "state,code,alpha,F11,F12,F21,F22,contacts,matched,extra,fn_diff,stress_diff,\
+pub const COLUMNS: &str = "state,code,alpha,F11,F12,F21,F22,contacts,matched,extra,missing_force,fn_diff,stress_diff,\
 unbalanced_file,unbalanced,floppy,B1111,B1112,B1121,B1122,B1211,B1212,B1221,B1222,\
 B2111,B2112,B2121,B2122,B2211,B2212,B2221,B2222,detq_min,theta_crit";
 
@@ -56,7 +56,7 @@ pub fn run_condense(
             line.push_str(&format!(",{}", fmt(v)));
         }
         line.push_str(&format!(",{},{},{}", rep.contacts, rep.matched, rep.extra));
-        for v in [rep.fn_diff, rep.stress_diff, st.unbalanced, rep.unbalanced] {
+        for v in [rep.missing_force, rep.fn_diff, rep.stress_diff, st.unbalanced, rep.unbalanced] {
             line.push_str(&format!(",{}", fmt(v)));
         }
         line.push_str(&format!(",{}", c.report.floppy));

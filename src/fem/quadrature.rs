@@ -4,8 +4,9 @@
 //! tensor Gauss–Jacobi (= Gauss–Legendre) on the square, the first coordinate varying slowest.
 //!
 //! The tables are basix 0.5's `make_quadrature(CellType, degree)` (default type) on the reference
-//! cells `[0,1]²` (triangle (0,0), (1,0), (0,1)), printed with 17 significant digits; a degree-m
-//! square rule has ⌈(m+1)/2⌉ points per direction (degree 2 or 3: 2×2, degree 4 or 5: 3×3).
+//! interval `[0,1]` and triangle (0,0), (1,0), (0,1), printed with 17 significant digits; the
+//! square's rule of degree m is the interval's with ⌈(m+1)/2⌉ points in each direction (degree 2
+//! or 3: 2×2, degree 4 or 5: 3×3), as basix builds it, to the bit.
 
 use crate::error::{Error, Result};
 
@@ -44,7 +45,15 @@ pub fn triangle(degree: usize) -> Result<Rule> {
 /// basix's default rule of degree `degree` on the reference square `[0,1]²` (exact for
 /// polynomials of degree ≤ `degree` in each variable).
 pub fn quadrilateral(degree: usize) -> Result<Rule> {
-    table(&QUADRILATERAL, degree)
+    if degree > MAX_DEGREE {
+        return Err(Error::input("(fem)", "quadrature_degree", degree, &format!("must be at most {MAX_DEGREE}")));
+    }
+    // basix's square rule is the tensor product of its interval rule with ⌈(m+1)/2⌉ points,
+    // x varying slowest, weights w_i·w_j (the same bits as basix's table).
+    let line = INTERVAL[degree / 2];
+    let points = line.iter().flat_map(|a| line.iter().map(move |b| [a[0], b[0]])).collect();
+    let weights = line.iter().flat_map(|a| line.iter().map(move |b| a[1] * b[1])).collect();
+    Ok(Rule { points, weights })
 }
 
 fn table(t: &[&[[f64; 3]]; 7], degree: usize) -> Result<Rule> {
@@ -126,66 +135,36 @@ const TRIANGLE: [&[[f64; 3]]; 7] = [
     ],
 ];
 
-/// basix 0.5.1 default rules of degree 0..=6 on the reference square [0,1]²: `[x, y, w]`.
-#[rustfmt::skip]
-#[allow(clippy::excessive_precision)]
-const QUADRILATERAL: [&[[f64; 3]]; 7] = [
-    &[ // degree 0: 1 points
-        [0.5, 0.5, 1.0],
-    ],
-    &[ // degree 1: 1 points
-        [0.5, 0.5, 1.0],
-    ],
-    &[ // degree 2: 4 points
-        [0.21132486540518713, 0.21132486540518713, 0.25],
-        [0.21132486540518713, 0.78867513459481287, 0.25],
-        [0.78867513459481287, 0.21132486540518713, 0.25],
-        [0.78867513459481287, 0.78867513459481287, 0.25],
-    ],
-    &[ // degree 3: 4 points
-        [0.21132486540518713, 0.21132486540518713, 0.25],
-        [0.21132486540518713, 0.78867513459481287, 0.25],
-        [0.78867513459481287, 0.21132486540518713, 0.25],
-        [0.78867513459481287, 0.78867513459481287, 0.25],
-    ],
-    &[ // degree 4: 9 points
-        [0.1127016653792583, 0.1127016653792583, 0.077160493827160434],
-        [0.1127016653792583, 0.5, 0.12345679012345674],
-        [0.1127016653792583, 0.8872983346207417, 0.077160493827160434],
-        [0.5, 0.1127016653792583, 0.12345679012345674],
-        [0.5, 0.5, 0.19753086419753085],
-        [0.5, 0.8872983346207417, 0.12345679012345674],
-        [0.8872983346207417, 0.1127016653792583, 0.077160493827160434],
-        [0.8872983346207417, 0.5, 0.12345679012345674],
-        [0.8872983346207417, 0.8872983346207417, 0.077160493827160434],
-    ],
-    &[ // degree 5: 9 points
-        [0.1127016653792583, 0.1127016653792583, 0.077160493827160434],
-        [0.1127016653792583, 0.5, 0.12345679012345674],
-        [0.1127016653792583, 0.8872983346207417, 0.077160493827160434],
-        [0.5, 0.1127016653792583, 0.12345679012345674],
-        [0.5, 0.5, 0.19753086419753085],
-        [0.5, 0.8872983346207417, 0.12345679012345674],
-        [0.8872983346207417, 0.1127016653792583, 0.077160493827160434],
-        [0.8872983346207417, 0.5, 0.12345679012345674],
-        [0.8872983346207417, 0.8872983346207417, 0.077160493827160434],
-    ],
-    &[ // degree 6: 16 points
-        [0.069431844202973714, 0.069431844202973714, 0.03025074832140047],
-        [0.069431844202973714, 0.33000947820757187, 0.056712962962962937],
-        [0.069431844202973714, 0.66999052179242813, 0.056712962962962923],
-        [0.069431844202973714, 0.93056815579702623, 0.03025074832140047],
-        [0.33000947820757187, 0.069431844202973714, 0.056712962962962937],
-        [0.33000947820757187, 0.33000947820757187, 0.10632332575267359],
-        [0.33000947820757187, 0.66999052179242813, 0.10632332575267356],
-        [0.33000947820757187, 0.93056815579702623, 0.056712962962962937],
-        [0.66999052179242813, 0.069431844202973714, 0.056712962962962923],
-        [0.66999052179242813, 0.33000947820757187, 0.10632332575267356],
-        [0.66999052179242813, 0.66999052179242813, 0.10632332575267352],
-        [0.66999052179242813, 0.93056815579702623, 0.056712962962962923],
-        [0.93056815579702623, 0.069431844202973714, 0.03025074832140047],
-        [0.93056815579702623, 0.33000947820757187, 0.056712962962962937],
-        [0.93056815579702623, 0.66999052179242813, 0.056712962962962923],
-        [0.93056815579702623, 0.93056815579702623, 0.03025074832140047],
-    ],
-];
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The square's rules are basix's tables to the bit (its degree-4 and degree-6 rules'
+    /// first points, as `make_quadrature` prints them) and integrate x^a y^b exactly up to
+    /// their degree in each variable.
+    #[test]
+    fn square_rules_are_basix_tensor_rules() {
+        let r4 = quadrilateral(4).unwrap();
+        assert_eq!(r4.len(), 9);
+        assert_eq!((r4.points[0], r4.weights[0]), ([0.1127016653792583, 0.1127016653792583], 0.07716049382716043));
+        assert_eq!((r4.points[1], r4.weights[1]), ([0.1127016653792583, 0.5], 0.12345679012345674));
+        let r6 = quadrilateral(6).unwrap();
+        assert_eq!((r6.points[1], r6.weights[1]), ([0.06943184420297371, 0.33000947820757187], 0.05671296296296294));
+        for d in 0..=MAX_DEGREE {
+            let r = quadrilateral(d).unwrap();
+            for a in 0..=d {
+                for b in 0..=d {
+                    let q: f64 = r
+                        .points
+                        .iter()
+                        .zip(&r.weights)
+                        .map(|(p, w)| w * p[0].powi(a as i32) * p[1].powi(b as i32))
+                        .sum();
+                    let exact = 1.0 / ((a + 1) * (b + 1)) as f64;
+                    assert!((q - exact).abs() < 1e-14, "degree {d}: x^{a} y^{b}: {q} vs {exact}");
+                }
+            }
+        }
+        assert!(quadrilateral(MAX_DEGREE + 1).is_err());
+    }
+}

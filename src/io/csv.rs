@@ -12,15 +12,15 @@ use std::path::{Path, PathBuf};
 /// `B_iJkL` in the order 8i + 4J + 2k + L, and the fluctuations `fluct_main`, `fluct_pert` of
 /// its runs: ⟨δ²⟩ of the main step and the mean over the perturbations) is empty on rows
 /// without a tangent evaluation.
-#[rustfmt::skip]
-pub const COLUMNS: &[&str] = &[
-    "step", "time", "alpha", "F11", "F12", "F21", "F22", "sxx", "sxy", "syx", "syy",
-    "P11", "P12", "P21", "P22", "p", "q", "q_over_p", "z", "phi", "unbalanced", "kinetic",
-    "z_all", "rattlers", "n_contacts", "sliding", "kxx", "kxy", "kyx", "kyy",
-    "unbalanced_torque", "wxx", "wxy", "wyx", "wyy", "fluct_main", "fluct_pert", "detq_min", "theta_crit",
-    "B1111", "B1112", "B1121", "B1122", "B1211", "B1212", "B1221", "B1222",
-    "B2111", "B2112", "B2121", "B2122", "B2211", "B2212", "B2221", "B2222",
-];
+///
+/// This is the header line, from `path_columns.csv` beside this file: the one list of the
+/// columns, which the YADE scripts read too.
+pub const HEADER: &str = include_str!("path_columns.csv").trim_ascii_end();
+
+/// The column names, in order.
+pub fn columns() -> std::str::Split<'static, char> {
+    HEADER.split(',')
+}
 
 /// A table written row by row, each row flushed. While the run goes on it is `NAME.part`;
 /// [`Table::finish`] renames it, so that `NAME` is always complete.
@@ -120,22 +120,22 @@ impl Table {
     }
 }
 
-/// Writes `path.csv`, a [`Table`] of [`COLUMNS`].
+/// Writes `path.csv`, a [`Table`] of [`columns`].
 pub struct PathWriter(Table);
 
 impl PathWriter {
     /// Re-opens `path.csv` for a resumed run with its first `keep` rows; returns the writer and
     /// the kept rows' `q_over_p` values.
     pub fn resume(path: &Path, keep: usize) -> Result<(Self, Vec<f64>)> {
-        let (t, rows) = Table::resume(path, &COLUMNS.join(","), keep)?;
-        let qp_col = COLUMNS.iter().position(|c| *c == "q_over_p").unwrap_or(0);
+        let (t, rows) = Table::resume(path, HEADER, keep)?;
+        let qp_col = columns().position(|c| c == "q_over_p").unwrap_or(0);
         let qp =
             rows.iter().map(|r| r.split(',').nth(qp_col).and_then(|x| x.parse().ok()).unwrap_or(f64::NAN)).collect();
         Ok((PathWriter(t), qp))
     }
     /// Starts a new `path.csv`.
     pub fn create(path: &Path) -> Result<Self> {
-        Ok(PathWriter(Table::create(path, &COLUMNS.join(","))?))
+        Ok(PathWriter(Table::create(path, HEADER)?))
     }
     pub fn row(&mut self, sim: &Simulation, m: &Measure, t: Option<&TangentRow>) -> Result<()> {
         self.0.line(&row_fields(sim, m, t).join(","))
@@ -154,7 +154,7 @@ pub fn remove_if_present(path: &Path) -> Result<()> {
     }
 }
 
-/// The fields of one row, in the order of [`COLUMNS`].
+/// The fields of one row, in the order of [`columns`].
 pub fn row_fields(sim: &Simulation, m: &Measure, t: Option<&TangentRow>) -> Vec<String> {
     {
         let mut v: Vec<String> = vec![sim.step.to_string(), fmt(sim.time), fmt(sim.control.alpha)];
@@ -244,7 +244,7 @@ mod tests {
         };
         for b in [crate::dem::Boundary::Periodic, crate::dem::Boundary::Walls { mu: 0.0 }] {
             let sim = Simulation::with_boundary(p.clone(), cell.clone(), law, b, 1e-3, 0.1);
-            assert_eq!(row_fields(&sim, &crate::dem::measure(&sim), None).len(), COLUMNS.len());
+            assert_eq!(row_fields(&sim, &crate::dem::measure(&sim), None).len(), columns().count());
         }
     }
 }

@@ -49,7 +49,11 @@ pub struct ImportReport {
     pub matched: usize,
     /// Contacts femxdem finds touching that the file does not list.
     pub extra: usize,
-    /// max |fn(femxdem) − fn(file)| over the matched contacts, over the mean |fn| of the file.
+    /// The largest |fn| of a file's contact that femxdem does not find touching, over the mean
+    /// |fn| of the file (0 when every contact is found).
+    pub missing_force: f64,
+    /// max |fn(femxdem) − fn(file)| over all contacts of either (a contact absent from one
+    /// side counts against zero), over the mean |fn| of the file.
     pub fn_diff: f64,
     /// ‖σ(femxdem) − σ(file)‖ / ‖σ(file)‖ (Frobenius norms).
     pub stress_diff: f64,
@@ -224,17 +228,31 @@ impl LabState {
             .collect();
         let mut r = ImportReport { contacts: springs.len(), ..Default::default() };
         let mean = springs.values().map(|v| v.0.abs()).sum::<f64>() / springs.len().max(1) as f64;
+        // A contact one side has and the other not counts with its force against zero: a
+        // grazing contact (overlap at round-off) differs by nothing, a missing one by its force.
         let mut worst: f64 = 0.0;
+        let mut found = std::collections::HashSet::new();
         for q in sim.nlist.pairs.iter().filter(|q| q.fnorm > 0.0) {
             match wrapped.get(&q.key()) {
                 Some(&f0) => {
                     r.matched += 1;
+                    found.insert(q.key());
                     worst = worst.max((q.fnorm - f0).abs());
                 }
-                None => r.extra += 1,
+                None => {
+                    r.extra += 1;
+                    worst = worst.max(q.fnorm);
+                }
+            }
+        }
+        for (k, &f0) in &wrapped {
+            if !found.contains(k) {
+                r.missing_force = r.missing_force.max(f0.abs());
+                worst = worst.max(f0.abs());
             }
         }
         r.fn_diff = if mean > 0.0 { worst / mean } else { f64::NAN };
+        r.missing_force = if mean > 0.0 { r.missing_force / mean } else { f64::NAN };
         let s0 = Mat2::new(self.stress[0], self.stress[1], self.stress[2], self.stress[3]);
         r.stress_diff = (sim.stress - s0).norm() / s0.norm();
         r.unbalanced = measure(sim).unbalanced;
