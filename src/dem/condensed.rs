@@ -42,16 +42,19 @@
 //! unregularised equations. A mechanism that the load excites (possible only without symmetry)
 //! leaves a large residual: reported, and B stays finite.
 
+use super::contact::TorqueArm;
 use super::measure::rattlers;
+use super::neighbours::Pair;
 use super::sim::{Boundary, Simulation};
 use super::stiffness::Sliding;
 use super::walls::{inward_normals, wall_point};
 pub use super::workspace::CondensedScratch;
 use crate::error::{Error, Result};
 use crate::math::{perp, Mat2, Tensor4, Vec2};
-use faer::sparse::linalg::solvers::{Llt, Lu, SymbolicLlt, SymbolicLu};
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use serde::{Deserialize, Serialize};
+
+mod solve;
+use solve::condense;
 
 /// Regularisation of K, relative to kn (translations) and kn·r² (rotations).
 pub const REGULARISATION: f64 = 1e-10;
@@ -241,23 +244,122 @@ fn tangential(kt: f64, mu: f64, ft: f64, fnorm: f64, sliding: Sliding) -> (Tange
     (t, true)
 }
 
+impl Operator {
+    /// The forces on the unknowns of discs i and j from a disc–disc response `out` (see
+    /// [`pair_response`]): `−f` on i and `f` on j, and each disc's torque.
+    fn pair_rows(&self, i: usize, j: usize, out: &[f64; 8]) -> [(Option<usize>, f64); 6] {
+        let (a, b) = (self.dof[i], self.dof[j]);
+        [(a[0], -out[0]), (a[1], -out[1]), (a[2], out[2]), (b[0], out[0]), (b[1], out[1]), (b[2], out[3])]
+    }
+
+    /// The columns of `A_u` and the rows of `Σ_u` of a disc–disc contact: `resp` to a unit motion
+    /// of each unknown of i and j (`Δd = Δw_j − Δw_i`, the rotations as they are).
+    fn add_pair_stiffness(&mut self, i: usize, j: usize, resp: impl Fn([f64; 4]) -> [f64; 8]) {
+        // The unknowns of the contact and the q each moves.
+        let cols: [(Option<usize>, [f64; 4]); 6] = [
+            (self.dof[i][0], [-1.0, 0.0, 0.0, 0.0]),
+            (self.dof[i][1], [0.0, -1.0, 0.0, 0.0]),
+            (self.dof[i][2], [0.0, 0.0, 1.0, 0.0]),
+            (self.dof[j][0], [1.0, 0.0, 0.0, 0.0]),
+            (self.dof[j][1], [0.0, 1.0, 0.0, 0.0]),
+            (self.dof[j][2], [0.0, 0.0, 0.0, 1.0]),
+        ];
+        for (col, q) in cols {
+            let Some(c) = col else { continue };
+            let out = resp(q);
+            for (row, v) in self.pair_rows(i, j, &out) {
+                if let Some(r) = row {
+                    self.au.push((r, c, v));
+                }
+            }
+            for m in 0..4 {
+                self.su[c][m] += out[4 + m];
+            }
+        }
+    }
+
+    /// The share of a disc–disc contact in `A_F` and `Σ_F` in a periodic cell, with
+    /// `a = F⁻¹ d`: the branch moves by `Δd = ΔF a`, so column kL is `resp` to `Δd_k = a_L`.
+    fn add_pair_load(&mut self, i: usize, j: usize, a: Vec2, resp: impl Fn([f64; 4]) -> [f64; 8]) {
+        for kl in 0..4 {
+            let (kk, ll) = (kl / 2, kl % 2);
+            let mut q = [0.0; 4];
+            q[kk] = a[ll];
+            let out = resp(q);
+            for (row, v) in self.pair_rows(i, j, &out) {
+                if let Some(r) = row {
+                    self.af[r][kl] += v;
+                }
+            }
+            for m in 0..4 {
+                self.sf[m][kl] += out[4 + m];
+            }
+        }
+    }
+
+    /// A disc–wall contact of disc i, from its response `resp` (see [`wall_response`]): the
+    /// columns of `A_u` and rows of `Σ_u` for a unit motion of each of the disc's unknowns, then
+    /// its share of `A_F` and `Σ_F` for a unit `ΔF_kL` of the box.
+    fn add_wall(&mut self, i: usize, resp: impl Fn([f64; 7]) -> [f64; 7]) {
+        let dofs = self.dof[i];
+        for (c, col) in dofs.iter().enumerate() {
+            let Some(cidx) = *col else { continue };
+            let mut q = [0.0; 7];
+            q[c] = 1.0;
+            let out = resp(q);
+            for (rc, row) in dofs.iter().enumerate() {
+                if let Some(r) = row {
+                    self.au.push((*r, cidx, out[rc]));
+                }
+            }
+            for m in 0..4 {
+                self.su[cidx][m] += out[3 + m];
+            }
+        }
+        for kl in 0..4 {
+            let mut q = [0.0; 7];
+            q[3 + kl] = 1.0;
+            let out = resp(q);
+            for (rc, row) in dofs.iter().enumerate() {
+                if let Some(r) = row {
+                    self.af[*r][kl] += out[rc];
+                }
+            }
+            for m in 0..4 {
+                self.sf[m][kl] += out[3 + m];
+            }
+        }
+    }
+}
+
 impl Simulation {
     /// The linearised network of the current state (see the module doc).
     pub fn condensation_operator(&self, o: CondensedOptions) -> Operator {
+        // A disc held by fewer contacts than it has dofs (3 frictionless, 2 otherwise) is a rattler.
+        let min = if self.law.mu == 0.0 { 3 } else { 2 };
+        let rattler = rattlers(self, min);
+        let mut op = self.number_dofs(&rattler);
+        self.linearise_pairs(&mut op, &rattler, o);
+        if let Boundary::Walls { mu } = self.boundary {
+            self.linearise_walls(&mut op, &rattler, mu, o);
+        }
+        op.report.dofs = op.dofs;
+        op.report.symmetric = !o.geometric && o.sliding != Sliding::Coulomb;
+        op
+    }
+
+    /// The operator's unknowns, disc by disc in order: none for a rattler; in a periodic cell the
+    /// rotation alone for the first other disc (its `Δw` is fixed, which removes the two rigid
+    /// translations); `(Δx, Δy, Δθ)` for every other. Each unknown gets its regularisation,
+    /// `REGULARISATION·kn` for a translation and `REGULARISATION·kn·r²` for a rotation; `A_F` and
+    /// `Σ_u` are sized to the unknowns, zero.
+    fn number_dofs(&self, rattler: &[bool]) -> Operator {
         let n = self.n();
         let p = &self.particles;
-        let law = &self.law;
-        let (frame, _) = self.frame();
-        let h = self.cell.h();
-        let f = self.cell.f;
-        let finv = f.try_inverse().unwrap_or_else(Mat2::zeros);
-        let periodic = self.boundary == Boundary::Periodic;
-        let min = if law.mu == 0.0 { 3 } else { 2 };
-        let rattler = rattlers(self, min);
         let mut op = Operator { dof: vec![[None; 3]; n], ..Default::default() };
-        let mut pinned = !periodic;
-        for i in 0..n {
-            if rattler[i] {
+        let mut pinned = self.boundary != Boundary::Periodic;
+        for (i, &is_rattler) in rattler.iter().enumerate() {
+            if is_rattler {
                 continue;
             }
             let k = op.dofs;
@@ -272,150 +374,105 @@ impl Simulation {
             let rr = p.radius[i] * p.radius[i];
             for (c, d) in op.dof[i].iter().enumerate() {
                 if d.is_some() {
-                    op.reg.push(REGULARISATION * law.kn * if c == 2 { rr } else { 1.0 });
+                    op.reg.push(REGULARISATION * self.law.kn * if c == 2 { rr } else { 1.0 });
                 }
             }
         }
         op.report.rattlers = rattler.iter().filter(|&&r| r).count();
         op.af = vec![[0.0; 4]; op.dofs];
         op.su = vec![[0.0; 4]; op.dofs];
-        let contact_arm = law.torque_arm == super::contact::TorqueArm::ContactPoint;
+        op
+    }
+
+    /// Adds every force-carrying disc–disc contact between two non-rattlers to `op`, in the
+    /// neighbour list's order: its columns of `A_u` and `Σ_u`, and in a periodic cell (where the
+    /// branches follow `ΔF`) its share of `A_F` and `Σ_F`; counts it, and whether it slides.
+    fn linearise_pairs(&self, op: &mut Operator, rattler: &[bool], o: CondensedOptions) {
+        let finv = self.cell.f.try_inverse().unwrap_or_else(Mat2::zeros);
+        let periodic = self.boundary == Boundary::Periodic;
         for pr in self.nlist.pairs.iter().filter(|c| c.fnorm > 0.0) {
             let (i, j) = (pr.i as usize, pr.j as usize);
             if rattler[i] || rattler[j] {
                 continue;
             }
-            let k = Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
-            let d = frame * (p.s[j] + k - p.s[i]);
-            let dist = d.norm();
-            let nn = d / dist;
-            let delta = p.radius[i] + p.radius[j] - dist;
-            let (tang, sliding) = tangential(law.kt, law.mu, pr.ft, pr.fnorm, o.sliding);
+            let (g, sliding) = self.pair_geom(pr, o.sliding);
             op.report.contacts += 1;
-            op.report.sliding += usize::from(sliding && law.mu > 0.0);
-            let g = PairGeom {
-                n: nn,
-                t: perp(nn),
-                d,
-                dist,
-                fnorm: pr.fnorm,
-                ft: pr.ft,
-                ri: p.radius[i],
-                rj: p.radius[j],
-                arm_i: law.torque_arm.arm(p.radius[i], delta),
-                arm_j: law.torque_arm.arm(p.radius[j], delta),
-                contact_arm,
-                tang,
-            };
-            let resp = |q: [f64; 4]| pair_response(&g, law.kn, o.geometric, q);
-            // Forces on the unknowns of i and j from a response.
-            let scatter = |out: &[f64; 8]| -> [(Option<usize>, f64); 6] {
-                let (a, b) = (op.dof[i], op.dof[j]);
-                [(a[0], -out[0]), (a[1], -out[1]), (a[2], out[2]), (b[0], out[0]), (b[1], out[1]), (b[2], out[3])]
-            };
-            // The unknowns of the contact and the q each moves.
-            let cols: [(Option<usize>, [f64; 4]); 6] = [
-                (op.dof[i][0], [-1.0, 0.0, 0.0, 0.0]),
-                (op.dof[i][1], [0.0, -1.0, 0.0, 0.0]),
-                (op.dof[i][2], [0.0, 0.0, 1.0, 0.0]),
-                (op.dof[j][0], [1.0, 0.0, 0.0, 0.0]),
-                (op.dof[j][1], [0.0, 1.0, 0.0, 0.0]),
-                (op.dof[j][2], [0.0, 0.0, 0.0, 1.0]),
-            ];
-            for (col, q) in cols {
-                let Some(c) = col else { continue };
-                let out = resp(q);
-                for (row, v) in scatter(&out) {
-                    if let Some(r) = row {
-                        op.au.push((r, c, v));
-                    }
-                }
-                for m in 0..4 {
-                    op.su[c][m] += out[4 + m];
-                }
-            }
+            op.report.sliding += usize::from(sliding && self.law.mu > 0.0);
+            let resp = |q: [f64; 4]| pair_response(&g, self.law.kn, o.geometric, q);
+            op.add_pair_stiffness(i, j, resp);
             if periodic {
                 // Δd = ΔF F⁻¹ d: ΔF_kL moves component k of Δd by (F⁻¹d)_L.
-                let a = finv * d;
-                for kl in 0..4 {
-                    let (kk, ll) = (kl / 2, kl % 2);
-                    let mut q = [0.0; 4];
-                    q[kk] = a[ll];
-                    let out = resp(q);
-                    for (row, v) in scatter(&out) {
-                        if let Some(r) = row {
-                            op.af[r][kl] += v;
-                        }
-                    }
-                    for m in 0..4 {
-                        op.sf[m][kl] += out[4 + m];
-                    }
-                }
+                op.add_pair_load(i, j, finv * g.d, resp);
             }
         }
-        if let Boundary::Walls { mu } = self.boundary {
-            let normals = inward_normals(&h);
-            let hinv = h.try_inverse().unwrap_or_else(Mat2::zeros);
-            for wp in self.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
-                let i = wp.i as usize;
-                if rattler[i] {
-                    continue;
-                }
-                let xi = p.s[i];
-                let uc = wall_point(hinv * xi, wp.wall);
-                let nn = normals[wp.wall as usize];
-                let r = p.radius[i];
-                let dist = nn.dot(&(xi - h * uc));
-                let (tang, sliding) = tangential(law.kt, mu, wp.ft, wp.fnorm, o.sliding);
-                op.report.contacts += 1;
-                op.report.sliding += usize::from(sliding && mu > 0.0);
-                let g = WallGeom {
-                    n: nn,
-                    t: perp(nn),
-                    xi,
-                    xc: h * uc,
-                    along: if wp.wall < 2 { 1 } else { 0 },
-                    fnorm: wp.fnorm,
-                    ft: wp.ft,
-                    r,
-                    arm: law.torque_arm.arm(r, r - dist),
-                    contact_arm,
-                    tang,
-                };
-                let resp = |q: [f64; 7]| wall_response(&g, law.kn, o.geometric, &h, &finv, q);
-                let dofs = op.dof[i];
-                for (c, col) in dofs.iter().enumerate() {
-                    let Some(cidx) = *col else { continue };
-                    let mut q = [0.0; 7];
-                    q[c] = 1.0;
-                    let out = resp(q);
-                    for (rc, row) in dofs.iter().enumerate() {
-                        if let Some(r) = row {
-                            op.au.push((*r, cidx, out[rc]));
-                        }
-                    }
-                    for m in 0..4 {
-                        op.su[cidx][m] += out[3 + m];
-                    }
-                }
-                for kl in 0..4 {
-                    let mut q = [0.0; 7];
-                    q[3 + kl] = 1.0;
-                    let out = resp(q);
-                    for (rc, row) in dofs.iter().enumerate() {
-                        if let Some(r) = row {
-                            op.af[*r][kl] += out[rc];
-                        }
-                    }
-                    for m in 0..4 {
-                        op.sf[m][kl] += out[3 + m];
-                    }
-                }
+    }
+
+    /// The geometry and forces of the disc–disc contact `pr`: branch `d = frame (s_j + image − s_i)`,
+    /// `n = d/|d|`, `t = perp(n)`, overlap `δ = r_i + r_j − |d|` (for the torque arms), its
+    /// tangential law, and whether it is at the Coulomb limit.
+    fn pair_geom(&self, pr: &Pair, sliding: Sliding) -> (PairGeom, bool) {
+        let (p, law) = (&self.particles, &self.law);
+        let (frame, _) = self.frame();
+        let (i, j) = (pr.i as usize, pr.j as usize);
+        let k = Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
+        let d = frame * (p.s[j] + k - p.s[i]);
+        let dist = d.norm();
+        let nn = d / dist;
+        let delta = p.radius[i] + p.radius[j] - dist;
+        let (tang, at_limit) = tangential(law.kt, law.mu, pr.ft, pr.fnorm, sliding);
+        let g = PairGeom {
+            n: nn,
+            t: perp(nn),
+            d,
+            dist,
+            fnorm: pr.fnorm,
+            ft: pr.ft,
+            ri: p.radius[i],
+            rj: p.radius[j],
+            arm_i: law.torque_arm.arm(p.radius[i], delta),
+            arm_j: law.torque_arm.arm(p.radius[j], delta),
+            contact_arm: law.torque_arm == TorqueArm::ContactPoint,
+            tang,
+        };
+        (g, at_limit)
+    }
+
+    /// Adds every force-carrying disc–wall contact of a non-rattler to `op`, in the neighbour
+    /// list's order (walls of friction `mu`): its columns of `A_u`, `Σ_u`, `A_F` and `Σ_F` (the
+    /// walls move with the box); counts it, and whether it slides.
+    fn linearise_walls(&self, op: &mut Operator, rattler: &[bool], mu: f64, o: CondensedOptions) {
+        let h = self.cell.h();
+        let finv = self.cell.f.try_inverse().unwrap_or_else(Mat2::zeros);
+        let normals = inward_normals(&h);
+        let hinv = h.try_inverse().unwrap_or_else(Mat2::zeros);
+        for wp in self.nlist.walls.iter().filter(|w| w.fnorm > 0.0) {
+            let i = wp.i as usize;
+            if rattler[i] {
+                continue;
             }
+            let xi = self.particles.s[i];
+            let uc = wall_point(hinv * xi, wp.wall);
+            let nn = normals[wp.wall as usize];
+            let r = self.particles.radius[i];
+            let dist = nn.dot(&(xi - h * uc));
+            let (tang, sliding) = tangential(self.law.kt, mu, wp.ft, wp.fnorm, o.sliding);
+            op.report.contacts += 1;
+            op.report.sliding += usize::from(sliding && mu > 0.0);
+            let g = WallGeom {
+                n: nn,
+                t: perp(nn),
+                xi,
+                xc: h * uc,
+                along: if wp.wall < 2 { 1 } else { 0 },
+                fnorm: wp.fnorm,
+                ft: wp.ft,
+                r,
+                arm: self.law.torque_arm.arm(r, r - dist),
+                contact_arm: self.law.torque_arm == TorqueArm::ContactPoint,
+                tang,
+            };
+            op.add_wall(i, |q: [f64; 7]| wall_response(&g, self.law.kn, o.geometric, &h, &finv, q));
         }
-        op.report.dofs = op.dofs;
-        op.report.symmetric = !o.geometric && o.sliding != Sliding::Coulomb;
-        op
     }
 
     /// The condensed tangent of the current state (see the module doc), with the scratch that
@@ -468,180 +525,6 @@ impl Simulation {
         }
         Ok(b)
     }
-}
-
-/// `∂Σ/∂F = Σ_F + Σ_u K⁻¹ A_F` (row m = Σ component, column kL), the relative residual of the
-/// unregularised equations, and the unknowns without stiffness.
-fn condense(op: &Operator, scratch: &mut CondensedScratch) -> Result<([[f64; 4]; 4], f64, usize)> {
-    let n = op.dofs;
-    if n == 0 {
-        return Ok((op.sf, 0.0, 0));
-    }
-    // K = −A_u, summed per entry (sorted by column, then row), regularised on the diagonal.
-    let mut trip: Vec<(usize, usize, f64)> = op.au.iter().map(|&(r, c, v)| (c, r, -v)).collect();
-    trip.extend((0..n).map(|k| (k, k, 0.0)));
-    trip.sort_by_key(|a| (a.0, a.1));
-    let mut col_ptr = vec![0usize; n + 1];
-    let (mut row_idx, mut vals): (Vec<usize>, Vec<f64>) = (Vec::with_capacity(trip.len()), Vec::new());
-    let mut last = (usize::MAX, usize::MAX);
-    for &(c, r, v) in &trip {
-        if (c, r) == last {
-            *vals.last_mut().expect("an entry") += v;
-        } else {
-            row_idx.push(r);
-            vals.push(v);
-            col_ptr[c + 1] = row_idx.len();
-            last = (c, r);
-        }
-    }
-    for c in 0..n {
-        col_ptr[c + 1] = col_ptr[c + 1].max(col_ptr[c]);
-    }
-    let diag: Vec<usize> =
-        (0..n).map(|c| (col_ptr[c]..col_ptr[c + 1]).find(|&k| row_idx[k] == c).expect("a diagonal entry")).collect();
-    // Unknowns without stiffness (below 1e-8 of kn, or kn·r² for a rotation).
-    let floppy: Vec<bool> = (0..n).map(|c| !(vals[diag[c]].abs() > 1e2 * op.reg[c])).collect();
-    let n_floppy = floppy.iter().filter(|&&f| f).count();
-    let same = scratch.col_ptr == col_ptr && scratch.row_idx == row_idx;
-    if !same {
-        scratch.col_ptr.clone_from(&col_ptr);
-        scratch.row_idx.clone_from(&row_idx);
-        scratch.lu = None;
-        scratch.llt = None;
-    }
-    let sym = SymbolicSparseColMat::new_checked(n, n, col_ptr.clone(), None, row_idx.clone());
-    // Regularise the floppy unknowns only (the others keep the exact equations, and B its exact
-    // symmetry); if K is singular even so (a mechanism of several unknowns), every unknown.
-    let mut x = Vec::new();
-    let mut everywhere = false;
-    for all in [false, true] {
-        let mut kreg = vals.clone();
-        for c in 0..n {
-            if all || floppy[c] {
-                kreg[diag[c]] += op.reg[c];
-            }
-        }
-        match solve_refined(scratch, op, &sym, &kreg) {
-            Ok((v, res)) if v.iter().all(|x| x.is_finite()) && (all || res <= 1e-8) => {
-                x = v;
-                everywhere = all;
-                break;
-            }
-            _ if !all => continue,
-            Ok(_) => {
-                return Err(Error::NonFinite(
-                    "condensed tangent: the network's equations have no finite solution".into(),
-                ))
-            }
-            Err(e) => return Err(e),
-        }
-    }
-    // Residual of the unregularised equations K X = A_F.
-    let mut res: f64 = 0.0;
-    for kl in 0..4 {
-        let xs = &x[kl * n..(kl + 1) * n];
-        let mut r: Vec<f64> = op.af.iter().map(|a| -a[kl]).collect();
-        for c in 0..n {
-            for k in col_ptr[c]..col_ptr[c + 1] {
-                r[row_idx[k]] += vals[k] * xs[c];
-            }
-        }
-        let num = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let den = op.af.iter().map(|a| a[kl] * a[kl]).sum::<f64>().sqrt();
-        if den > 0.0 {
-            res = res.max(num / den);
-        }
-    }
-    let mut out = op.sf;
-    for kl in 0..4 {
-        let xs = &x[kl * n..(kl + 1) * n];
-        for (c, su) in op.su.iter().enumerate() {
-            for m in 0..4 {
-                out[m][kl] += su[m] * xs[c];
-            }
-        }
-    }
-    Ok((out, res, n_floppy + if everywhere { n } else { 0 }))
-}
-
-/// `kreg X = A_F` (four columns, column-major), with one step of iterative refinement (the
-/// solve's round-off, which cond(K) amplifies, would otherwise show in B), and the relative
-/// residual left.
-fn solve_refined(
-    scratch: &mut CondensedScratch,
-    op: &Operator,
-    sym: &SymbolicSparseColMat<usize>,
-    kreg: &[f64],
-) -> Result<(Vec<f64>, f64)> {
-    use faer::linalg::solvers::Solve;
-    let n = op.dofs;
-    let a = SparseColMatRef::new(sym.as_ref(), kreg);
-    let f = factor(scratch, op.report.symmetric, sym, a)?;
-    let solve = |v: &mut [f64]| {
-        let m = faer::MatMut::from_column_major_slice_mut(v, n, 4);
-        match &f {
-            Factor::Llt(l) => l.solve_in_place(m),
-            Factor::Lu(l) => l.solve_in_place(m),
-        }
-    };
-    let rhs: Vec<f64> = (0..4).flat_map(|kl| op.af.iter().map(move |r| r[kl])).collect();
-    let mut x = rhs.clone();
-    solve(&mut x);
-    let (col_ptr, row_idx) = (sym.col_ptr(), sym.row_idx());
-    // r = A_F − kreg X, column by column.
-    let residual = |x: &[f64]| {
-        let mut r = rhs.clone();
-        for kl in 0..4 {
-            let (xs, rs) = (&x[kl * n..(kl + 1) * n], &mut r[kl * n..(kl + 1) * n]);
-            for c in 0..n {
-                for k in col_ptr[c]..col_ptr[c + 1] {
-                    rs[row_idx[k]] -= kreg[k] * xs[c];
-                }
-            }
-        }
-        r
-    };
-    let mut d = residual(&x);
-    solve(&mut d);
-    x.iter_mut().zip(&d).for_each(|(xv, dv)| *xv += dv);
-    let left = residual(&x);
-    let den = rhs.iter().map(|v| v * v).sum::<f64>().sqrt().max(f64::MIN_POSITIVE);
-    let res = left.iter().map(|v| v * v).sum::<f64>().sqrt() / den;
-    Ok((x, if res.is_finite() { res } else { f64::INFINITY }))
-}
-
-/// A numeric factorisation of K.
-enum Factor {
-    Llt(Llt<usize, f64>),
-    Lu(Lu<usize, f64>),
-}
-
-/// The factorisation of `a`: Cholesky where `symmetric` (LU if it is not positive definite
-/// after all, e.g. a tensile unclipped contact), else LU; the symbolic analyses kept in `scratch`.
-fn factor(
-    scratch: &mut CondensedScratch,
-    symmetric: bool,
-    sym: &SymbolicSparseColMat<usize>,
-    a: SparseColMatRef<'_, usize, f64>,
-) -> Result<Factor> {
-    let bad = |e: String| Error::NonFinite(format!("condensed tangent: {e}"));
-    if symmetric {
-        if scratch.llt.is_none() {
-            scratch.llt =
-                Some(SymbolicLlt::try_new(sym.as_ref(), faer::Side::Lower).map_err(|e| bad(format!("{e:?}")))?);
-            scratch.analyses += 1;
-        }
-        let s = scratch.llt.clone().expect("a symbolic factorisation");
-        if let Ok(llt) = Llt::try_new_with_symbolic(s, a, faer::Side::Lower) {
-            return Ok(Factor::Llt(llt));
-        }
-    }
-    if scratch.lu.is_none() {
-        scratch.lu = Some(SymbolicLu::try_new(sym.as_ref()).map_err(|e| bad(format!("{e:?}")))?);
-        scratch.analyses += 1;
-    }
-    let s = scratch.lu.clone().expect("a symbolic factorisation");
-    Lu::try_new_with_symbolic(s, a).map(Factor::Lu).map_err(|e| bad(format!("singular network ({e:?})")))
 }
 
 /// The DEM's own force update for a quasi-static increment from the current state, through
