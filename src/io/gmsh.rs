@@ -156,73 +156,116 @@ fn orientation(
 /// no 2D elements, unsupported or mixed 2D element types are input errors naming the file.
 pub fn read(path: &Path) -> Result<Mesh> {
     let file = path.display().to_string();
-    let bad = |field: &str, value: String, reason: &str| Error::input(&file, field, value, reason);
-    let bytes = std::fs::read(path).map_err(|e| bad("file", String::new(), &format!("cannot be read: {e}")))?;
-    check_format_line(&bytes).map_err(|r| bad("file", String::new(), &format!("not a valid MSH 4.1 file: {r}")))?;
+    let (bytes, msh) = read_format(path, &file)?;
     let names = physical_names(&bytes);
-    let msh = mshio::parse_msh_bytes(bytes.as_slice())
-        .map_err(|e| bad("file", String::new(), &format!("not a valid MSH 4.1 file: {e}")))?;
     let data = &msh.data;
-    // Node tag → coordinates.
-    let mut coords: HashMap<u64, [f64; 2]> = HashMap::new();
+    let (coords, order) = read_nodes(&file, data.nodes.as_ref(), ascii_node_tags(&bytes))?;
+    let curve_groups = read_entities(data.entities.as_ref());
+    let blocks = data.elements.as_ref().map(|e| e.element_blocks.as_slice()).unwrap_or(&[]);
+    let (kind, cells_t, elem_tags) = read_surface_elements(&file, blocks)?;
+    let (nodes, used) = used_nodes(&file, &coords, &order, &cells_t)?;
+    let cells = index_cells(&file, kind, &nodes, &used, &cells_t, &elem_tags)?;
+    let tags = boundary_tags(&file, blocks, &curve_groups, &names, &used)?;
+    Mesh::new(&file, kind, nodes, cells, tags)
+}
+
+/// Node tag → coordinates.
+type Coords = HashMap<u64, [f64; 2]>;
+
+/// Node tag → index among the nodes kept.
+type NodeIndex = HashMap<u64, usize>;
+
+/// The file's bytes and its parse, `$MeshFormat` checked first (see [`check_format_line`]).
+fn read_format(path: &Path, file: &str) -> Result<(Vec<u8>, mshio::MshFile<u64, i32, f64>)> {
+    let bytes =
+        std::fs::read(path).map_err(|e| Error::input(file, "file", String::new(), &format!("cannot be read: {e}")))?;
+    check_format_line(&bytes)
+        .map_err(|r| Error::input(file, "file", String::new(), &format!("not a valid MSH 4.1 file: {r}")))?;
+    let msh = mshio::parse_msh_bytes(bytes.as_slice())
+        .map_err(|e| Error::input(file, "file", String::new(), &format!("not a valid MSH 4.1 file: {e}")))?;
+    Ok((bytes, msh))
+}
+
+/// `$Nodes`: node tag → coordinates, and the tags in file order. The tags are the file's own
+/// (`own`, from [`ascii_node_tags`]) where they cover every node, else `mshio`'s; a tag given
+/// twice is an input error.
+fn read_nodes(
+    file: &str,
+    nodes: Option<&mshio::Nodes<u64, i32, f64>>,
+    own: Option<Vec<u64>>,
+) -> Result<(Coords, Vec<u64>)> {
+    let mut coords: Coords = HashMap::new();
     let mut order: Vec<u64> = Vec::new();
-    let own = ascii_node_tags(&bytes);
-    if let Some(nodes) = &data.nodes {
-        let total: usize = nodes.node_blocks.iter().map(|b| b.nodes.len()).sum();
-        let mut own = own.filter(|t| t.len() == total).map(Vec::into_iter);
-        let mut next = nodes.min_node_tag;
-        for b in &nodes.node_blocks {
-            let mut tags = vec![0u64; b.nodes.len()];
-            match &b.node_tags {
-                _ if own.is_some() => {
-                    tags.iter_mut().zip(own.as_mut().into_iter().flatten()).for_each(|(t, o)| *t = o);
-                }
-                // `mshio` keeps a block's tags in a map: a tag given twice leaves fewer entries.
-                Some(map) if map.len() != b.nodes.len() => {
-                    return Err(bad(
-                        "nodes",
-                        format!("{} nodes, {} distinct tags", b.nodes.len(), map.len()),
-                        "a node block gives a node tag twice: each node must have one tag (a coordinate would be lost)",
-                    ))
-                }
-                Some(map) => map.iter().for_each(|(&t, &i)| tags[i] = t),
-                None => tags.iter_mut().for_each(|t| {
-                    *t = next;
-                    next += 1;
-                }),
+    let Some(nodes) = nodes else { return Ok((coords, order)) };
+    let total: usize = nodes.node_blocks.iter().map(|b| b.nodes.len()).sum();
+    let mut own = own.filter(|t| t.len() == total).map(Vec::into_iter);
+    let mut next = nodes.min_node_tag;
+    for b in &nodes.node_blocks {
+        let mut tags = vec![0u64; b.nodes.len()];
+        match &b.node_tags {
+            _ if own.is_some() => {
+                tags.iter_mut().zip(own.as_mut().into_iter().flatten()).for_each(|(t, o)| *t = o);
             }
-            for (t, n) in tags.into_iter().zip(&b.nodes) {
-                if let Some(old) = coords.insert(t, [n.x, n.y]) {
-                    return Err(bad(
-                        "nodes",
-                        format!("node {t}"),
-                        &format!(
-                            "the node tag is given twice (at ({}, {}) and at ({}, {})): each node must have one tag",
-                            crate::error::num(old[0]),
-                            crate::error::num(old[1]),
-                            crate::error::num(n.x),
-                            crate::error::num(n.y)
-                        ),
-                    ));
-                }
-                order.push(t);
+            // `mshio` keeps a block's tags in a map: a tag given twice leaves fewer entries.
+            Some(map) if map.len() != b.nodes.len() => {
+                return Err(Error::input(
+                    file,
+                    "nodes",
+                    format!("{} nodes, {} distinct tags", b.nodes.len(), map.len()),
+                    "a node block gives a node tag twice: each node must have one tag (a coordinate would be lost)",
+                ))
             }
+            Some(map) => map.iter().for_each(|(&t, &i)| tags[i] = t),
+            None => tags.iter_mut().for_each(|t| {
+                *t = next;
+                next += 1;
+            }),
+        }
+        for (t, n) in tags.into_iter().zip(&b.nodes) {
+            if let Some(old) = coords.insert(t, [n.x, n.y]) {
+                return Err(Error::input(
+                    file,
+                    "nodes",
+                    format!("node {t}"),
+                    &format!(
+                        "the node tag is given twice (at ({}, {}) and at ({}, {})): each node must have one tag",
+                        crate::error::num(old[0]),
+                        crate::error::num(old[1]),
+                        crate::error::num(n.x),
+                        crate::error::num(n.y)
+                    ),
+                ));
+            }
+            order.push(t);
         }
     }
-    // Curve entity → physical group tags.
+    Ok((coords, order))
+}
+
+/// `$Entities`: curve entity → its physical group tags.
+fn read_entities(entities: Option<&mshio::Entities<i32, f64>>) -> HashMap<i32, Vec<i32>> {
     let mut curve_groups: HashMap<i32, Vec<i32>> = HashMap::new();
-    if let Some(ent) = &data.entities {
+    if let Some(ent) = entities {
         for c in &ent.curves {
             curve_groups.insert(c.tag, c.physical_tags.clone());
         }
     }
-    let blocks = data.elements.as_ref().map(|e| e.element_blocks.as_slice()).unwrap_or(&[]);
+    curve_groups
+}
+
+/// `$Elements` of dimension 2: their one element kind, each cell's node tags and each cell's
+/// element tag. No 2D elements, an unsupported type or two types are input errors.
+fn read_surface_elements(
+    file: &str,
+    blocks: &[mshio::ElementBlock<u64, i32>],
+) -> Result<(ElementKind, Vec<Vec<u64>>, Vec<u64>)> {
     let mut kind: Option<(ElementKind, ElementType)> = None;
     let mut cells_t: Vec<Vec<u64>> = Vec::new();
     let mut elem_tags: Vec<u64> = Vec::new();
     for b in blocks.iter().filter(|b| b.entity_dim == 2) {
         let Some(k) = kind_of(b.element_type) else {
-            return Err(bad(
+            return Err(Error::input(
+                file,
                 "elements",
                 format!("{:?}", b.element_type),
                 "unsupported 2D element type (supported: Tri3, Tri6, Qua4, Qua8, Qua9)",
@@ -230,7 +273,8 @@ pub fn read(path: &Path) -> Result<Mesh> {
         };
         match kind {
             Some((k0, t0)) if k0 != k => {
-                return Err(bad(
+                return Err(Error::input(
+                    file,
                     "elements",
                     format!("{t0:?} and {:?}", b.element_type),
                     "mixed 2D element types: a mesh must have one element type",
@@ -242,34 +286,62 @@ pub fn read(path: &Path) -> Result<Mesh> {
         elem_tags.extend(b.elements.iter().map(|e| e.element_tag));
     }
     let Some((kind, _)) = kind else {
-        return Err(bad("elements", String::new(), "no 2D elements (mesh the surface: gmsh -2)"));
+        return Err(Error::input(file, "elements", String::new(), "no 2D elements (mesh the surface: gmsh -2)"));
     };
-    // Keep the nodes the cells use, in file order.
-    let mut used: HashMap<u64, usize> = HashMap::new();
-    for c in &cells_t {
+    Ok((kind, cells_t, elem_tags))
+}
+
+/// The nodes the cells use, in file order, and node tag → index among them. A cell naming a
+/// node that `$Nodes` does not give is an input error.
+fn used_nodes(file: &str, coords: &Coords, order: &[u64], cells_t: &[Vec<u64>]) -> Result<(Vec<[f64; 2]>, NodeIndex)> {
+    let mut used: NodeIndex = HashMap::new();
+    for c in cells_t {
         for t in c {
             if !coords.contains_key(t) {
-                return Err(bad("elements", format!("node {t}"), "an element refers to a node that is not in $Nodes"));
+                return Err(Error::input(
+                    file,
+                    "elements",
+                    format!("node {t}"),
+                    "an element refers to a node that is not in $Nodes",
+                ));
             }
             used.insert(*t, usize::MAX);
         }
     }
     let mut nodes = Vec::new();
-    for t in &order {
+    for t in order {
         if let Some(i) = used.get_mut(t) {
             *i = nodes.len();
             nodes.push(coords[t]);
         }
     }
+    Ok((nodes, used))
+}
+
+/// The cells as node indices, flat, every one listed counter-clockwise (see [`orientation`]).
+/// A cell with the wrong number of nodes for `kind` is an input error.
+fn index_cells(
+    file: &str,
+    kind: ElementKind,
+    nodes: &[[f64; 2]],
+    used: &NodeIndex,
+    cells_t: &[Vec<u64>],
+    elem_tags: &[u64],
+) -> Result<Vec<usize>> {
     let nen = kind.nodes();
     let mut idx_cells: Vec<Vec<usize>> = Vec::with_capacity(cells_t.len());
-    for c in &cells_t {
+    for c in cells_t {
         if c.len() != nen {
-            return Err(bad("elements", format!("{} nodes", c.len()), &format!("a {} element has {nen}", kind.name())));
+            return Err(Error::input(
+                file,
+                "elements",
+                format!("{} nodes", c.len()),
+                &format!("a {} element has {nen}", kind.name()),
+            ));
         }
         idx_cells.push(c.iter().map(|t| used[t]).collect());
     }
-    let flip = orientation(kind, &nodes, &idx_cells, &elem_tags).map_err(|(f, v, r)| bad(f, v, &r))?;
+    let flip = orientation(kind, nodes, &idx_cells, elem_tags).map_err(|(f, v, r)| Error::input(file, f, v, &r))?;
     let mut cells = Vec::with_capacity(cells_t.len() * nen);
     for idx in &idx_cells {
         if flip {
@@ -278,7 +350,19 @@ pub fn read(path: &Path) -> Result<Mesh> {
             cells.extend(idx.iter().copied());
         }
     }
-    // Boundary tags from the line elements of dimension-1 physical groups.
+    Ok(cells)
+}
+
+/// Boundary tags from the line elements of the curves in dimension-1 physical groups: each
+/// group's name (from `$PhysicalNames`, else its number) → its facets as node indices. A line
+/// on a node of no 2D element is an input error.
+fn boundary_tags(
+    file: &str,
+    blocks: &[mshio::ElementBlock<u64, i32>],
+    curve_groups: &HashMap<i32, Vec<i32>>,
+    names: &HashMap<(i32, i32), String>,
+    used: &NodeIndex,
+) -> Result<BTreeMap<String, Vec<Vec<usize>>>> {
     let mut tags: BTreeMap<String, Vec<Vec<usize>>> = BTreeMap::new();
     for b in blocks.iter().filter(|b| b.entity_dim == 1) {
         let Some(groups) = curve_groups.get(&b.entity_tag) else { continue };
@@ -288,7 +372,8 @@ pub fn read(path: &Path) -> Result<Mesh> {
         for e in &b.elements {
             let facet: Option<Vec<usize>> = e.nodes.iter().map(|t| used.get(t).copied()).collect();
             let Some(facet) = facet else {
-                return Err(bad(
+                return Err(Error::input(
+                    file,
                     "elements",
                     format!("line element {}", e.element_tag),
                     "a boundary line uses a node of no 2D element",
@@ -300,5 +385,5 @@ pub fn read(path: &Path) -> Result<Mesh> {
             }
         }
     }
-    Mesh::new(&file, kind, nodes, cells, tags)
+    Ok(tags)
 }
