@@ -101,27 +101,13 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
     }
     let bytes = n as f64 * crate::rev::material::RevMaterial::estimate_bytes(r.sample.n as usize);
     crate::app::memory::check(ARG, "n", n, &format!("{n} REV points of {} discs", r.sample.n), bytes)?;
-    let points: Vec<usize> = match &a.points {
-        Some(p) if p.len() != n => {
-            return Err(Error::input(ARG, "points", format!("{} indices", p.len()), &format!("expected n = {n}")))
-        }
-        Some(p) => p.clone(),
-        None => (0..n).collect(),
-    };
-    let x: Vec<[f64; 2]> = match &a.x {
-        Some(x) if x.len() != n => {
-            return Err(Error::input(ARG, "x", format!("{} positions", x.len()), &format!("expected n = {n}")))
-        }
-        Some(x) => x.clone(),
-        None if !r.weak_zones.is_empty() => {
-            return Err(Error::input(ARG, "x", "None", "the scene has weak zones: give the points' positions"))
-        }
-        None => vec![[0.0; 2]; n],
-    };
-    let scene_pool = match r.assign {
-        Assign::Pool { size, seed } => Some((size, seed)),
-        _ => None,
-    };
+    let points = point_indices(a)?;
+    let x = point_positions(a, !r.weak_zones.is_empty())?;
+    let cache = a.cache.as_deref();
+    if let Some(seeds) = &a.seeds {
+        check_seeds(a, seeds, &given, &r)?;
+        return Ok(Box::new(crate::app::fe2::batch_from_plan(&r, &explicit_plan(seeds), &[], cache, &Silent)?));
+    }
     let assign = a.assign.clone().unwrap_or_else(|| {
         match r.assign {
             Assign::Same => "same",
@@ -130,77 +116,12 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
         }
         .to_string()
     });
-    let cache = a.cache.as_deref();
-    if let Some(seeds) = &a.seeds {
-        if seeds.len() != n {
-            return Err(Error::input(ARG, "seeds", format!("{} seeds", seeds.len()), &format!("expected n = {n}")));
-        }
-        if !given.is_empty() || a.assign.as_deref().is_some_and(|s| s != "same") || !r.weak_zones.is_empty() {
-            return Err(Error::input(
-                ARG,
-                "seeds",
-                format!("{} seeds", seeds.len()),
-                "explicit seeds take no packings, no assign other than \"same\", and no weak zones",
-            ));
-        }
-        return Ok(Box::new(crate::app::fe2::batch_from_plan(&r, &explicit_plan(seeds), &[], cache, &Silent)?));
-    }
     match assign.as_str() {
-        "same" => {
-            r.assign = Assign::Same;
-            match given.len() {
-                0 => {}
-                1 => r.packing = given.into_iter().next(),
-                k => return Err(Error::input(ARG, "packings", format!("{k} packings"), "\"same\" takes one packing")),
-            }
-        }
-        "pool" => {
-            let mut files = if given.is_empty() { std::mem::take(&mut r.pool_packings) } else { Vec::new() };
-            for p in given {
-                match p {
-                    PackingRef::File(f) => files.push(f),
-                    PackingRef::Inline(_) => {
-                        return Err(Error::input(ARG, "packings", "(a dict)", "a pool takes packing files"))
-                    }
-                }
-            }
-            let size = a.pool_size.or(scene_pool.map(|p| p.0)).unwrap_or(if files.is_empty() {
-                n.min(8)
-            } else {
-                files.len()
-            });
-            if size == 0 || (!files.is_empty() && size > files.len()) {
-                return Err(Error::input(
-                    ARG,
-                    "pool_size",
-                    size,
-                    &format!("must be in [1, {}]", if files.is_empty() { 100_000 } else { files.len() }),
-                ));
-            }
-            r.packing = None;
-            r.pool_packings = files;
-            let seed = a.pool_seed.or(scene_pool.map(|p| p.1)).unwrap_or(r.sample.seed);
-            r.assign = Assign::Pool { size, seed };
-        }
+        "same" => assign_same(&mut r, given)?,
+        "pool" => assign_pool(&mut r, a, given)?,
+        // One given packing per point.
+        "per_point" if !given.is_empty() => return given_per_point(&r, n, &given, cache),
         "per_point" => {
-            if !given.is_empty() {
-                // One given packing per point.
-                if given.len() != n {
-                    return Err(Error::input(
-                        ARG,
-                        "packings",
-                        format!("{} packings", given.len()),
-                        &format!("\"per_point\" takes one per point (n = {n})"),
-                    ));
-                }
-                let pl = Plan {
-                    sources: (0..n).map(Source::Given).collect(),
-                    point_source: (0..n).collect(),
-                    point_mu: vec![None; n],
-                    zone_points: Vec::new(),
-                };
-                return Ok(Box::new(crate::app::fe2::batch_from_plan(&r, &pl, &given, cache, &Silent)?));
-            }
             r.packing = None;
             r.pool_packings.clear();
             r.assign = Assign::PerPoint;
@@ -219,6 +140,121 @@ pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
     }
     crate::io::problem::validate_rev(&r, ARG)?;
     Ok(Box::new(crate::app::fe2::rev_batch(&r, &points, &x, cache, &Silent)?))
+}
+
+/// The points' global Gauss-point indices: `a.points` (n of them), by default 0..n.
+fn point_indices(a: &RevPoints) -> Result<Vec<usize>> {
+    let n = a.n;
+    match &a.points {
+        Some(p) if p.len() != n => {
+            Err(Error::input(ARG, "points", format!("{} indices", p.len()), &format!("expected n = {n}")))
+        }
+        Some(p) => Ok(p.clone()),
+        None => Ok((0..n).collect()),
+    }
+}
+
+/// The points' reference positions: `a.x` (n of them), which a scene with weak zones needs; by
+/// default the origin.
+fn point_positions(a: &RevPoints, weak_zones: bool) -> Result<Vec<[f64; 2]>> {
+    let n = a.n;
+    match &a.x {
+        Some(x) if x.len() != n => {
+            Err(Error::input(ARG, "x", format!("{} positions", x.len()), &format!("expected n = {n}")))
+        }
+        Some(x) => Ok(x.clone()),
+        None if weak_zones => {
+            Err(Error::input(ARG, "x", "None", "the scene has weak zones: give the points' positions"))
+        }
+        None => Ok(vec![[0.0; 2]; n]),
+    }
+}
+
+/// Explicit seeds: one per point, and then no packings, no assign other than `"same"` and no
+/// weak zones in the scene `r`.
+fn check_seeds(a: &RevPoints, seeds: &[u64], given: &[PackingRef], r: &RevSpec) -> Result<()> {
+    let n = a.n;
+    if seeds.len() != n {
+        return Err(Error::input(ARG, "seeds", format!("{} seeds", seeds.len()), &format!("expected n = {n}")));
+    }
+    if !given.is_empty() || a.assign.as_deref().is_some_and(|s| s != "same") || !r.weak_zones.is_empty() {
+        return Err(Error::input(
+            ARG,
+            "seeds",
+            format!("{} seeds", seeds.len()),
+            "explicit seeds take no packings, no assign other than \"same\", and no weak zones",
+        ));
+    }
+    Ok(())
+}
+
+/// `"same"`: every point from one packing, the given one if any (at most one).
+fn assign_same(r: &mut RevSpec, given: Vec<PackingRef>) -> Result<()> {
+    r.assign = Assign::Same;
+    match given.len() {
+        0 => {}
+        1 => r.packing = given.into_iter().next(),
+        k => return Err(Error::input(ARG, "packings", format!("{k} packings"), "\"same\" takes one packing")),
+    }
+    Ok(())
+}
+
+/// `"pool"`: the given packing files (else the scene's pool packings), a pool size (the
+/// argument's, else the scene's, else as many as the files, else min(n, 8)) that the files can
+/// fill, and the draw's seed (the argument's, else the scene's pool seed, else `sample.seed`).
+fn assign_pool(r: &mut RevSpec, a: &RevPoints, given: Vec<PackingRef>) -> Result<()> {
+    let scene_pool = match r.assign {
+        Assign::Pool { size, seed } => Some((size, seed)),
+        _ => None,
+    };
+    let mut files = if given.is_empty() { std::mem::take(&mut r.pool_packings) } else { Vec::new() };
+    for p in given {
+        match p {
+            PackingRef::File(f) => files.push(f),
+            PackingRef::Inline(_) => {
+                return Err(Error::input(ARG, "packings", "(a dict)", "a pool takes packing files"))
+            }
+        }
+    }
+    let size =
+        a.pool_size.or(scene_pool.map(|p| p.0)).unwrap_or(if files.is_empty() { a.n.min(8) } else { files.len() });
+    if size == 0 || (!files.is_empty() && size > files.len()) {
+        return Err(Error::input(
+            ARG,
+            "pool_size",
+            size,
+            &format!("must be in [1, {}]", if files.is_empty() { 100_000 } else { files.len() }),
+        ));
+    }
+    r.packing = None;
+    r.pool_packings = files;
+    let seed = a.pool_seed.or(scene_pool.map(|p| p.1)).unwrap_or(r.sample.seed);
+    r.assign = Assign::Pool { size, seed };
+    Ok(())
+}
+
+/// `"per_point"` with given packings: point k from `given[k]`, one per point.
+fn given_per_point(
+    r: &RevSpec,
+    n: usize,
+    given: &[PackingRef],
+    cache: Option<&Path>,
+) -> Result<Box<dyn MaterialBatch>> {
+    if given.len() != n {
+        return Err(Error::input(
+            ARG,
+            "packings",
+            format!("{} packings", given.len()),
+            &format!("\"per_point\" takes one per point (n = {n})"),
+        ));
+    }
+    let pl = Plan {
+        sources: (0..n).map(Source::Given).collect(),
+        point_source: (0..n).collect(),
+        point_mu: vec![None; n],
+        zone_points: Vec::new(),
+    };
+    Ok(Box::new(crate::app::fe2::batch_from_plan(r, &pl, given, cache, &Silent)?))
 }
 
 /// Point k prepared from `seeds[k]` (one packing per distinct seed).
