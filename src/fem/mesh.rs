@@ -257,76 +257,11 @@ impl Mesh {
                 return Err(Error::input(src, &format!("cells[{k}]"), n, "must be in 1..=100000"));
             }
         }
-        let kind = r.element;
-        let q = kind.order(); // grid points per cell edge, minus one
-        let [nx, ny] = r.cells;
-        let (gx, gy) = (q * nx + 1, q * ny + 1);
-        let gid = |i: usize, j: usize| j * gx + i;
-        let mut cells_g: Vec<usize> = Vec::new();
-        for iy in 0..ny {
-            for ix in 0..nx {
-                let (i0, j0) = (q * ix, q * iy);
-                // Grid coordinates of a point at reference position (s, t) of the square, in
-                // units of 1/q.
-                let at = |s: usize, t: usize| gid(i0 + s, j0 + t);
-                let (v0, v1, v2, v3) = (at(0, 0), at(q, 0), at(0, q), at(q, q));
-                match kind {
-                    ElementKind::T3 | ElementKind::T6 => {
-                        let tris: [[(usize, usize); 3]; 2] = match r.diagonal {
-                            Diagonal::Right => [[(0, 0), (q, 0), (q, q)], [(0, 0), (q, q), (0, q)]],
-                            Diagonal::Left => [[(0, 0), (q, 0), (0, q)], [(q, 0), (q, q), (0, q)]],
-                        };
-                        for t in tris {
-                            cells_g.extend(t.iter().map(|&(s, u)| at(s, u)));
-                            if kind == ElementKind::T6 {
-                                for (a, b) in [(0, 1), (1, 2), (2, 0)] {
-                                    cells_g.push(at((t[a].0 + t[b].0) / 2, (t[a].1 + t[b].1) / 2));
-                                }
-                            }
-                        }
-                    }
-                    ElementKind::Q4 => cells_g.extend([v0, v1, v3, v2]),
-                    ElementKind::Q8 | ElementKind::Q9 => {
-                        cells_g.extend([v0, v1, v3, v2, at(1, 0), at(2, 1), at(1, 2), at(0, 1)]);
-                        if kind == ElementKind::Q9 {
-                            cells_g.push(at(1, 1));
-                        }
-                    }
-                }
-            }
-        }
-        // Keep the grid points that cells use (all but the Q8 cell centres), in grid order.
-        let mut new_id = vec![usize::MAX; gx * gy];
-        for &g in &cells_g {
-            new_id[g] = 0;
-        }
-        let mut nodes = Vec::new();
-        for j in 0..gy {
-            for i in 0..gx {
-                let g = gid(i, j);
-                if new_id[g] == 0 {
-                    new_id[g] = nodes.len();
-                    let x = r.origin[0] + r.size[0] * (i as f64 / (gx - 1) as f64);
-                    let y = r.origin[1] + r.size[1] * (j as f64 / (gy - 1) as f64);
-                    nodes.push([x, y]);
-                }
-            }
-        }
+        let grid = Grid::new(r);
+        let cells_g = grid.cells(r);
+        let (nodes, new_id) = grid.nodes(r, &cells_g);
         let cells: Vec<usize> = cells_g.iter().map(|&g| new_id[g]).collect();
-        // Boundary edges, counter-clockwise around the rectangle.
-        let edge = |a: (usize, usize), b: (usize, usize)| -> Vec<usize> {
-            let mut f = vec![new_id[gid(a.0, a.1)], new_id[gid(b.0, b.1)]];
-            if q == 2 {
-                f.push(new_id[gid((a.0 + b.0) / 2, (a.1 + b.1) / 2)]);
-            }
-            f
-        };
-        let mut tags = BTreeMap::new();
-        tags.insert("bottom".to_string(), (0..nx).map(|i| edge((q * i, 0), (q * i + q, 0))).collect());
-        tags.insert("right".to_string(), (0..ny).map(|j| edge((gx - 1, q * j), (gx - 1, q * j + q))).collect());
-        tags.insert("top".to_string(), (0..nx).rev().map(|i| edge((q * i + q, gy - 1), (q * i, gy - 1))).collect());
-        tags.insert("left".to_string(), (0..ny).rev().map(|j| edge((0, q * j + q), (0, q * j))).collect());
-        Mesh::new(src, kind, nodes, cells, tags)
+        Mesh::new(src, r.element, nodes, cells, grid.boundary_tags(&new_id))
     }
 
     /// Element type.
@@ -430,6 +365,114 @@ impl Mesh {
             x[a] = self.nodes[n];
         }
         x
+    }
+}
+
+/// The grid of points of a structured rectangle: `q` points per cell edge, minus one (the
+/// element's order), `nx × ny` cells, `gx × gy` points numbered row by row from the bottom.
+struct Grid {
+    q: usize,
+    nx: usize,
+    ny: usize,
+    gx: usize,
+    gy: usize,
+}
+
+impl Grid {
+    /// The grid of `r`: `gx = q·nx + 1` by `gy = q·ny + 1` points.
+    fn new(r: &Rectangle) -> Grid {
+        let q = r.element.order();
+        let [nx, ny] = r.cells;
+        Grid { q, nx, ny, gx: q * nx + 1, gy: q * ny + 1 }
+    }
+
+    /// The grid index of point (i, j): `j·gx + i`.
+    fn id(&self, i: usize, j: usize) -> usize {
+        j * self.gx + i
+    }
+
+    /// The cells' grid points, flat, cell by cell row by row from the bottom (x fastest), each in
+    /// the element's local order; a square's two triangles as [`Diagonal`] says.
+    fn cells(&self, r: &Rectangle) -> Vec<usize> {
+        let (kind, q) = (r.element, self.q);
+        let mut cells_g: Vec<usize> = Vec::new();
+        for iy in 0..self.ny {
+            for ix in 0..self.nx {
+                let (i0, j0) = (q * ix, q * iy);
+                // Grid coordinates of a point at reference position (s, t) of the square, in
+                // units of 1/q.
+                let at = |s: usize, t: usize| self.id(i0 + s, j0 + t);
+                let (v0, v1, v2, v3) = (at(0, 0), at(q, 0), at(0, q), at(q, q));
+                match kind {
+                    ElementKind::T3 | ElementKind::T6 => {
+                        let tris: [[(usize, usize); 3]; 2] = match r.diagonal {
+                            Diagonal::Right => [[(0, 0), (q, 0), (q, q)], [(0, 0), (q, q), (0, q)]],
+                            Diagonal::Left => [[(0, 0), (q, 0), (0, q)], [(q, 0), (q, q), (0, q)]],
+                        };
+                        for t in tris {
+                            cells_g.extend(t.iter().map(|&(s, u)| at(s, u)));
+                            if kind == ElementKind::T6 {
+                                for (a, b) in [(0, 1), (1, 2), (2, 0)] {
+                                    cells_g.push(at((t[a].0 + t[b].0) / 2, (t[a].1 + t[b].1) / 2));
+                                }
+                            }
+                        }
+                    }
+                    ElementKind::Q4 => cells_g.extend([v0, v1, v3, v2]),
+                    ElementKind::Q8 | ElementKind::Q9 => {
+                        cells_g.extend([v0, v1, v3, v2, at(1, 0), at(2, 1), at(1, 2), at(0, 1)]);
+                        if kind == ElementKind::Q9 {
+                            cells_g.push(at(1, 1));
+                        }
+                    }
+                }
+            }
+        }
+        cells_g
+    }
+
+    /// The grid points that cells use (all but the Q8 cell centres), in grid order, at
+    /// `origin + size·(i/(gx − 1), j/(gy − 1))`; and per grid point its node (`usize::MAX` for
+    /// one no cell uses).
+    fn nodes(&self, r: &Rectangle, cells_g: &[usize]) -> (Vec<[f64; 2]>, Vec<usize>) {
+        let (gx, gy) = (self.gx, self.gy);
+        let mut new_id = vec![usize::MAX; gx * gy];
+        for &g in cells_g {
+            new_id[g] = 0;
+        }
+        let mut nodes = Vec::new();
+        for j in 0..gy {
+            for i in 0..gx {
+                let g = self.id(i, j);
+                if new_id[g] == 0 {
+                    new_id[g] = nodes.len();
+                    let x = r.origin[0] + r.size[0] * (i as f64 / (gx - 1) as f64);
+                    let y = r.origin[1] + r.size[1] * (j as f64 / (gy - 1) as f64);
+                    nodes.push([x, y]);
+                }
+            }
+        }
+        (nodes, new_id)
+    }
+
+    /// The tags `bottom`, `right`, `top` and `left`: their edges counter-clockwise around the
+    /// rectangle, as nodes (`new_id` of the grid points) `[start, end]`, quadratic ones
+    /// `[start, end, middle]`.
+    fn boundary_tags(&self, new_id: &[usize]) -> BTreeMap<String, Vec<Vec<usize>>> {
+        let (q, nx, ny, gx, gy) = (self.q, self.nx, self.ny, self.gx, self.gy);
+        let edge = |a: (usize, usize), b: (usize, usize)| -> Vec<usize> {
+            let mut f = vec![new_id[self.id(a.0, a.1)], new_id[self.id(b.0, b.1)]];
+            if q == 2 {
+                f.push(new_id[self.id((a.0 + b.0) / 2, (a.1 + b.1) / 2)]);
+            }
+            f
+        };
+        let mut tags = BTreeMap::new();
+        tags.insert("bottom".to_string(), (0..nx).map(|i| edge((q * i, 0), (q * i + q, 0))).collect());
+        tags.insert("right".to_string(), (0..ny).map(|j| edge((gx - 1, q * j), (gx - 1, q * j + q))).collect());
+        tags.insert("top".to_string(), (0..nx).rev().map(|i| edge((q * i + q, gy - 1), (q * i, gy - 1))).collect());
+        tags.insert("left".to_string(), (0..ny).rev().map(|j| edge((0, q * j + q), (0, q * j))).collect());
+        tags
     }
 }
 
