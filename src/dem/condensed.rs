@@ -335,7 +335,7 @@ impl Operator {
 impl Simulation {
     /// The linearised network of the current state (see the module doc).
     pub fn condensation_operator(&self, o: CondensedOptions) -> Operator {
-        // A disc held by fewer contacts than it has dofs (3 frictionless, 2 otherwise) is a rattler.
+        // Rattlers: the discs left with fewer than 2 force-carrying contacts (3 frictionless).
         let min = if self.law.mu == 0.0 { 3 } else { 2 };
         let rattler = rattlers(self, min);
         let mut op = self.number_dofs(&rattler);
@@ -388,6 +388,7 @@ impl Simulation {
     /// neighbour list's order: its columns of `A_u` and `Σ_u`, and in a periodic cell (where the
     /// branches follow `ΔF`) its share of `A_F` and `Σ_F`; counts it, and whether it slides.
     fn linearise_pairs(&self, op: &mut Operator, rattler: &[bool], o: CondensedOptions) {
+        let (frame, _) = self.frame();
         let finv = self.cell.f.try_inverse().unwrap_or_else(Mat2::zeros);
         let periodic = self.boundary == Boundary::Periodic;
         for pr in self.nlist.pairs.iter().filter(|c| c.fnorm > 0.0) {
@@ -395,7 +396,7 @@ impl Simulation {
             if rattler[i] || rattler[j] {
                 continue;
             }
-            let (g, sliding) = self.pair_geom(pr, o.sliding);
+            let (g, sliding) = self.pair_geom(pr, &frame, o.sliding);
             op.report.contacts += 1;
             op.report.sliding += usize::from(sliding && self.law.mu > 0.0);
             let resp = |q: [f64; 4]| pair_response(&g, self.law.kn, o.geometric, q);
@@ -407,12 +408,12 @@ impl Simulation {
         }
     }
 
-    /// The geometry and forces of the disc–disc contact `pr`: branch `d = frame (s_j + image − s_i)`,
-    /// `n = d/|d|`, `t = perp(n)`, overlap `δ = r_i + r_j − |d|` (for the torque arms), its
-    /// tangential law, and whether it is at the Coulomb limit.
-    fn pair_geom(&self, pr: &Pair, sliding: Sliding) -> (PairGeom, bool) {
+    /// The geometry and forces of the disc–disc contact `pr`: branch `d = frame (s_j + image − s_i)`
+    /// (`frame` from [`Simulation::frame`]), `n = d/|d|`, `t = perp(n)`, overlap
+    /// `δ = r_i + r_j − |d|` (for the torque arms), its tangential law, and whether it is at the
+    /// Coulomb limit.
+    fn pair_geom(&self, pr: &Pair, frame: &Mat2, sliding: Sliding) -> (PairGeom, bool) {
         let (p, law) = (&self.particles, &self.law);
-        let (frame, _) = self.frame();
         let (i, j) = (pr.i as usize, pr.j as usize);
         let k = Vec2::new(pr.image[0] as f64, pr.image[1] as f64);
         let d = frame * (p.s[j] + k - p.s[i]);
