@@ -1,19 +1,10 @@
 //! The CLI contract: bad input exits 2 naming the field, path.csv columns and its last row,
 //! reloadable final state, determinism, preparation targets.
 
+mod common;
+use common::{bin, tmp_dir};
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_femxdem"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("femxdem-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 /// Each file in examples/bad and the field its error must name.
 const BAD: &[(&str, &str)] = &[
@@ -98,7 +89,7 @@ fn every_bad_scene_exits_2_naming_the_field() {
     files.sort();
     let listed: Vec<String> = BAD.iter().map(|(f, _)| f.to_string()).collect();
     assert_eq!(files, listed, "every file in examples/bad must be in the table, and only those");
-    let out = tmp("bad");
+    let out = tmp_dir("cli", "bad");
     for (file, field) in BAD {
         let o = bin().arg("rev").arg(dir.join(file)).arg("--out").arg(&out).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
@@ -122,7 +113,7 @@ fn every_bad_scene_exits_2_naming_the_field() {
 
 #[test]
 fn bad_command_line_values_exit_2() {
-    let out = tmp("badargs");
+    let out = tmp_dir("cli", "badargs");
     for args in [
         vec!["prepare", "--n", "0", "--out"],
         vec!["prepare", "--n", "100", "--kappa", "-5", "--out"],
@@ -208,7 +199,7 @@ fn read_csv(p: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
 
 #[test]
 fn rev_writes_the_contract_columns_ends_at_alpha_end_and_reloads() {
-    let dir = tmp("rev");
+    let dir = tmp_dir("cli", "rev");
     let scene = small_scene(&dir, 4, None);
     let out = dir.join("a");
     let o = bin().arg("rev").arg(&scene).arg("--out").arg(&out).output().unwrap();
@@ -246,7 +237,7 @@ fn rev_writes_the_contract_columns_ends_at_alpha_end_and_reloads() {
 
 #[test]
 fn same_seed_same_numbers_other_seed_other_numbers() {
-    let dir = tmp("det");
+    let dir = tmp_dir("cli", "det");
     let run = |seed: u64, name: &str| {
         let scene = small_scene(&dir, seed, None);
         let o = bin().arg("rev").arg(&scene).arg("--out").arg(dir.join(name)).output().unwrap();
@@ -263,7 +254,7 @@ fn same_seed_same_numbers_other_seed_other_numbers() {
 /// Dense preparation targets: φ ≥ 0.82 and rattler-free z ≥ 3.8 with μ_prep = 0, κ = 1000.
 #[test]
 fn prepare_reaches_dense_targets() {
-    let dir = tmp("prep");
+    let dir = tmp_dir("cli", "prep");
     let f = dir.join("p400.json");
     let o = bin().args(["prepare", "--n", "400", "--seed", "2", "--out"]).arg(&f).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -281,7 +272,7 @@ fn prepare_reaches_dense_targets() {
 /// byte, as an uninterrupted run.
 #[test]
 fn stopped_and_resumed_run_equals_uninterrupted_run() {
-    let dir = tmp("resume");
+    let dir = tmp_dir("cli", "resume");
     let scene = small_scene(&dir, 6, None);
     let full = dir.join("full");
     let o = bin().arg("rev").arg(&scene).arg("--out").arg(&full).output().unwrap();
@@ -310,7 +301,7 @@ fn stopped_and_resumed_run_equals_uninterrupted_run() {
 /// run and in `warnings.txt`; the default writes no `warnings.txt`.
 #[test]
 fn an_inaccurate_dt_factor_warns_and_is_recorded() {
-    let dir = tmp("dtwarn");
+    let dir = tmp_dir("cli", "dtwarn");
     let sc = small_scene(&dir, 1, None);
     let out = dir.join("default");
     let o = bin().arg("rev").arg(&sc).arg("--out").arg(&out).output().unwrap();

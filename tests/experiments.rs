@@ -1,19 +1,15 @@
 //! The REV experiments: every path on both boundaries, the exactness of the oedometric path,
 //! the drained servo, and ensembles (thread-count independence, std against N).
 
+mod common;
+use common::tmp_dir;
+
 use femxdem::app::run::{run_scene, RunOptions};
 use femxdem::dem::Boundary;
 use femxdem::io::csv::read_columns;
 use femxdem::io::scene::Scene;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("femxdem-exp-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
 
 fn example(name: &str) -> Scene {
     Scene::read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("examples").join(name)).unwrap()
@@ -22,7 +18,7 @@ fn example(name: &str) -> Scene {
 /// Each shipped path, shortened (120 discs, α to 0.1), on a periodic cell and in a wall box.
 #[test]
 fn every_path_runs_on_both_boundaries() {
-    let dir = tmp("paths");
+    let dir = tmp_dir("exp", "paths");
     for ex in [
         "biaxial_isochoric_400.json",
         "biaxial_constant_area_400.json",
@@ -98,7 +94,7 @@ fn ensemble(scene: &Path, out: &Path, threads: &str, sizes: &str, samples: &str,
 
 #[test]
 fn ensemble_is_bitwise_identical_on_1_and_2_threads() {
-    let dir = tmp("threads");
+    let dir = tmp_dir("exp", "threads");
     let scene = small_scene(&dir);
     for b in ["periodic", "walls"] {
         ensemble(&scene, &dir.join(format!("t1{b}")), "1", "64,100", "2", b);
@@ -120,7 +116,7 @@ fn ensemble_is_bitwise_identical_on_1_and_2_threads() {
 /// outputs past the first, falls with N (roughly as 1/sqrt(N), i.e. about 3× here).
 #[test]
 fn std_of_q_over_p_decreases_with_n() {
-    let dir = tmp("std");
+    let dir = tmp_dir("exp", "std");
     let scene = small_scene(&dir);
     ensemble(&scene, &dir.join("e"), "2", "64,576", "6", "periodic");
     let rows = read_columns(&dir.join("e/ensemble.csv"), &["n", "alpha", "qp_std"]).unwrap();

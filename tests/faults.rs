@@ -6,13 +6,9 @@
 //! write fails with "No space left on device" (`enospc`).
 
 mod common;
-use common::{bin, stderr};
+use common::{bin, stderr, tmp_dir};
 use std::path::{Path, PathBuf};
 use std::process::Output;
-
-fn tmp(name: &str) -> PathBuf {
-    common::tmp_dir("faults", name)
-}
 
 fn run(args: &[&str], out: &Path, fault: Option<&str>) -> Output {
     let mut c = bin();
@@ -81,7 +77,7 @@ fn fault_then_resume<T: PartialEq + std::fmt::Debug>(
 /// the last checkpoint write, in the rows of either table and in a VTU field.
 #[test]
 fn fe2_faults_in_any_write_resume_to_the_same_files() {
-    let dir = tmp("fe2");
+    let dir = tmp_dir("faults", "fe2");
     let problem = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fe_neohookean.json");
     let p = problem.to_str().unwrap();
     let args = ["fe2", p];
@@ -108,7 +104,7 @@ fn fe2_faults_in_any_write_resume_to_the_same_files() {
 /// write, the run resumes to the same files.
 #[test]
 fn fe2_rev_points_killed_in_a_checkpoint_write_resume_to_the_same_files() {
-    let dir = tmp("fe2rev");
+    let dir = tmp_dir("faults", "fe2rev");
     let problem = common::rev_problem(&dir, "rev.json", |v| v["output_every"] = 0.into());
     let p = problem.to_str().unwrap();
     let args = ["fe2", p];
@@ -134,7 +130,7 @@ fn scene(dir: &Path) -> PathBuf {
 /// same `path.csv` and `final.json`.
 #[test]
 fn rev_faults_resume_to_the_same_path() {
-    let dir = tmp("rev");
+    let dir = tmp_dir("faults", "rev");
     let sc = scene(&dir);
     let s = sc.to_str().unwrap();
     let args = ["rev", s, "--checkpoint-seconds", "0"];
@@ -150,7 +146,7 @@ fn rev_faults_resume_to_the_same_path() {
 /// rows are written, or out of space there; resumed, the same tables.
 #[test]
 fn ensemble_faults_resume_to_the_same_tables() {
-    let dir = tmp("ensemble");
+    let dir = tmp_dir("faults", "ensemble");
     let sc = scene(&dir);
     let s = sc.to_str().unwrap();
     let args = ["ensemble", s, "--sizes", "100", "--samples", "2"];

@@ -4,26 +4,11 @@
 //! refused naming the field.
 
 mod common;
-use common::rev_problem;
+use common::{bin, rev_problem, stderr, tmp_dir};
 use femxdem::material::{Material, Want};
 use femxdem::math::unflat;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_femxdem"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("femxdem-fe2-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::path::Path;
+use std::process::Output;
 
 fn fe2(problem: &Path, out: &Path, extra: &[&str]) -> Output {
     bin().arg("fe2").arg(problem).arg("--out").arg(out).args(extra).output().unwrap()
@@ -47,7 +32,7 @@ fn gauss_rows(out: &Path) -> Vec<Vec<f64>> {
 /// bit for bit.
 #[test]
 fn a_homogeneous_rev_patch_answers_as_the_standalone_rev() {
-    let dir = tmp("patch");
+    let dir = tmp_dir("fe2", "patch");
     let p = rev_problem(&dir, "patch.json", |v| {
         v["mesh"]["rectangle"]["cells"] = serde_json::json!([1, 1]);
         v["dirichlet"] = serde_json::json!([
@@ -83,7 +68,7 @@ fn a_homogeneous_rev_patch_answers_as_the_standalone_rev() {
 /// 1 and 2 threads give the same files, bit for bit (wall times aside).
 #[test]
 fn the_files_do_not_depend_on_the_thread_count() {
-    let dir = tmp("threads");
+    let dir = tmp_dir("fe2", "threads");
     let p = rev_problem(&dir, "p.json", |_| {});
     let (a, b) = (dir.join("t1"), dir.join("t2"));
     let o = fe2(&p, &a, &["--threads", "1"]);
@@ -98,7 +83,7 @@ fn the_files_do_not_depend_on_the_thread_count() {
 /// a run gives the files of an uninterrupted one.
 #[test]
 fn a_stopped_or_killed_run_resumes_to_the_same_files() {
-    let dir = tmp("resume");
+    let dir = tmp_dir("fe2", "resume");
     let p = rev_problem(&dir, "p.json", |v| v["steps"] = 4.into());
     let full = dir.join("full");
     assert!(fe2(&p, &full, &[]).status.success());
@@ -145,7 +130,7 @@ fn a_stopped_or_killed_run_resumes_to_the_same_files() {
 #[test]
 fn bad_problems_exit_2_naming_the_field() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/bad");
-    let out = tmp("bad");
+    let out = tmp_dir("fe2", "bad");
     let mut n = 0;
     for e in std::fs::read_dir(&dir).unwrap() {
         let f = e.unwrap().path();
@@ -173,7 +158,7 @@ fn bad_problems_exit_2_naming_the_field() {
 /// platen's reaction is minus the bottom one's.
 #[test]
 fn the_neo_hookean_example_runs() {
-    let out = tmp("neo");
+    let out = tmp_dir("fe2", "neo");
     let ex = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fe_neohookean.json");
     let o = fe2(&ex, &out, &[]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -191,7 +176,7 @@ fn the_neo_hookean_example_runs() {
 /// with the fault removed finishes the run like an uninterrupted one.
 #[test]
 fn fe2_failures_stop_naming_the_step_and_point_and_keep_the_checkpoint() {
-    let dir = tmp("fe2_failures");
+    let dir = tmp_dir("fe2", "fe2_failures");
     // The REVs settle in step 1 but not in step 2: drive with a budget that one small step fits.
     let unsettled = rev_problem(&dir, "unsettled.json", |v| {
         v["material"]["rev"]["equilibrium"]["max_steps"] = serde_json::json!(100);

@@ -2,23 +2,11 @@
 //! probe of the CLI and checks that it is gone. A resume or a reuse must never hand back
 //! stale results, and a killed run must never leave a file that looks complete.
 
+mod common;
+use common::{bin, stderr, tmp_dir};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_femxdem"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("femxdem-integrity-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
+use std::process::Command;
 
 /// A 100-disc scene whose path is long enough to be interrupted.
 fn scene(dir: &Path, name: &str, edit: impl Fn(&mut serde_json::Value)) -> PathBuf {
@@ -52,7 +40,7 @@ fn rows_in(p: &Path) -> usize {
 /// when complete, and the killed-then-resumed ensemble equals the uninterrupted one.
 #[test]
 fn a_killed_rerun_of_a_finished_ensemble_resumes_to_the_same_tables() {
-    let dir = tmp("stale");
+    let dir = tmp_dir("integrity", "stale");
     let sc = scene(&dir, "ens.json", |_| {});
     let e1 = dir.join("E1");
     let o = ensemble(&sc, &e1, false).output().unwrap();
@@ -87,7 +75,7 @@ fn a_killed_rerun_of_a_finished_ensemble_resumes_to_the_same_tables() {
 /// changed scene is now refused (exit 2) naming the field that differs.
 #[test]
 fn an_ensemble_resume_with_a_changed_scene_is_refused() {
-    let dir = tmp("changed");
+    let dir = tmp_dir("integrity", "changed");
     let sc = scene(&dir, "ens.json", |v| v["loading"]["alpha_end"] = 0.05.into());
     let e = dir.join("E");
     assert!(ensemble(&sc, &e, false).output().unwrap().status.success());
@@ -123,7 +111,7 @@ fn an_ensemble_resume_with_a_changed_scene_is_refused() {
 /// table already renamed into place) resumes to the uninterrupted result.
 #[test]
 fn a_rev_resume_survives_what_a_kill_can_leave() {
-    let dir = tmp("rev");
+    let dir = tmp_dir("integrity", "rev");
     let sc = scene(&dir, "rev.json", |v| v["loading"]["alpha_end"] = 0.05.into());
     let full = dir.join("full");
     assert!(bin().arg("rev").arg(&sc).arg("--out").arg(&full).output().unwrap().status.success());
@@ -171,7 +159,7 @@ fn a_rev_resume_survives_what_a_kill_can_leave() {
 /// `--sizes 100,100` used to count each sample twice and run two jobs into one folder.
 #[test]
 fn duplicate_sizes_or_inertial_numbers_are_refused() {
-    let dir = tmp("dup");
+    let dir = tmp_dir("integrity", "dup");
     let sc = scene(&dir, "ens.json", |_| {});
     for args in [["--sizes", "100,100"], ["--inertial", "1e-3,0.001"]] {
         let o = bin()
@@ -191,7 +179,7 @@ fn duplicate_sizes_or_inertial_numbers_are_refused() {
 /// `sample.n`) used to run with exit 0 and no notice.
 #[test]
 fn a_packing_that_contradicts_the_scene_is_refused() {
-    let dir = tmp("contra");
+    let dir = tmp_dir("integrity", "contra");
     let pin = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/pin");
     let periodic = pin.join("packing_n100_s11.json");
     let cases: [(&str, serde_json::Value); 3] = [
@@ -219,7 +207,7 @@ fn a_packing_that_contradicts_the_scene_is_refused() {
 /// run reported its true ratio. Now both rows agree exactly.
 #[test]
 fn the_first_row_of_a_loaded_packing_equals_the_prepared_one() {
-    let dir = tmp("row0");
+    let dir = tmp_dir("integrity", "row0");
     let sc = scene(&dir, "prep.json", |v| {
         v["loading"]["alpha_end"] = 0.01.into();
         v["loading"]["output_every"] = 0.01.into();

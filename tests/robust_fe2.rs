@@ -7,9 +7,6 @@
 mod common;
 use common::{bin, stderr, tmp_dir};
 
-fn tmp(name: &str) -> PathBuf {
-    tmp_dir("robust", name)
-}
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
@@ -39,7 +36,7 @@ fn reactions(out: &Path) -> Vec<String> {
 
 #[test]
 fn a_checkpoint_changed_by_one_bit_is_refused() {
-    let d = tmp("flip");
+    let d = tmp_dir("robust", "flip");
     let p = neo(&d, "p.json", [2, 2], 4, "");
     let out = d.join("o");
     assert_eq!(fe2(&p, &out, &["--max-steps", "2"]).status.code(), Some(1));
@@ -88,7 +85,7 @@ fn a_checkpoint_changed_by_one_bit_is_refused() {
 
 #[test]
 fn a_resume_after_an_edit_of_a_file_the_problem_reads_is_refused_naming_it() {
-    let d = tmp("edit");
+    let d = tmp_dir("robust", "edit");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     std::fs::copy(root.join("examples/bad/data/square_2x2.msh"), d.join("m.msh")).unwrap();
     std::fs::copy(root.join("examples/bad/data/packing_20.json"), d.join("pk.json")).unwrap();
@@ -124,7 +121,7 @@ fn a_resume_after_an_edit_of_a_file_the_problem_reads_is_refused_naming_it() {
 
 #[test]
 fn a_resume_of_a_changed_problem_names_the_field_and_a_description_is_no_change() {
-    let d = tmp("changed");
+    let d = tmp_dir("robust", "changed");
     let p = neo(&d, "p.json", [2, 2], 4, "first words");
     let out = d.join("o");
     assert_eq!(fe2(&p, &out, &["--max-steps", "2"]).status.code(), Some(1));
@@ -146,7 +143,7 @@ fn a_resume_of_a_changed_problem_names_the_field_and_a_description_is_no_change(
 
 #[test]
 fn a_finished_run_resumes_as_finished_and_another_commands_folder_is_refused() {
-    let d = tmp("finished");
+    let d = tmp_dir("robust", "finished");
     let p = neo(&d, "p.json", [2, 2], 3, "");
     let out = d.join("o");
     assert!(fe2(&p, &out, &[]).status.success());
@@ -171,7 +168,7 @@ fn a_finished_run_resumes_as_finished_and_another_commands_folder_is_refused() {
 
 #[test]
 fn command_line_bounds_are_refused_before_any_work() {
-    let d = tmp("bounds");
+    let d = tmp_dir("robust", "bounds");
     let p = neo(&d, "p.json", [2, 2], 3, "");
     let o = fe2(&p, &d.join("o"), &["--max-steps", "0"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
@@ -196,7 +193,7 @@ fn command_line_bounds_are_refused_before_any_work() {
 /// exit 128 + signal; the resumed run equals an uninterrupted one.
 #[test]
 fn a_terminated_run_says_where_it_stopped_and_resumes() {
-    let d = tmp("sigterm");
+    let d = tmp_dir("robust", "sigterm");
     let p = neo(&d, "p.json", [16, 32], 150, "");
     let out = d.join("o");
     let child = bin()
@@ -235,7 +232,7 @@ fn unsafe_kill(pid: u32, sig: i32) {
 /// A weak zone that holds no Gauss point changes nothing: said on stderr and in warnings.txt.
 #[test]
 fn a_weak_zone_without_gauss_points_warns() {
-    let d = tmp("zone");
+    let d = tmp_dir("robust", "zone");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let p = serde_json::json!({
         "mesh": {"rectangle": {"size": [1.0, 2.0], "cells": [1, 1], "element": "q4"}},
@@ -262,7 +259,7 @@ fn a_weak_zone_without_gauss_points_warns() {
 /// run resumes as finished.
 #[test]
 fn rev_resumes_name_what_changed_and_finished_runs_stay_finished() {
-    let d = tmp("rev");
+    let d = tmp_dir("robust", "rev");
     let scene = |desc: &str, alpha_end: f64| {
         let f = d.join("s.json");
         std::fs::write(
@@ -295,7 +292,7 @@ fn rev_resumes_name_what_changed_and_finished_runs_stay_finished() {
 /// space) ends with a message and exit code 1, not with Rust's abort (134).
 #[test]
 fn a_failed_allocation_ends_with_a_message_not_an_abort() {
-    let d = tmp("oom");
+    let d = tmp_dir("robust", "oom");
     let cmd = format!(
         "ulimit -v 60000; exec {} prepare --n 200000 --out {}",
         env!("CARGO_BIN_EXE_femxdem"),

@@ -417,6 +417,22 @@ impl Run {
 /// Runs a scene into `out`: writes `path.csv` (flushed per row), `final.json`, and
 /// `prepared.json` when it prepared the packing; with `opts.resume`, continues from
 /// `out/checkpoint.json` bit for bit.
+///
+/// An REV run: a 60-disc periodic sample prepared at σ0 = 1, sheared isochorically to 0.4 %
+/// (`F = I + α·diag(0.2, −0.2)`, α to 0.02) at the inertial number 1e-3.
+/// ```
+/// use femxdem::prelude::*;
+/// let scene = Scene::parse(
+///     r#"{"sample": {"n": 60, "seed": 2}, "loading": {"alpha_end": 0.02, "output_every": 0.01}}"#,
+///     "(example)",
+/// )?;
+/// let out = std::env::temp_dir().join(format!("femxdem-doc-rev-{}", std::process::id()));
+/// let s = run_scene(&scene, &out, RunOptions::default(), &Silent)?;
+/// assert_eq!(s.n, 60);
+/// assert!(s.final_p > 0.0); // compression is positive in p
+/// # std::fs::remove_dir_all(&out).ok();
+/// # Ok::<(), femxdem::Error>(())
+/// ```
 pub fn run_scene(scene: &Scene, out: &Path, opts: RunOptions, progress: &dyn Progress) -> Result<RunSummary> {
     run_scene_from(scene, None, out, opts, progress)
 }

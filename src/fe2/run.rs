@@ -148,6 +148,43 @@ pub fn initial<O: Fe2Events + Checkpointer + ?Sized>(
 /// stepping to λ = 1 (`Solver::run`), reporting each nominal step to `sink` and
 /// checkpointing it there. With `max_steps`, stops with [`Error::Stopped`] after that many nominal
 /// steps (the checkpoint written): a run in chunks.
+///
+/// An FE² (here FE) run with its own outputs: the reaction of the top platen at each step,
+/// checkpoints kept in memory.
+/// ```
+/// use femxdem::prelude::*;
+/// struct Out { top: Vec<f64>, saved: usize }
+/// impl Fe2Events for Out {
+///     fn step(&mut self, s: &Solver, _: &dyn MaterialBatch, _: &StepDone, _: &History) -> Result<()> {
+///         self.top.push(s.reactions()[1].force[1]);
+///         Ok(())
+///     }
+/// }
+/// impl Checkpointer for Out {
+///     fn checkpoint(&mut self, s: &Solver, b: &dyn MaterialBatch, _: &History) -> Result<()> {
+///         let _state = s.state(b)?; // serde: a file, a database, ...
+///         self.saved += 1;
+///         Ok(())
+///     }
+/// }
+/// let mesh = Mesh::rectangle(&Rectangle::new([1.0, 1.0], [2, 2], ElementKind::Q4))?;
+/// let loads = Loads {
+///     dirichlet: vec![
+///         Dirichlet::components("bottom", Some(0.0), Some(0.0)),
+///         Dirichlet::components("top", Some(0.0), Some(-0.05)),
+///     ],
+///     ..Default::default()
+/// };
+/// let mut s = Solver::new(mesh, loads, None)?;
+/// let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; s.n_points()]);
+/// let (mut h, mut out) = (History::default(), Out { top: Vec::new(), saved: 0 });
+/// femxdem::fe2::run::initial(&mut s, &mut batch, &mut h, &mut out, 0.0)?;
+/// let stepping = Stepping { steps: 2, ..Default::default() };
+/// femxdem::fe2::run::run(&mut s, &mut batch, &stepping, None, &mut h, &mut out)?;
+/// assert_eq!((out.top.len(), out.saved, h.newton_iterations.len()), (3, 3, 2));
+/// assert!(out.top[2] < out.top[1] && out.top[1] < 0.0); // the platen pushes down, more and more
+/// # Ok::<(), femxdem::Error>(())
+/// ```
 pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
     s: &mut Solver,
     batch: &mut dyn MaterialBatch,

@@ -11,6 +11,20 @@ use serde::{Deserialize, Serialize};
 
 /// A set of material points, as the FE solver, FE² and the Python module see it. Tensors are
 /// flat and row-major: F and P as `[11, 12, 21, 22]`, B at `8i + 4J + 2k + L`.
+///
+/// Two neo-Hookean points, one stretched: P at the trial F and the tangent `B = ∂P/∂F`,
+/// then the trial committed (an FE² step that converged; `rollback` discards it).
+/// ```
+/// use femxdem::prelude::*;
+/// let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; 2]);
+/// let f = [[1.0, 0.0, 0.0, 1.0], [1.01, 0.0, 0.0, 1.0]];
+/// let (mut p, mut b) = (vec![[0.0; 4]; 2], vec![[0.0; 16]; 2]);
+/// batch.evaluate(None, &f, Want::StressAndTangent, &mut p, &mut b)?;
+/// assert_eq!(p[0], [0.0; 4]); // no stress at F = I
+/// assert!(p[1][0] > 0.0 && b[1][0] > 0.0); // tension along x, and its stiffness B1111
+/// batch.commit()?;
+/// # Ok::<(), femxdem::Error>(())
+/// ```
 pub trait MaterialBatch: Send {
     fn len(&self) -> usize;
     fn is_empty(&self) -> bool {
