@@ -375,14 +375,16 @@ fn ensemble(a: EnsembleArgs) -> Result<()> {
 /// command that resumes it.
 fn fe2(a: Fe2Args) -> Result<()> {
     let Fe2Args { problem, out, resume, threads, max_steps } = a;
-    femxdem::app::set_threads(threads)?;
     let p = femxdem::io::problem::Problem::read(&problem)?;
     femxdem::app::signals::watch(
         format!("femxdem fe2 {} --out {} --resume", problem.display(), out.display()),
         "load step",
     );
     let b = Bar::new();
-    let s = femxdem::app::fe2::run_problem(&p, &out, femxdem::app::fe2::Fe2Options { resume, max_steps }, &b)?;
+    let opts = femxdem::app::fe2::Fe2Options { resume, max_steps };
+    let s = femxdem::app::on_threads(threads, ("(command line)", "--threads"), || {
+        femxdem::app::fe2::run_problem(&p, &out, opts, &b)
+    })?;
     b.finish();
     report::fe2(&s, &out);
     Ok(())

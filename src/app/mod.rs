@@ -16,14 +16,22 @@ pub mod report;
 pub mod run;
 pub mod signals;
 
-/// Sets the number of threads of the global pool (None: RAYON_NUM_THREADS, else all cores).
-pub fn set_threads(threads: Option<usize>) -> crate::Result<()> {
-    let Some(n) = threads else { return Ok(()) };
+/// Runs `f` on a pool of its own with `threads` threads (None: on the current pool, rayon's
+/// global one unless the caller installed another; `RAYON_NUM_THREADS` sizes it). The run's
+/// parallel loops, nested ones included, use that pool: no process-wide setting is changed.
+/// `source` and `field` name the option in the error of a count outside [1, 1024].
+pub fn on_threads<T: Send>(
+    threads: Option<usize>,
+    (source, field): (&str, &str),
+    f: impl FnOnce() -> crate::Result<T> + Send,
+) -> crate::Result<T> {
+    let Some(n) = threads else { return f() };
     if !(1..=1024).contains(&n) {
-        return Err(crate::Error::input("(command line)", "--threads", n, "must be in [1, 1024]"));
+        return Err(crate::Error::input(source, field, n, "must be in [1, 1024]"));
     }
     rayon::ThreadPoolBuilder::new()
         .num_threads(n)
-        .build_global()
-        .map_err(|e| crate::Error::Runtime(format!("thread pool: {e}")))
+        .build()
+        .map_err(|e| crate::Error::Runtime(format!("thread pool: {e}")))?
+        .install(f)
 }

@@ -412,16 +412,7 @@ pub fn run_fe2(doc: &Doc, out: &Path, threads: Option<usize>) -> Result<crate::a
     let (text, name, dir) = doc.load()?;
     let p = crate::io::problem::Problem::parse(&text, &name, &dir)?;
     let run = || crate::app::fe2::run_problem(&p, out, crate::app::fe2::Fe2Options::default(), &Silent);
-    match threads {
-        None => run().map_err(out_argument),
-        Some(n) if (1..=1024).contains(&n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map_err(|e| Error::Runtime(format!("thread pool: {e}")))?
-            .install(run)
-            .map_err(out_argument),
-        Some(n) => Err(Error::input(ARG, "threads", n, "must be in [1, 1024]")),
-    }
+    crate::app::on_threads(threads, (ARG, "threads"), run).map_err(out_argument)
 }
 
 /// `femxdem prepare`: prepares the packing of a scene — a `femxdem rev` scene, or else the
