@@ -1,17 +1,18 @@
 //! Micro scale: 2D discs in a periodic cell or a box of rigid walls.
 //!
-//! `Simulation::step` runs the stages, each in its own file: [`gear`] predict →
-//! [`neighbours`] (only past the Verlet skin) → [`forces`] → [`walls`] (wall boxes only) →
-//! [`gear`] correct → [`cell`] control. [`Simulation`] is the persistent state; the scratch of a
+//! `Simulation::step` runs the stages, each in its own file: `gear` predict →
+//! [`neighbours`] (only past the Verlet skin) → `forces` → `walls` (wall boxes only) →
+//! `gear` correct → [`cell`] control. The kernels (`gear`, `forces`, `walls`, `isa`) are
+//! internal: they are reached through [`Simulation`]. [`Simulation`] is the persistent state; the scratch of a
 //! step is a [`Workspace`] owned by the caller.
 
 pub mod cell;
 pub mod condensed;
 pub mod contact;
 pub mod equilibrium;
-pub mod forces;
-pub mod gear;
-pub mod isa;
+pub(crate) mod forces;
+pub(crate) mod gear;
+pub(crate) mod isa;
 pub mod measure;
 pub mod neighbours;
 pub mod particles;
@@ -19,7 +20,7 @@ pub mod prepare;
 pub mod sim;
 pub mod stiffness;
 pub mod validate;
-pub mod walls;
+pub(crate) mod walls;
 pub mod workspace;
 
 pub use cell::{Cell, Comp, Control};

@@ -329,7 +329,7 @@ impl Simulation {
 
     /// `n` calls of [`Self::step_to`], the k-th to `alpha_at(k)` (k = 1..=n), bit for bit. Between
     /// two steps nothing reads the discs, so each step's corrector and the next one's predictor
-    /// share one pass over them ([`gear::correct_predict`]): the Gear columns are read and
+    /// share one pass over them (`gear::correct_predict`): the Gear columns are read and
     /// written once a step instead of twice, which is what a sample beyond the L2 cache pays
     /// for. Only the last step ends corrected and observable; on an error the state is that of
     /// a failed step, as with `step_to`.
