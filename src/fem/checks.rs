@@ -75,15 +75,16 @@ fn parts(mesh: &Mesh) -> (Vec<usize>, usize) {
     }
     let mut label = vec![usize::MAX; n];
     let mut count = 0;
-    let mut out = vec![0; n];
-    for a in 0..n {
-        let r = find(&mut parent, a);
-        if label[r] == usize::MAX {
-            label[r] = count;
-            count += 1;
-        }
-        out[a] = label[r];
-    }
+    let out = (0..n)
+        .map(|a| {
+            let r = find(&mut parent, a);
+            if label[r] == usize::MAX {
+                label[r] = count;
+                count += 1;
+            }
+            label[r]
+        })
+        .collect();
     (out, count)
 }
 
