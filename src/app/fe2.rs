@@ -395,7 +395,7 @@ impl<'a> Outputs<'a> {
     }
 
     /// The rows of nominal step `step` (λ = the solver's load).
-    fn rows(&mut self, s: &Solver, batch: &dyn MaterialBatch, step: usize, newton: usize, wall: f64) -> Result<()> {
+    fn rows(&mut self, s: &Solver, dq: &[(f64, f64)], step: usize, newton: usize, wall: f64) -> Result<()> {
         let load = s.lambda();
         let rows: Vec<String> = s
             .reactions()
@@ -406,7 +406,7 @@ impl<'a> Outputs<'a> {
             .collect();
         self.reaction.lines(&rows)?;
         self.reaction_rows += rows.len();
-        let (x, f, p, dq) = (s.gauss_points(), s.deformation_gradients(), s.stresses(), batch.det_q());
+        let (x, f, p) = (s.gauss_points(), s.deformation_gradients(), s.stresses());
         let mut rows = Vec::with_capacity(x.len());
         for g in 0..x.len() {
             let (pp, q) = p_q(&cauchy(&f[g], &p[g]));
@@ -445,11 +445,11 @@ impl Fe2Events for Outputs<'_> {
         }))
     }
 
-    fn step(&mut self, s: &Solver, b: &dyn MaterialBatch, d: &StepDone, h: &History) -> Result<()> {
+    fn step(&mut self, s: &Solver, _: &dyn MaterialBatch, d: &StepDone, h: &History) -> Result<()> {
         let k = d.step;
-        self.rows(s, b, k, d.newton_iterations, d.wall)?;
+        self.rows(s, d.detq, k, d.newton_iterations, d.wall)?;
         if self.output_every > 0 && (k == 0 || k.is_multiple_of(self.output_every) || k == d.steps) {
-            write_vtu(self.out, k, s, b)?;
+            write_vtu(self.out, k, s, d.detq)?;
         }
         let Some(a) = d.accepted else { return Ok(()) };
         let res = &a.newton.residuals;
@@ -496,9 +496,9 @@ impl Checkpointer for Outputs<'_> {
 
 /// `step_<k>.vtu`: displacement at the nodes; per cell the Gauss-point averages of P, σ, p,
 /// q/p, the smallest det Q and its sign.
-fn write_vtu(out: &Path, step: usize, s: &Solver, batch: &dyn MaterialBatch) -> Result<()> {
+fn write_vtu(out: &Path, step: usize, s: &Solver, dq: &[(f64, f64)]) -> Result<()> {
     let per_cell = s.space().points_per_cell();
-    let m = cell_maps(per_cell, s.deformation_gradients(), s.stresses(), &batch.det_q());
+    let m = cell_maps(per_cell, s.deformation_gradients(), s.stresses(), dq);
     let u: Vec<f64> = s.displacement().chunks(2).flat_map(|d| [d[0], d[1], 0.0]).collect();
     let flat = |v: &[[f64; 4]]| v.iter().flatten().copied().collect::<Vec<f64>>();
     let (pf, sf) = (flat(&m.piola), flat(&m.sigma));

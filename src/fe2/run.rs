@@ -58,13 +58,14 @@ pub struct History {
 }
 
 impl History {
-    /// Records the first Gauss point of `s` whose committed det Q (`batch.det_q()`) is ≤ 0, at
-    /// nominal step `step`, unless one is recorded already.
-    pub fn observe_loss(&mut self, step: usize, s: &Solver, batch: &dyn MaterialBatch) {
+    /// Records the first Gauss point of `s` whose committed `(min det Q, θ*)` in `dq`
+    /// (`MaterialBatch::det_q`) has det Q ≤ 0, at nominal step `step`, unless one is recorded
+    /// already.
+    pub fn observe_loss(&mut self, step: usize, s: &Solver, dq: &[(f64, f64)]) {
         if self.first_loss.is_some() {
             return;
         }
-        let (x, dq) = (s.gauss_points(), batch.det_q());
+        let x = s.gauss_points();
         if let Some(g) = (0..x.len()).find(|&g| dq[g].0 <= 0.0) {
             let (load, [px, py]) = (s.lambda(), x[g]);
             self.first_loss =
@@ -90,6 +91,9 @@ pub struct StepDone<'a> {
     pub evaluations_per_second: f64,
     /// What the batch counted since the run started.
     pub counters: Counters,
+    /// `(min det Q, θ*)` of every point's committed tangent (`MaterialBatch::det_q`, computed
+    /// once per step for the history and the outputs).
+    pub detq: &'a [(f64, f64)],
 }
 
 /// What a run tells its caller.
@@ -129,7 +133,8 @@ pub fn initial<O: Fe2Events + Checkpointer + ?Sized>(
     wall: f64,
 ) -> Result<()> {
     s.initial(batch)?;
-    history.observe_loss(0, s, batch);
+    let detq = batch.det_q();
+    history.observe_loss(0, s, &detq);
     let done = StepDone {
         step: 0,
         steps: 0,
@@ -139,6 +144,7 @@ pub fn initial<O: Fe2Events + Checkpointer + ?Sized>(
         accepted: None,
         evaluations_per_second: 0.0,
         counters: Counters::default(),
+        detq: &detq,
     };
     sink.step(s, batch, &done, history)?;
     sink.checkpoint(s, batch, history)
@@ -213,7 +219,8 @@ pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
         let Some(k) = a.nominal else { return Ok(()) };
         history.newton_iterations.push(iters);
         history.cutbacks.push(cuts);
-        history.observe_loss(k, s, b);
+        let detq = b.det_q();
+        history.observe_loss(k, s, &detq);
         let done = StepDone {
             step: k,
             steps: n,
@@ -223,6 +230,7 @@ pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
             accepted: Some(a),
             evaluations_per_second: (b.evaluations() - evals0) as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
             counters: b.counters() - counters0,
+            detq: &detq,
         };
         sink.step(s, b, &done, history)?;
         sink.checkpoint(s, b, history)?;
