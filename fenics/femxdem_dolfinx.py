@@ -11,12 +11,15 @@ UFL stress law:
 - residual R = ∫ P : grad v dX − external work, Jacobian J = ∫ grad v : A : grad du dX,
   follower pressures on the current normal, n da = cof(F) N dA (positive inward, with their
   load stiffness), or dead ones on N dA;
-- its own PETSc Newton loop is femxdem's (``src/fem/solver.rs``): full (or modified) Newton,
-  Dirichlet rows and columns replaced with a unit diagonal and the prescribed increment lifted
-  into the first iteration, convergence at ``‖R‖ ≤ max(rtol ‖R0‖, atol)`` over the free dofs
-  or ``‖δu‖ ≤ increment_rtol ‖u‖``, optional Aitken relaxation; load stepping with cut-back
-  (halve on a failed increment, regrow ×2, never past the next nominal step), commit on
-  convergence and rollback on failure;
+- Newton is PETSc's SNES ("newtonls", full step, LU by MUMPS) with femxdem's pieces as its
+  callbacks: Dirichlet rows and columns replaced with a unit diagonal and the prescribed increment
+  lifted into the first iteration, femxdem's convergence test (``‖R‖ ≤ max(rtol ‖R0‖, atol)``
+  over the free dofs or ``‖δu‖ ≤ increment_rtol ‖u‖``; dolfinx 0.5.2's ``NewtonSolver`` does not
+  let Python replace its test), modified Newton (the first Jacobian and its factors kept),
+  optional Aitken relaxation (the line search's pre-check);
+- what no nonlinear solver holds stays here: load stepping with cut-back (halve on a failed
+  increment, regrow ×2, never past the next nominal step), commit on convergence and rollback on
+  failure, checkpoints and atomic writes;
 - reactions: for each Dirichlet tag, Σ over its nodes of R = f_int − f_ext, the force the
   support exerts on the body (negative y on a top platen that compresses it), as femxdem's
   ``reaction.csv``; ``gauss.csv`` as femxdem's, by global Gauss-point index.
@@ -242,16 +245,11 @@ class Fe2Solver:
                     dofs = [dofs[0][np.abs(xd - at).max(axis=1) <= 1e-12 * max(1.0, np.abs(at).max())]]
                 comp.append(dofs[0][dofs[0] < self.n_owned])
             self.reaction_tags.append((name, comp))
-        # Linear algebra.
+        # Linear algebra: PETSc's SNES (see _newton).
         self.Jm = fem.petsc.create_matrix(self.J_form)
         self.b = fem.petsc.create_vector(self.R_form)
-        self.du = self.b.duplicate()
-        self.ksp = PETSc.KSP().create(self.comm)
-        self.ksp.setOperators(self.Jm)
-        self.ksp.setType("preonly")
-        pc = self.ksp.getPC()
-        pc.setType("lu")
-        pc.setFactorSolverType("mumps")
+        self.R = np.zeros(self.n_owned)
+        self.snes = self._newton()
         # State.
         self.u_conv = self.u.x.array.copy()
         self.lam, self.step, self.steps, self.dlambda = 0.0, 0, 0, 0.0
@@ -303,18 +301,15 @@ class Fe2Solver:
         self.timers["write"] += t3 - t2
 
     def _assemble(self, tangent):
-        """R = f_int − f_ext into self.b (all rows, ghosts summed); with tangent, J into Jm
-        (Dirichlet rows and columns replaced, unit diagonal)."""
+        """One material call (with the tangent A or without), then R = f_int − f_ext into self.b
+        (all rows, ghosts summed) and its owned rows into self.R (the reactions' source)."""
         self._material(tangent)
         t0 = time.perf_counter()
-        if tangent:
-            self.Jm.zeroEntries()
-            fem.petsc.assemble_matrix(self.Jm, self.J_form, bcs=self.bcs, diagonal=1.0)
-            self.Jm.assemble()
         with self.b.localForm() as bl:
             bl.set(0.0)
         fem.petsc.assemble_vector(self.b, self.R_form)
         self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        self.R[:] = self.b.array_r
         self.timers["assemble"] += time.perf_counter() - t0
 
     def _free_norm(self, vec):
@@ -328,84 +323,187 @@ class Fe2Solver:
     def _reactions(self):
         out = []
         for tag, comp in self.reaction_tags:
-            r = [self.comm.allreduce(float(self.b.array_r[d].sum()), op=MPI.SUM) for d in comp]
+            r = [self.comm.allreduce(float(self.R[d].sum()), op=MPI.SUM) for d in comp]
             out.append((tag, r))
         return out
 
-    def _solve(self):
+    # -- Newton (PETSc SNES) and load stepping ---------------------------------------------------
+
+    def _newton(self):
+        """The SNES of this problem: Newton with the full step ("newtonls" with the "basic" line
+        search), LU by MUMPS, and femxdem's pieces through its callbacks: the material call in
+        the residual, the lifting of the prescribed increment, the convergence test (`_converged`)
+        and Aitken relaxation (`_precheck`). Options with the prefix ``femxdem_`` reach it (e.g.
+        ``-femxdem_snes_monitor``)."""
+        snes = PETSc.SNES().create(self.comm)
+        snes.setOptionsPrefix("femxdem_")
+        snes.setType("newtonls")
+        opts = PETSc.Options()
+        if not opts.hasName("femxdem_snes_linesearch_type"):
+            opts["femxdem_snes_linesearch_type"] = "basic"
+        ksp = snes.getKSP()
+        ksp.setType("preonly")
+        ksp.getPC().setType("lu")
+        ksp.getPC().setFactorSolverType("mumps")
+        snes.setFunction(self._residual, self.b)
+        snes.setJacobian(self._jacobian, self.Jm)
+        snes.setFromOptions()
+        # After setFromOptions, which would otherwise keep PETSc's default test.
+        snes.setConvergenceTest(self._converged)
+        snes.setLineSearchPreCheck(self._precheck)
+        return snes
+
+    def _callback(self, f):
+        """Runs a SNES callback's body: its time counts outside the linear solve, and a femxdem
+        error is kept for solve_increment to raise (an exception must not unwind through PETSc,
+        which would leave the iterate locked) while SNES is told to stop."""
         t0 = time.perf_counter()
-        self.ksp.setOperators(self.Jm)
-        self.ksp.solve(self.b, self.du)
-        self.du.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        self.timers["solve"] += time.perf_counter() - t0
+        try:
+            if self._inc["failure"] is None:
+                f()
+        except femxdem.Error as e:
+            self._inc["failure"] = e
+        self._inc["callbacks"] += time.perf_counter() - t0
+        return self._inc["failure"] is None
 
-    # -- Newton and load stepping --------------------------------------------------------------
+    def _residual(self, snes, x, b):
+        """SNES's function: F(x) = R, the prescribed increment lifted into the free rows and
+        x − ū on the Dirichlet rows (SNES steps x ← x − J⁻¹F). The lifting is applied at the
+        first evaluation of an increment only: afterwards u holds the prescribed values."""
+        def body():
+            inc = self._inc
+            x.copy(self.u.vector)
+            self.u.x.scatter_forward()
+            first = inc["evaluations"] == 0
+            inc["evaluations"] += 1
+            inc["tangent"] = first or not inc["settings"]["modified"]
+            self._assemble(inc["tangent"])
+            if first:
+                # The ghost entries hold contributions already summed into their owners:
+                # cleared, so that only the lifting's own ghost contributions are summed now.
+                with b.localForm() as bl:
+                    bl.array[self.n_owned:] = 0.0
+                fem.petsc.apply_lifting(b, [self.J_form], bcs=[self.bcs], x0=[self.u.vector], scale=-1.0)
+                b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            inc["r"] = self._free_norm(b)
+            fem.petsc.set_bc(b, self.bcs, x0=self.u.vector, scale=-1.0)
+            if first:
+                moved = bool(np.any(b.array_r[~self.free_owned] != 0.0))
+                inc["moved"] = self.comm.allreduce(moved, op=MPI.LOR)
+        if not self._callback(body):
+            b.set(np.nan)  # SNES stops on a non-finite norm
 
-    def solve_increment(self, lam, newton):
-        """Newton from the converged state to load factor lam (femxdem's algorithm). Raises a
-        recoverable femxdem.MaterialError when it does not converge."""
-        s = {**NEWTON_DEFAULTS, **(newton or {})}
-        if s["max_strain_increment"]:
-            raise NotImplementedError("newton.max_strain_increment (the trust region) is not mirrored here")
-        u = self.u
-        u.x.array[:] = self.u_conv
-        self._set_loads(lam)
-        self._assemble(True)
-        self.b.scale(-1.0)
-        # Lifting: −K_fd g on the free rows; g = ū − u on the constrained ones. The ghost entries
-        # hold contributions already summed into their owners: cleared, so that only the
-        # lifting's own ghost contributions are summed now.
-        with self.b.localForm() as bl:
-            bl.array[self.n_owned:] = 0.0
-        fem.petsc.apply_lifting(self.b, [self.J_form], bcs=[self.bcs], x0=[u.vector], scale=1.0)
-        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        r0 = self._free_norm(self.b)
-        fem.petsc.set_bc(self.b, self.bcs, x0=u.vector, scale=1.0)
-        moved = self.comm.allreduce(bool(np.any(self.b.array_r[~self.free_owned] != 0.0)), op=MPI.LOR)
-        rep = dict(iterations=0, residuals=[r0], increments=[])
-        if not np.isfinite(r0):
-            raise femxdem.NonFiniteError(f"Newton at λ = {lam}: the first residual is not finite")
-        if r0 <= s["residual_atol"] and not moved:
-            self._reassemble_residual()
-            return rep
-        omega, prev = 1.0, None
-        for it in range(1, s["max_iterations"] + 1):
-            t_it = time.perf_counter()
-            self._solve()
-            d = self.du.array_r
-            if s["aitken"]:
-                if it == 1 or prev is None:
+    def _jacobian(self, snes, x, A, P):
+        """SNES's Jacobian: J = ∫ ∇v : A : ∇du with the tangent of the last material call
+        (Dirichlet rows and columns replaced, unit diagonal). Under modified Newton the first
+        one is kept: the matrix is left untouched, so PETSc keeps its LU factors."""
+        def body():
+            if not self._inc["tangent"]:
+                return
+            t0 = time.perf_counter()
+            A.zeroEntries()
+            fem.petsc.assemble_matrix(A, self.J_form, bcs=self.bcs, diagonal=1.0)
+            A.assemble()
+            self._inc["tangent"] = False
+            self.timers["assemble"] += time.perf_counter() - t0
+        self._callback(body)
+
+    def _precheck(self, x, y):
+        """Before the step x ← x − y: Aitken's relaxation ω (from the last two corrections,
+        clamped to [0.1, 10]) scales y, and the correction's norm |ω| ‖y‖ is kept for the test."""
+        out = [False]
+
+        def body():
+            inc = self._inc
+            d = y.array_r.copy()
+            omega = inc["omega"]
+            if inc["settings"]["aitken"]:
+                prev = inc["prev"]
+                if prev is None:
                     w = 1.0
                 else:
                     diff = (d - prev)[self.free_owned]
                     num = self.comm.allreduce(float(prev[self.free_owned] @ diff), op=MPI.SUM)
                     den = self.comm.allreduce(float(diff @ diff), op=MPI.SUM)
                     w = min(max(-omega * num / den, 0.1), 10.0) if den > 0 and np.isfinite(num) else omega
-                prev = d.copy()
-                omega = w
-            u.vector.axpy(omega, self.du)
-            fem.petsc.set_bc(u.vector, self.bcs)
-            u.x.scatter_forward()
-            dnorm = abs(omega) * self._norm(self.du.array_r)
-            rep["increments"].append(dnorm)
-            rep["iterations"] = it
-            tangent = not s["modified"]
-            self._assemble(tangent)
-            self.b.scale(-1.0)
-            r = self._free_norm(self.b)
-            rep["residuals"].append(r)
-            self.timers["iterations"] += 1
-            self.log(f"dolfinx:   load {lam:.4f} iteration {it}: residual {r:.3e} ({r / max(r0, 1e-300):.2e} of the "
-                     f"first), correction {dnorm:.3e}, {time.perf_counter() - t_it:.2f} s")
+                inc["prev"] = d
+                omega = inc["omega"] = w
+                if omega != 1.0:
+                    y.scale(omega)
+                    out[0] = True
+            inc["dnorm"] = abs(omega) * self._norm(d)
+        self._callback(body)
+        return out[0]
+
+    def _converged(self, snes, it, norms):
+        """femxdem's test, in place of PETSc's: converged when the residual over the free dofs
+        is ≤ max(rtol ‖R0‖, atol), or when ‖δu‖ ≤ increment_rtol ‖u‖; at once when the first
+        residual is ≤ atol and no support moved. A non-finite residual is an error."""
+        R = PETSc.SNES.ConvergedReason
+        inc = self._inc
+        if inc["failure"] is not None:
+            return R.DIVERGED_FUNCTION_DOMAIN
+        s, r, lam = inc["settings"], inc["r"], inc["lambda"]
+        if it == 0:
+            inc["rep"]["residuals"].append(r)
+            inc["r0"] = r
+            inc["t"] = time.perf_counter()
             if not np.isfinite(r):
-                raise femxdem.NonFiniteError(f"Newton at λ = {lam}: non-finite residual at iteration {it}")
-            if r <= max(s["residual_rtol"] * r0, s["residual_atol"]):
-                return rep
-            if dnorm <= s["increment_rtol"] * self._norm(u.x.array):
-                return rep
-            fem.petsc.set_bc(self.b, self.bcs, x0=u.vector, scale=1.0)
-        raise femxdem.NotSettledError(f"Newton at λ = {lam}: no convergence in {s['max_iterations']} iterations "
-                                      f"(residuals {['%.3e' % x for x in rep['residuals']]})")
+                inc["failure"] = femxdem.NonFiniteError(f"Newton at λ = {lam}: the first residual is not finite")
+                return R.DIVERGED_FNORM_NAN
+            if r <= s["residual_atol"] and not inc["moved"]:
+                return R.CONVERGED_FNORM_ABS
+            return R.ITERATING
+        rep, r0, dnorm = inc["rep"], inc["r0"], inc["dnorm"]
+        rep["increments"].append(dnorm)
+        rep["iterations"] = it
+        rep["residuals"].append(r)
+        self.timers["iterations"] += 1
+        now = time.perf_counter()
+        self.log(f"dolfinx:   load {lam:.4f} iteration {it}: residual {r:.3e} ({r / max(r0, 1e-300):.2e} of the "
+                 f"first), correction {dnorm:.3e}, {now - inc['t']:.2f} s")
+        inc["t"] = now
+        if not np.isfinite(r):
+            inc["failure"] = femxdem.NonFiniteError(f"Newton at λ = {lam}: non-finite residual at iteration {it}")
+            return R.DIVERGED_FNORM_NAN
+        if r <= max(s["residual_rtol"] * r0, s["residual_atol"]):
+            return R.CONVERGED_FNORM_RELATIVE
+        if dnorm <= s["increment_rtol"] * self._norm(self.u.x.array):
+            return R.CONVERGED_SNORM_RELATIVE
+        return R.ITERATING
+
+    def solve_increment(self, lam, newton):
+        """Newton (PETSc's SNES with femxdem's test) from the converged state to load factor
+        lam. Raises a recoverable femxdem.MaterialError (or NotSettledError) when it does not
+        converge, and the material's own error when a material point fails."""
+        s = {**NEWTON_DEFAULTS, **(newton or {})}
+        if s["max_strain_increment"]:
+            raise NotImplementedError("newton.max_strain_increment (the trust region) is not mirrored here")
+        self.u.x.array[:] = self.u_conv
+        self._set_loads(lam)
+        rep = dict(iterations=0, residuals=[], increments=[])
+        self._inc = {"settings": s, "lambda": lam, "evaluations": 0, "tangent": False, "failure": None,
+                     "callbacks": 0.0, "omega": 1.0, "prev": None, "rep": rep, "r": np.nan, "r0": np.nan,
+                     "moved": False, "dnorm": 0.0, "t": 0.0}
+        self.snes.setTolerances(max_it=s["max_iterations"])
+        t0 = time.perf_counter()
+        self.snes.solve(None, self.u.vector)
+        self.u.x.scatter_forward()
+        self.timers["solve"] += time.perf_counter() - t0 - self._inc["callbacks"]
+        if self._inc["failure"] is not None:
+            raise self._inc["failure"]
+        if not np.isfinite(self._inc["r"]):
+            # SNES stops on a non-finite norm before it calls the test.
+            it = self._inc["evaluations"] - 1
+            where = "the first residual is" if it == 0 else f"non-finite residual at iteration {it}"
+            raise femxdem.NonFiniteError(f"Newton at λ = {lam}: {where}" + (" not finite" if it == 0 else ""))
+        reason = self.snes.getConvergedReason()
+        if reason <= 0:
+            why = "no convergence in" if reason == PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT else \
+                f"SNES stopped (reason {reason}) after"
+            raise femxdem.NotSettledError(f"Newton at λ = {lam}: {why} {rep['iterations']} iterations "
+                                          f"(residuals {['%.3e' % x for x in rep['residuals']]})")
+        return rep
 
     def _accept(self, lam):
         if self.batch is not None:
@@ -417,7 +515,6 @@ class Fe2Solver:
             self.P_conv = np.full_like(F, np.nan)
         self.u_conv[:] = self.u.x.array
         self.lam = lam
-        self.b.scale(-1.0)  # back to R = f_int − f_ext
         self.reactions = self._reactions()
 
     def _reject(self):
@@ -433,7 +530,6 @@ class Fe2Solver:
         self._assemble(False)
         if self.batch is not None:
             self.batch.analyze()
-        self.b.scale(-1.0)
         self._accept(0.0)
 
     def run(self, steps, newton=None, min_fraction=1.0 / 1024.0, on_step=None):
@@ -474,16 +570,6 @@ class Fe2Solver:
                 if on_step is not None:
                     on_step(self, self.step, iters, cuts)
                 iters, cuts = 0, 0
-
-    def _reassemble_residual(self):
-        """−R at the current iterate (all rows) into b, without another material call."""
-        t0 = time.perf_counter()
-        with self.b.localForm() as bl:
-            bl.set(0.0)
-        fem.petsc.assemble_vector(self.b, self.R_form)
-        self.b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        self.b.scale(-1.0)
-        self.timers["assemble"] += time.perf_counter() - t0
 
     def global_dofs(self):
         """Global indices of this rank's dofs (owned and ghost, in local order)."""

@@ -46,6 +46,7 @@ fn a_patch_test_passes_on_the_example_mesh() {
     }
     let fe = [1.1, 0.05, -0.03, 0.92];
     for f in s.deformation_gradients() {
+        let f = femxdem::math::flat(f);
         for c in 0..4 {
             err = err.max((f[c] - fe[c]).abs());
         }

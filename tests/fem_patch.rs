@@ -40,6 +40,7 @@ pub fn patch<M: Material + Clone + 'static>(
     let pe = flat(&p_exact(&unflat(&fe)));
     let (mut ef, mut ep): (f64, f64) = (0.0, 0.0);
     for (f, p) in s.deformation_gradients().iter().zip(s.stresses()) {
+        let (f, p) = (flat(f), flat(p));
         for c in 0..4 {
             ef = ef.max((f[c] - fe[c]).abs());
             ep = ep.max((p[c] - pe[c]).abs() / modulus);

@@ -1530,8 +1530,8 @@ fn batch_fixture() -> &'static BatchFixture {
         }))
         .unwrap();
         let mut batch = rev_batch(&spec);
-        let f = [[1.0, 0.0, 0.0, 1.0], [1.0005, 0.0, 0.0, 0.9995]];
-        let (mut p, mut b) = (vec![[0.0; 4]; 2], vec![[0.0; 16]; 2]);
+        let f = [femxdem::math::Mat2::identity(), femxdem::math::Mat2::new(1.0005, 0.0, 0.0, 0.9995)];
+        let (mut p, mut b) = (vec![femxdem::math::Mat2::zeros(); 2], vec![[0.0; 16]; 2]);
         batch.evaluate(None, &f, femxdem::material::Want::StressAndTangent, &mut p, &mut b).unwrap();
         batch.commit().unwrap();
         BatchFixture { saved: batch.save().unwrap(), spec }
@@ -1557,15 +1557,9 @@ fn check_batch_state(bytes: &[u8], fx: &BatchFixture) -> Result<(), TestCaseErro
     // Newton step asks; a trial F far from a corrupted committed one would need as many DEM
     // steps as that distance takes at the inertial number, up to the 1e12 that `drive` allows).
     let _ = batch.det_q();
-    let f: Vec<[f64; 4]> = batch
-        .points()
-        .iter()
-        .map(|m| {
-            let c = m.f();
-            [c[(0, 0)] + 0.001, c[(0, 1)], c[(1, 0)] + 0.0005, c[(1, 1)] - 0.001]
-        })
-        .collect();
-    let (mut p, mut b) = (vec![[0.0; 4]; 2], vec![[0.0; 16]; 2]);
+    let f: Vec<femxdem::math::Mat2> =
+        batch.points().iter().map(|m| m.f() + femxdem::math::Mat2::new(0.001, 0.0, 0.0005, -0.001)).collect();
+    let (mut p, mut b) = (vec![femxdem::math::Mat2::zeros(); 2], vec![[0.0; 16]; 2]);
     match batch.evaluate(None, &f, femxdem::material::Want::StressAndTangent, &mut p, &mut b) {
         Ok(()) => Ok(()),
         Err(e) => run_error(&e),

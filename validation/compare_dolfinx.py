@@ -237,9 +237,10 @@ def main():
     rep.text()
     rep.text("The same mesh, the same REV per Gauss point (dolfinx's quadrature points matched to femxdem's "
              "Gauss points by coordinates within 1e-12, so per-point seeds agree), 100-disc periodic REVs with "
-             "the fixed-step protocol (P(F) deterministic) and the contact-stiffness tangent, femxdem's Newton "
-             "on both sides (full Newton with Aitken relaxation, Dirichlet rows and columns replaced, the "
-             "prescribed increment lifted), converged to residual_rtol 1e-12.")
+             "the fixed-step protocol (P(F) deterministic) and the contact-stiffness tangent, the same Newton "
+             "on both sides (femxdem's own natively, PETSc's SNES with femxdem's convergence test in dolfinx: "
+             "full Newton with Aitken relaxation, Dirichlet rows and columns replaced, the prescribed "
+             "increment lifted), converged to residual_rtol 1e-12.")
     rep.text()
     rep.text("| problem | Gauss points | steps | max relative reaction difference | worst step | det Q sign pattern | "
              "Newton iterations native / dolfinx |")

@@ -195,8 +195,8 @@ pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     use crate::material::{Batch, MaterialBatch, Want};
     use crate::rev::material::{RevMaterial, RevSettings};
     let (sim, _) = prepare(&loose_recipe(n, 1), &Silent)?;
-    let f = vec![[1.0005, 0.0, 0.0, 0.9995]; points];
-    let (mut p, mut b) = (vec![[0.0; 4]; points], vec![[0.0; 16]; points]);
+    let f = vec![crate::math::Mat2::new(1.0005, 0.0, 0.0, 0.9995); points];
+    let (mut p, mut b) = (vec![crate::math::Mat2::zeros(); points], vec![[0.0; 16]; points]);
     let mut rows = Vec::new();
     use crate::rev::tangent::{Reference, TangentKind, TangentSpec};
     let contact = TangentSpec { kind: TangentKind::ContactStiffness, ..TangentSpec::default() };

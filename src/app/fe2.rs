@@ -16,6 +16,7 @@ use crate::io::packing;
 use crate::io::problem::{MaterialSpec, PackingRef, Problem, RevSpec};
 use crate::io::vtu::{write_mesh, Field};
 use crate::material::{Batch, LinearElastic, MaterialBatch, NeoHookean};
+use crate::math::flat;
 use crate::progress::{Progress, Silent};
 use crate::rev::material::RevMaterial;
 use rayon::prelude::*;
@@ -31,7 +32,7 @@ pub const REACTION_HEADER: &str = "step,load,tag,reaction_x,reaction_y,newton_it
 pub const GAUSS_HEADER: &str = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit";
 
 const CHECKPOINT: &str = "checkpoint.bin";
-const FORMAT: &str = "femxdem-fe2-checkpoint-3";
+const FORMAT: &str = "femxdem-fe2-checkpoint-4";
 /// The format name of `checkpoint.bin`, sealed with its content hash (`io::seal`).
 pub const CHECKPOINT_FORMAT: &str = FORMAT;
 
@@ -411,7 +412,7 @@ impl<'a> Outputs<'a> {
         for g in 0..x.len() {
             let (pp, q) = p_q(&cauchy(&f[g], &p[g]));
             let mut v = vec![step.to_string(), g.to_string(), fmt(x[g][0]), fmt(x[g][1])];
-            v.extend(f[g].iter().chain(&p[g]).map(|c| fmt(*c)));
+            v.extend(flat(&f[g]).iter().chain(&flat(&p[g])).map(|c| fmt(*c)));
             v.extend([pp, q, dq[g].0, dq[g].1].iter().map(|c| fmt(*c)));
             rows.push(v.join(","));
         }
@@ -500,15 +501,14 @@ fn write_vtu(out: &Path, step: usize, s: &Solver, dq: &[(f64, f64)]) -> Result<(
     let per_cell = s.space().points_per_cell();
     let m = cell_maps(per_cell, s.deformation_gradients(), s.stresses(), dq);
     let u: Vec<f64> = s.displacement().chunks(2).flat_map(|d| [d[0], d[1], 0.0]).collect();
-    let flat = |v: &[[f64; 4]]| v.iter().flatten().copied().collect::<Vec<f64>>();
-    let (pf, sf) = (flat(&m.piola), flat(&m.sigma));
+    let (pf, sf) = (m.piola.as_flattened(), m.sigma.as_flattened());
     write_mesh(
         &out.join(format!("step_{step:04}.vtu")),
         s.mesh(),
         &[Field { name: "displacement", components: 3, values: &u }],
         &[
-            Field { name: "P", components: 4, values: &pf },
-            Field { name: "sigma", components: 4, values: &sf },
+            Field { name: "P", components: 4, values: pf },
+            Field { name: "sigma", components: 4, values: sf },
             Field { name: "p", components: 1, values: &m.p },
             Field { name: "q_over_p", components: 1, values: &m.q_over_p },
             Field { name: "detq_min", components: 1, values: &m.detq_min },

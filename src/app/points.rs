@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::fe2::plan::{Assign, Plan, Source};
 use crate::io::problem::{PackingRef, Problem, RevSpec};
 use crate::material::{Batch, LinearElastic, MaterialBatch, NeoHookean, Want};
+use crate::math::{flat, unflat, Mat2};
 use crate::progress::Silent;
 use std::path::{Path, PathBuf};
 
@@ -320,12 +321,14 @@ pub fn evaluate(
     if !rest.is_empty() {
         return Err(Error::input(ARG, "F", format!("{} numbers", f.len()), "expected 4 per point"));
     }
+    // Python's row-major (m, 2, 2) arrays become the batch's F and P here, at the boundary.
+    let ft: Vec<Mat2> = ft.iter().map(unflat).collect();
     let m = ft.len();
-    let mut p = vec![[0.0; 4]; m];
+    let mut p = vec![Mat2::zeros(); m];
     let mut b = if tangent { vec![[0.0; 16]; m] } else { Vec::new() };
     let want = if tangent { Want::StressAndTangent } else { Want::Stress };
-    batch.evaluate(points, ft, want, &mut p, &mut b)?;
-    Ok((p.into_flattened(), tangent.then(|| b.into_flattened())))
+    batch.evaluate(points, &ft, want, &mut p, &mut b)?;
+    Ok((p.iter().flat_map(flat).collect(), tangent.then(|| b.into_flattened())))
 }
 
 /// `(min det Q, θ*)` of every point's committed tangent, as two columns.

@@ -1,24 +1,22 @@
 //! Per-cell maps of the Gauss-point fields: averages of P, σ, p and q/p, and the smallest
 //! det Q of the cell with its sign (the localisation map).
 
-use crate::math::{deviator, flat, pressure, unflat};
+use crate::math::{deviator, flat, pressure, Mat2};
 
-/// Cauchy stress `σ = P Fᵀ / J` from F and P (flat, row-major).
-pub fn cauchy(f: &[f64; 4], p: &[f64; 4]) -> [f64; 4] {
-    let (fm, pm) = (unflat(f), unflat(p));
-    flat(&(pm * fm.transpose() / fm.determinant()))
+/// Cauchy stress `σ = P Fᵀ / J` from F and P.
+pub fn cauchy(f: &Mat2, p: &Mat2) -> Mat2 {
+    p * f.transpose() / f.determinant()
 }
 
 /// `p = −(σxx+σyy)/2` and `q = (σxx−σyy)/2` of a Cauchy stress.
-pub fn p_q(sigma: &[f64; 4]) -> (f64, f64) {
-    let s = unflat(sigma);
+pub fn p_q(sigma: &Mat2) -> (f64, f64) {
     // + 0.0: an unloaded point reports p = 0, not −0.
-    (pressure(&s) + 0.0, deviator(&s) + 0.0)
+    (pressure(sigma) + 0.0, deviator(sigma) + 0.0)
 }
 
 /// Cell fields: the mean over the cell's Gauss points of P, σ, p and q/p (of the mean σ), and
 /// the smallest det Q with its sign (+1 elliptic, −1 det Q ≤ 0 somewhere in the cell, NaN
-/// before any tangent).
+/// before any tangent). P and σ are flat, row-major `[11, 12, 21, 22]`, as the VTU writes them.
 #[derive(Clone, Debug, Default)]
 pub struct CellMaps {
     pub piola: Vec<[f64; 4]>,
@@ -30,23 +28,23 @@ pub struct CellMaps {
 }
 
 /// The maps of cells of `per_cell` consecutive Gauss points each.
-pub fn cell_maps(per_cell: usize, f: &[[f64; 4]], p: &[[f64; 4]], detq: &[(f64, f64)]) -> CellMaps {
+pub fn cell_maps(per_cell: usize, f: &[Mat2], p: &[Mat2], detq: &[(f64, f64)]) -> CellMaps {
     let n = f.len() / per_cell.max(1);
     let mut m = CellMaps::default();
     for e in 0..n {
         let r = e * per_cell..(e + 1) * per_cell;
-        let mean = |v: &[[f64; 4]]| {
+        let mean = |v: &[Mat2]| {
             let mut a = [0.0; 4];
             for x in v {
-                for c in 0..4 {
-                    a[c] += x[c] / per_cell as f64;
+                for (c, x) in flat(x).iter().enumerate() {
+                    a[c] += x / per_cell as f64;
                 }
             }
             a
         };
-        let sig: Vec<[f64; 4]> = r.clone().map(|g| cauchy(&f[g], &p[g])).collect();
+        let sig: Vec<Mat2> = r.clone().map(|g| cauchy(&f[g], &p[g])).collect();
         let s = mean(&sig);
-        let (pp, q) = p_q(&s);
+        let (pp, q) = p_q(&crate::math::unflat(&s));
         let dq = detq[r].iter().map(|d| d.0).fold(f64::NAN, |a: f64, b| if a.is_nan() || b < a { b } else { a });
         m.piola.push(mean(&p[e * per_cell..(e + 1) * per_cell]));
         m.sigma.push(s);

@@ -5,23 +5,24 @@
 
 use super::{Counters, Material, Want};
 use crate::error::{Error, Result};
-use crate::math::{flat, unflat, Tensor4};
+use crate::math::{Mat2, Tensor4};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-/// A set of material points, as the FE solver, FE² and the Python module see it. Tensors are
-/// flat and row-major: F and P as `[11, 12, 21, 22]`, B at `8i + 4J + 2k + L`.
+/// A set of material points, as the FE solver, FE² and the Python module see it. F and P are
+/// [`Mat2`], the type every material computes with, so nothing is flattened or rebuilt per
+/// point at this seam; B is flat, `B_iJkL` at `8i + 4J + 2k + L`.
 ///
 /// Two neo-Hookean points, one stretched: P at the trial F and the tangent `B = ∂P/∂F`,
 /// then the trial committed (an FE² step that converged; `rollback` discards it).
 /// ```
 /// use femxdem::prelude::*;
 /// let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; 2]);
-/// let f = [[1.0, 0.0, 0.0, 1.0], [1.01, 0.0, 0.0, 1.0]];
-/// let (mut p, mut b) = (vec![[0.0; 4]; 2], vec![[0.0; 16]; 2]);
+/// let f = [Mat2::identity(), Mat2::new(1.01, 0.0, 0.0, 1.0)];
+/// let (mut p, mut b) = (vec![Mat2::zeros(); 2], vec![[0.0; 16]; 2]);
 /// batch.evaluate(None, &f, Want::StressAndTangent, &mut p, &mut b)?;
-/// assert_eq!(p[0], [0.0; 4]); // no stress at F = I
-/// assert!(p[1][0] > 0.0 && b[1][0] > 0.0); // tension along x, and its stiffness B1111
+/// assert_eq!(p[0], Mat2::zeros()); // no stress at F = I
+/// assert!(p[1][(0, 0)] > 0.0 && b[1][0] > 0.0); // tension along x, and its stiffness B1111
 /// batch.commit()?;
 /// # Ok::<(), femxdem::Error>(())
 /// ```
@@ -35,9 +36,9 @@ pub trait MaterialBatch: Send {
     fn evaluate(
         &mut self,
         points: Option<&[usize]>,
-        f: &[[f64; 4]],
+        f: &[Mat2],
         want: Want,
-        p: &mut [[f64; 4]],
+        p: &mut [Mat2],
         b: &mut [Tensor4],
     ) -> Result<()>;
     /// Computes every trial point's analysis tangent (see `Material::analysis_tangent`), in
@@ -145,9 +146,9 @@ impl<M: Material> MaterialBatch for Batch<M> {
     fn evaluate(
         &mut self,
         points: Option<&[usize]>,
-        f: &[[f64; 4]],
+        f: &[Mat2],
         want: Want,
-        p: &mut [[f64; 4]],
+        p: &mut [Mat2],
         b: &mut [Tensor4],
     ) -> Result<()> {
         let slot = self.slots(points, f.len())?;
@@ -159,7 +160,7 @@ impl<M: Material> MaterialBatch for Batch<M> {
             .par_iter_mut()
             .enumerate()
             .filter_map(|(i, m)| slot[i].map(|k| (i, k, m)))
-            .map_init(M::Scratch::default, |scratch, (i, k, m)| (i, k, m.evaluate(&unflat(&f[k]), want, scratch)))
+            .map_init(M::Scratch::default, |scratch, (i, k, m)| (i, k, m.evaluate(&f[k], want, scratch)))
             .collect();
         self.evaluations += answers.len() as u64;
         let mut first_err = None;
@@ -174,14 +175,14 @@ impl<M: Material> MaterialBatch for Batch<M> {
                 } else {
                     Err(Error::NonFinite(format!(
                         "the answer at F = {:?} is not finite (P = {:?})",
-                        f[k],
-                        flat(&resp.p)
+                        crate::math::flat(&f[k]),
+                        crate::math::flat(&resp.p)
                     )))
                 }
             });
             match r {
                 Ok(resp) => {
-                    p[k] = flat(&resp.p);
+                    p[k] = resp.p;
                     if let Some(bb) = resp.b {
                         self.trial_b[i] = Some(bb);
                         if want.tangent() {
@@ -319,12 +320,12 @@ mod tests {
     #[test]
     fn subsets_are_checked_and_written_in_place() {
         let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; 4]);
-        let f = [[1.1, 0.0, 0.0, 0.9], [1.0, 0.1, 0.0, 1.0]];
-        let (mut p, mut b) = ([[0.0; 4]; 2], [[0.0; 16]; 2]);
+        let f = [Mat2::new(1.1, 0.0, 0.0, 0.9), Mat2::new(1.0, 0.1, 0.0, 1.0)];
+        let (mut p, mut b) = ([Mat2::zeros(); 2], [[0.0; 16]; 2]);
         batch.evaluate(Some(&[3, 1]), &f, Want::StressAndTangent, &mut p, &mut b).unwrap();
         let nh = NeoHookean { lambda: 2.0, mu: 1.0 };
-        assert_eq!(p[0], flat(&nh.stress(&unflat(&f[0]))));
-        assert_eq!(b[1], nh.tangent(&unflat(&f[1])));
+        assert_eq!(p[0], nh.stress(&f[0]));
+        assert_eq!(b[1], nh.tangent(&f[1]));
         assert!(batch.evaluate(Some(&[1, 1]), &f, Want::Stress, &mut p, &mut b).is_err());
         assert!(batch.evaluate(Some(&[4, 1]), &f, Want::Stress, &mut p, &mut b).is_err());
         batch.commit().unwrap();
@@ -335,8 +336,8 @@ mod tests {
     #[test]
     fn the_lowest_failing_point_is_reported() {
         let mut batch = Batch::new(vec![NeoHookean { lambda: 2.0, mu: 1.0 }; 3]);
-        let f = [[1.0, 0.0, 0.0, 1.0], [-1.0, 0.0, 0.0, 1.0], [f64::NAN, 0.0, 0.0, 1.0]];
-        let (mut p, mut b) = ([[0.0; 4]; 3], [[0.0; 16]; 3]);
+        let f = [Mat2::identity(), Mat2::new(-1.0, 0.0, 0.0, 1.0), Mat2::new(f64::NAN, 0.0, 0.0, 1.0)];
+        let (mut p, mut b) = ([Mat2::zeros(); 3], [[0.0; 16]; 3]);
         let e = batch.evaluate(None, &f, Want::Stress, &mut p, &mut b).unwrap_err();
         assert!(matches!(e, Error::AtPoint { point: 1, .. }) && e.is_recoverable(), "{e}");
     }

@@ -184,6 +184,9 @@ fn solve_refined(
 }
 
 /// A numeric factorisation of K.
+// One value per evaluation, held on the stack for its solves: boxing the larger variant would
+// only add an allocation.
+#[allow(clippy::large_enum_variant)]
 enum Factor {
     Llt(Llt<usize, f64>),
     Lu(Lu<usize, f64>),

@@ -11,7 +11,7 @@ use super::super::space::Space;
 use super::{norm, Solver};
 use crate::error::{Error, Result};
 use crate::material::{MaterialBatch, Want};
-use crate::math::Tensor4;
+use crate::math::{Mat2, Tensor4};
 use rayon::prelude::*;
 
 /// Pressure facets with their positions in the stiffness.
@@ -88,7 +88,7 @@ impl Assembler {
         &mut self,
         mesh: &Mesh,
         space: &Space,
-        (p, b): (&[[f64; 4]], &[Tensor4]),
+        (p, b): (&[Mat2], &[Tensor4]),
         fint: &mut [f64],
         tangent: bool,
     ) {
@@ -224,7 +224,7 @@ fn element_arrays(
     ke_all: &mut [f64],
     mesh: &Mesh,
     space: &Space,
-    (p, b): (&[[f64; 4]], &[Tensor4]),
+    (p, b): (&[Mat2], &[Tensor4]),
     tangent: bool,
 ) {
     let nen = mesh.kind().nodes();
@@ -239,8 +239,8 @@ fn element_arrays(
             let g = e * nq + q;
             let (gr, w, pg) = (space.gradients(g), space.weights()[g], &p[g]);
             for a in 0..nen {
-                fe[2 * a] += w * (pg[0] * gr[a][0] + pg[1] * gr[a][1]);
-                fe[2 * a + 1] += w * (pg[2] * gr[a][0] + pg[3] * gr[a][1]);
+                fe[2 * a] += w * (pg[(0, 0)] * gr[a][0] + pg[(0, 1)] * gr[a][1]);
+                fe[2 * a + 1] += w * (pg[(1, 0)] * gr[a][0] + pg[(1, 1)] * gr[a][1]);
             }
             if tangent {
                 let bg = &b[g];
@@ -312,13 +312,13 @@ impl Solver {
             let cell = mesh.cell(e);
             for (q, f) in fc.iter_mut().enumerate() {
                 let gr = space.gradients(e * nq + q);
-                let mut m = [1.0, 0.0, 0.0, 1.0];
+                let mut m = Mat2::identity();
                 for (a, &n) in cell.iter().enumerate() {
                     let (ux, uy) = (u[2 * n], u[2 * n + 1]);
-                    m[0] += ux * gr[a][0];
-                    m[1] += ux * gr[a][1];
-                    m[2] += uy * gr[a][0];
-                    m[3] += uy * gr[a][1];
+                    m[(0, 0)] += ux * gr[a][0];
+                    m[(0, 1)] += ux * gr[a][1];
+                    m[(1, 0)] += uy * gr[a][0];
+                    m[(1, 1)] += uy * gr[a][1];
                 }
                 *f = m;
             }

@@ -20,7 +20,7 @@ use super::mesh::Mesh;
 use super::space::Space;
 use crate::error::{Error, Result};
 use crate::material::MaterialBatch;
-use crate::math::Tensor4;
+use crate::math::{Mat2, Tensor4};
 use assembly::Assembler;
 use serde::{Deserialize, Serialize};
 
@@ -169,9 +169,9 @@ pub struct State {
     /// Current increment of λ (after regrowth).
     pub dlambda: f64,
     /// F and P at the Gauss points.
-    pub f: Vec<[f64; 4]>,
+    pub f: Vec<Mat2>,
     /// P at the Gauss points.
-    pub p: Vec<[f64; 4]>,
+    pub p: Vec<Mat2>,
     /// The batch's [`MaterialBatch::save`].
     pub batch: Vec<u8>,
 }
@@ -223,8 +223,8 @@ pub struct Solver {
     is_bc: Vec<bool>,
     asm: Assembler,
     // Gauss-point arrays (trial).
-    f: Vec<[f64; 4]>,
-    p: Vec<[f64; 4]>,
+    f: Vec<Mat2>,
+    p: Vec<Mat2>,
     b: Vec<Tensor4>,
     fint: Vec<f64>,
     fext: Vec<f64>,
@@ -236,8 +236,8 @@ pub struct Solver {
     // State.
     u: Vec<f64>,
     u_conv: Vec<f64>,
-    f_conv: Vec<[f64; 4]>,
-    p_conv: Vec<[f64; 4]>,
+    f_conv: Vec<Mat2>,
+    p_conv: Vec<Mat2>,
     lambda: f64,
     step: usize,
     steps: usize,
@@ -309,12 +309,12 @@ impl Solver {
     pub fn lambda(&self) -> f64 {
         self.lambda
     }
-    /// F at the Gauss points at the last converged step, flat `[11, 12, 21, 22]`.
-    pub fn deformation_gradients(&self) -> &[[f64; 4]] {
+    /// F at the Gauss points at the last converged step.
+    pub fn deformation_gradients(&self) -> &[Mat2] {
         &self.f_conv
     }
     /// P at the Gauss points at the last converged step (NaN before the first one).
-    pub fn stresses(&self) -> &[[f64; 4]] {
+    pub fn stresses(&self) -> &[Mat2] {
         &self.p_conv
     }
     /// Reactions of the Dirichlet tags at the last converged step.

@@ -8,6 +8,7 @@ use super::super::space::Space;
 use super::assembly::Assembler;
 use super::{norm, Reaction, Solver};
 use crate::error::Result;
+use crate::math::Mat2;
 
 impl Solver {
     /// Sets up a problem: Gauss points of degree `quadrature_degree` (default: the element's),
@@ -34,7 +35,7 @@ impl Solver {
         let size = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2)).sqrt().max(f64::MIN_POSITIVE);
         let ng = space.len();
         let nbc = cons.dofs.len();
-        let id = [1.0, 0.0, 0.0, 1.0];
+        let id = Mat2::identity();
         let mut s = Solver {
             observer: None,
             mesh,
@@ -44,7 +45,7 @@ impl Solver {
             is_bc,
             asm,
             f: vec![id; ng],
-            p: vec![[0.0; 4]; ng],
+            p: vec![Mat2::zeros(); ng],
             b: vec![[0.0; 16]; ng],
             fint: vec![0.0; ndof],
             fext: vec![0.0; ndof],
@@ -55,7 +56,7 @@ impl Solver {
             u: vec![0.0; ndof],
             u_conv: vec![0.0; ndof],
             f_conv: vec![id; ng],
-            p_conv: vec![[f64::NAN; 4]; ng],
+            p_conv: vec![Mat2::repeat(f64::NAN); ng],
             lambda: 0.0,
             step: 0,
             steps: 0,
@@ -76,7 +77,7 @@ impl Solver {
     fn check_reference_stiffness(&mut self) -> Result<()> {
         let t = checks::reference_tangent();
         self.b.iter_mut().for_each(|b| *b = t);
-        self.p.iter_mut().for_each(|p| *p = [0.0; 4]);
+        self.p.iter_mut().for_each(|p| *p = Mat2::zeros());
         self.integrate(true);
         let diag = (0..self.rhs.len())
             .filter(|&i| !self.is_bc[i])
