@@ -13,7 +13,7 @@
 
 pub mod app;
 pub mod dem;
-pub mod diff;
+pub(crate) mod diff;
 pub mod error;
 pub mod fe2;
 pub mod fem;

@@ -57,7 +57,7 @@ fn a_homogeneous_rev_patch_answers_as_the_standalone_rev() {
         for step in 1..=3 {
             let row = rows.iter().find(|r| r[0] == step as f64 && r[1] == point as f64).unwrap();
             let f = [row[4], row[5], row[6], row[7]];
-            let r = rev.evaluate(&unflat(&f), Want::StressAndTangent, &mut ws).unwrap();
+            let r = rev.evaluate(&unflat(&f), Want::StressAndTangent, &mut ws, femxdem::material::Par::Serial).unwrap();
             rev.commit();
             let p = femxdem::math::flat(&r.p);
             assert_eq!(p, [row[8], row[9], row[10], row[11]], "step {step}, point {point}");

@@ -5,7 +5,7 @@
 mod fem_common;
 use fem_common::*;
 use femxdem::fem::{Dirichlet, ElementKind, Loads, Solver, State, Stepping};
-use femxdem::material::{Batch, Material, MaterialBatch, NeoHookean, Response, Want};
+use femxdem::material::{Batch, Material, MaterialBatch, NeoHookean, Par, Response, Want};
 use femxdem::math::{flat, unflat, Mat2};
 use femxdem::{Error, Result};
 
@@ -32,12 +32,12 @@ impl Fragile {
 
 impl Material for Fragile {
     type Scratch = ();
-    fn evaluate(&mut self, f: &Mat2, want: Want, s: &mut ()) -> Result<Response> {
+    fn evaluate(&mut self, f: &Mat2, want: Want, s: &mut (), par: Par) -> Result<Response> {
         if (f - self.committed).norm() > self.max_jump {
             return Err(Error::NotSettled(format!("increment {} too large", (f - self.committed).norm())));
         }
         self.trial = *f;
-        self.law.evaluate(f, want, s)
+        self.law.evaluate(f, want, s, par)
     }
     fn commit(&mut self) {
         self.committed = self.trial;
@@ -216,7 +216,7 @@ struct Floppy;
 
 impl Material for Floppy {
     type Scratch = ();
-    fn evaluate(&mut self, f: &Mat2, _: Want, _: &mut ()) -> Result<Response> {
+    fn evaluate(&mut self, f: &Mat2, _: Want, _: &mut (), _: Par) -> Result<Response> {
         Ok(Response { p: (f - Mat2::identity()) * 1e-3, b: Some([0.0; 16]) })
     }
     fn commit(&mut self) {}

@@ -3,7 +3,7 @@
 
 mod common;
 use common::*;
-use femxdem::material::{acoustic_tensor, det_q, fd_tangent, min_det_q, Material, NeoHookean, Want};
+use femxdem::material::{acoustic_tensor, det_q, fd_tangent, min_det_q, Material, NeoHookean, Par, Want};
 use femxdem::math::{idx4, Mat2, Tensor4, Vec2};
 use femxdem::rev::material::{RevMaterial, RevSettings};
 use femxdem::rev::tangent::Scheme;
@@ -110,7 +110,7 @@ fn rev_tangent_of_the_lattice_matches_the_exact_moduli() {
     settings.equilibrium.check_every = 50;
     let mut m = RevMaterial::new(sim, Arc::new(settings));
     let (_, b) = {
-        let r = m.evaluate(&Mat2::identity(), Want::StressAndTangent, &mut ws).unwrap();
+        let r = m.evaluate(&Mat2::identity(), Want::StressAndTangent, &mut ws, Par::Serial).unwrap();
         (r.p, r.b.unwrap())
     };
     let f0 = l.kn * (2.0 * r - a);
@@ -151,18 +151,18 @@ fn rev_material_commit_and_rollback() {
     let mut ws = femxdem::dem::Workspace::default();
     let f1 = Mat2::new(1.002, 0.0, 0.0, 0.998);
     let (p1, b1) = {
-        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws).unwrap();
+        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws, Par::Serial).unwrap();
         (r.p, r.b.unwrap())
     };
     let (p1b, b1b) = {
-        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws).unwrap();
+        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws, Par::Serial).unwrap();
         (r.p, r.b.unwrap())
     };
     assert_eq!((p1, b1), (p1b, b1b), "same F from the same committed state");
     m.rollback();
     assert_eq!(m.f(), Mat2::identity());
     let (p1c, _) = {
-        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws).unwrap();
+        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws, Par::Serial).unwrap();
         (r.p, r.b.unwrap())
     };
     assert_eq!(p1, p1c);
@@ -171,9 +171,12 @@ fn rev_material_commit_and_rollback() {
     assert!(b1.iter().all(|x| x.is_finite()) && b1[idx4(0, 0, 0, 0)] > 0.0 && b1[idx4(1, 1, 1, 1)] > 0.0);
     // P at the committed state (zero increment) matches the trial stress that was committed.
     let (p2, _) = {
-        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws).unwrap();
+        let r = m.evaluate(&f1, Want::StressAndTangent, &mut ws, Par::Serial).unwrap();
         (r.p, r.b.unwrap())
     };
     assert!((p2 - p1).norm() < 0.05 * p1.norm(), "{p2} vs {p1}");
-    assert!(m.evaluate(&Mat2::new(1.0, 0.0, 0.0, -1.0), Want::Stress, &mut ws).is_err(), "det F < 0 is refused");
+    assert!(
+        m.evaluate(&Mat2::new(1.0, 0.0, 0.0, -1.0), Want::Stress, &mut ws, Par::Serial).is_err(),
+        "det F < 0 is refused"
+    );
 }

@@ -6,6 +6,7 @@ use femxdem::app::run::{run_scene, RunOptions};
 use femxdem::dem::Sliding;
 use femxdem::io::csv::read_columns;
 use femxdem::io::scene::Scene;
+use femxdem::material::Par;
 use femxdem::math::{idx4, Mat2};
 use std::path::Path;
 
@@ -185,7 +186,7 @@ fn paired_tangent_is_closer_to_the_converged_one_than_the_papers_relaxation() {
     }
     let tangent = |spec: TangentSpec| {
         let run_eq = spec.run_equilibrium(&eq);
-        perturbation_tangent(&sim, &inc, &spec, &run_eq, 1.0, true).unwrap().b
+        perturbation_tangent(&sim, &inc, &spec, &run_eq, 1.0, Par::Parallel).unwrap().b
     };
     let converged = tangent(TangentSpec { unbalanced: 1e-6, ..TangentSpec::default() });
     let paper = tangent(TangentSpec::default());
@@ -224,14 +225,14 @@ fn paired_tangent_of_the_lattice_is_its_relaxed_tangent() {
     sim.step(&mut femxdem::dem::Workspace::default()).unwrap();
     let eq = Equilibrium { unbalanced: 1e-9, stress: 1e-3, check_every: 50, max_steps: 2_000_000 };
     let spec = TangentSpec { df: 0.0, ..TangentSpec::default() };
-    let relaxed = perturbation_tangent(&sim, &Mat2::zeros(), &spec, &eq, 1.0, false).unwrap().b;
+    let relaxed = perturbation_tangent(&sim, &Mat2::zeros(), &spec, &eq, 1.0, Par::Serial).unwrap().b;
     let paired = perturbation_tangent(
         &sim,
         &Mat2::zeros(),
         &TangentSpec { reference: Reference::Paired, ..spec.clone() },
         &eq,
         1.0,
-        false,
+        Par::Serial,
     )
     .unwrap()
     .b;

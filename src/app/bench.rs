@@ -209,23 +209,33 @@ pub fn material(n: u32, points: usize) -> Result<Vec<MaterialRow>> {
     let condensed = |sliding| TangentSpec { kind: TangentKind::Condensed, sliding, ..TangentSpec::default() };
     use crate::dem::Sliding;
     // The stress-only and condensed rows, whose ratio is the condensation's cost, are the best of
-    // five evaluations (these machines are noisy); the perturbation rows one each.
-    for (what, want, parallel, tangent, repeats) in [
-        ("stress", Want::Stress, false, TangentSpec::default(), 5),
-        ("tangent (condensed, coulomb, geometric)", Want::StressAndTangent, false, condensed(Sliding::Coulomb), 5),
-        ("tangent (condensed, keep_kt, geometric)", Want::StressAndTangent, false, condensed(Sliding::KeepKt), 5),
-        ("tangent (parallel perturbations)", Want::StressAndTangent, true, paper.clone(), 1),
-        ("tangent (serial perturbations)", Want::StressAndTangent, false, paper.clone(), 1),
-        ("tangent (paired perturbations)", Want::StressAndTangent, true, paired.clone(), 1),
-        ("tangent (contact stiffness)", Want::StressAndTangent, false, contact.clone(), 1),
+    // five evaluations (these machines are noisy); the perturbation rows one each. The batch
+    // decides the nesting of its points' perturbation runs (`Par::nested`); the two
+    // "perturbations" rows force it either way, over the same parallel loop of points.
+    use crate::material::{Material, Par};
+    for (what, want, nest, tangent, repeats) in [
+        ("stress", Want::Stress, None, TangentSpec::default(), 5),
+        ("tangent (condensed, coulomb, geometric)", Want::StressAndTangent, None, condensed(Sliding::Coulomb), 5),
+        ("tangent (condensed, keep_kt, geometric)", Want::StressAndTangent, None, condensed(Sliding::KeepKt), 5),
+        ("tangent (parallel perturbations)", Want::StressAndTangent, Some(Par::Parallel), paper.clone(), 1),
+        ("tangent (serial perturbations)", Want::StressAndTangent, Some(Par::Serial), paper.clone(), 1),
+        ("tangent (paired perturbations)", Want::StressAndTangent, None, paired.clone(), 1),
+        ("tangent (contact stiffness)", Want::StressAndTangent, None, contact.clone(), 1),
     ] {
-        let settings =
-            std::sync::Arc::new(RevSettings { parallel_perturbations: parallel, tangent, ..RevSettings::default() });
+        let settings = std::sync::Arc::new(RevSettings { tangent, ..RevSettings::default() });
         let mut seconds = f64::INFINITY;
         for _ in 0..repeats {
-            let mut batch = Batch::new(vec![RevMaterial::new(sim.clone(), settings.clone()); points]);
+            let mut revs = vec![RevMaterial::new(sim.clone(), settings.clone()); points];
             let t0 = Instant::now();
-            batch.evaluate(None, &f, want, &mut p, &mut b)?;
+            if let Some(par) = nest {
+                use rayon::prelude::*;
+                let ws = crate::dem::Workspace::default;
+                revs.par_iter_mut()
+                    .map_init(ws, |ws, m| m.evaluate(&f[0], want, ws, par).map(|_| ()))
+                    .collect::<Result<()>>()?;
+            } else {
+                Batch::new(revs).evaluate(None, &f, want, &mut p, &mut b)?;
+            }
             seconds = seconds.min(t0.elapsed().as_secs_f64());
         }
         rows.push(MaterialRow {

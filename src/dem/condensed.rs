@@ -578,18 +578,16 @@ fn kernels(s: &mut Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2) -> Mat2 {
         s.particles.th1[i] = dth[i] / dt;
     }
     let mut net = super::NetForces::default();
-    let (law, p) = (s.law, &s.particles);
+    let cx = super::forces::ForceContext { law: &s.law, p: &s.particles, h, hdot, dt, ws: &ws };
     let sum = if periodic {
-        super::sim::contact_sum::<true>(&law, &mut s.nlist.pairs, p, &h, &hdot, dt, &ws, &mut net)
+        super::sim::contact_sum::<true>(&cx, &mut s.nlist.pairs, &mut net)
     } else {
-        super::sim::contact_sum::<false>(&law, &mut s.nlist.pairs, p, &h, &hdot, dt, &ws, &mut net)
+        super::sim::contact_sum::<false>(&cx, &mut s.nlist.pairs, &mut net)
     };
     let walls = &mut s.nlist.walls;
     let love = match s.boundary {
-        Boundary::Walls { mu } if law.clip_tension => {
-            wall_forces::<true>(&law, mu, walls, p, &h, &hdot, dt, &ws, &mut net).0
-        }
-        Boundary::Walls { mu } => wall_forces::<false>(&law, mu, walls, p, &h, &hdot, dt, &ws, &mut net).0,
+        Boundary::Walls { mu } if cx.law.clip_tension => wall_forces::<true>(&cx, mu, walls, &mut net).0,
+        Boundary::Walls { mu } => wall_forces::<false>(&cx, mu, walls, &mut net).0,
         Boundary::Periodic => Mat2::zeros(),
     };
     s.net = net;

@@ -8,6 +8,20 @@ use super::particles::{NetForces, Particles};
 use super::workspace::{Kin, Workspace};
 use crate::math::{Mat2, Vec2};
 
+/// What the force kernels read at one step, as one value: the contact law, the discs, the cell
+/// `H` and its rate `Ḣ`, the time step, and the lab kinematics `ws.kin` (a disc's `x = H s`,
+/// `v = Ḣ s + H ṡ` and its spin `ω r`). The kernels write only the pairs' springs and the net
+/// forces, which they take beside it.
+#[derive(Clone, Copy)]
+pub(crate) struct ForceContext<'a> {
+    pub law: &'a ContactLaw,
+    pub p: &'a Particles,
+    pub h: Mat2,
+    pub hdot: Mat2,
+    pub dt: f64,
+    pub ws: &'a Workspace,
+}
+
 /// Lab kinematics `x = P s`, `v = Ṗ s + P ṡ` (after a neighbour rebuild has wrapped `s`; the
 /// predictor computes them otherwise).
 pub fn lab_kinematics(p: &Particles, h: &Mat2, hdot: &Mat2, ws: &mut Workspace) {
@@ -29,8 +43,7 @@ multiversion! {
     /// AVX2 (x86-64-v3 and v4, [`super::isa`]), four at a time through `avx2::body`. Both give
     /// the same bits (`tests` below, and `tests/pinned.rs` at each level).
     pub fn contact_forces<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
-        law: &ContactLaw, pairs: &mut [Pair], p: &Particles, h: &Mat2, hdot: &Mat2, dt: f64, ws: &Workspace,
-        net: &mut NetForces,
+        cx: &ForceContext<'_>, pairs: &mut [Pair], net: &mut NetForces,
     ) -> Mat2 => forces_body, avx2 forces_avx2
 }
 
@@ -38,20 +51,15 @@ multiversion! {
 use avx2::body as forces_avx2;
 
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 fn forces_body<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
-    law: &ContactLaw,
+    cx: &ForceContext<'_>,
     pairs: &mut [Pair],
-    p: &Particles,
-    h: &Mat2,
-    hdot: &Mat2,
-    dt: f64,
-    ws: &Workspace,
     net: &mut NetForces,
 ) -> Mat2 {
-    let n = p.len();
+    let n = cx.p.len();
     let (force, torque) = reset(net, n);
-    let love = pair_loop::<CLIP, PERIODIC, CONTACT_ARM>(law, pairs, &ws.kin[..n], force, torque, h, hdot, dt, [0.0; 4]);
+    let (kin, h, hdot) = (&cx.ws.kin[..n], &cx.h, &cx.hdot);
+    let love = pair_loop::<CLIP, PERIODIC, CONTACT_ARM>(cx.law, pairs, kin, force, torque, h, hdot, cx.dt, [0.0; 4]);
     Mat2::new(love[0], love[1], love[2], love[3])
 }
 
@@ -333,20 +341,15 @@ mod avx2 {
 
     /// [`super::contact_forces`] four pairs at a time (inlined into its v3 and v4 compilations).
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     pub unsafe fn body<const CLIP: bool, const PERIODIC: bool, const CONTACT_ARM: bool>(
-        law: &ContactLaw,
+        cx: &ForceContext<'_>,
         pairs: &mut [Pair],
-        p: &Particles,
-        h: &Mat2,
-        hdot: &Mat2,
-        dt: f64,
-        ws: &Workspace,
         net: &mut NetForces,
     ) -> Mat2 {
-        let n = p.len();
+        let (law, h, hdot, dt) = (cx.law, &cx.h, &cx.hdot, cx.dt);
+        let n = cx.p.len();
         let (force, torque) = reset(net, n);
-        let kin = &ws.kin[..n];
+        let kin = &cx.ws.kin[..n];
         let k = Consts {
             // Image shifts of [x, y, vx, vy]: H k and Ḣ k, column by column.
             c0: _mm256_setr_pd(h[(0, 0)], h[(1, 0)], hdot[(0, 0)], hdot[(1, 0)]),
@@ -440,8 +443,9 @@ mod tests {
         let law = ContactLaw { kn: 1e3, kt: 1e3, zeta: 0.1, mu: 0.5, clip_tension: CLIP, torque_arm };
         let (mut pa, mut pb) = (pairs.clone(), pairs);
         let (mut na, mut nb) = (NetForces::default(), NetForces::default());
-        let la = forces_body::<CLIP, PERIODIC, ARM>(&law, &mut pa, &p, &h, &hdot, 1e-3, &ws, &mut na);
-        let lb = contact_forces::<CLIP, PERIODIC, ARM>(&law, &mut pb, &p, &h, &hdot, 1e-3, &ws, &mut nb);
+        let cx = ForceContext { law: &law, p: &p, h, hdot, dt: 1e-3, ws: &ws };
+        let la = forces_body::<CLIP, PERIODIC, ARM>(&cx, &mut pa, &mut na);
+        let lb = contact_forces::<CLIP, PERIODIC, ARM>(&cx, &mut pb, &mut nb);
         let bits = |x: f64| x.to_bits();
         let what = format!("CLIP={CLIP} PERIODIC={PERIODIC} ARM={ARM} seed={seed} pairs={npairs}");
         assert!(la.iter().all(|x| x.is_finite()), "{what}: Love sum {la}");

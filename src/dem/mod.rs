@@ -15,13 +15,13 @@ pub(crate) mod gear;
 pub(crate) mod isa;
 pub mod measure;
 pub mod neighbours;
-pub mod particles;
+pub(crate) mod particles;
 pub mod prepare;
 pub mod sim;
-pub mod stiffness;
-pub mod validate;
+pub(crate) mod stiffness;
+pub(crate) mod validate;
 pub(crate) mod walls;
-pub mod workspace;
+pub(crate) mod workspace;
 
 pub use cell::{Cell, Comp, Control};
 pub use condensed::{Condensed, CondensedOptions, CondensedReport, CondensedScratch};

@@ -6,7 +6,7 @@
 
 use super::cell::{lattice_reduction, Cell, Control};
 use super::contact::ContactLaw;
-use super::forces::{contact_forces, lab_kinematics};
+use super::forces::{contact_forces, lab_kinematics, ForceContext};
 use super::gear;
 use super::neighbours::NeighbourList;
 use super::particles::{NetForces, Particles};
@@ -424,19 +424,20 @@ impl Simulation {
     /// Static dispatch, once per step: what a scene leaves off costs nothing in the loops.
     fn forces(&mut self, ws: &mut Workspace) {
         let (h, hdot) = (self.cell.h(), self.cell.hdot());
-        let (law, pairs, p, net, dt) = (&self.law, &mut self.nlist.pairs, &self.particles, &mut self.net, self.dt);
+        let cx = ForceContext { law: &self.law, p: &self.particles, h, hdot, dt: self.dt, ws };
+        let (pairs, net) = (&mut self.nlist.pairs, &mut self.net);
         let area = h.determinant().abs();
         match self.boundary {
             Boundary::Periodic => {
-                self.stress = contact_sum::<true>(law, pairs, p, &h, &hdot, dt, ws, net) / area;
+                self.stress = contact_sum::<true>(&cx, pairs, net) / area;
             }
             Boundary::Walls { mu } => {
-                let sum = contact_sum::<false>(law, pairs, p, &h, &hdot, dt, ws, net);
+                let sum = contact_sum::<false>(&cx, pairs, net);
                 let walls = &mut self.nlist.walls;
-                let (love, bnd) = if law.clip_tension {
-                    wall_forces::<true>(law, mu, walls, p, &h, &hdot, dt, ws, net)
+                let (love, bnd) = if cx.law.clip_tension {
+                    wall_forces::<true>(&cx, mu, walls, net)
                 } else {
-                    wall_forces::<false>(law, mu, walls, p, &h, &hdot, dt, ws, net)
+                    wall_forces::<false>(&cx, mu, walls, net)
                 };
                 self.stress = (sum + love) / area;
                 self.wall_stress = bnd / area;
@@ -514,23 +515,17 @@ impl Simulation {
 }
 
 /// [`contact_forces`] with the law's options as constants (static dispatch, once per step).
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn contact_sum<const PERIODIC: bool>(
-    law: &ContactLaw,
+    cx: &ForceContext<'_>,
     pairs: &mut [super::neighbours::Pair],
-    p: &Particles,
-    h: &Mat2,
-    hdot: &Mat2,
-    dt: f64,
-    ws: &Workspace,
     net: &mut NetForces,
 ) -> Mat2 {
     use super::contact::TorqueArm::{ContactPoint, Radius};
-    match (law.clip_tension, law.torque_arm) {
-        (true, Radius) => contact_forces::<true, PERIODIC, false>(law, pairs, p, h, hdot, dt, ws, net),
-        (true, ContactPoint) => contact_forces::<true, PERIODIC, true>(law, pairs, p, h, hdot, dt, ws, net),
-        (false, Radius) => contact_forces::<false, PERIODIC, false>(law, pairs, p, h, hdot, dt, ws, net),
-        (false, ContactPoint) => contact_forces::<false, PERIODIC, true>(law, pairs, p, h, hdot, dt, ws, net),
+    match (cx.law.clip_tension, cx.law.torque_arm) {
+        (true, Radius) => contact_forces::<true, PERIODIC, false>(cx, pairs, net),
+        (true, ContactPoint) => contact_forces::<true, PERIODIC, true>(cx, pairs, net),
+        (false, Radius) => contact_forces::<false, PERIODIC, false>(cx, pairs, net),
+        (false, ContactPoint) => contact_forces::<false, PERIODIC, true>(cx, pairs, net),
     }
 }
 

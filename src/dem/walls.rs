@@ -5,9 +5,9 @@
 //! friction μ_w (0 by default).
 
 use super::contact::{pair_force, ContactLaw};
+use super::forces::ForceContext;
 use super::neighbours::{perpendicular_widths, wall_distance, WallPair};
-use super::particles::{NetForces, Particles};
-use super::workspace::Workspace;
+use super::particles::NetForces;
 use crate::math::{perp, Mat2, Vec2};
 
 /// Inward unit normals of the walls 0..4 of box `h`.
@@ -40,17 +40,13 @@ pub fn wall_point(u: Vec2, w: u8) -> Vec2 {
 /// and returns `(Σ f⊗(x_c − x_i), Σ f⊗x_c)`: the walls' share of the Love sum and the boundary
 /// sum whose ratio to the area is the wall stress (f: force on the disc, x_c: contact point).
 #[allow(clippy::too_many_arguments)]
-pub fn wall_forces<const CLIP: bool>(
-    law: &ContactLaw,
+pub(crate) fn wall_forces<const CLIP: bool>(
+    cx: &ForceContext<'_>,
     mu_wall: f64,
     walls: &mut [WallPair],
-    p: &Particles,
-    h: &Mat2,
-    hdot: &Mat2,
-    dt: f64,
-    ws: &Workspace,
     net: &mut NetForces,
 ) -> (Mat2, Mat2) {
+    let (law, p, h, hdot, dt, ws) = (cx.law, cx.p, &cx.h, &cx.hdot, cx.dt, cx.ws);
     let wd = perpendicular_widths(h);
     let normals = inward_normals(h);
     let hinv = h.try_inverse().unwrap_or_else(Mat2::zeros);

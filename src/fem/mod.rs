@@ -31,7 +31,7 @@
 //! ```
 
 pub mod bc;
-pub mod checks;
+pub(crate) mod checks;
 pub mod element;
 pub mod lu;
 pub mod mesh;

@@ -5,7 +5,7 @@
 pub mod atomic;
 pub mod checkpoint;
 pub mod csv;
-pub mod fault;
+pub(crate) mod fault;
 pub mod gmsh;
 pub mod json;
 pub mod lab_state;

@@ -138,7 +138,6 @@ pub struct RevSpec {
     /// Answer from the state reached when a relaxation does not settle within
     /// `equilibrium.max_steps` (counted and reported), instead of cutting the step back.
     pub accept_unsettled: bool,
-    pub parallel_perturbations: bool,
     pub weak_zones: Vec<WeakZoneSpec>,
 }
 
@@ -160,7 +159,6 @@ impl Default for RevSpec {
             tangent: s.tangent,
             detq_tangent: None,
             accept_unsettled: false,
-            parallel_perturbations: s.parallel_perturbations,
             weak_zones: Vec::new(),
         }
     }
@@ -226,7 +224,6 @@ impl RevSpec {
             tangent: self.tangent.clone(),
             analysis: self.detq_tangent.clone(),
             accept_unsettled: self.accept_unsettled,
-            parallel_perturbations: self.parallel_perturbations,
         }
     }
 }

@@ -8,6 +8,61 @@ use crate::error::{Error, Result};
 use crate::math::{Mat2, Tensor4};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::sync::Mutex;
+
+/// Whether a material point may run loops of its own in parallel, on the pool its batch runs on
+/// (an REV's perturbation runs). The batch decides it per call ([`Par::nested`]); the answers do
+/// not depend on it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Par {
+    #[default]
+    Serial,
+    Parallel,
+}
+
+impl Par {
+    /// `Parallel` when a call evaluates fewer points than the pool has threads, so that the
+    /// threads the batch's own loop leaves idle serve the points' inner loops; `Serial` when
+    /// every thread already has points (nesting would only add scheduling).
+    pub fn nested(points: usize, threads: usize) -> Par {
+        if points < threads {
+            Par::Parallel
+        } else {
+            Par::Serial
+        }
+    }
+}
+
+/// Scratch kept between calls: a worker takes one for the points it evaluates and gives it back
+/// when done, so a batch allocates at most one per thread that ever ran at once, not one per call.
+struct Scratches<S>(Mutex<Vec<S>>);
+
+impl<S: Default> Scratches<S> {
+    fn lease(&self) -> Lease<'_, S> {
+        let s = self.0.lock().unwrap_or_else(|e| e.into_inner()).pop().unwrap_or_default();
+        Lease { s: Some(s), pool: self }
+    }
+}
+
+/// A scratch on loan from [`Scratches`], returned when dropped.
+struct Lease<'a, S> {
+    s: Option<S>,
+    pool: &'a Scratches<S>,
+}
+
+impl<S> Lease<'_, S> {
+    fn get(&mut self) -> &mut S {
+        self.s.as_mut().expect("a lease holds its scratch until dropped")
+    }
+}
+
+impl<S> Drop for Lease<'_, S> {
+    fn drop(&mut self) {
+        if let Some(s) = self.s.take() {
+            self.pool.0.lock().unwrap_or_else(|e| e.into_inner()).push(s);
+        }
+    }
+}
 
 /// A set of material points, as the FE solver, FE² and the Python module see it. F and P are
 /// [`Mat2`], the type every material computes with, so nothing is flattened or rebuilt per
@@ -86,6 +141,8 @@ pub struct Batch<M: Material> {
     /// The lowest point whose last evaluation failed, until the next successful evaluation
     /// or rollback: a commit then commits nothing.
     failed: Option<usize>,
+    /// The workers' scratch, kept between calls.
+    scratch: Scratches<M::Scratch>,
 }
 
 impl<M: Material> Batch<M> {
@@ -99,6 +156,7 @@ impl<M: Material> Batch<M> {
             committed_a: vec![None; n],
             evaluations: 0,
             failed: None,
+            scratch: Scratches(Mutex::new(Vec::new())),
         }
     }
     pub fn points(&self) -> &[M] {
@@ -155,12 +213,13 @@ impl<M: Material> MaterialBatch for Batch<M> {
         if p.len() != f.len() || (want.tangent() && b.len() != f.len()) {
             return Err(Error::input("(batch)", "P, B", format!("{}, {}", p.len(), b.len()), "must match F"));
         }
+        let par = Par::nested(f.len(), rayon::current_num_threads());
         let answers: Vec<(usize, usize, Result<super::Response>)> = self
             .points
             .par_iter_mut()
             .enumerate()
             .filter_map(|(i, m)| slot[i].map(|k| (i, k, m)))
-            .map_init(M::Scratch::default, |scratch, (i, k, m)| (i, k, m.evaluate(&f[k], want, scratch)))
+            .map_init(|| self.scratch.lease(), |s, (i, k, m)| (i, k, m.evaluate(&f[k], want, s.get(), par)))
             .collect();
         self.evaluations += answers.len() as u64;
         let mut first_err = None;
@@ -207,8 +266,10 @@ impl<M: Material> MaterialBatch for Batch<M> {
     }
 
     fn analyze(&mut self) -> Result<()> {
+        let par = Par::nested(self.points.len(), rayon::current_num_threads());
+        let scratch = &self.scratch;
         let answers: Vec<Result<Option<Tensor4>>> =
-            self.points.par_iter_mut().map_init(M::Scratch::default, |s, m| m.analysis_tangent(s)).collect();
+            self.points.par_iter_mut().map_init(|| scratch.lease(), |s, m| m.analysis_tangent(s.get(), par)).collect();
         for (i, a) in answers.into_iter().enumerate() {
             match a {
                 Ok(Some(b)) => self.trial_a[i] = Some(b),

@@ -23,7 +23,7 @@ pub trait Law: Send {
 
 impl<L: Law> Material for L {
     type Scratch = ();
-    fn evaluate(&mut self, f: &Mat2, _want: Want, _: &mut ()) -> Result<Response> {
+    fn evaluate(&mut self, f: &Mat2, _want: Want, _: &mut (), _: super::Par) -> Result<Response> {
         let (p, b) = self.stress_tangent(f)?;
         Ok(Response { p, b: Some(b) })
     }

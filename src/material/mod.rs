@@ -12,6 +12,7 @@ pub mod batch;
 pub mod laws;
 
 pub use acoustic::{acoustic_tensor, det_q, fd_tangent, min_det_q};
+pub use batch::Par;
 pub use batch::{Batch, MaterialBatch};
 pub use laws::{Law, LinearElastic, NeoHookean};
 
@@ -46,7 +47,9 @@ pub trait Material: Send {
     type Scratch: Default + Send;
     /// Stress (and tangent when `want` asks) at the trial deformation gradient, from the
     /// committed history.
-    fn evaluate(&mut self, f: &Mat2, want: Want, scratch: &mut Self::Scratch) -> Result<Response>;
+    /// `scratch` is the caller's (a batch keeps one per worker between calls); `par` says whether
+    /// the point may run loops of its own in parallel on the caller's pool.
+    fn evaluate(&mut self, f: &Mat2, want: Want, scratch: &mut Self::Scratch, par: Par) -> Result<Response>;
     /// Accepts the last trial state as the new history.
     fn commit(&mut self);
     /// Discards the last trial state.
@@ -55,7 +58,7 @@ pub trait Material: Send {
     /// the material computes it apart from the tangent it gives Newton (an REV whose Newton
     /// matrix is the contact stiffness and whose det Q maps come from the paper's perturbation
     /// tangent); `None` when it does not. NaN entries mark a tangent that could not be had.
-    fn analysis_tangent(&mut self, _scratch: &mut Self::Scratch) -> Result<Option<Tensor4>> {
+    fn analysis_tangent(&mut self, _scratch: &mut Self::Scratch, _par: Par) -> Result<Option<Tensor4>> {
         Ok(None)
     }
     /// What the point is, as JSON (its law and its parameters, an REV's contact law, size,

@@ -6,7 +6,7 @@
 use crate::dem::equilibrium::Equilibrium;
 use crate::dem::{Control, Simulation, Workspace};
 use crate::error::{Error, Result};
-use crate::material::{check_admissible, Counters, Material, Response, Want};
+use crate::material::{check_admissible, Counters, Material, Par, Response, Want};
 use crate::math::{Mat2, Tensor4};
 use crate::rev::drive::{drive_in_steps, piola_of, settle};
 use crate::rev::tangent::{perturbation_tangent, TangentKind, TangentSpec};
@@ -44,9 +44,6 @@ pub struct RevSettings {
     /// answers with the state it reached (a point that flows, as in YADE FEMxDEM's fixed-step
     /// protocol) instead of failing; `Counters::unsettled_evaluations` counts these.
     pub accept_unsettled: bool,
-    /// Run the perturbations of one point in parallel (best when few points are evaluated at
-    /// once; a parallel batch of many points is better served by serial perturbations).
-    pub parallel_perturbations: bool,
 }
 
 impl Default for RevSettings {
@@ -59,7 +56,6 @@ impl Default for RevSettings {
             tangent: TangentSpec::default(),
             analysis: None,
             accept_unsettled: false,
-            parallel_perturbations: true,
         }
     }
 }
@@ -132,14 +128,14 @@ impl RevMaterial {
     /// settle within their budget (an REV that flows after the main step), the Newton solve still
     /// needs a matrix: the committed tangent serves, else the contact-stiffness operator; the
     /// converged solution does not depend on it, and [`Counters::tangent_fallbacks`] counts these.
-    fn tangent_of(&mut self, sim: &Simulation, increment: &Mat2, ws: &mut Workspace) -> Result<Tensor4> {
+    fn tangent_of(&mut self, sim: &Simulation, increment: &Mat2, ws: &mut Workspace, par: Par) -> Result<Tensor4> {
         let s = &*self.settings;
         Ok(match s.tangent.kind {
             TangentKind::ContactStiffness => sim.contact_stiffness(s.tangent.sliding),
             TangentKind::Condensed => condensed_of(sim, &s.tangent, ws, &mut self.counters)?,
             TangentKind::Perturbation => {
                 let eq = s.tangent.run_equilibrium(&s.equilibrium);
-                match perturbation_tangent(sim, increment, &s.tangent, &eq, s.sigma0, s.parallel_perturbations) {
+                match perturbation_tangent(sim, increment, &s.tangent, &eq, s.sigma0, par) {
                     Ok(d) => d.b,
                     Err(Error::NotSettled(_)) => {
                         self.counters.tangent_fallbacks += 1;
@@ -180,7 +176,7 @@ impl Material for RevMaterial {
     /// state by the evaluation that was committed, when there is one (full Newton); else it is
     /// computed there, with the main step along the last committed increment — the loading
     /// branch (the tangent of modified Newton).
-    fn evaluate(&mut self, f: &Mat2, want: Want, ws: &mut Workspace) -> Result<Response> {
+    fn evaluate(&mut self, f: &Mat2, want: Want, ws: &mut Workspace, par: Par) -> Result<Response> {
         check_admissible(f)?;
         let s = &*self.settings;
         let mut sim = self.committed.clone();
@@ -191,7 +187,7 @@ impl Material for RevMaterial {
                 (Want::StressAndTangent, Some(b)) => Some(b),
                 (Want::StressAndTangent, None) => {
                     let last = self.last_increment;
-                    Some(self.tangent_of(&sim, &last, ws)?)
+                    Some(self.tangent_of(&sim, &last, ws, par)?)
                 }
             };
             self.trial = Some(Trial { sim, b: b.or(self.committed_b) });
@@ -211,7 +207,7 @@ impl Material for RevMaterial {
         driven.map_err(|e| e.context(&format!("at an increment max|dF| = {size:.3e} from the committed F")))?;
         let b = match want {
             Want::Stress => None,
-            Want::StressAndTangent => Some(self.tangent_of(&sim, &increment, ws)?),
+            Want::StressAndTangent => Some(self.tangent_of(&sim, &increment, ws, par)?),
         };
         let p = piola_of(&sim);
         if !p.iter().all(|v| v.is_finite()) {
@@ -234,7 +230,7 @@ impl Material for RevMaterial {
     }
     /// The analysis tangent (settings `analysis`) of the trial state, with the main step along
     /// its increment; NaN entries when its runs cannot settle (as on a path's tangent rows).
-    fn analysis_tangent(&mut self, ws: &mut Workspace) -> Result<Option<Tensor4>> {
+    fn analysis_tangent(&mut self, ws: &mut Workspace, par: Par) -> Result<Option<Tensor4>> {
         let s = &*self.settings;
         let (Some(spec), Some(t)) = (&s.analysis, &self.trial) else { return Ok(None) };
         let increment = t.sim.cell.f - self.committed.cell.f;
@@ -247,7 +243,7 @@ impl Material for RevMaterial {
             },
             TangentKind::Perturbation => {
                 let eq = spec.run_equilibrium(&s.equilibrium);
-                match perturbation_tangent(&t.sim, &increment, spec, &eq, s.sigma0, s.parallel_perturbations) {
+                match perturbation_tangent(&t.sim, &increment, spec, &eq, s.sigma0, par) {
                     Ok(d) => d.b,
                     Err(Error::NotSettled(_)) => [f64::NAN; 16],
                     Err(e) => return Err(e),
@@ -262,8 +258,7 @@ impl Material for RevMaterial {
     fn counters(&self) -> Counters {
         self.counters
     }
-    /// The REV's size, boundary, contact law and the settings that decide its answers (not
-    /// `parallel_perturbations`, which changes only how they are computed).
+    /// The REV's size, boundary, contact law and the settings that decide its answers.
     fn identity(&self) -> serde_json::Value {
         let s = &*self.settings;
         serde_json::json!({"rev": {

@@ -6,6 +6,7 @@ use crate::dem::equilibrium::Equilibrium;
 use crate::dem::measure::{measure, Measure};
 use crate::dem::{Simulation, Workspace};
 use crate::error::{Error, Result};
+use crate::material::Par;
 use crate::math::Mat2;
 use crate::progress::Progress;
 pub use crate::rev::drive::PathCursor;
@@ -92,7 +93,7 @@ pub fn tangent_on_path(sim: &Simulation, spec: &PathSpec) -> Result<TangentRow> 
         }
         TangentKind::Perturbation => {
             let (base, increment, eq) = relaxed_base(sim, spec)?;
-            TangentRow::from_detail(perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, true)?)
+            TangentRow::from_detail(perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, Par::Parallel)?)
         }
         // The condensation is of an equilibrium: the copy relaxed to `unbalanced` first.
         TangentKind::Condensed => {
@@ -158,7 +159,7 @@ pub fn tangents_on_path(
                 m
             }
         };
-        perturbations(&base, &m, ts, &eq, spec.sigma0, true)
+        perturbations(&base, &m, ts, &eq, spec.sigma0, Par::Parallel)
     };
     let own = match row(t) {
         Ok(d) => TangentRow::from_detail(d),

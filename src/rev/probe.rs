@@ -101,7 +101,8 @@ pub fn probe(sim: &Simulation, spec: &PathSpec, probe: &ProbeSpec) -> Result<Pro
             TangentKind::Condensed => base.condensed_tangent(t.condensed(), &mut scratch).map(|c| c.b),
             TangentKind::Perturbation => {
                 let eq = t.run_equilibrium(&spec.equilibrium);
-                perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, true).map(|d| d.b)
+                perturbation_tangent(&base, &increment, t, &eq, spec.sigma0, crate::material::Par::Parallel)
+                    .map(|d| d.b)
             }
         };
         tangents.push(match b {

@@ -10,6 +10,7 @@ use crate::dem::measure::{fluctuations, mean_square};
 use crate::dem::{Control, Simulation, Sliding, Workspace};
 use crate::error::Result;
 use crate::material::min_det_q;
+use crate::material::Par;
 use crate::math::{idx4, Mat2, Tensor4, Vec2};
 use crate::rev::drive::{drive_in_steps, drive_steps, piola_of, settle};
 use rayon::prelude::*;
@@ -220,7 +221,7 @@ pub struct TangentDetail {
 /// The paper's tangent from an equilibrium state `base` whose last increment was `increment`
 /// (ΔF; zero skips the main step). With the relaxed reference every run relaxes to `eq`; with
 /// the paired one every run takes the same steps ([`Reference::Paired`]). The runs go in
-/// parallel when `parallel` (collected in order: the result does not depend on the thread
+/// parallel when `par` says so (collected in order: the result does not depend on the thread
 /// count either way).
 pub fn perturbation_tangent(
     base: &Simulation,
@@ -228,10 +229,10 @@ pub fn perturbation_tangent(
     t: &TangentSpec,
     eq: &Equilibrium,
     sigma0: f64,
-    parallel: bool,
+    par: Par,
 ) -> Result<TangentDetail> {
     let main = main_step(base, increment, t, eq, sigma0)?;
-    perturbations(base, &main, t, eq, sigma0, parallel)
+    perturbations(base, &main, t, eq, sigma0, par)
 }
 
 /// The end of a tangent's main step from `base`, and its P.
@@ -275,7 +276,7 @@ pub fn perturbations(
     t: &TangentSpec,
     eq: &Equilibrium,
     sigma0: f64,
-    parallel: bool,
+    par: Par,
 ) -> Result<TangentDetail> {
     let paired = t.reference == Reference::Paired;
     let (main, p_main) = (&m.sim, m.p);
@@ -316,7 +317,7 @@ pub fn perturbations(
         };
         Ok((p, mean_square(&fluctuations(main, &sim))))
     };
-    let answers: Vec<(Mat2, f64)> = if parallel {
+    let answers: Vec<(Mat2, f64)> = if par == Par::Parallel {
         runs.par_iter().map_init(Workspace::default, run).collect::<Result<Vec<_>>>()?
     } else {
         runs.iter().map(|r| run(&mut ws, r)).collect::<Result<Vec<_>>>()?
