@@ -67,6 +67,11 @@ enum Cmd {
     /// Gauss point (neo-Hookean, linear elastic, or a DEM REV). Writes DIR/reaction.csv,
     /// DIR/gauss.csv, DIR/step_<k>.vtu and a checkpoint after every converged step.
     Fe2(Fe2Args),
+    /// Shear bands of an FE² run: for each step of DIR/gauss.csv, the incremental deviatoric
+    /// strain from the step before, the share of it carried by the 20 % of the area where it is
+    /// largest, whether the step is localized, and its straight bands (angle, orientation, a
+    /// point of the centre line, FWHM width, share). Writes DIR/bands.json.
+    Bands(BandsArgs),
     /// Cost per particle-step, one thread, of the preparation, a strain-controlled and a
     /// stress-controlled path, with the stage breakdown and the memory of one REV; with
     /// --material, the cost of a batch of REV material points on RAYON_NUM_THREADS threads.
@@ -219,6 +224,19 @@ struct Fe2Args {
     max_steps: Option<usize>,
 }
 
+/// The arguments of `femxdem bands`.
+#[derive(clap::Args)]
+struct BandsArgs {
+    /// The run's folder (its gauss.csv; reaction.csv, when present, gives each step's load).
+    dir: PathBuf,
+    /// Also print bands.json.
+    #[arg(long)]
+    json: bool,
+    /// share_top20 above which a step is localized, in (0.2, 1).
+    #[arg(long, default_value_t = femxdem::app::bands::THRESHOLD)]
+    threshold: f64,
+}
+
 /// The arguments of `femxdem bench`.
 #[derive(clap::Args)]
 struct BenchArgs {
@@ -249,6 +267,7 @@ fn run(cli: Cli) -> Result<()> {
         Cmd::Demo(a) => demo(a),
         Cmd::Ensemble(a) => ensemble(a),
         Cmd::Fe2(a) => fe2(a),
+        Cmd::Bands(a) => bands(a),
         Cmd::Bench(a) => bench(a),
     }
 }
@@ -313,6 +332,18 @@ fn condense(a: CondenseArgs) -> Result<()> {
     let n = femxdem::app::condense::run_condense(&sc, &scene.display().to_string(), &states, &out, &b)?;
     b.finish();
     println!("condense: {n} states -> {}", out.display());
+    Ok(())
+}
+
+/// `femxdem bands`: the bands of a run's folder, into DIR/bands.json.
+fn bands(a: BandsArgs) -> Result<()> {
+    let BandsArgs { dir, json, threshold } = a;
+    let text = femxdem::app::bands::run_bands(&dir, threshold)?;
+    if json {
+        print!("{text}");
+    } else {
+        println!("bands: {}", dir.join("bands.json").display());
+    }
     Ok(())
 }
 

@@ -3,6 +3,7 @@
 //! shells over these calls.
 
 pub mod alloc;
+pub mod bands;
 pub mod bench;
 pub mod condense;
 pub mod ensemble;
