@@ -25,10 +25,17 @@ fn read(p: &Path) -> String {
 }
 
 /// The files that must not depend on an interruption, wall-time columns dropped.
-fn fe2_results(out: &Path) -> (String, String) {
+fn fe2_results(out: &Path) -> (String, String, Vec<String>) {
     let r = read(&out.join("reaction.csv"));
     let r: Vec<String> = r.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect();
-    (r.join("\n"), read(&out.join("gauss.csv")))
+    // The VTU fields (the incremental strain needs the step before a resume) and their collection.
+    let mut fields: Vec<String> = ["steps.pvd", "step_0005.vtu", "step_0010.vtu"]
+        .iter()
+        .filter(|f| out.join(f).is_file())
+        .map(|f| read(&out.join(f)))
+        .collect();
+    fields.sort();
+    (r.join("\n"), read(&out.join("gauss.csv")), fields)
 }
 
 /// The uninterrupted run into `dir/full` and its results.
@@ -84,6 +91,7 @@ fn fe2_faults_in_any_write_resume_to_the_same_files() {
     let (full, want) = reference(&args, &dir, fe2_results);
     let n = read(&full.join("reaction.csv")).lines().filter(|l| l.starts_with("10,")).count();
     assert!(n > 0, "the example has 10 steps");
+    assert_eq!(want.2.len(), 3, "the collection and two VTU files are compared");
     for fault in [
         "kill:checkpoint.bin:1",
         "kill:checkpoint.bin:4",

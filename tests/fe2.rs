@@ -209,3 +209,50 @@ fn fe2_failures_stop_naming_the_step_and_point_and_keep_the_checkpoint() {
     assert!(err.contains("--resume"), "{err}");
     assert!(out.join("checkpoint.bin").is_file(), "{err}");
 }
+
+/// A cell field of a VTU file written by femxdem (one ASCII DataArray per field).
+fn vtu_cell_field(path: &Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let cells = text.split("<CellData>").nth(1).unwrap();
+    let at =
+        cells.find(&format!("Name=\"{name}\"")).unwrap_or_else(|| panic!("{}: no cell field {name}", path.display()));
+    let body = &cells[at..];
+    let body = &body[body.find('>').unwrap() + 1..body.find("</DataArray>").unwrap()];
+    body.split_whitespace().map(|v| v.parse().unwrap()).collect()
+}
+
+/// The VTU files of a run carry the step's incremental deviatoric strain (the cell mean of
+/// γ = √(2 e:e) from gauss.csv's F at this step and the one before) and a band flag, and
+/// steps.pvd lists them with their loads.
+#[test]
+fn vtu_files_carry_the_strain_increment_and_a_collection_lists_them() {
+    let dir = tmp_dir("fe2", "pvd");
+    let problem = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/fe_neohookean.json");
+    let out = dir.join("out");
+    let o = fe2(&problem, &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let pvd = std::fs::read_to_string(out.join("steps.pvd")).unwrap();
+    let sets: Vec<&str> = pvd.lines().filter(|l| l.contains("<DataSet")).collect();
+    assert_eq!(sets.len(), 3, "{pvd}");
+    for (set, (t, f)) in sets.iter().zip([("0.0", "step_0000.vtu"), ("0.5", "step_0005.vtu"), ("1.0", "step_0010.vtu")])
+    {
+        assert!(set.contains(&format!("timestep=\"{t}\"")) && set.contains(&format!("file=\"{f}\"")), "{set}");
+    }
+    // γ per Gauss point from gauss.csv, steps 4 and 5; T6 with degree 2: three points per cell.
+    let rows = femxdem::io::csv::read_columns(&out.join("gauss.csv"), &["step", "F11", "F12", "F21", "F22"]).unwrap();
+    let f_at = |k: f64| -> Vec<femxdem::math::Mat2> {
+        rows.iter().filter(|r| r[0] == k).map(|r| femxdem::math::Mat2::new(r[1], r[2], r[3], r[4])).collect()
+    };
+    let (f4, f5) = (f_at(4.0), f_at(5.0));
+    let gamma: Vec<f64> = f4.iter().zip(&f5).map(|(a, b)| femxdem::fe2::bands::deviatoric_increment(a, b)).collect();
+    let eps = vtu_cell_field(&out.join("step_0005.vtu"), "eps_dev_increment");
+    assert_eq!(eps.len() * 3, gamma.len());
+    for (c, e) in eps.iter().enumerate() {
+        let want = gamma[3 * c..3 * c + 3].iter().sum::<f64>() / 3.0;
+        assert!((e - want).abs() <= 1e-12 * want.abs().max(1e-12), "cell {c}: {e} against {want}");
+    }
+    assert!(eps.iter().all(|e| *e > 0.0), "a compressed block strains everywhere");
+    assert!(vtu_cell_field(&out.join("step_0000.vtu"), "eps_dev_increment").iter().all(|e| *e == 0.0));
+    // A smooth compression is no band.
+    assert!(vtu_cell_field(&out.join("step_0010.vtu"), "band").iter().all(|b| *b == 0.0));
+}

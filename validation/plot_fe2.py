@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
 """Plots of a `femxdem fe2` run: the load–displacement curve of each Dirichlet tag, and maps on the
 deformed mesh of det Q (its sign), q/p and the deviatoric strain, at the last VTU step, with the first
-Gauss point where det Q <= 0 marked.
+Gauss point where det Q <= 0 marked; and, on the reference mesh, the step's incremental deviatoric
+strain with the bands `femxdem bands` found at that step drawn as lines with their angles.
 
     python3 validation/plot_fe2.py DIR [OUT_DIR]
 
 Reads DIR/reaction.csv, DIR/gauss.csv, DIR/summary.json and the last DIR/step_<k>.vtu (meshio);
-writes OUT_DIR/fe2_load.png and OUT_DIR/fe2_maps.png (OUT_DIR defaults to DIR). A run still in
+writes OUT_DIR/fe2_load.png and OUT_DIR/fe2_maps.png (OUT_DIR defaults to DIR). The bands come from
+DIR/bands.json, which is made (with target/release/femxdem bands DIR) when it is missing or older than
+gauss.csv. A run still in
 progress (or stopped with --max-steps) has reaction.csv.part and gauss.csv.part: those are read
 instead, and the plots say "in progress".
 """
@@ -34,6 +37,31 @@ def deviatoric_strain(f):
     E = 0.5 * (F.T @ F - np.eye(2))
     d = E - 0.5 * np.trace(E) * np.eye(2)
     return math.sqrt(2.0 * np.sum(d * d))
+
+
+def bands_of(d, step):
+    """The bands `femxdem bands` found at `step` (bands.json made when missing or stale)."""
+    f, g = os.path.join(d, "bands.json"), os.path.join(d, "gauss.csv")
+    exe = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "target", "release", "femxdem")
+    if os.path.isfile(g) and (not os.path.isfile(f) or os.path.getmtime(f) < os.path.getmtime(g)) and os.path.isfile(exe):
+        import subprocess
+        subprocess.run([exe, "bands", d], check=False, capture_output=True)
+    if not os.path.isfile(f):
+        return []
+    steps = {s["step"]: s for s in json.load(open(f))["steps"]}
+    return steps.get(step, {}).get("bands", [])
+
+
+def draw_band(ax, b, box):
+    """A band's centre line across the box (xmin, xmax, ymin, ymax), labelled with its angle."""
+    a = math.radians(b["angle_deg"])
+    t = np.array([math.cos(a), math.sin(a) if b["orientation"] == "rising" else -math.sin(a)])
+    c = np.array(b["center"])
+    s = np.linspace(-3.0, 3.0, 200)
+    line = c[None, :] + s[:, None] * t[None, :]
+    keep = (line[:, 0] >= box[0]) & (line[:, 0] <= box[1]) & (line[:, 1] >= box[2]) & (line[:, 1] <= box[3])
+    ax.plot(line[keep, 0], line[keep, 1], "c-", lw=1.5)
+    ax.text(c[0], c[1], "%.1f° %s" % (b["angle_deg"], b["orientation"]), color="c", fontsize=7)
 
 
 def corners(cells):
@@ -100,7 +128,21 @@ def main():
     tri = mtri.Triangulation(pts[:, 0], pts[:, 1], tris)
     fields = [("det Q sign (-1: det Q <= 0)", cd.get("detq_sign"), "coolwarm"),
               ("q/p", cd.get("q_over_p"), "viridis"), ("deviatoric strain", np.array(dev), "magma")]
-    fig, axes = plt.subplots(1, 3, figsize=(11, 5))
+    fig, axes = plt.subplots(1, 4, figsize=(14.5, 5))
+    # The step's incremental deviatoric strain on the reference mesh (where the bands are measured).
+    ax = axes[3]
+    inc = cd.get("eps_dev_increment")
+    if inc is None:
+        ax.set_axis_off()
+    else:
+        ref = mtri.Triangulation(m.points[:, 0], m.points[:, 1], tris)
+        pc = ax.tripcolor(ref, facecolors=np.array([inc[k] for k in owner], dtype=float), cmap="magma", edgecolors="none")
+        fig.colorbar(pc, ax=ax, shrink=0.7)
+        box = (m.points[:, 0].min(), m.points[:, 0].max(), m.points[:, 1].min(), m.points[:, 1].max())
+        for b in bands_of(d, step):
+            draw_band(ax, b, box)
+        ax.set_aspect("equal")
+        ax.set_title("strain increment and bands, step %d" % step, fontsize=9)
     for ax, (name, val, cmap) in zip(axes, fields):
         if val is None:
             ax.set_axis_off()

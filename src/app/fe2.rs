@@ -6,7 +6,7 @@ use crate::app::run::apply_scene;
 use crate::dem::prepare::prepare;
 use crate::dem::Simulation;
 use crate::error::{Error, Result};
-use crate::fe2::maps::{cauchy, cell_maps, p_q};
+use crate::fe2::maps::{cauchy, p_q};
 use crate::fe2::plan::{plan, Source};
 use crate::fe2::run::{Checkpointer, Fe2Events, History, StepDone};
 use crate::fem::{Event, Observer, Solver, State};
@@ -14,7 +14,6 @@ use crate::io::csv::{fmt, remove_if_present, Table};
 use crate::io::manifest::{Manifest, Resume};
 use crate::io::packing;
 use crate::io::problem::{MaterialSpec, PackingRef, Problem, RevSpec};
-use crate::io::vtu::{write_mesh, Field};
 use crate::material::{Batch, LinearElastic, MaterialBatch, NeoHookean};
 use crate::math::flat;
 use crate::progress::{Progress, Silent};
@@ -100,8 +99,8 @@ struct Outputs<'a> {
     out: &'a Path,
     /// The run's key, which the checkpoint carries.
     key: &'a str,
-    /// Fields every this many steps (0: none).
-    output_every: usize,
+    /// The VTU fields and their collection.
+    fields: crate::app::fields::Fields,
     reaction: Table,
     gauss: Table,
     reaction_rows: usize,
@@ -346,7 +345,8 @@ pub fn seal_checkpoint(bincode_bytes: &[u8]) -> Vec<u8> {
 
 /// Files a run writes; a fresh run removes those an earlier run left.
 fn clear_outputs(out: &Path) -> Result<()> {
-    for f in ["reaction.csv", "gauss.csv", "summary.json", "warnings.txt", CHECKPOINT, crate::io::manifest::FILE] {
+    let files = ["reaction.csv", "gauss.csv", "summary.json", "warnings.txt", crate::app::fields::PVD, CHECKPOINT];
+    for f in files.into_iter().chain([crate::io::manifest::FILE]) {
         remove_if_present(&out.join(f))?;
     }
     for e in std::fs::read_dir(out).map_err(|e| Error::io(out, e))?.flatten() {
@@ -363,7 +363,7 @@ impl<'a> Outputs<'a> {
         Ok(Outputs {
             out,
             key,
-            output_every,
+            fields: crate::app::fields::Fields::new(output_every),
             reaction: Table::create(&out.join("reaction.csv"), REACTION_HEADER)?,
             gauss: Table::create(&out.join("gauss.csv"), GAUSS_HEADER)?,
             reaction_rows: 0,
@@ -373,19 +373,20 @@ impl<'a> Outputs<'a> {
         })
     }
 
+    /// The outputs of a run resumed at `ck` into the restored solver `s` of `steps` steps.
     fn resume(
         out: &'a Path,
         key: &'a str,
-        output_every: usize,
+        (output_every, steps): (usize, usize),
         progress: &'a dyn Progress,
-        ck: &Checkpoint,
+        (ck, s): (&Checkpoint, &Solver),
     ) -> Result<Self> {
-        let (reaction, _) = Table::resume(&out.join("reaction.csv"), REACTION_HEADER, ck.reaction_rows)?;
+        let (reaction, kept) = Table::resume(&out.join("reaction.csv"), REACTION_HEADER, ck.reaction_rows)?;
         let (gauss, _) = Table::resume(&out.join("gauss.csv"), GAUSS_HEADER, ck.gauss_rows)?;
         Ok(Outputs {
             out,
             key,
-            output_every,
+            fields: crate::app::fields::Fields::resume(output_every, s, steps, &kept),
             reaction,
             gauss,
             reaction_rows: ck.reaction_rows,
@@ -449,9 +450,7 @@ impl Fe2Events for Outputs<'_> {
     fn step(&mut self, s: &Solver, _: &dyn MaterialBatch, d: &StepDone, h: &History) -> Result<()> {
         let k = d.step;
         self.rows(s, d.detq, k, d.newton_iterations, d.wall)?;
-        if self.output_every > 0 && (k == 0 || k.is_multiple_of(self.output_every) || k == d.steps) {
-            write_vtu(self.out, k, s, d.detq)?;
-        }
+        self.fields.step(self.out, k, d.steps, s, d.detq)?;
         let Some(a) = d.accepted else { return Ok(()) };
         let res = &a.newton.residuals;
         self.progress.note(&format!(
@@ -495,28 +494,6 @@ impl Checkpointer for Outputs<'_> {
     }
 }
 
-/// `step_<k>.vtu`: displacement at the nodes; per cell the Gauss-point averages of P, σ, p,
-/// q/p, the smallest det Q and its sign.
-fn write_vtu(out: &Path, step: usize, s: &Solver, dq: &[(f64, f64)]) -> Result<()> {
-    let per_cell = s.space().points_per_cell();
-    let m = cell_maps(per_cell, s.deformation_gradients(), s.stresses(), dq);
-    let u: Vec<f64> = s.displacement().chunks(2).flat_map(|d| [d[0], d[1], 0.0]).collect();
-    let (pf, sf) = (m.piola.as_flattened(), m.sigma.as_flattened());
-    write_mesh(
-        &out.join(format!("step_{step:04}.vtu")),
-        s.mesh(),
-        &[Field { name: "displacement", components: 3, values: &u }],
-        &[
-            Field { name: "P", components: 4, values: pf },
-            Field { name: "sigma", components: 4, values: sf },
-            Field { name: "p", components: 1, values: &m.p },
-            Field { name: "q_over_p", components: 1, values: &m.q_over_p },
-            Field { name: "detq_min", components: 1, values: &m.detq_min },
-            Field { name: "detq_sign", components: 1, values: &m.detq_sign },
-        ],
-    )
-}
-
 /// Runs a problem into `out`. With `opts.resume`, a folder whose `run.json` holds this
 /// problem unfinished continues from its checkpoint; one that holds it finished returns its
 /// summary with `already_finished` (nothing is rerun); one that holds another problem, or the
@@ -543,7 +520,8 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             history.newton_iterations.clone_from(&ck.newton_iterations);
             history.cutbacks.clone_from(&ck.cutbacks);
             history.first_loss.clone_from(&ck.first_loss);
-            (Outputs::resume(out, &key, problem.output_every, progress, &ck)?, Some(ck.state.step))
+            let every = (problem.output_every, problem.stepping().steps);
+            (Outputs::resume(out, &key, every, progress, (&ck, &solver))?, Some(ck.state.step))
         }
         None => {
             clear_outputs(out)?;

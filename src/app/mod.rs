@@ -9,6 +9,7 @@ pub mod condense;
 pub mod ensemble;
 pub mod environment;
 pub mod fe2;
+pub mod fields;
 pub mod memory;
 pub mod points;
 pub mod probe;

@@ -73,6 +73,15 @@ pub struct Band {
     pub share: f64,
 }
 
+impl Band {
+    /// The distance of `x` from the band's centre line.
+    pub fn distance(&self, x: &[f64; 2]) -> f64 {
+        let a = self.angle_deg.to_radians();
+        let t = [a.cos(), if self.orientation == Orientation::Rising { a.sin() } else { -a.sin() }];
+        ((x[0] - self.center[0]) * -t[1] + (x[1] - self.center[1]) * t[0]).abs()
+    }
+}
+
 /// A fitted ridge: direction `theta` of its line (radians, [0, π)), offset `d0` of the line along
 /// the normal `n = (−sin θ, cos θ)`, FWHM `w` of the strain, and amplitude `a` and base `b` of
 /// its square.

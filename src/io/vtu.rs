@@ -92,6 +92,24 @@ fn data_array(s: &mut String, f: &Field, count: usize) -> Result<()> {
     Ok(())
 }
 
+/// Writes a ParaView collection (`.pvd`) of `files` (relative paths) with their time values,
+/// atomically.
+pub fn write_collection(path: &Path, files: &[(f64, String)]) -> Result<()> {
+    let mut s = String::new();
+    let _ = writeln!(s, r#"<?xml version="1.0"?>"#);
+    let _ = writeln!(s, r#"<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">"#);
+    let _ = writeln!(s, "<Collection>");
+    for (t, f) in files {
+        let _ = writeln!(s, r#"<DataSet timestep="{t:?}" group="" part="0" file="{f}"/>"#);
+    }
+    let _ = writeln!(
+        s,
+        "</Collection>
+</VTKFile>"
+    );
+    crate::io::atomic::write(path, s.as_bytes())
+}
+
 /// Writes a mesh with point and cell fields (reference coordinates, z = 0), atomically.
 pub fn write_mesh(path: &Path, mesh: &crate::fem::Mesh, point_data: &[Field], cell_data: &[Field]) -> Result<()> {
     let (np, nc) = (mesh.n_nodes(), mesh.n_cells());
