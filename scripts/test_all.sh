@@ -21,6 +21,9 @@ bash validation/stability_study.sh quick
 # and FE² Newton with each REV tangent, quick form (8 Gauss points, 2 steps, ≈ 15 s).
 .venv/bin/python validation/tangent_consistency.py --quick
 .venv/bin/python validation/fe2_tangents.py --quick
+# Shear bands in FE², quick form (a 2 x 4 Q8 mesh to 3 %, three drained REV seeds, ≈ 30 s): the
+# pipeline of the mesh study (femxdem fe2, femxdem bands, classical angles, Rice, the report).
+.venv/bin/python validation/localization_study.py --quick
 # The YADE cross-validation, quick form (N = 400, 2 seeds, 2 % strain, elastic and dt checks).
 .venv/bin/python validation/compare_yade.py --quick
 # The dolfinx cross-validation, quick form (native FE/FE² against dolfinx with femxdem's material

@@ -1,0 +1,296 @@
+#!/usr/bin/env python3
+"""Shear bands in FE²: the band of examples/fe2_localization.json measured on refined meshes, against
+the classical angles of the same REV's drained biaxial test and Rice's prediction from det Q.
+
+    .venv/bin/python validation/localization_study.py [--quick] [--meshes 8x16,16x32,32x64]
+                                                      [--max-steps K] [--seeds 10]
+
+Writes validation/LOCALIZATION.md, its figures (validation/localization_*.png) and
+validation/localization_summary.json; with --quick (a 2 x 4 Q8 mesh to 3 % axial strain and three
+REV seeds, a check of the pipeline) everything goes to validation/out/localization_quick/ instead.
+
+- Meshes: each is a `femxdem fe2` run into validation/out/localization/mesh_<nx>x<ny>, resumed where it
+  stopped (`--resume`); `--max-steps K` runs at most K more load steps of each and reports what is
+  done so far, so that the finest mesh runs in chunks. `femxdem bands` measures each run: the onset
+  (the first localized step) and, at the last step, the strongest band's angle, orientation and
+  width (in length and in elements).
+- Classical angles: the same REV (size, law, preparation) in the drained biaxial test at sigma0
+  (examples/biaxial_drained_400.json with its sample size), one run per seed: the peak mobilised
+  friction angle phi = max asin((s1 - s3)/(s1 + s3)) and the peak dilatancy angle
+  psi = max asin(-d(eps_v)/d(gamma)) (compression positive, eps_v = eps1 + eps3, gamma = eps1 - eps3,
+  logarithmic strains), with their standard errors; Mohr-Coulomb 45 + phi/2, Roscoe 45 + psi/2 and
+  Arthur 45 + (phi + psi)/4, as band angles from the x axis (the minor principal stress direction).
+- Rice: theta* of det Q (the run's det Q tangent) at the band's Gauss points at the onset, as a band
+  angle (the band's line is perpendicular to the critical normal); null when no point there has
+  det Q <= 0, with the smallest det Q along the band reported instead.
+"""
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import common  # noqa: E402
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BIN = os.path.join(ROOT, "target", "release", "femxdem")
+PROBLEM = os.path.join(ROOT, "examples", "fe2_localization.json")
+SCENE = os.path.join(ROOT, "examples", "biaxial_drained_400.json")
+
+
+def run(cmd, **kw):
+    """Runs a command, raising with its stderr's tail when it fails (exit 1 after --max-steps is a stop)."""
+    p = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    return p
+
+
+def mesh_problem(base, nx, ny, out, quick):
+    """The study's problem on nx x ny elements (examples/fe2_localization.json itself at 8 x 16)."""
+    if (nx, ny) == tuple(base["mesh"]["rectangle"]["cells"]) and not quick:
+        return PROBLEM
+    p = json.loads(json.dumps(base))
+    p["mesh"]["rectangle"]["cells"] = [nx, ny]
+    if quick:
+        p["steps"] = 10
+        p["dirichlet"][-1]["uy"] = -0.06
+        p["output_every"] = 2
+    os.makedirs(out, exist_ok=True)
+    f = os.path.join(out, f"problem_{nx}x{ny}.json")
+    with open(f, "w") as fh:
+        json.dump(p, fh, indent=1)
+    return f
+
+
+def run_mesh(problem, d, max_steps):
+    """`femxdem fe2 PROBLEM --out D --resume [--max-steps K]`: (finished, wall seconds of this call)."""
+    t0 = time.perf_counter()
+    cmd = [BIN, "fe2", problem, "--out", d, "--resume"]
+    if max_steps:
+        cmd += ["--max-steps", str(max_steps)]
+    p = run(cmd)
+    wall = time.perf_counter() - t0
+    if p.returncode == 0:
+        return True, wall
+    if p.returncode == 1 and "stopped" in p.stderr:
+        return False, wall
+    raise SystemExit(f"localization_study: femxdem fe2 {problem} failed ({p.returncode}): {p.stderr[-1500:]}")
+
+
+def table(d, name):
+    for f in (os.path.join(d, name), os.path.join(d, name + ".part")):
+        if os.path.isfile(f):
+            return common.read_csv(f)
+    return []
+
+
+def measure_mesh(d, nx, ny, height, top):
+    """The run's curve, onset and band at its last step."""
+    p = run([BIN, "bands", d, "--json"])
+    if p.returncode != 0:
+        return None
+    b = json.loads(p.stdout)
+    react = [r for r in table(d, "reaction.csv") if r["tag"] == "top"]
+    strain = [-common.num(r, "load") * top / height for r in react]
+    curve = [(e, -common.num(r, "reaction_y")) for e, r in zip(strain, react)]
+    steps = b["steps"]
+    last = steps[-1] if steps else None
+    band = max(last["bands"], key=lambda x: x["share"]) if last and last["bands"] else None
+    onset = b["onset_load"]
+    return dict(cells=[nx, ny], points=nx * ny * 4, curve=curve, bands=b,
+                onset_strain=None if onset is None else -onset * top / height,
+                angle_deg=band["angle_deg"] if band else None, orientation=band["orientation"] if band else None,
+                width=band["width"] if band else None, width_elements=band["width"] * nx if band else None,
+                center=band["center"] if band else None, share_top20=[s["share_top20"] for s in steps])
+
+
+def rice(d, m):
+    """theta* at the onset on the band's Gauss points, as a band angle; or the smallest det Q there."""
+    if m is None or m["center"] is None or m["bands"]["onset_step"] is None:
+        return dict(angle_deg=None, detq_min=None, points=0)
+    k = m["bands"]["onset_step"]
+    a = math.radians(m["angle_deg"])
+    t = np.array([math.cos(a), math.sin(a) if m["orientation"] == "rising" else -math.sin(a)])
+    n = np.array([-t[1], t[0]])
+    rows = [r for r in table(d, "gauss.csv") if int(r["step"]) == k]
+    near = [r for r in rows
+            if abs((common.num(r, "x") - m["center"][0]) * n[0] + (common.num(r, "y") - m["center"][1]) * n[1])
+            <= 0.5 * m["width"]]
+    dq = np.array([common.num(r, "detq_min") for r in near])
+    th = np.array([common.num(r, "theta_crit") for r in near])
+    lost = np.isfinite(dq) & (dq <= 0) & np.isfinite(th)
+    out = dict(points=len(near), detq_min=float(np.nanmin(dq)) if len(dq) and np.isfinite(dq).any() else None)
+    if not lost.any():
+        out["angle_deg"] = None
+        return out
+    # theta* is the critical normal's angle; the band's line is perpendicular to it. Fold each to
+    # the acute angle with the x axis of the measured band's orientation.
+    lines = [(math.degrees(x) + 90.0) % 180.0 for x in th[lost]]
+    folded = [x if m["orientation"] == "rising" else 180.0 - x for x in lines]
+    folded = [x if x <= 90.0 else 180.0 - x for x in folded]
+    out["angle_deg"] = float(np.median(folded))
+    return out
+
+
+def classical(out, n, seeds, quick):
+    """phi, psi (with SE) from the drained biaxial of the REV, one run per seed, and the three angles."""
+    with open(SCENE) as fh:
+        sc = json.load(fh)
+    sc["sample"]["n"] = n
+    if quick:
+        sc["loading"]["alpha_end"] = 0.25
+    phis, psis = [], []
+    for s in range(1, seeds + 1):
+        sc["sample"]["seed"] = s
+        d = os.path.join(out, f"drained_N{n}_s{s}")
+        os.makedirs(d, exist_ok=True)
+        f = os.path.join(d, "scene.json")
+        with open(f, "w") as fh:
+            json.dump(sc, fh, indent=1)
+        p = run([BIN, "rev", f, "--out", d, "--resume"])
+        if p.returncode != 0:
+            raise SystemExit(f"localization_study: femxdem rev {f} failed: {p.stderr[-1500:]}")
+        rows = common.read_csv(os.path.join(d, "path.csv"))
+        sxx = np.array([common.num(r, "sxx") for r in rows])
+        syy = np.array([common.num(r, "syy") for r in rows])
+        sxy = np.array([common.num(r, "sxy") for r in rows])
+        # Principal stresses, compression positive.
+        c, rad = -(sxx + syy) / 2, np.hypot((sxx - syy) / 2, sxy)
+        s1, s3 = c + rad, c - rad
+        phis.append(math.degrees(math.asin(np.max((s1 - s3) / (s1 + s3)))))
+        e1 = -np.log([common.num(r, "F22") for r in rows])
+        e3 = -np.log([common.num(r, "F11") for r in rows])
+        ev, g = e1 + e3, e1 - e3
+        # Dilatancy over windows of 5 % of the path (the REV's volume is noisy step to step).
+        w = max(2, len(rows) // 20)
+        rate = [-(ev[i + w] - ev[i]) / (g[i + w] - g[i]) for i in range(len(rows) - w) if g[i + w] > g[i]]
+        psis.append(math.degrees(math.asin(max(-1.0, min(1.0, max(rate)))))) if rate else psis.append(float("nan"))
+    phi, psi = float(np.mean(phis)), float(np.nanmean(psis))
+    se = lambda v: float(np.nanstd(v, ddof=1) / math.sqrt(len(v))) if len(v) > 1 else float("nan")  # noqa: E731
+    return dict(phi_deg=phi, psi_deg=psi, phi_se=se(phis), psi_se=se(psis), seeds=seeds, n=n,
+                mohr_coulomb=45 + phi / 2, roscoe=45 + psi / 2, arthur=45 + (phi + psi) / 4)
+
+
+def figures(results, out, prefix):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for m in results:
+        if m and m["curve"]:
+            e, q = zip(*m["curve"])
+            ax.plot(np.array(e) * 100, q, "-", label="%d x %d" % tuple(m["cells"]))
+    ax.set_xlabel("axial strain (%)")
+    ax.set_ylabel("top reaction / (sigma0 L)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    f1 = os.path.join(out, prefix + "curves.png")
+    fig.savefig(f1, dpi=130)
+    plt.close(fig)
+    files = [f1]
+    for m in results:
+        if not m:
+            continue
+        share = m["share_top20"]
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        ax.plot(range(1, len(share) + 1), share, "-o", ms=2)
+        ax.axhline(0.4, color="k", ls=":", lw=0.8)
+        ax.set_xlabel("load step")
+        ax.set_ylabel("share_top20")
+        ax.set_title("%d x %d" % tuple(m["cells"]))
+        fig.tight_layout()
+        f = os.path.join(out, prefix + "share_%dx%d.png" % tuple(m["cells"]))
+        fig.savefig(f, dpi=110)
+        plt.close(fig)
+        files.append(f)
+    return files
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--meshes", default=None, help="e.g. 8x16,16x32,32x64")
+    ap.add_argument("--max-steps", type=int, default=None, help="at most this many more load steps per mesh")
+    ap.add_argument("--seeds", type=int, default=None)
+    a = ap.parse_args()
+    meshes = a.meshes or ("2x4" if a.quick else "8x16,16x32,32x64")
+    meshes = [tuple(int(v) for v in m.split("x")) for m in meshes.split(",")]
+    seeds = a.seeds or (3 if a.quick else 10)
+    out = os.path.join(ROOT, "validation", "out", "localization_quick" if a.quick else "localization")
+    dest = out if a.quick else os.path.join(ROOT, "validation")
+    os.makedirs(out, exist_ok=True)
+    with open(PROBLEM) as fh:
+        base = json.load(fh)
+    height = base["mesh"]["rectangle"]["size"][1]
+    results, walls, done = [], {}, {}
+    t0 = time.perf_counter()
+    for nx, ny in meshes:
+        d = os.path.join(out, f"mesh_{nx}x{ny}")
+        prob = mesh_problem(base, nx, ny, out, a.quick)
+        with open(prob) as fh:
+            top = json.load(fh)["dirichlet"][-1]["uy"]
+        done[(nx, ny)], _ = run_mesh(prob, d, a.max_steps)
+        s = os.path.join(d, "summary.json")
+        walls[(nx, ny)] = json.load(open(s))["wall_seconds"] if os.path.isfile(s) else None
+        results.append(measure_mesh(d, nx, ny, height, top))
+        if results[-1] is not None:
+            results[-1]["wall_s"] = walls[(nx, ny)]
+            results[-1]["finished"] = done[(nx, ny)]
+            results[-1]["rice"] = rice(d, results[-1])
+    n = base["material"]["rev"]["sample"]["n"]
+    cl = classical(out, n, seeds, a.quick)
+    summary = {
+        "meshes": [{k: m[k] for k in ("cells", "points", "onset_strain", "angle_deg", "width", "wall_s")}
+                   | {"orientation": m["orientation"], "width_elements": m["width_elements"], "finished": m["finished"]}
+                   for m in results if m],
+        "classical": {"phi_deg": cl["phi_deg"], "psi_deg": cl["psi_deg"], "phi_se": cl["phi_se"], "psi_se": cl["psi_se"],
+                      "mohr_coulomb": cl["mohr_coulomb"], "roscoe": cl["roscoe"], "arthur": cl["arthur"]},
+        "rice": {"condensed": (results[-1] or {}).get("rice", {}).get("angle_deg") if results else None},
+    }
+    with open(os.path.join(dest, "localization_summary.json"), "w") as fh:
+        json.dump(summary, fh, indent=1)
+    prefix = "localization_"
+    figs = figures(results, dest, prefix)
+    lines = ["# Shear bands in FE²: mesh study, classical angles and Rice", "",
+             "Generated by `validation/localization_study.py%s` on %s (%s). Problem: `examples/fe2_localization.json` "
+             "(its description gives the setting); each mesh is a `femxdem fe2` run measured by `femxdem bands` "
+             "(threshold 0.4)." % (" --quick" if a.quick else "", time.strftime("%Y-%m-%d"), common.cpu_model()), "",
+             "| mesh | points | finished | onset axial strain | band angle | orientation | width | width (elements) | wall |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    fmt = lambda v, f="%.3g": "—" if v is None else f % v  # noqa: E731
+    for m in results:
+        if m:
+            lines.append("| %d x %d | %d | %s | %s | %s | %s | %s | %s | %s |" % (
+                m["cells"][0], m["cells"][1], m["points"], "yes" if m["finished"] else "in progress",
+                fmt(m["onset_strain"], "%.4f"), fmt(m["angle_deg"], "%.1f°"), m["orientation"] or "—",
+                fmt(m["width"], "%.3f"), fmt(m["width_elements"], "%.2f"), fmt(m["wall_s"], "%.0f s")))
+    lines += ["", "## Classical angles (drained biaxial of the same REV at sigma0, %d seeds, N = %d)" % (seeds, n), "",
+              "phi = %.2f ± %.2f°, psi = %.2f ± %.2f° (mean ± SE over seeds)." % (
+                  cl["phi_deg"], cl["phi_se"], cl["psi_deg"], cl["psi_se"]), "",
+              "| Mohr–Coulomb 45 + φ/2 | Arthur 45 + (φ + ψ)/4 | Roscoe 45 + ψ/2 |", "|---|---|---|",
+              "| %.1f° | %.1f° | %.1f° |" % (cl["mohr_coulomb"], cl["arthur"], cl["roscoe"]), "",
+              "## Rice (det Q of the run's tangent at the band's Gauss points at the onset)", ""]
+    for m in results:
+        if m:
+            r = m["rice"]
+            lines.append("- %d x %d: %s (%d points within half a width of the band; smallest det Q %s)" % (
+                m["cells"][0], m["cells"][1],
+                "no point has lost ellipticity" if r.get("angle_deg") is None else "θ* gives a band at %.1f°" % r["angle_deg"],
+                r.get("points", 0), fmt(r.get("detq_min"), "%.3g")))
+    lines += ["", "Figures: " + ", ".join("`%s`" % os.path.basename(f) for f in figs),
+              "", "Whole study: %.0f s." % (time.perf_counter() - t0)]
+    with open(os.path.join(dest, "LOCALIZATION.md"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    print("localization_study: %s" % os.path.join(dest, "LOCALIZATION.md"))
+    for m in summary["meshes"]:
+        print("  %s: onset %s, angle %s, width %s" % (m["cells"], m["onset_strain"], m["angle_deg"], m["width"]))
+    print("  classical: phi %.1f psi %.1f; MC %.1f Roscoe %.1f Arthur %.1f" % (
+        cl["phi_deg"], cl["psi_deg"], cl["mohr_coulomb"], cl["roscoe"], cl["arthur"]))
+
+
+if __name__ == "__main__":
+    main()
