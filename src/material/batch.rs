@@ -40,27 +40,21 @@ struct Scratches<S>(Mutex<Vec<S>>);
 impl<S: Default> Scratches<S> {
     fn lease(&self) -> Lease<'_, S> {
         let s = self.0.lock().unwrap_or_else(|e| e.into_inner()).pop().unwrap_or_default();
-        Lease { s: Some(s), pool: self }
+        Lease { s, pool: self }
     }
 }
 
-/// A scratch on loan from [`Scratches`], returned when dropped.
-struct Lease<'a, S> {
-    s: Option<S>,
+/// A scratch on loan from [`Scratches`], returned when dropped (an empty default left in its
+/// place, which allocates nothing).
+struct Lease<'a, S: Default> {
+    s: S,
     pool: &'a Scratches<S>,
 }
 
-impl<S> Lease<'_, S> {
-    fn get(&mut self) -> &mut S {
-        self.s.as_mut().expect("a lease holds its scratch until dropped")
-    }
-}
-
-impl<S> Drop for Lease<'_, S> {
+impl<S: Default> Drop for Lease<'_, S> {
     fn drop(&mut self) {
-        if let Some(s) = self.s.take() {
-            self.pool.0.lock().unwrap_or_else(|e| e.into_inner()).push(s);
-        }
+        let s = std::mem::take(&mut self.s);
+        self.pool.0.lock().unwrap_or_else(|e| e.into_inner()).push(s);
     }
 }
 
@@ -219,7 +213,7 @@ impl<M: Material> MaterialBatch for Batch<M> {
             .par_iter_mut()
             .enumerate()
             .filter_map(|(i, m)| slot[i].map(|k| (i, k, m)))
-            .map_init(|| self.scratch.lease(), |s, (i, k, m)| (i, k, m.evaluate(&f[k], want, s.get(), par)))
+            .map_init(|| self.scratch.lease(), |s, (i, k, m)| (i, k, m.evaluate(&f[k], want, &mut s.s, par)))
             .collect();
         self.evaluations += answers.len() as u64;
         let mut first_err = None;
@@ -269,7 +263,7 @@ impl<M: Material> MaterialBatch for Batch<M> {
         let par = Par::nested(self.points.len(), rayon::current_num_threads());
         let scratch = &self.scratch;
         let answers: Vec<Result<Option<Tensor4>>> =
-            self.points.par_iter_mut().map_init(|| scratch.lease(), |s, m| m.analysis_tangent(s.get(), par)).collect();
+            self.points.par_iter_mut().map_init(|| scratch.lease(), |s, m| m.analysis_tangent(&mut s.s, par)).collect();
         for (i, a) in answers.into_iter().enumerate() {
             match a {
                 Ok(Some(b)) => self.trial_a[i] = Some(b),
