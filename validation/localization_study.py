@@ -127,11 +127,10 @@ def rice(d, m):
     if not lost.any():
         out["angle_deg"] = None
         return out
-    # theta* is the critical normal's angle; the band's line is perpendicular to it. Fold each to
-    # the acute angle with the x axis of the measured band's orientation.
+    # theta* is the critical normal's angle (N = (cos θ*, sin θ*)); the band's line is perpendicular
+    # to it. The acute angle of that line with the x axis (Rice's two conjugate solutions share it).
     lines = [(math.degrees(x) + 90.0) % 180.0 for x in th[lost]]
-    folded = [x if m["orientation"] == "rising" else 180.0 - x for x in lines]
-    folded = [x if x <= 90.0 else 180.0 - x for x in folded]
+    folded = [x if x <= 90.0 else 180.0 - x for x in lines]
     out["angle_deg"] = float(np.median(folded))
     return out
 
