@@ -145,12 +145,20 @@ fn an_x_pair_gives_two_bands() {
 }
 
 #[test]
-fn a_noisy_uniform_field_has_no_band() {
+fn a_uniform_field_with_noise_is_not_localized_and_noise_alone_makes_no_band() {
     let dir = tmp_dir("bands", "uniform");
-    write_field(&dir, &structured(), &[], 0.5, 7);
+    // 10 % noise on a uniform increment (0.02 in simple shear along x).
+    let flat = Truth { angle: 0.0, rising: true, center: [0.5, 1.0], width: 1e9 };
+    write_field(&dir, &structured(), &[flat], 0.1, 7);
     let b = measure(&dir, THRESHOLD).unwrap();
     assert_eq!(b.onset_step, None);
     assert!(b.steps.iter().all(|s| !s.localized && s.bands.is_empty()), "{:?}", b.steps[1].share_top20);
+    // Noise alone (25 times the uniform increment): its strain is concentrated by chance, in no band.
+    for (mesh, x) in [("grid", structured()), ("cloud", unstructured(5))] {
+        write_field(&dir, &x, &[], 0.5, 8);
+        let b = measure(&dir, THRESHOLD).unwrap();
+        assert!(b.steps[1].bands.is_empty(), "{mesh}: {:?}", b.steps[1].bands);
+    }
 }
 
 #[test]

@@ -8,10 +8,13 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-/// The default `share_top20` above which a step is localized: a band over a fifth of the area
-/// whose strain increment is 2.7 times the rest's gives 0.4; FE² runs that stay homogeneous
-/// measure 0.20–0.23, and 10 % noise on a uniform field about 0.23.
-pub const THRESHOLD: f64 = 0.4;
+/// The default `share_top20` above which a step is localized, 0.3: the fifth of the area that
+/// strains most does so 1.7 times as much as the rest. A uniform field gives 0.2, with 10 %
+/// noise about 0.23, and FE² runs that stay homogeneous measure 0.20–0.23; on the localization
+/// example (8 × 16 Q8) the share jumps from 0.22 to 0.35 at the step where its band appears.
+/// A localized step need not hold a straight band: a barrelling specimen's strain concentrates
+/// too (0.31–0.37 on `examples/fe2_biaxial.json`) without one.
+pub const THRESHOLD: f64 = 0.3;
 
 /// One step of `bands.json`.
 #[derive(Serialize)]
@@ -72,9 +75,12 @@ fn read_gauss(path: &Path) -> Result<BTreeMap<usize, StepField>> {
     Ok(steps)
 }
 
-/// The load λ of each step, from `reaction.csv` beside `gauss.csv` when there is one.
+/// The load λ of each step, from `reaction.csv` (or, for a run in progress, `reaction.csv.part`)
+/// beside `gauss.csv` when there is one.
 fn read_loads(dir: &Path) -> BTreeMap<usize, f64> {
-    let Ok(text) = std::fs::read_to_string(dir.join("reaction.csv")) else { return BTreeMap::new() };
+    let text = std::fs::read_to_string(dir.join("reaction.csv"))
+        .or_else(|_| std::fs::read_to_string(dir.join("reaction.csv.part")));
+    let Ok(text) = text else { return BTreeMap::new() };
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
     let (Some(is), Some(il)) = (head.iter().position(|h| *h == "step"), head.iter().position(|h| *h == "load")) else {
@@ -90,13 +96,24 @@ fn read_loads(dir: &Path) -> BTreeMap<usize, f64> {
 
 /// The bands of every step of `dir/gauss.csv` after the first, each measured from the step
 /// before it; a step is localized when `share_top20 > threshold`, and only localized steps are
-/// searched for bands. Equal weights (a gauss.csv holds no areas).
+/// searched for bands. Equal weights (a gauss.csv holds no areas). A run in progress has only
+/// `gauss.csv.part`: it is read instead, without a last step that is not yet complete.
 pub fn measure(dir: &Path, threshold: f64) -> Result<Bands> {
     if !(threshold.is_finite() && threshold > 0.2 && threshold < 1.0) {
         return Err(Error::input_num("(command line)", "--threshold", threshold, "must be in (0.2, 1)"));
     }
-    let path = dir.join("gauss.csv");
-    let steps = read_gauss(&path)?;
+    let (whole, part) = (dir.join("gauss.csv"), dir.join("gauss.csv.part"));
+    let in_progress = !whole.is_file() && part.is_file();
+    let path = if in_progress { part } else { whole };
+    let mut steps = read_gauss(&path)?;
+    if in_progress {
+        let mut keys = steps.keys().rev();
+        if let (Some(&last), Some(&before)) = (keys.next(), keys.next()) {
+            if steps[&last].len() < steps[&before].len() {
+                steps.remove(&last);
+            }
+        }
+    }
     let loads = read_loads(dir);
     let mut out = Vec::new();
     let keys: Vec<usize> = steps.keys().copied().collect();

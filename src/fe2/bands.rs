@@ -140,7 +140,9 @@ struct Cloud<'a> {
     /// γ², what the ridges are fitted to.
     q: Vec<f64>,
     h: f64,
+    /// The diagonal and the smaller side of the cloud's bounding box.
     size: f64,
+    side: f64,
 }
 
 impl<'a> Cloud<'a> {
@@ -154,7 +156,7 @@ impl<'a> Cloud<'a> {
         }
         let (lx, ly) = ((hi[0] - lo[0]).max(0.0), (hi[1] - lo[1]).max(0.0));
         let h = (lx * ly / x.len().max(1) as f64).sqrt().max(1e-12 * lx.max(ly).max(1.0));
-        Cloud { x, w, gamma, q: gamma.iter().map(|g| g * g).collect(), h, size: lx.hypot(ly) }
+        Cloud { x, w, gamma, q: gamma.iter().map(|g| g * g).collect(), h, size: lx.hypot(ly), side: lx.min(ly) }
     }
 
     /// The strongest line of the excess `e` (Radon transform over 1° directions and bins of
@@ -291,6 +293,26 @@ impl<'a> Cloud<'a> {
         }
     }
 
+    /// How much more the points within half a width of the ridge's line strain, on average,
+    /// than the others: the ratio of the mean γ (weighted) inside to the mean outside.
+    fn contrast(&self, r: &Ridge) -> f64 {
+        let (mut gi, mut wi, mut go, mut wo) = (0.0, 0.0, 0.0, 0.0);
+        for i in 0..self.x.len() {
+            if r.distance(&self.x[i]).abs() <= 0.5 * r.w {
+                gi += self.w[i] * self.gamma[i];
+                wi += self.w[i];
+            } else {
+                go += self.w[i] * self.gamma[i];
+                wo += self.w[i];
+            }
+        }
+        if wi > 0.0 && wo > 0.0 && go > 0.0 {
+            (gi / wi) / (go / wo)
+        } else {
+            f64::INFINITY
+        }
+    }
+
     /// A point of the ridge's centre line: the projection of the strain-weighted centroid of the
     /// points within half a width of it.
     fn center(&self, r: &Ridge) -> [f64; 2] {
@@ -313,12 +335,17 @@ impl<'a> Cloud<'a> {
 const SECOND_PEAK: f64 = 0.35;
 /// A band must carry at least this fraction of the step's strain.
 const MIN_SHARE: f64 = 0.05;
+/// A band's points must strain at least this much more, on average, than the rest: random
+/// lines through noise reach 1.1–1.2, the band of the localization example 1.6.
+const MIN_CONTRAST: f64 = 1.4;
 /// At most this many bands per step.
 const MAX_BANDS: usize = 4;
 
 /// The straight bands of the field `gamma` at points `x` with weights `w` (see the module
 /// doc): the strongest first; a candidate after the first is kept when its Radon peak reaches
-/// `SECOND_PEAK` (0.35) of the first's, its fit converges to a ridge narrower than half the cloud,
+/// `SECOND_PEAK` (0.35) of the first's, its fit converges to a ridge narrower than half the
+/// cloud's smaller side (a wider zone is a barrel, not a band), its points strain on average
+/// `MIN_CONTRAST` (1.4) times as much as the rest,
 /// and it carries at least `MIN_SHARE` (5 %) of the strain. `share` is the fraction of `Σ wγ` within
 /// half a width of the band's line.
 pub fn find_bands(x: &[[f64; 2]], w: &[f64], gamma: &[f64]) -> Vec<Band> {
@@ -334,7 +361,8 @@ pub fn find_bands(x: &[[f64; 2]], w: &[f64], gamma: &[f64]) -> Vec<Band> {
         } else if peak < SECOND_PEAK * first_peak {
             break;
         }
-        if !(r.w < 0.5 * cloud.size && r.w > 0.5 * cloud.h) || cloud.share(&r) < MIN_SHARE {
+        let narrow = r.w < 0.5 * cloud.side && r.w > 0.5 * cloud.h;
+        if !narrow || cloud.share(&r) < MIN_SHARE || cloud.contrast(&r) < MIN_CONTRAST {
             break;
         }
         // Mask the band before seeking the next.
