@@ -2,7 +2,8 @@
 //! 75° in both orientations, X pairs, on a structured 16 × 32 Q4 cloud (2 × 2 Gauss points) and
 //! on an unstructured one, with noise of 5 and 10 % of the band's amplitude on every component
 //! of ΔF. Step 1 is uniform (no band), step 2 has the bands: the angle within 1°, the width
-//! within 15 %, the centre line within 0.05, and onset at step 2, exactly.
+//! within 15 %, the centre line within 0.05, and onset at step 2, exactly; a band reflected at a
+//! side gives one band per segment, and noise alone none.
 
 mod common;
 use common::*;
@@ -141,6 +142,16 @@ fn an_x_pair_gives_two_bands() {
             let t = |rising| Truth { angle, rising, center: [0.5, 1.0], width: 0.14 };
             check(&format!("x-{mesh}-{angle}"), &x, &[t(true), t(false)], 0.05 + 0.025 * k as f64, 200 + k as u64);
         }
+    }
+}
+
+/// A band reflected at the right side: a rising segment from the bottom to (1, 1) and a falling
+/// one from there to the top, one band each.
+#[test]
+fn a_band_reflected_at_a_side_gives_one_band_per_segment() {
+    for (k, angle) in [50.0, 58.0].into_iter().enumerate() {
+        let t = |rising| Truth { angle, rising, center: [1.0, 1.0], width: 0.13 };
+        check(&format!("reflected-{angle}"), &structured(), &[t(true), t(false)], 0.05, 300 + k as u64);
     }
 }
 
