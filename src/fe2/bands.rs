@@ -313,6 +313,13 @@ impl<'a> Cloud<'a> {
         }
     }
 
+    /// Whether a ridge is a band: narrower than half the smaller side and wider than half the
+    /// points' spacing, carrying `MIN_SHARE` of the strain and straining `MIN_CONTRAST` times
+    /// the rest.
+    fn accepts(&self, r: &Ridge) -> bool {
+        r.w < 0.5 * self.side && r.w > 0.5 * self.h && self.share(r) >= MIN_SHARE && self.contrast(r) >= MIN_CONTRAST
+    }
+
     /// A point of the ridge's centre line: the projection of the strain-weighted centroid of the
     /// points within half a width of it.
     fn center(&self, r: &Ridge) -> [f64; 2] {
@@ -361,8 +368,7 @@ pub fn find_bands(x: &[[f64; 2]], w: &[f64], gamma: &[f64]) -> Vec<Band> {
         } else if peak < SECOND_PEAK * first_peak {
             break;
         }
-        let narrow = r.w < 0.5 * cloud.side && r.w > 0.5 * cloud.h;
-        if !narrow || cloud.share(&r) < MIN_SHARE || cloud.contrast(&r) < MIN_CONTRAST {
+        if !cloud.accepts(&r) {
             break;
         }
         // Mask the band before seeking the next.
@@ -381,7 +387,8 @@ pub fn find_bands(x: &[[f64; 2]], w: &[f64], gamma: &[f64]) -> Vec<Band> {
             cloud.fit(ridges[k], &set).unwrap_or(ridges[k])
         })
         .collect();
-    fitted.iter().map(|r| band_of(&cloud, r)).collect()
+    // A refit that no longer passes (narrowed onto a few points, say) is dropped.
+    fitted.iter().filter(|r| cloud.accepts(r)).map(|r| band_of(&cloud, r)).collect()
 }
 
 /// A ridge as a [`Band`]: its direction folded to an acute angle and an orientation.
