@@ -288,7 +288,8 @@ def main():
                 "no point has lost ellipticity" if r.get("angle_deg") is None else "θ* gives a band at %.1f°" % r["angle_deg"],
                 r.get("points", 0), fmt(r.get("detq_min"), "%.3g")))
     lines += ["", "Figures: " + ", ".join("`%s`" % os.path.basename(f) for f in figs),
-              "", "Whole study: %.0f s." % (time.perf_counter() - t0)]
+              "", "Wall times are each mesh's whole run (its `summary.json`) on this 2-core machine, whatever else "
+              "ran beside it; finished runs are reused, and this report took %.0f s." % (time.perf_counter() - t0)]
     with open(os.path.join(dest, "LOCALIZATION.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print("localization_study: %s" % os.path.join(dest, "LOCALIZATION.md"))
