@@ -2,7 +2,7 @@
 //! step, into `DIR/bands.json`.
 
 use crate::error::{Error, Result};
-use crate::fe2::bands::{deviatoric_increment, find_bands, share_top, Band};
+use crate::fe2::bands::{deviatoric_increment, measure_step, Band};
 use crate::math::Mat2;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -137,10 +137,7 @@ pub fn measure(dir: &Path, threshold: f64) -> Result<Bands> {
                 &format!("singular at point {i}"),
             ));
         }
-        let w = vec![1.0; x.len()];
-        let share_top20 = share_top(&gamma, &w, 0.2);
-        let localized = share_top20 > threshold;
-        let bands = if localized { find_bands(&x, &w, &gamma) } else { Vec::new() };
+        let (share_top20, localized, bands) = measure_step(&x, &vec![1.0; x.len()], &gamma, threshold);
         out.push(StepBands { step: pair[1], load: loads.get(&pair[1]).copied(), localized, share_top20, bands });
     }
     let onset = out.iter().find(|s| s.localized);

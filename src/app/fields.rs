@@ -2,7 +2,7 @@
 //! collection that lists them with their loads (a time series for ParaView).
 
 use crate::error::Result;
-use crate::fe2::bands::{deviatoric_increment, find_bands, share_top};
+use crate::fe2::bands::{deviatoric_increment, measure_step};
 use crate::fe2::maps::cell_maps;
 use crate::fem::Solver;
 use crate::io::vtu::{write_collection, write_mesh, Field};
@@ -78,19 +78,14 @@ fn vtu_name(step: usize) -> String {
 /// 1 where the cell's centre lies within half a width of a band `femxdem bands` finds in that
 /// field (0 everywhere on a step that is not localized).
 fn strain_and_bands(per_cell: usize, x: &[[f64; 2]], gamma: &[f64]) -> (Vec<f64>, Vec<f64>) {
-    let cells = x.len() / per_cell.max(1);
-    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    let cell_gamma: Vec<f64> = gamma.chunks(per_cell).map(mean).collect();
-    let w = vec![1.0; gamma.len()];
-    let bands =
-        if share_top(gamma, &w, 0.2) > crate::app::bands::THRESHOLD { find_bands(x, &w, gamma) } else { Vec::new() };
-    let flag = (0..cells)
-        .map(|c| {
-            let pts = &x[c * per_cell..(c + 1) * per_cell];
-            let centre = [
-                mean(&pts.iter().map(|p| p[0]).collect::<Vec<_>>()),
-                mean(&pts.iter().map(|p| p[1]).collect::<Vec<_>>()),
-            ];
+    let per = per_cell.max(1);
+    let cell_gamma: Vec<f64> = gamma.chunks(per).map(|v| v.iter().sum::<f64>() / v.len() as f64).collect();
+    let (_, _, bands) = measure_step(x, &vec![1.0; gamma.len()], gamma, crate::app::bands::THRESHOLD);
+    let flag = x
+        .chunks(per)
+        .map(|pts| {
+            let n = pts.len() as f64;
+            let centre = pts.iter().fold([0.0; 2], |c, p| [c[0] + p[0] / n, c[1] + p[1] / n]);
             f64::from(u8::from(bands.iter().any(|b| b.distance(&centre) <= 0.5 * b.width)))
         })
         .collect();

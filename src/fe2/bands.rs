@@ -391,6 +391,14 @@ pub fn find_bands(x: &[[f64; 2]], w: &[f64], gamma: &[f64]) -> Vec<Band> {
     fitted.iter().filter(|r| cloud.accepts(r)).map(|r| band_of(&cloud, r)).collect()
 }
 
+/// One step's field measured: its `share_top20` (the top fifth of the weight), whether that
+/// exceeds `threshold`, and, on a localized step only, its bands ([`find_bands`]).
+pub fn measure_step(x: &[[f64; 2]], w: &[f64], gamma: &[f64], threshold: f64) -> (f64, bool, Vec<Band>) {
+    let share = share_top(gamma, w, 0.2);
+    let localized = share > threshold;
+    (share, localized, if localized { find_bands(x, w, gamma) } else { Vec::new() })
+}
+
 /// A ridge as a [`Band`]: its direction folded to an acute angle and an orientation.
 fn band_of(cloud: &Cloud, r: &Ridge) -> Band {
     let deg = r.theta.to_degrees().rem_euclid(180.0);
