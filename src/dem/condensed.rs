@@ -92,6 +92,32 @@ pub struct Condensed {
     pub report: CondensedReport,
 }
 
+/// A condensed tangent and the disc motion it assumes: `x` holds `K⁻¹ A_F` (four columns
+/// kL, column-major over the `dofs` unknowns), `dof` which unknown is which (see [`Operator`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinearResponse {
+    pub condensed: Condensed,
+    pub dof: Vec<[Option<usize>; 3]>,
+    pub dofs: usize,
+    pub x: Vec<f64>,
+}
+
+impl LinearResponse {
+    /// The discs' motion for an increment `df`: per disc its displacement (the fluctuation
+    /// about the affine motion in a periodic cell, the lab displacement in a wall box) and its
+    /// rotation, `Δu = Σ_kL X_kL ΔF_kL`; zero for the unknowns that are not (rattlers, the
+    /// pinned disc).
+    pub fn motion(&self, df: &Mat2) -> (Vec<Vec2>, Vec<f64>) {
+        let n = self.dof.len();
+        let d = [df[(0, 0)], df[(0, 1)], df[(1, 0)], df[(1, 1)]];
+        let at = |u: Option<usize>| u.map_or(0.0, |u| (0..4).map(|kl| self.x[kl * self.dofs + u] * d[kl]).sum());
+        let dx = self.dof.iter().map(|u| Vec2::new(at(u[0]), at(u[1]))).collect();
+        let dth = self.dof.iter().map(|u| at(u[2])).collect();
+        debug_assert_eq!(n, self.dof.len());
+        (dx, dth)
+    }
+}
+
 /// The linearised network before condensation (see the module doc): `A_u` as triplets (not
 /// summed, not regularised), `A_F`, `Σ_u`, `Σ_F`, and which unknown is which.
 #[derive(Clone, Debug, Default)]
@@ -479,14 +505,20 @@ impl Simulation {
     /// The condensed tangent of the current state (see the module doc), with the scratch that
     /// keeps the symbolic factorisation between calls.
     pub fn condensed_tangent(&self, o: CondensedOptions, scratch: &mut CondensedScratch) -> Result<Condensed> {
+        self.linear_response(o, scratch).map(|r| r.condensed)
+    }
+
+    /// The condensed tangent with the discs' motion it assumes: per unknown, its value per
+    /// `ΔF_kL` (`Δu = K⁻¹ A_F ΔF`), for [`Simulation::predict_elastic`].
+    pub fn linear_response(&self, o: CondensedOptions, scratch: &mut CondensedScratch) -> Result<LinearResponse> {
         let op = self.condensation_operator(o);
-        let (dsig, residual, floppy) = condense(&op, scratch)?;
-        let report = CondensedReport { residual, floppy, ..op.report };
-        let b = self.piola_tangent(&dsig, o.geometric)?;
-        if !b.iter().all(|v| v.is_finite()) {
+        let c = condense(&op, scratch)?;
+        let report = CondensedReport { residual: c.residual, floppy: c.floppy, ..op.report };
+        let b = self.piola_tangent(&c.dsig, o.geometric)?;
+        if !b.iter().all(|v| v.is_finite()) || !c.x.iter().all(|v| v.is_finite()) {
             return Err(Error::NonFinite(format!("condensed tangent not finite ({report:?})")));
         }
-        Ok(Condensed { b, report })
+        Ok(LinearResponse { condensed: Condensed { b, report }, dof: op.dof, dofs: op.dofs, x: c.x })
     }
 
     /// The affine part `B_aff` of the condensed tangent: the same linearised network with the
@@ -536,7 +568,7 @@ impl Simulation {
 /// torques on the discs and the Love sum Σ (walls included) after it; the state is not changed.
 pub fn force_update(sim: &Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2) -> (Vec<Vec2>, Vec<f64>, Mat2) {
     let mut s = sim.clone();
-    let sum = kernels(&mut s, dx, dth, df);
+    let sum = kernels(&mut s, dx, dth, df, false);
     (s.net.force, s.net.torque, sum)
 }
 
@@ -546,15 +578,17 @@ pub fn force_update(sim: &Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2) -> (V
 pub fn static_forces(sim: &Simulation) -> Simulation {
     let n = sim.n();
     let mut s = sim.clone();
-    let sum = kernels(&mut s, &vec![Vec2::zeros(); n], &vec![0.0; n], &Mat2::zeros());
+    let sum = kernels(&mut s, &vec![Vec2::zeros(); n], &vec![0.0; n], &Mat2::zeros(), false);
     s.stress = sum / s.cell.area();
     s.cell.fdot = Mat2::zeros();
     s
 }
 
 /// [`force_update`] on `s` itself: its springs, forces and net forces updated, the cell moved
-/// by `df`; returns the Love sum.
-fn kernels(s: &mut Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2) -> Mat2 {
+/// by `df`; returns the Love sum. With `keep` the motion stays: the discs at their new
+/// positions and rotations, F at `F + df`, the dashpots as they were, every rate zero (a state
+/// at rest, as [`Simulation::predict_elastic`] leaves it); without, positions and F are restored.
+pub(super) fn kernels(s: &mut Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2, keep: bool) -> Mat2 {
     use super::walls::wall_forces;
     let n = s.n();
     let dt = s.dt;
@@ -564,6 +598,8 @@ fn kernels(s: &mut Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2) -> Mat2 {
     s.cell.f = f + df;
     s.cell.fdot = df / dt;
     let (h, hdot) = (s.cell.h(), s.cell.hdot());
+    let cn: Vec<f64> = if keep { s.nlist.pairs.iter().map(|p| p.cn).collect() } else { Vec::new() };
+    let cn_walls: Vec<f64> = if keep { s.nlist.walls.iter().map(|w| w.cn).collect() } else { Vec::new() };
     s.nlist.pairs.iter_mut().for_each(|p| p.cn = 0.0);
     s.nlist.walls.iter_mut().for_each(|w| w.cn = 0.0);
     let periodic = s.boundary == Boundary::Periodic;
@@ -591,8 +627,25 @@ fn kernels(s: &mut Simulation, dx: &[Vec2], dth: &[f64], df: &Mat2) -> Mat2 {
         Boundary::Periodic => Mat2::zeros(),
     };
     s.net = net;
-    s.cell.f = f;
     s.cell.fdot = Mat2::zeros();
     s.particles.th1.iter_mut().for_each(|w| *w = 0.0);
+    if keep {
+        s.nlist.pairs.iter_mut().zip(cn).for_each(|(p, c)| p.cn = c);
+        s.nlist.walls.iter_mut().zip(cn_walls).for_each(|(w, c)| w.cn = c);
+        let to_frame = if periodic { h.try_inverse().unwrap_or_else(Mat2::zeros) } else { Mat2::identity() };
+        let p = &mut s.particles;
+        for ((s, th), (k, d)) in p.s.iter_mut().zip(p.th.iter_mut()).zip(ws.kin.iter().zip(dth)) {
+            *s = to_frame * Vec2::new(k.x, k.y);
+            *th += d;
+        }
+        for v in [&mut p.s1, &mut p.s2, &mut p.s3] {
+            v.iter_mut().for_each(|x| *x = Vec2::zeros());
+        }
+        for v in [&mut p.th2, &mut p.th3] {
+            v.iter_mut().for_each(|x| *x = 0.0);
+        }
+    } else {
+        s.cell.f = f;
+    }
     sum + love
 }

@@ -16,6 +16,7 @@ pub(crate) mod isa;
 pub mod measure;
 pub mod neighbours;
 pub(crate) mod particles;
+pub mod predict;
 pub mod prepare;
 pub mod sim;
 pub(crate) mod stiffness;
@@ -24,7 +25,7 @@ pub(crate) mod walls;
 pub(crate) mod workspace;
 
 pub use cell::{Cell, Comp, Control};
-pub use condensed::{Condensed, CondensedOptions, CondensedReport, CondensedScratch};
+pub use condensed::{Condensed, CondensedOptions, CondensedReport, CondensedScratch, LinearResponse};
 pub use contact::ContactLaw;
 pub use equilibrium::{equilibrate, Equilibrium};
 pub use measure::{measure, Measure};

@@ -8,12 +8,21 @@ use crate::error::{Error, Result};
 use faer::sparse::linalg::solvers::{Llt, Lu, SymbolicLlt, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 
-/// `∂Σ/∂F = Σ_F + Σ_u K⁻¹ A_F` (row m = Σ component, column kL), the relative residual of the
-/// unregularised equations, and the unknowns without stiffness.
-pub(super) fn condense(op: &Operator, scratch: &mut CondensedScratch) -> Result<([[f64; 4]; 4], f64, usize)> {
+/// What a condensation gives: `∂Σ/∂F = Σ_F + Σ_u K⁻¹ A_F` (row m = Σ component, column kL),
+/// the solution `X = K⁻¹ A_F` (the unknowns per `ΔF_kL`, four columns, column-major), the
+/// relative residual of the unregularised equations, and the unknowns without stiffness.
+pub(super) struct Condensation {
+    pub dsig: [[f64; 4]; 4],
+    pub x: Vec<f64>,
+    pub residual: f64,
+    pub floppy: usize,
+}
+
+/// The condensation of `op` (see [`Condensation`]).
+pub(super) fn condense(op: &Operator, scratch: &mut CondensedScratch) -> Result<Condensation> {
     let n = op.dofs;
     if n == 0 {
-        return Ok((op.sf, 0.0, 0));
+        return Ok(Condensation { dsig: op.sf, x: Vec::new(), residual: 0.0, floppy: 0 });
     }
     let k = assemble_k(op);
     let diag: Vec<usize> = (0..n)
@@ -32,9 +41,9 @@ pub(super) fn condense(op: &Operator, scratch: &mut CondensedScratch) -> Result<
     }
     let sym = SymbolicSparseColMat::new_checked(n, n, k.col_ptr.clone(), None, k.row_idx.clone());
     let (x, everywhere) = solve_regularised(scratch, op, &sym, &k.vals, &diag, &floppy)?;
-    let res = unregularised_residual(op, &k, &x);
-    let out = condensed_sum(op, &x);
-    Ok((out, res, n_floppy + if everywhere { n } else { 0 }))
+    let residual = unregularised_residual(op, &k, &x);
+    let dsig = condensed_sum(op, &x);
+    Ok(Condensation { dsig, x, residual, floppy: n_floppy + if everywhere { n } else { 0 } })
 }
 
 /// K in compressed sparse columns (rows sorted in each column, one entry per position).

@@ -1,0 +1,87 @@
+//! The elastic prediction of an increment: the REV's answer to `ΔF` from its condensed
+//! tangent, as a DEM state, and whether the increment stays elastic.
+//!
+//! **The prediction.** At an equilibrium state the condensation gives the discs' motion per
+//! unit `ΔF`, `Δu = K⁻¹ A_F ΔF` ([`LinearResponse::motion`]). The predicted state is the
+//! committed one moved by it: every disc at `x + L x + Δw` (periodic cell, `L = ΔF F⁻¹`) or
+//! `x + Δx` (wall box), rotated by `Δθ`, the cell at `F + ΔF`, and the contacts' springs and
+//! forces updated by the DEM's own force update over that motion (incremental tangential
+//! springs with their Coulomb limit, the dashpots off), the Love stress recomputed; every rate
+//! is zero. To first order in `ΔF` its stress is `P + B:ΔF` with B the condensed tangent, and
+//! it is a DEM state the DEM can continue from.
+//!
+//! **Elastic.** The prediction stands for the DEM's answer only where the linearisation holds:
+//! every contact that carried force still does (none opens), none was or becomes sliding
+//! (`|ft| < μ fn` before and after, with a margin of 1e-9), no pair that did not touch comes
+//! into contact (a rattler or a neighbour engaging), and the motion stays inside the Verlet
+//! skin of the neighbour list (else an unlisted pair might touch). Any of these failing is
+//! named in [`Prediction::not_elastic`].
+
+use super::condensed::{kernels, LinearResponse};
+use super::sim::{Boundary, Simulation};
+use super::Control;
+use crate::math::Mat2;
+
+/// The margin below the Coulomb limit that an elastic contact keeps, relative to `μ fn`.
+pub const COULOMB_MARGIN: f64 = 1e-9;
+
+/// A predicted state and, when the increment does not stay elastic, why.
+#[derive(Clone, Debug)]
+pub struct Prediction {
+    pub state: Simulation,
+    pub not_elastic: Option<&'static str>,
+}
+
+impl Simulation {
+    /// The elastic prediction of the increment `df` from this state (see the module doc), with
+    /// `r` this state's [`Simulation::linear_response`].
+    pub fn predict_elastic(&self, r: &LinearResponse, df: &Mat2) -> Prediction {
+        let (dx, dth) = r.motion(df);
+        let mut s = self.clone();
+        let sum = kernels(&mut s, &dx, &dth, df, true);
+        s.stress = sum / s.cell.area();
+        s.control = Control::hold(s.cell.f);
+        s.refresh_rates();
+        let (frame, _) = s.frame();
+        s.max_ds2 = s
+            .particles
+            .s
+            .iter()
+            .zip(&s.nlist.s_ref)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).norm_squared()));
+        let not_elastic = self.elastic_check(&s, &frame);
+        Prediction { state: s, not_elastic }
+    }
+
+    /// Why the predicted state `s` of this one is not an elastic increment (None: it is).
+    fn elastic_check(&self, s: &Simulation, frame: &Mat2) -> Option<&'static str> {
+        if self.nlist.s_ref.len() != self.n() || s.nlist.needs_rebuild(frame, &s.cell.h(), s.max_ds2, s.particles.max_radius()) {
+            return Some("the motion leaves the neighbour list's skin");
+        }
+        let mu = self.law.mu;
+        let mu_w = match self.boundary {
+            Boundary::Walls { mu } => mu,
+            Boundary::Periodic => 0.0,
+        };
+        let contacts = self.nlist.pairs.iter().zip(&s.nlist.pairs).map(|(a, b)| (a.fnorm, a.ft, b.fnorm, b.ft, mu));
+        let walls = self.nlist.walls.iter().zip(&s.nlist.walls).map(|(a, b)| (a.fnorm, a.ft, b.fnorm, b.ft, mu_w));
+        for (fn0, ft0, fn1, ft1, mu) in contacts.chain(walls) {
+            match (fn0 > 0.0, fn1 > 0.0) {
+                (false, false) => {}
+                (false, true) => return Some("a contact forms"),
+                (true, false) => return Some("a contact opens"),
+                (true, true) if mu > 0.0 => {
+                    let limit = 1.0 - COULOMB_MARGIN;
+                    if ft0.abs() >= limit * mu * fn0 {
+                        return Some("a contact slides");
+                    }
+                    if ft1.abs() >= limit * mu * fn1 {
+                        return Some("a contact reaches its Coulomb limit");
+                    }
+                }
+                (true, true) => {}
+            }
+        }
+        None
+    }
+}
