@@ -53,7 +53,7 @@ import femxdem
 REACTION_HEADER = "step,load,tag,reaction_x,reaction_y,newton_iters,wall_s"
 GAUSS_HEADER = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit"
 NEWTON_DEFAULTS = dict(max_iterations=25, residual_rtol=1e-10, residual_atol=1e-12, increment_rtol=1e-10,
-                       modified=False, aitken=False, max_strain_increment=0.0)
+                       modified=False, aitken=False, max_strain_increment=0.0, displacement_rtol=0.0)
 
 
 def fmt(x):
@@ -437,7 +437,8 @@ class Fe2Solver:
 
     def _converged(self, snes, it, norms):
         """femxdem's test, in place of PETSc's: converged when the residual over the free dofs
-        is ≤ max(rtol ‖R0‖, atol), or when ‖δu‖ ≤ increment_rtol ‖u‖; at once when the first
+        is ≤ max(rtol ‖R0‖, atol), when ‖δu‖ ≤ increment_rtol ‖u‖, or (displacement_rtol > 0) from
+        the second iteration on when ‖δu‖ ≤ displacement_rtol ‖u − u_n‖; at once when the first
         residual is ≤ atol and no support moved. A non-finite residual is an error."""
         R = PETSc.SNES.ConvergedReason
         inc = self._inc
@@ -469,6 +470,9 @@ class Fe2Solver:
         if r <= max(s["residual_rtol"] * r0, s["residual_atol"]):
             return R.CONVERGED_FNORM_RELATIVE
         if dnorm <= s["increment_rtol"] * self._norm(self.u.x.array):
+            return R.CONVERGED_SNORM_RELATIVE
+        # YADE FEMxDEM's stop: the correction against the step's displacement.
+        if s["displacement_rtol"] > 0 and it >= 2 and dnorm <= s["displacement_rtol"] * self._norm(self.u.x.array - self.u_conv):
             return R.CONVERGED_SNORM_RELATIVE
         return R.ITERATING
 

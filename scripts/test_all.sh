@@ -26,6 +26,9 @@ bash validation/stability_study.sh quick
 .venv/bin/python validation/localization_study.py --quick
 # The YADE cross-validation, quick form (N = 400, 2 seeds, 2 % strain, elastic and dt checks).
 .venv/bin/python validation/compare_yade.py --quick
+# FE² against YADE's FEMxDEM with the same REV, quick form (32 Gauss points, one packing, 5 load
+# steps, ≈ 1 min): the first step, the curve and the largest stress against their tolerances.
+.venv/bin/python validation/compare_fe2_yade.py --quick
 # The dolfinx cross-validation, quick form (native FE/FE² against dolfinx with femxdem's material
 # points, serial and under mpirun -n 2).
 .venv/bin/python validation/compare_dolfinx.py --quick

@@ -157,3 +157,36 @@ fn the_increment_test_alone_does_not_accept_a_far_residual() {
     assert!(*rep.residuals.last().unwrap() <= 10.0 * tol, "{:?}", rep.residuals);
     assert!(rep.iterations >= 3, "{rep:?}");
 }
+
+/// YADE FEMxDEM's stop: from the second iteration on, Newton ends at the first correction with
+/// ‖δu_k‖ ≤ displacement_rtol ‖u_k − u_n‖, whatever the residual, and not before.
+#[test]
+fn the_displacement_stop_ends_at_the_first_small_correction() {
+    use femxdem::fem::Criterion;
+    let mesh = rect(ElementKind::Q8, [1.0, 1.0], [4, 4]);
+    let loads = Loads {
+        dirichlet: vec![
+            Dirichlet::components("bottom", Some(0.0), Some(0.0)),
+            Dirichlet::components("top", Some(0.3), Some(-0.15)),
+        ],
+        ..Default::default()
+    };
+    let mut s = Solver::new(mesh, loads, None).unwrap();
+    let mut batch = Batch::new(vec![LAW; s.n_points()]);
+    let b = &mut batch as &mut dyn MaterialBatch;
+    s.solve_increment(b, 0.5, &tight()).unwrap();
+    s.accept(b, 0.5).unwrap();
+    let u_n = s.displacement().to_vec();
+    let tol = 1e-2;
+    let newton = NewtonSettings { residual_rtol: 0.0, residual_atol: 0.0, increment_rtol: 0.0, displacement_rtol: tol, ..tight() };
+    let rep = s.solve_increment(b, 1.0, &newton).unwrap();
+    assert_eq!(rep.criterion, Criterion::Displacement);
+    s.accept(b, 1.0).unwrap();
+    let step: f64 = s.displacement().iter().zip(&u_n).map(|(u, c)| (u - c) * (u - c)).sum::<f64>().sqrt();
+    let k = rep.iterations;
+    assert!(k >= 2 && rep.increments[k - 1] <= tol * step, "{:?} against {step}", rep.increments);
+    // The iteration before did not meet it: compared with the step's displacement then, which
+    // differs from the last by the last correction.
+    assert!(rep.increments[k - 2] > tol * (step - rep.increments[k - 1]), "{:?}", rep.increments);
+    assert!(rep.residuals[k] > 0.0);
+}

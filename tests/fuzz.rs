@@ -343,6 +343,7 @@ const WORDS: &[&str] = &[
     "pool",
     "equilibrium",
     "fixed_steps",
+    "strain_steps",
     "rectangle",
     "gmsh",
     "neo_hookean",

@@ -180,3 +180,38 @@ fn rev_material_commit_and_rollback() {
         "det F < 0 is refused"
     );
 }
+
+/// YADE FEMxDEM's step rule: an increment from the committed F_c to F runs
+/// max(⌊1e5 · max|(F − F_c) F_c⁻¹|⌋, 2) DEM steps, the same numbers as that many fixed steps.
+#[test]
+fn strain_steps_protocol_runs_yades_step_count() {
+    use femxdem::rev::material::Protocol;
+    let sim = dense(100, 2);
+    let mut ws = femxdem::dem::Workspace::default();
+    let with = |protocol| {
+        let s = RevSettings { protocol, ..RevSettings::default() };
+        RevMaterial::new(sim.clone(), Arc::new(s))
+    };
+    let rule = Protocol::StrainSteps { per_unit_strain: 1e5, min: 2 };
+    let mut m = with(rule);
+    let s0 = m.state().step;
+    let f1 = Mat2::new(1.002, 0.0, 0.0, 0.998);
+    let p1 = m.evaluate(&f1, Want::Stress, &mut ws, Par::Serial).unwrap().p;
+    m.commit();
+    assert_eq!(m.state().step - s0, 200, "max|ΔL| = 2e-3");
+    let mut fixed = with(Protocol::FixedSteps { steps: 200 });
+    assert_eq!(fixed.evaluate(&f1, Want::Stress, &mut ws, Par::Serial).unwrap().p, p1);
+    // The second increment is measured on the committed configuration: ΔL = ΔF F_c⁻¹.
+    let dl = Mat2::new(0.0, 0.00155, 0.0, -0.0004);
+    let f2 = f1 + dl * f1;
+    assert_eq!(rule.steps_for(&f1, &f2), Some(155));
+    m.evaluate(&f2, Want::Stress, &mut ws, Par::Serial).unwrap();
+    m.commit();
+    assert_eq!(m.state().step - s0, 355);
+    // A tiny increment takes YADE's minimum.
+    let f3 = f2 + Mat2::new(1e-9, 0.0, 0.0, 0.0);
+    assert_eq!(rule.steps_for(&f2, &f3), Some(2));
+    m.evaluate(&f3, Want::Stress, &mut ws, Par::Serial).unwrap();
+    m.commit();
+    assert_eq!(m.state().step - s0, 357);
+}

@@ -483,6 +483,7 @@ impl Problem {
             ("residual_rtol", n.residual_rtol),
             ("residual_atol", n.residual_atol),
             ("increment_rtol", n.increment_rtol),
+            ("displacement_rtol", n.displacement_rtol),
         ] {
             check(file, &format!("newton.{f}"), v, (0.0..1.0).contains(&v), "must be in [0, 1)")?;
         }

@@ -14,16 +14,47 @@ use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
 /// How an evaluation takes the REV from its committed F to the trial F.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Protocol {
     /// Drive at the REV's inertial number, then relax to the equilibrium criterion (the
     /// paper's).
     #[default]
     Equilibrium,
-    /// Apply the increment linearly in a fixed number of DEM steps, with no equilibrium check
-    /// (YADE FEMxDEM's).
+    /// Apply the increment linearly in a fixed number of DEM steps, with no equilibrium check.
     FixedSteps { steps: u64 },
+    /// YADE FEMxDEM's rule (`simDEM.shear2D`): the increment linearly in
+    /// `n = max(⌊per_unit_strain · max_ij |ΔL_ij|⌋, min)` DEM steps, no equilibrium check, where
+    /// `ΔL = (F − F_c) F_c⁻¹` is the increment's displacement gradient on the committed
+    /// configuration (YADE's `grad u` of the step, as its updated-Lagrangian FE passes it).
+    StrainSteps {
+        per_unit_strain: f64,
+        /// Default 2 (YADE's).
+        #[serde(default = "two")]
+        min: u64,
+    },
+}
+
+fn two() -> u64 {
+    2
+}
+
+impl Protocol {
+    /// The DEM steps of an increment from the committed `fc` to `f` under a step-counted
+    /// protocol (`None` for the equilibrium protocol).
+    pub fn steps_for(&self, fc: &Mat2, f: &Mat2) -> Option<u64> {
+        match *self {
+            Protocol::Equilibrium => None,
+            Protocol::FixedSteps { steps } => Some(steps),
+            Protocol::StrainSteps { per_unit_strain, min } => {
+                let l = (f - fc) * fc.try_inverse().unwrap_or_else(Mat2::identity);
+                let m = l.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+                // ⌊·⌋ as YADE's int(); capped so that a wild Newton iterate cannot ask for an
+                // unbounded run (the increment is refused by check_admissible long before).
+                Some(((per_unit_strain * m).floor().min(1e9) as u64).max(min))
+            }
+        }
+    }
 }
 
 /// How the REV answers as a material point.
@@ -201,7 +232,10 @@ impl Material for RevMaterial {
                 }
                 r => r.map(|_| ()),
             },
-            Protocol::FixedSteps { steps } => drive_in_steps(&mut sim, ws, f, steps).map(|_| ()),
+            Protocol::FixedSteps { .. } | Protocol::StrainSteps { .. } => {
+                let steps = s.protocol.steps_for(&self.committed.cell.f, f).unwrap_or(0);
+                drive_in_steps(&mut sim, ws, f, steps).map(|_| ())
+            }
         };
         let size = increment.iter().fold(0.0f64, |a, x| a.max(x.abs()));
         driven.map_err(|e| e.context(&format!("at an increment max|dF| = {size:.3e} from the committed F")))?;

@@ -24,6 +24,9 @@ VARIANTS = {
     "modified": {"newton": {"modified": True, "max_iterations": 60}},
     "aitken": {"newton": {"aitken": True}},
     "cut_back": {"steps": 1, "newton": {"max_iterations": 3}},
+    # YADE FEMxDEM's stop alone: the correction against the step's displacement.
+    "displacement": {"newton": {"displacement_rtol": 1e-3, "residual_rtol": 0.0, "residual_atol": 0.0,
+                                "increment_rtol": 0.0}},
     "inverting": {"steps": 1, "dirichlet": [{"on": "bottom", "ux": 0.0, "uy": 0.0},
                                             {"on": "top", "ux": 0.0, "uy": -1.3}]},
 }

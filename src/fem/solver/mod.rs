@@ -58,6 +58,11 @@ pub struct NewtonSettings {
     /// strain it could not follow quasi-statically. Default 0.
     #[serde(default)]
     pub max_strain_increment: f64,
+    /// YADE FEMxDEM's stop (0: off): converged at iterate k ≥ 2 when
+    /// `‖δu_k‖ ≤ displacement_rtol · ‖u_k − u_n‖` (the correction against the step's
+    /// displacement, Euclidean over all dofs), whatever the residual. Default 0.
+    #[serde(default)]
+    pub displacement_rtol: f64,
 }
 
 impl Default for NewtonSettings {
@@ -70,6 +75,7 @@ impl Default for NewtonSettings {
             modified: false,
             aitken: false,
             max_strain_increment: 0.0,
+            displacement_rtol: 0.0,
         }
     }
 }
@@ -83,6 +89,8 @@ pub enum Criterion {
     Residual,
     /// `‖δu_k‖ ≤ increment_rtol ‖u_k‖`.
     Increment,
+    /// `‖δu_k‖ ≤ displacement_rtol ‖u_k − u_n‖` (YADE FEMxDEM's stop).
+    Displacement,
 }
 
 /// What a converged Newton solve did.

@@ -176,6 +176,12 @@ impl Solver {
         {
             return Ok(Some(Criterion::Increment));
         }
+        if s.displacement_rtol > 0.0
+            && st.it >= 2
+            && du <= s.displacement_rtol * norm(self.u.iter().zip(&self.u_conv).map(|(u, c)| u - c))
+        {
+            return Ok(Some(Criterion::Displacement));
+        }
         Ok(None)
     }
 

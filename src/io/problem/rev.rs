@@ -29,6 +29,18 @@ pub fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
             return Err(Error::input(file, "material.rev.protocol.fixed_steps.steps", steps, "must be in [1, 1e8]"));
         }
     }
+    if let Protocol::StrainSteps { per_unit_strain, min } = r.protocol {
+        check(
+            file,
+            "material.rev.protocol.strain_steps.per_unit_strain",
+            per_unit_strain,
+            per_unit_strain > 0.0 && per_unit_strain <= 1e8,
+            "must be in (0, 1e8]",
+        )?;
+        if !(1..=100_000_000).contains(&min) {
+            return Err(Error::input(file, "material.rev.protocol.strain_steps.min", min, "must be in [1, 1e8]"));
+        }
+    }
     check_assign(r, file)?;
     check_packing_files(r, file)?;
     check_given_packings(r, file)?;
