@@ -1316,6 +1316,7 @@ struct Fe2Checkpoint {
     newton_iterations: Vec<usize>,
     cutbacks: Vec<usize>,
     first_loss: Option<femxdem::app::fe2::FirstLoss>,
+    adaptive: Vec<femxdem::app::fe2::StepAdaptive>,
 }
 
 struct Fe2Fixture {

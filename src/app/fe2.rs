@@ -31,7 +31,7 @@ pub const REACTION_HEADER: &str = "step,load,tag,reaction_x,reaction_y,newton_it
 pub const GAUSS_HEADER: &str = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit";
 
 const CHECKPOINT: &str = "checkpoint.bin";
-const FORMAT: &str = "femxdem-fe2-checkpoint-4";
+const FORMAT: &str = "femxdem-fe2-checkpoint-5";
 /// The format name of `checkpoint.bin`, sealed with its content hash (`io::seal`).
 pub const CHECKPOINT_FORMAT: &str = FORMAT;
 
@@ -45,7 +45,7 @@ pub struct Fe2Options {
     pub max_steps: Option<usize>,
 }
 
-pub use crate::fe2::run::{FirstLoss, TimeSplit};
+pub use crate::fe2::run::{FirstLoss, StepAdaptive, TimeSplit};
 
 /// What a run reports (and writes to `DIR/summary.json`).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -64,10 +64,15 @@ pub struct Fe2Summary {
     pub first_loss: Option<FirstLoss>,
     /// What the material points counted in this run: REV perturbation tangents that could not
     /// settle and were replaced, evaluations answered unsettled (`accept_unsettled`), condensed
-    /// tangents of states far from equilibrium answered with their affine part. They change
-    /// the Newton path, not the solution.
+    /// tangents of states far from equilibrium answered with their affine part (these change
+    /// the Newton path, not the solution), evaluations answered from predictions; and
+    /// `rev_particle_steps`, the DEM particle-steps of every REV evaluation of the whole run.
     #[serde(flatten)]
     pub counters: crate::material::Counters,
+    /// Per nominal step, what adaptive fidelity did: points predicted, run and audited, the
+    /// audit errors' mean and max, fallbacks, particle-steps.
+    #[serde(default)]
+    pub adaptive: Vec<StepAdaptive>,
     /// Where the Newton iterations of this run spent their time, summed over iterations.
     #[serde(default)]
     pub time_split: TimeSplit,
@@ -91,6 +96,7 @@ struct Checkpoint {
     newton_iterations: Vec<usize>,
     cutbacks: Vec<usize>,
     first_loss: Option<FirstLoss>,
+    adaptive: Vec<StepAdaptive>,
 }
 
 /// A run's files — its tables with their row counts, the VTU fields, the checkpoint — and its
@@ -454,13 +460,14 @@ impl Fe2Events for Outputs<'_> {
         let Some(a) = d.accepted else { return Ok(()) };
         let res = &a.newton.residuals;
         self.progress.note(&format!(
-            "fe2: step {k}/{} load {:.4} newton {} (residual {:.2e} -> {:.2e}){} {:.1} s, {:.1} evaluations/s{}{}",
+            "fe2: step {k}/{} load {:.4} newton {} (residual {:.2e} -> {:.2e}){}{} {:.1} s, {:.1} evaluations/s{}{}",
             d.steps,
             a.lambda,
             d.newton_iterations,
             res.first().copied().unwrap_or(0.0),
             res.last().copied().unwrap_or(0.0),
             if d.cutbacks > 0 { format!(", {} cut-back(s)", d.cutbacks) } else { String::new() },
+            adaptive_note(h.adaptive.last()),
             d.wall,
             d.evaluations_per_second,
             counters_note(d.counters),
@@ -485,6 +492,7 @@ impl Checkpointer for Outputs<'_> {
             newton_iterations: h.newton_iterations.clone(),
             cutbacks: h.cutbacks.clone(),
             first_loss: h.first_loss.clone(),
+            adaptive: h.adaptive.clone(),
         };
         let bytes = bincode::serialize(&ck).map_err(|e| Error::Runtime(format!("serialising the checkpoint: {e}")))?;
         crate::io::atomic::write(&self.out.join(CHECKPOINT), &seal_checkpoint(&bytes))?;
@@ -520,6 +528,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             history.newton_iterations.clone_from(&ck.newton_iterations);
             history.cutbacks.clone_from(&ck.cutbacks);
             history.first_loss.clone_from(&ck.first_loss);
+            history.adaptive.clone_from(&ck.adaptive);
             let every = (problem.output_every, problem.stepping().steps);
             (Outputs::resume(out, &key, every, progress, (&ck, &solver))?, Some(ck.state.step))
         }
@@ -543,7 +552,12 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let Outputs { reaction, gauss, .. } = outputs;
     reaction.finish()?;
     gauss.finish()?;
-    let History { newton_iterations, cutbacks, first_loss } = history;
+    let History { newton_iterations, cutbacks, first_loss, adaptive } = history;
+    // The particle-steps of the whole run (a resumed one's earlier part included).
+    let counters = crate::material::Counters {
+        rev_particle_steps: adaptive.iter().map(|a| a.particle_steps).sum(),
+        ..stats.counters
+    };
     let summary = Fe2Summary {
         points: solver.n_points(),
         cells: solver.mesh().n_cells(),
@@ -554,7 +568,8 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         evaluations: stats.evaluations,
         evaluations_per_second: stats.evaluations_per_second,
         first_loss,
-        counters: stats.counters,
+        counters,
+        adaptive,
         time_split: stats.time_split,
         resumed_at_step: resumed_at,
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
@@ -612,6 +627,22 @@ fn failure(e: Error, checkpointed: usize, out: &Path) -> Error {
         // A full disk or a lost folder mid-run: what failed, then how to go on.
         Error::Io { .. } => Error::Runtime(format!("{e}; {note}")),
         e => e.context_after(&note),
+    }
+}
+
+/// What a progress line says of a step's adaptive fidelity: nothing when no point predicts.
+fn adaptive_note(a: Option<&StepAdaptive>) -> String {
+    match a {
+        Some(a) if a.predicted + a.audited + a.fallbacks > 0 => format!(
+            ", predicted {:.0} % ({} of {}), audited {} (error max {:.2e}){}",
+            100.0 * a.predicted as f64 / (a.predicted + a.run).max(1) as f64,
+            a.predicted,
+            a.predicted + a.run,
+            a.audited,
+            a.error_max,
+            if a.fallbacks > 0 { format!(", {} increment(s) again in full", a.fallbacks) } else { String::new() }
+        ),
+        _ => String::new(),
     }
 }
 

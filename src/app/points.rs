@@ -90,6 +90,15 @@ fn states_n(scene: &Doc) -> bool {
 /// ([`crate::app::memory`]): a batch that would not fit is an input error naming `n`.
 pub fn rev_batch(scene: &Doc, a: &RevPoints) -> Result<Box<dyn MaterialBatch>> {
     let mut r = rev_spec(scene)?;
+    if r.adaptive.is_some() {
+        // Its predictions stand only with the audit of every increment, which the FE² loop runs.
+        return Err(Error::input(
+            ARG,
+            "adaptive",
+            "(given)",
+            "is run by femxdem's FE² loop (femxdem fe2, femxdem.run_fe2), which audits every increment;              a batch evaluated by another solver would answer from predictions no audit checks",
+        ));
+    }
     let n = a.n;
     if n == 0 {
         return Err(Error::input(ARG, "n", n, "must be >= 1"));

@@ -15,7 +15,10 @@
 //! (`|ft| < μ fn` before and after, with a margin of 1e-9), no pair that did not touch comes
 //! into contact (a rattler or a neighbour engaging), and the motion stays inside the Verlet
 //! skin of the neighbour list (else an unlisted pair might touch). Any of these failing is
-//! named in [`Prediction::not_elastic`].
+//! named in [`Prediction::not_elastic`]. Contacts weaker than [`WEAK_CONTACT`] of the mean
+//! normal force are exempt: in a relaxed packing of 100 discs a contact at 0.2 % of the mean
+//! force slides under a strain of 3e-6, so that without the exemption no increment is
+//! elastic; the force update clips it exactly all the same.
 
 use super::condensed::{kernels, LinearResponse};
 use super::sim::{Boundary, Simulation};
@@ -24,6 +27,10 @@ use crate::math::Mat2;
 
 /// The margin below the Coulomb limit that an elastic contact keeps, relative to `μ fn`.
 pub const COULOMB_MARGIN: f64 = 1e-9;
+
+/// Contacts whose normal force stays below this fraction of the mean (before and after the
+/// increment) may slide, open or form in an elastic increment.
+pub const WEAK_CONTACT: f64 = 1e-2;
 
 /// A predicted state and, when the increment does not stay elastic, why.
 #[derive(Clone, Debug)]
@@ -38,6 +45,12 @@ impl Simulation {
     pub fn predict_elastic(&self, r: &LinearResponse, df: &Mat2) -> Prediction {
         let (dx, dth) = r.motion(df);
         let mut s = self.clone();
+        // A list that may be stale (a state just loaded) is rebuilt where the state is, so that
+        // every pair that could touch is checked.
+        if s.refresh_neighbours(&mut super::Workspace::default()).is_err() {
+            return Prediction { state: s, not_elastic: Some("the neighbour list cannot be rebuilt") };
+        }
+        let base = s.clone();
         let sum = kernels(&mut s, &dx, &dth, df, true);
         s.stress = sum / s.cell.area();
         s.control = Control::hold(s.cell.f);
@@ -49,13 +62,16 @@ impl Simulation {
             .iter()
             .zip(&s.nlist.s_ref)
             .fold(0.0f64, |m, (a, b)| m.max((a - b).norm_squared()));
-        let not_elastic = self.elastic_check(&s, &frame);
+        let not_elastic = base.elastic_check(&s, &frame);
         Prediction { state: s, not_elastic }
     }
 
     /// Why the predicted state `s` of this one is not an elastic increment (None: it is).
+    /// Contacts weaker than [`WEAK_CONTACT`] of the mean normal force (before and after) are
+    /// let slide, open or form: the force update treats them exactly, and they carry too little
+    /// to change the answer the audit measures.
     fn elastic_check(&self, s: &Simulation, frame: &Mat2) -> Option<&'static str> {
-        if self.nlist.s_ref.len() != self.n() || s.nlist.needs_rebuild(frame, &s.cell.h(), s.max_ds2, s.particles.max_radius()) {
+        if s.nlist.s_ref.len() != s.n() || s.nlist.needs_rebuild(frame, &s.cell.h(), s.max_ds2, s.particles.max_radius()) {
             return Some("the motion leaves the neighbour list's skin");
         }
         let mu = self.law.mu;
@@ -63,15 +79,27 @@ impl Simulation {
             Boundary::Walls { mu } => mu,
             Boundary::Periodic => 0.0,
         };
+        let (sum, n) = self
+            .nlist
+            .pairs
+            .iter()
+            .map(|p| p.fnorm)
+            .chain(self.nlist.walls.iter().map(|w| w.fnorm))
+            .filter(|&f| f > 0.0)
+            .fold((0.0, 0usize), |(s, n), f| (s + f, n + 1));
+        let weak = WEAK_CONTACT * sum / n.max(1) as f64;
         let contacts = self.nlist.pairs.iter().zip(&s.nlist.pairs).map(|(a, b)| (a.fnorm, a.ft, b.fnorm, b.ft, mu));
         let walls = self.nlist.walls.iter().zip(&s.nlist.walls).map(|(a, b)| (a.fnorm, a.ft, b.fnorm, b.ft, mu_w));
+        let limit = 1.0 - COULOMB_MARGIN;
         for (fn0, ft0, fn1, ft1, mu) in contacts.chain(walls) {
+            if fn0.max(fn1) < weak {
+                continue;
+            }
             match (fn0 > 0.0, fn1 > 0.0) {
                 (false, false) => {}
                 (false, true) => return Some("a contact forms"),
                 (true, false) => return Some("a contact opens"),
                 (true, true) if mu > 0.0 => {
-                    let limit = 1.0 - COULOMB_MARGIN;
                     if ft0.abs() >= limit * mu * fn0 {
                         return Some("a contact slides");
                     }

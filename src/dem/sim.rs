@@ -396,6 +396,25 @@ impl Simulation {
         ws.rmax = gear::predict(&mut self.particles, self.dt, &frame, &frame_dot, &mut ws.kin);
     }
 
+    /// Rebuilds the neighbour list at the present configuration when the Verlet bound says it
+    /// may be stale (a loaded state, say), without the lattice reduction a step may do: what
+    /// the elastic prediction needs to see every pair that could touch.
+    pub fn refresh_neighbours(&mut self, ws: &mut Workspace) -> Result<()> {
+        let (frame, _) = self.frame();
+        let h = self.cell.h();
+        if !self.nlist.needs_rebuild(&frame, &h, self.max_ds2, self.particles.max_radius()) {
+            return Ok(());
+        }
+        let (p, law, bins) = (&mut self.particles, &self.law, &mut ws.bins);
+        match self.boundary {
+            Boundary::Periodic => self.nlist.rebuild::<true>(p, &frame, &h, law, bins),
+            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, &frame, &h, law, bins),
+        }
+        .map_err(|e| e.at_step(self.step))?;
+        self.max_ds2 = 0.0;
+        Ok(())
+    }
+
     /// Rebuilds the neighbour list when the Verlet bound says it may be stale.
     fn update_neighbours(&mut self, ws: &mut Workspace) -> Result<()> {
         let (mut frame, _) = self.frame();

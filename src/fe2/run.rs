@@ -55,6 +55,38 @@ pub struct History {
     pub newton_iterations: Vec<usize>,
     pub cutbacks: Vec<usize>,
     pub first_loss: Option<FirstLoss>,
+    /// Per nominal step, what adaptive fidelity did and the DEM particle-steps it cost.
+    pub adaptive: Vec<StepAdaptive>,
+}
+
+/// What a nominal step's sub-steps did with adaptive fidelity (`MaterialBatch::audit`): points
+/// answered from predictions and in full (summed over sub-steps), audited and their errors' mean
+/// and max, increments solved again in full after an audit, and the REV particle-steps of the
+/// step's evaluations (`Counters::rev_particle_steps`).
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct StepAdaptive {
+    pub predicted: usize,
+    pub run: usize,
+    pub audited: usize,
+    pub error_mean: f64,
+    pub error_max: f64,
+    pub fallbacks: usize,
+    pub particle_steps: u64,
+}
+
+impl StepAdaptive {
+    /// Adds a sub-step's audit.
+    fn add(&mut self, a: &crate::material::Audit) {
+        let n = self.audited + a.audited;
+        if n > 0 {
+            self.error_mean = (self.error_mean * self.audited as f64 + a.error_mean * a.audited as f64) / n as f64;
+        }
+        self.predicted += a.predicted;
+        self.run += a.run;
+        self.audited = n;
+        self.error_max = self.error_max.max(a.error_max);
+        self.fallbacks += usize::from(a.fallback);
+    }
 }
 
 impl History {
@@ -204,6 +236,7 @@ pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
     let (evals0, counters0) = (batch.evaluations(), batch.counters());
     let t_run = Instant::now();
     let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
+    let (mut adaptive, mut steps0) = (StepAdaptive::default(), counters0.rev_particle_steps);
     let (sp, mut forward) = (split.clone(), sink.solver_events());
     s.observe(Box::new(move |ev| {
         if let (Event::Iteration(it), Ok(mut t)) = (ev, sp.lock()) {
@@ -216,9 +249,14 @@ pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
     let ran = s.run(batch, stepping, |s, b, a: &AcceptedStep| {
         iters += a.newton.iterations;
         cuts += a.cutbacks;
+        adaptive.add(&a.audit);
         let Some(k) = a.nominal else { return Ok(()) };
         history.newton_iterations.push(iters);
         history.cutbacks.push(cuts);
+        let steps_now = b.counters().rev_particle_steps;
+        adaptive.particle_steps = steps_now - steps0;
+        history.adaptive.push(std::mem::take(&mut adaptive));
+        steps0 = steps_now;
         let detq = b.det_q();
         history.observe_loss(k, s, &detq);
         let done = StepDone {

@@ -139,6 +139,9 @@ pub struct RevSpec {
     /// `equilibrium.max_steps` (counted and reported), instead of cutting the step back.
     pub accept_unsettled: bool,
     pub weak_zones: Vec<WeakZoneSpec>,
+    /// `{"predictor": "condensed", "audit": f, "tolerance": t}`: answer from the elastic
+    /// prediction where it holds (`rev::adaptive`); `{}` takes the defaults.
+    pub adaptive: Option<crate::rev::adaptive::Adaptive>,
 }
 
 impl Default for RevSpec {
@@ -160,6 +163,7 @@ impl Default for RevSpec {
             detq_tangent: None,
             accept_unsettled: false,
             weak_zones: Vec::new(),
+            adaptive: None,
         }
     }
 }
@@ -224,6 +228,7 @@ impl RevSpec {
             tangent: self.tangent.clone(),
             analysis: self.detq_tangent.clone(),
             accept_unsettled: self.accept_unsettled,
+            adaptive: self.adaptive,
         }
     }
 }

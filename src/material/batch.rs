@@ -104,10 +104,48 @@ pub trait MaterialBatch: Send {
     fn evaluations(&self) -> u64;
     /// The points' [`Counters`], summed.
     fn counters(&self) -> Counters;
+    /// Adaptive fidelity: audits the points whose last trial was predicted (none for points that
+    /// do not predict). A fraction of them, chosen from `seed` and the point's index alone (the
+    /// same for any thread count), at least one when any was predicted, runs its full model at
+    /// its trial F; the report says whether an audit error exceeded its tolerance, in which case
+    /// the caller rejects the increment and solves it again with predictions off.
+    fn audit(&mut self, _seed: u64) -> Result<Audit> {
+        Ok(Audit { run: self.len(), ..Audit::default() })
+    }
+    /// Allows (or forbids) answers from predictions in the evaluations that follow.
+    fn allow_predictions(&mut self, _on: bool) {}
     /// The committed states (and tangents) of every point, serialised.
     fn save(&self) -> Result<Vec<u8>>;
     /// Restores what [`MaterialBatch::save`] wrote; trials are discarded.
     fn restore(&mut self, bytes: &[u8]) -> Result<()>;
+}
+
+/// What an audit of an increment found (see [`MaterialBatch::audit`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Audit {
+    /// Points whose trial was predicted, and that ran their full model.
+    pub predicted: usize,
+    pub run: usize,
+    /// Predicted points run again with the full model, and their errors' mean and max (0
+    /// when none).
+    pub audited: usize,
+    pub error_mean: f64,
+    pub error_max: f64,
+    /// Whether an audited error exceeded its point's tolerance.
+    pub exceeded: bool,
+    /// Whether the increment was then solved again with every point in full (its `predicted`
+    /// is then 0).
+    pub fallback: bool,
+}
+
+/// A uniform number in [0, 1) from `seed` and `i` (splitmix64): the audit's choice of points,
+/// a function of the increment and the point alone.
+pub fn audit_draw(seed: u64, i: usize) -> f64 {
+    let mut z = seed ^ (i as u64).wrapping_add(1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
 }
 
 const FORMAT: &str = "femxdem-batch-4";
@@ -313,6 +351,48 @@ impl<M: Material> MaterialBatch for Batch<M> {
 
     fn counters(&self) -> Counters {
         self.points.iter().fold(Counters::default(), |a, m| a + m.counters())
+    }
+
+    fn audit(&mut self, seed: u64) -> Result<Audit> {
+        let predicted: Vec<usize> = (0..self.points.len()).filter(|&i| self.points[i].predicted()).collect();
+        let mut a = Audit { predicted: predicted.len(), run: self.points.len() - predicted.len(), ..Audit::default() };
+        let mut chosen: Vec<usize> = predicted
+            .iter()
+            .copied()
+            .filter(|&i| self.points[i].adaptive().is_some_and(|(f, _)| audit_draw(seed, i) < f))
+            .collect();
+        if chosen.is_empty() {
+            let first = predicted.iter().copied().min_by(|&x, &y| audit_draw(seed, x).total_cmp(&audit_draw(seed, y)));
+            chosen.extend(first);
+        }
+        let mut wanted = vec![false; self.points.len()];
+        chosen.iter().for_each(|&i| wanted[i] = true);
+        let par = Par::nested(chosen.len(), rayon::current_num_threads());
+        let scratch = &self.scratch;
+        let errors: Vec<(usize, Result<Option<f64>>)> = self
+            .points
+            .par_iter_mut()
+            .enumerate()
+            .filter(|(i, _)| wanted[*i])
+            .map_init(|| scratch.lease(), |s, (i, m)| (i, m.audit(&mut s.s, par)))
+            .collect();
+        for (i, e) in errors {
+            let e = e.map_err(|e| Error::AtPoint { point: i, source: Box::new(e) })?;
+            if let (Some(e), Some((_, tol))) = (e, self.points[i].adaptive()) {
+                a.audited += 1;
+                a.error_mean += e;
+                a.error_max = a.error_max.max(e);
+                a.exceeded |= !(e <= tol);
+            }
+        }
+        if a.audited > 0 {
+            a.error_mean /= a.audited as f64;
+        }
+        Ok(a)
+    }
+
+    fn allow_predictions(&mut self, on: bool) {
+        self.points.iter_mut().for_each(|m| m.allow_predictions(on));
     }
 
     fn save(&self) -> Result<Vec<u8>> {

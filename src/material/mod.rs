@@ -13,7 +13,7 @@ pub mod laws;
 
 pub use acoustic::{acoustic_tensor, det_q, fd_tangent, min_det_q};
 pub use batch::Par;
-pub use batch::{Batch, MaterialBatch};
+pub use batch::{Audit, Batch, MaterialBatch};
 pub use laws::{Law, LinearElastic, NeoHookean};
 
 use crate::error::{Error, Result};
@@ -71,6 +71,23 @@ pub trait Material: Send {
     fn counters(&self) -> Counters {
         Counters::default()
     }
+    /// Adaptive fidelity: `(audit fraction, tolerance)` when the point may answer from a
+    /// prediction (an adaptive REV), `None` when it always runs its full model.
+    fn adaptive(&self) -> Option<(f64, f64)> {
+        None
+    }
+    /// Whether the last trial was answered from a prediction.
+    fn predicted(&self) -> bool {
+        false
+    }
+    /// Allows (or forbids) answers from predictions in the evaluations that follow.
+    fn allow_predictions(&mut self, _on: bool) {}
+    /// Audits a predicted trial: runs the full model at the trial F from the committed state
+    /// and returns the prediction's error against it (the trial stays the prediction); `None`
+    /// when the trial was not predicted.
+    fn audit(&mut self, _scratch: &mut Self::Scratch, _par: Par) -> Result<Option<f64>> {
+        Ok(None)
+    }
     /// The committed state, serialised (empty for a law without history).
     fn save(&self) -> Result<Vec<u8>>;
     /// Restores a committed state written by [`Material::save`]; the trial is discarded.
@@ -88,6 +105,13 @@ pub struct Counters {
     pub unsettled_evaluations: u64,
     /// Condensed tangents asked of states far from equilibrium, answered with their affine part.
     pub unrelaxed_condensations: u64,
+    /// Evaluations answered from an elastic prediction (adaptive REVs), audits not included.
+    #[serde(default)]
+    pub predicted_evaluations: u64,
+    /// DEM particle-steps of the evaluations (steps × discs; the perturbation tangent's own
+    /// runs not included), audits included.
+    #[serde(default)]
+    pub rev_particle_steps: u64,
 }
 
 impl std::ops::Add for Counters {
@@ -97,6 +121,8 @@ impl std::ops::Add for Counters {
             tangent_fallbacks: self.tangent_fallbacks + o.tangent_fallbacks,
             unsettled_evaluations: self.unsettled_evaluations + o.unsettled_evaluations,
             unrelaxed_condensations: self.unrelaxed_condensations + o.unrelaxed_condensations,
+            predicted_evaluations: self.predicted_evaluations + o.predicted_evaluations,
+            rev_particle_steps: self.rev_particle_steps + o.rev_particle_steps,
         }
     }
 }
@@ -108,6 +134,8 @@ impl std::ops::Sub for Counters {
             tangent_fallbacks: self.tangent_fallbacks - o.tangent_fallbacks,
             unsettled_evaluations: self.unsettled_evaluations - o.unsettled_evaluations,
             unrelaxed_condensations: self.unrelaxed_condensations - o.unrelaxed_condensations,
+            predicted_evaluations: self.predicted_evaluations - o.predicted_evaluations,
+            rev_particle_steps: self.rev_particle_steps - o.rev_particle_steps,
         }
     }
 }

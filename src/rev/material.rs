@@ -8,6 +8,7 @@ use crate::dem::{Control, Simulation, Workspace};
 use crate::error::{Error, Result};
 use crate::material::{check_admissible, Counters, Material, Par, Response, Want};
 use crate::math::{Mat2, Tensor4};
+use crate::rev::adaptive::{self, Adaptive};
 use crate::rev::drive::{drive_in_steps, piola_of, settle};
 use crate::rev::tangent::{perturbation_tangent, TangentKind, TangentSpec};
 use serde::{Deserialize, Serialize};
@@ -75,6 +76,8 @@ pub struct RevSettings {
     /// answers with the state it reached (a point that flows, as in YADE FEMxDEM's fixed-step
     /// protocol) instead of failing; `Counters::unsettled_evaluations` counts these.
     pub accept_unsettled: bool,
+    /// Adaptive fidelity (`rev::adaptive`): answer from the elastic prediction where it holds.
+    pub adaptive: Option<Adaptive>,
 }
 
 impl Default for RevSettings {
@@ -87,6 +90,7 @@ impl Default for RevSettings {
             tangent: TangentSpec::default(),
             analysis: None,
             accept_unsettled: false,
+            adaptive: None,
         }
     }
 }
@@ -103,13 +107,19 @@ pub struct RevMaterial {
     pub settings: Arc<RevSettings>,
     /// What this point's evaluations counted (not saved: a run counts its own).
     counters: Counters,
+    /// Adaptive: the committed state's linear response (computed at its first prediction, not
+    /// saved: it is a function of the committed state), and whether predictions are allowed.
+    response: Option<Arc<crate::dem::LinearResponse>>,
+    predictions: bool,
 }
 
-/// A trial: the settled state and, when it was computed there, its tangent.
+/// A trial: the settled (or predicted) state and, when it was computed there, its tangent.
 #[derive(Clone, Debug)]
 struct Trial {
     sim: Simulation,
     b: Option<Tensor4>,
+    /// Answered from the elastic prediction.
+    predicted: bool,
 }
 
 /// The saved form of a point.
@@ -139,6 +149,8 @@ impl RevMaterial {
             trial: None,
             settings,
             counters: Counters::default(),
+            response: None,
+            predictions: true,
         }
     }
     /// The committed state.
@@ -152,6 +164,64 @@ impl RevMaterial {
     /// The committed deformation gradient.
     pub fn f(&self) -> Mat2 {
         self.committed.cell.f
+    }
+
+    /// The elastic prediction of the increment to `f` as a trial and its answer, when it holds
+    /// (`rev::adaptive`).
+    fn predict(&mut self, f: &Mat2, ws: &mut Workspace) -> Option<(Trial, Response)> {
+        let (sim, b) = adaptive::predict(&self.committed, &mut self.response, f, ws, CONDENSE_UNBALANCED)?;
+        let p = piola_of(&sim);
+        Some((Trial { sim, b: Some(b), predicted: true }, Response { p, b: Some(b) }))
+    }
+
+    /// The audit of a predicted trial: the DEM from the committed state to its F, and the
+    /// prediction's error against it (`adaptive::audit_error`); `None` when the trial was not
+    /// predicted. The DEM's run counts its particle-steps; the trial stays the prediction.
+    fn audit_trial(&mut self, ws: &mut Workspace, par: Par) -> Result<Option<f64>> {
+        let Some(t) = self.trial.take() else { return Ok(None) };
+        if !t.predicted {
+            self.trial = Some(t);
+            return Ok(None);
+        }
+        let f = t.sim.cell.f;
+        let full = self.full(&f, Want::Stress, ws, par);
+        let p_pred = piola_of(&t.sim);
+        self.trial = Some(t);
+        let (_, dem) = full?;
+        Ok(Some(adaptive::audit_error(&p_pred, &dem.p, &piola_of(&self.committed))))
+    }
+
+    /// The full model's answer at `f`: the DEM from the committed state under the protocol, and
+    /// the tangent when wanted. Counts its particle-steps.
+    fn full(&mut self, f: &Mat2, want: Want, ws: &mut Workspace, par: Par) -> Result<(Trial, Response)> {
+        let s = &*self.settings;
+        let mut sim = self.committed.clone();
+        let increment = f - sim.cell.f;
+        let driven = match s.protocol {
+            Protocol::Equilibrium => match settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0) {
+                Err(Error::NotSettled(_)) if s.accept_unsettled => {
+                    self.counters.unsettled_evaluations += 1;
+                    Ok(())
+                }
+                r => r.map(|_| ()),
+            },
+            Protocol::FixedSteps { .. } | Protocol::StrainSteps { .. } => {
+                let steps = s.protocol.steps_for(&self.committed.cell.f, f).unwrap_or(0);
+                drive_in_steps(&mut sim, ws, f, steps).map(|_| ())
+            }
+        };
+        self.counters.rev_particle_steps += (sim.step - self.committed.step) * sim.n() as u64;
+        let size = increment.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        driven.map_err(|e| e.context(&format!("at an increment max|dF| = {size:.3e} from the committed F")))?;
+        let b = match want {
+            Want::Stress => None,
+            Want::StressAndTangent => Some(self.tangent_of(&sim, &increment, ws, par)?),
+        };
+        let p = piola_of(&sim);
+        if !p.iter().all(|v| v.is_finite()) {
+            return Err(Error::NonFinite(format!("REV stress P = {:?} at step {}", crate::math::flat(&p), sim.step)));
+        }
+        Ok((Trial { sim, b, predicted: false }, Response { p, b }))
     }
 
     /// The tangent of a settled state `sim` whose increment from the committed state is
@@ -210,7 +280,7 @@ impl Material for RevMaterial {
     fn evaluate(&mut self, f: &Mat2, want: Want, ws: &mut Workspace, par: Par) -> Result<Response> {
         check_admissible(f)?;
         let s = &*self.settings;
-        let mut sim = self.committed.clone();
+        let sim = self.committed.clone();
         let increment = f - sim.cell.f;
         if increment == Mat2::zeros() {
             let b = match (want, self.committed_b) {
@@ -221,34 +291,19 @@ impl Material for RevMaterial {
                     Some(self.tangent_of(&sim, &last, ws, par)?)
                 }
             };
-            self.trial = Some(Trial { sim, b: b.or(self.committed_b) });
+            self.trial = Some(Trial { sim, b: b.or(self.committed_b), predicted: false });
             return Ok(Response { p: piola_of(&self.committed), b });
         }
-        let driven = match s.protocol {
-            Protocol::Equilibrium => match settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0) {
-                Err(Error::NotSettled(_)) if s.accept_unsettled => {
-                    self.counters.unsettled_evaluations += 1;
-                    Ok(())
-                }
-                r => r.map(|_| ()),
-            },
-            Protocol::FixedSteps { .. } | Protocol::StrainSteps { .. } => {
-                let steps = s.protocol.steps_for(&self.committed.cell.f, f).unwrap_or(0);
-                drive_in_steps(&mut sim, ws, f, steps).map(|_| ())
+        if self.predictions && s.adaptive.is_some() {
+            if let Some((trial, r)) = self.predict(f, ws) {
+                self.counters.predicted_evaluations += 1;
+                self.trial = Some(trial);
+                return Ok(r);
             }
-        };
-        let size = increment.iter().fold(0.0f64, |a, x| a.max(x.abs()));
-        driven.map_err(|e| e.context(&format!("at an increment max|dF| = {size:.3e} from the committed F")))?;
-        let b = match want {
-            Want::Stress => None,
-            Want::StressAndTangent => Some(self.tangent_of(&sim, &increment, ws, par)?),
-        };
-        let p = piola_of(&sim);
-        if !p.iter().all(|v| v.is_finite()) {
-            return Err(Error::NonFinite(format!("REV stress P = {:?} at step {}", crate::math::flat(&p), sim.step)));
         }
-        self.trial = Some(Trial { sim, b });
-        Ok(Response { p, b })
+        let (trial, r) = self.full(f, want, ws, par)?;
+        self.trial = Some(trial);
+        Ok(r)
     }
     /// The trial becomes the history; its tangent is kept only if it was computed at the trial
     /// state itself.
@@ -260,6 +315,7 @@ impl Material for RevMaterial {
             }
             self.committed = t.sim;
             self.committed_b = t.b;
+            self.response = None;
         }
     }
     /// The analysis tangent (settings `analysis`) of the trial state, with the main step along
@@ -292,6 +348,18 @@ impl Material for RevMaterial {
     fn counters(&self) -> Counters {
         self.counters
     }
+    fn adaptive(&self) -> Option<(f64, f64)> {
+        self.settings.adaptive.map(|a| (a.audit, a.tolerance))
+    }
+    fn predicted(&self) -> bool {
+        self.trial.as_ref().is_some_and(|t| t.predicted)
+    }
+    fn allow_predictions(&mut self, on: bool) {
+        self.predictions = on;
+    }
+    fn audit(&mut self, ws: &mut Workspace, par: Par) -> Result<Option<f64>> {
+        self.audit_trial(ws, par)
+    }
     /// The REV's size, boundary, contact law and the settings that decide its answers.
     fn identity(&self) -> serde_json::Value {
         let s = &*self.settings;
@@ -306,6 +374,7 @@ impl Material for RevMaterial {
             "tangent": s.tangent,
             "analysis": s.analysis,
             "accept_unsettled": s.accept_unsettled,
+            "adaptive": s.adaptive,
         }})
     }
     fn save(&self) -> Result<Vec<u8>> {
@@ -321,6 +390,7 @@ impl Material for RevMaterial {
         self.committed_b = s.tangent;
         self.last_increment = s.last_increment;
         self.trial = None;
+        self.response = None;
         Ok(())
     }
 }

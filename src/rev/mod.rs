@@ -2,6 +2,7 @@
 //! ([`tangent`]), loading paths with outputs ([`path`]), the onset of det Q ≤ 0 ([`onset`]),
 //! and the REV behind the `Material` interface ([`material`]).
 
+pub mod adaptive;
 pub mod drive;
 pub mod material;
 pub mod onset;

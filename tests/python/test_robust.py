@@ -140,3 +140,10 @@ def test_files_and_folders_are_named_as_arguments(tmp_path):
     with pytest.raises(femxdem.InputError) as e:
         femxdem.run_rev({"sample": {"n": 30, "seed": 1}}, out=blocker / "run")
     assert "(command line)" not in str(e.value) and e.value.field == "out", str(e.value)
+
+
+def test_an_adaptive_rev_batch_is_refused_outside_femxdems_fe2_loop():
+    # Predictions stand only with the audit of every increment, which femxdem's FE² loop runs.
+    with pytest.raises(femxdem.InputError, match="adaptive") as e:
+        femxdem.RevBatch(dict(SCENE, adaptive={}), 2)
+    assert "audit" in str(e.value)

@@ -161,6 +161,9 @@ pub struct AcceptedStep {
     pub newton: NewtonReport,
     /// Reactions of the Dirichlet tags at this step.
     pub reactions: Vec<Reaction>,
+    /// The batch's audit of this step's predicted points (adaptive materials; all points run in
+    /// full otherwise).
+    pub audit: crate::material::Audit,
 }
 
 /// Everything needed to resume a run after an accepted step (serialisable).

@@ -3,7 +3,7 @@
 
 use super::{AcceptedStep, Event, Solver, State, Stepping, MIN_FRACTION_FLOOR};
 use crate::error::{Error, Result};
-use crate::material::MaterialBatch;
+use crate::material::{Audit, MaterialBatch};
 
 /// Where a run stands inside the nominal step being solved.
 #[derive(Default)]
@@ -12,6 +12,16 @@ struct InStep {
     cutbacks: usize,
     /// Failed attempts in this nominal step.
     attempts: usize,
+    /// The audit that sent the increment being solved again in full, and the first solve's
+    /// iterations.
+    fallback: Option<Audit>,
+    fallback_iterations: usize,
+}
+
+/// The audit's seed of an increment: the nominal steps done and the target λ (the same on a
+/// resumed run, and for any thread count).
+fn audit_seed(step: usize, target: f64) -> u64 {
+    (step as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93) ^ target.to_bits()
 }
 
 impl Solver {
@@ -89,12 +99,29 @@ impl Solver {
             }
             match self.solve_increment(batch, target, &st.newton) {
                 Ok(newton) => {
-                    let a = self.accept_increment(batch, target, boundary, h, newton, &mut at, accepted.len())?;
+                    let audit = match at.fallback {
+                        Some(first) => Audit { fallback: true, ..first },
+                        None => batch.audit(audit_seed(self.step, target)).inspect_err(|_| self.reject(batch))?,
+                    };
+                    if audit.exceeded && at.fallback.is_none() {
+                        // The prediction failed its audit: the increment again, every point in full.
+                        self.reject(batch);
+                        batch.allow_predictions(false);
+                        at.fallback = Some(audit);
+                        at.fallback_iterations = newton.iterations;
+                        continue;
+                    }
+                    let mut a = self.accept_increment(batch, target, boundary, h, newton, &mut at, accepted.len())?;
+                    a.audit = audit;
+                    self.end_fallback(batch, &mut at, &mut a);
                     on_step(self, batch, &a)?;
                     accepted.push(a);
                 }
                 Err(e) if e.is_recoverable() => {
                     self.reject(batch);
+                    if at.fallback.take().is_some() {
+                        batch.allow_predictions(true);
+                    }
                     self.cut_back(st, &mut at, target, boundary, e)?;
                 }
                 Err(e) => {
@@ -104,6 +131,17 @@ impl Solver {
             }
         }
         Ok(accepted)
+    }
+
+    /// After an accepted increment that was solved again in full: predictions allowed again, the
+    /// first solve's iterations counted in the step's.
+    fn end_fallback(&mut self, batch: &mut dyn MaterialBatch, at: &mut InStep, a: &mut AcceptedStep) {
+        if at.fallback.take().is_some() {
+            batch.allow_predictions(true);
+            a.newton.iterations += at.fallback_iterations;
+            a.audit.predicted = 0;
+            a.audit.run = batch.len();
+        }
     }
 
     /// The stepping settings and the batch checked against the solver (and a resumed state).
@@ -166,6 +204,7 @@ impl Solver {
             cutbacks: at.cutbacks,
             newton,
             reactions: self.reactions.clone(),
+            audit: Audit::default(),
         };
         at.cutbacks = 0;
         Ok(a)
