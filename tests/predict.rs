@@ -89,6 +89,37 @@ fn a_large_increment_is_not_elastic() {
     let big = sim.predict_elastic(&resp, &(Mat2::new(1.0, 0.0, 0.0, -1.0) * 2e-2));
     let why = big.not_elastic.expect("2 % strain opens or slides contacts");
     eprintln!("2 % strain: {why}");
-    assert!(["a contact opens", "a contact slides", "a contact reaches its Coulomb limit", "a contact forms",
+    assert!(["a contact opens", "a contact slides", "a contact forms",
              "the motion leaves the neighbour list's skin"].contains(&why));
+}
+
+/// A packing sheared past its elastic range (contacts sliding) answers a small reversal
+/// elastically — the sliding contacts stick — while a small further loading is refused.
+#[test]
+fn a_sheared_packing_unloads_elastically() {
+    use femxdem::material::{Material, Par, Want};
+    use femxdem::rev::adaptive::Adaptive;
+    use femxdem::rev::material::{RevMaterial, RevSettings};
+    use std::sync::Arc;
+    let s = RevSettings {
+        equilibrium: tight(),
+        adaptive: Some(Adaptive::default()),
+        ..RevSettings::default()
+    };
+    let mut m = RevMaterial::new(at_rest(100, 5), Arc::new(s));
+    let mut ws = Workspace::default();
+    let g = Mat2::new(-1.0, 0.0, 0.0, 1.0);
+    let f1 = Mat2::identity() + g * 1e-2;
+    m.evaluate(&f1, Want::Stress, &mut ws, Par::Serial).unwrap();
+    assert!(!m.predicted(), "1 % strain is not elastic");
+    m.commit();
+    let back = f1 - g * 1e-6;
+    m.evaluate(&back, Want::Stress, &mut ws, Par::Serial).unwrap();
+    assert!(m.predicted(), "a small reversal after sliding is elastic");
+    let e = m.audit(&mut ws, Par::Serial).unwrap().unwrap();
+    eprintln!("reversal of 1e-6 after 1 % shear: audit error {e:.2e}");
+    assert!(e < 0.05, "{e}");
+    m.rollback();
+    m.evaluate(&(f1 + g * 1e-4), Want::Stress, &mut ws, Par::Serial).unwrap();
+    assert!(!m.predicted(), "loading on slides contacts");
 }

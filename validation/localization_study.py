@@ -3,7 +3,7 @@
 the classical angles of the same REV's drained biaxial test and Rice's prediction from det Q.
 
     .venv/bin/python validation/localization_study.py [--quick] [--meshes 8x16,16x32,32x64]
-                                                      [--max-steps K] [--seeds 10]
+                                                      [--max-steps K] [--seeds 10] [--report-only]
 
 Writes validation/LOCALIZATION.md, its figures (validation/localization_*.png) and
 validation/localization_summary.json; with --quick (a 2 x 4 Q8 mesh to 3 % axial strain and three
@@ -14,7 +14,8 @@ REV seeds, a check of the pipeline) everything goes to validation/out/localizati
   done so far, so that the finest mesh runs in chunks. `femxdem bands` measures each run: the onset
   (the first localized step) and the band: the strongest band of each step from the onset on, its
   most frequent orientation, and the medians over those steps of its angle, width (in length and
-  in elements) and centre.
+  in elements) and centre. `--report-only` runs nothing and reports each mesh as its folder holds it
+  (a run still going is reported as in progress, with the seconds of its steps so far).
 - Classical angles: the same REV (size, law, preparation) in the drained biaxial test at sigma0
   (examples/biaxial_drained_400.json with its sample size), one run per seed: the peak mobilised
   friction angle phi = max asin((s1 - s3)/(s1 + s3)) and the peak dilatancy angle
@@ -217,6 +218,8 @@ def main():
     ap.add_argument("--meshes", default=None, help="e.g. 8x16,16x32,32x64")
     ap.add_argument("--max-steps", type=int, default=None, help="at most this many more load steps per mesh")
     ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--report-only", action="store_true",
+                    help="run nothing: report the meshes as their folders hold them (a run in progress elsewhere included)")
     a = ap.parse_args()
     meshes = a.meshes or ("2x4" if a.quick else "8x16,16x32,32x64")
     meshes = [tuple(int(v) for v in m.split("x")) for m in meshes.split(",")]
@@ -234,9 +237,14 @@ def main():
         prob = mesh_problem(base, nx, ny, out, a.quick)
         with open(prob) as fh:
             top = json.load(fh)["dirichlet"][-1]["uy"]
-        done[(nx, ny)], _ = run_mesh(prob, d, a.max_steps)
+        if a.report_only:
+            done[(nx, ny)] = os.path.isfile(os.path.join(d, "summary.json"))
+        else:
+            done[(nx, ny)], _ = run_mesh(prob, d, a.max_steps)
         s = os.path.join(d, "summary.json")
-        walls[(nx, ny)] = json.load(open(s))["wall_seconds"] if os.path.isfile(s) else None
+        # A run in progress: the seconds of its steps so far (reaction.csv's wall_s, one per step).
+        walls[(nx, ny)] = json.load(open(s))["wall_seconds"] if os.path.isfile(s) else \
+            sum(common.num(r, "wall_s") for r in table(d, "reaction.csv") if r["tag"] == "top") or None
         results.append(measure_mesh(d, nx, ny, height, top))
         if results[-1] is not None:
             results[-1]["wall_s"] = walls[(nx, ny)]
@@ -269,7 +277,7 @@ def main():
                 m["cells"][0], m["cells"][1], m["points"], "yes" if m["finished"] else "in progress",
                 fmt(m["onset_strain"], "%.4f"), fmt(m["angle_deg"], "%.1f°"), m["orientation"] or "—",
                 fmt(m["width"], "%.3f"), fmt(m["width_elements"], "%.2f"), m["band_steps"],
-                len(m["share_top20"]), fmt(m["wall_s"], "%.0f s")))
+                len(m["share_top20"]), fmt(m["wall_s"], "%.0f s") + ("" if m["finished"] else " so far")))
     pending = [m for m in ("8x16", "16x32", "32x64") if not a.quick and tuple(int(v) for v in m.split("x")) not in meshes]
     if pending:
         lines += ["", "Not run in this report: %s (each a resumable run: `--meshes %s [--max-steps K]`)." % (

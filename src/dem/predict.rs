@@ -11,8 +11,9 @@
 //! it is a DEM state the DEM can continue from.
 //!
 //! **Elastic.** The prediction stands for the DEM's answer only where the linearisation holds:
-//! every contact that carried force still does (none opens), none was or becomes sliding
-//! (`|ft| < μ fn` before and after, with a margin of 1e-9), no pair that did not touch comes
+//! every contact that carried force still does (none opens), every one is below its Coulomb
+//! limit after the increment (`|ft| < μ fn`, with a margin of 1e-9: a contact that was sliding
+//! and unloads sticks, one that slides on is clipped by the force update and refused), no pair that did not touch comes
 //! into contact (a rattler or a neighbour engaging), and the motion stays inside the Verlet
 //! skin of the neighbour list (else an unlisted pair might touch). Any of these failing is
 //! named in [`Prediction::not_elastic`]. Contacts weaker than [`WEAK_CONTACT`] of the mean
@@ -88,10 +89,10 @@ impl Simulation {
             .filter(|&f| f > 0.0)
             .fold((0.0, 0usize), |(s, n), f| (s + f, n + 1));
         let weak = WEAK_CONTACT * sum / n.max(1) as f64;
-        let contacts = self.nlist.pairs.iter().zip(&s.nlist.pairs).map(|(a, b)| (a.fnorm, a.ft, b.fnorm, b.ft, mu));
-        let walls = self.nlist.walls.iter().zip(&s.nlist.walls).map(|(a, b)| (a.fnorm, a.ft, b.fnorm, b.ft, mu_w));
+        let contacts = self.nlist.pairs.iter().zip(&s.nlist.pairs).map(|(a, b)| (a.fnorm, b.fnorm, b.ft, mu));
+        let walls = self.nlist.walls.iter().zip(&s.nlist.walls).map(|(a, b)| (a.fnorm, b.fnorm, b.ft, mu_w));
         let limit = 1.0 - COULOMB_MARGIN;
-        for (fn0, ft0, fn1, ft1, mu) in contacts.chain(walls) {
+        for (fn0, fn1, ft1, mu) in contacts.chain(walls) {
             if fn0.max(fn1) < weak {
                 continue;
             }
@@ -99,14 +100,7 @@ impl Simulation {
                 (false, false) => {}
                 (false, true) => return Some("a contact forms"),
                 (true, false) => return Some("a contact opens"),
-                (true, true) if mu > 0.0 => {
-                    if ft0.abs() >= limit * mu * fn0 {
-                        return Some("a contact slides");
-                    }
-                    if ft1.abs() >= limit * mu * fn1 {
-                        return Some("a contact reaches its Coulomb limit");
-                    }
-                }
+                (true, true) if mu > 0.0 && ft1.abs() >= limit * mu * fn1 => return Some("a contact slides"),
                 (true, true) => {}
             }
         }
