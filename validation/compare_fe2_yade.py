@@ -2,7 +2,7 @@
 """femxdem's FE² against YADE's FEMxDEM (Guo & Zhao: escript + YADE) with the same REV: the macro
 curves compared within tolerances fixed before the runs.
 
-    .venv/bin/python validation/compare_fe2_yade.py [--quick]
+    .venv/bin/python validation/compare_fe2_yade.py [--quick] [--reuse] [--no-exact-rate]
 
 The problem: examples/fe2_biaxial_yade_rev.json, YADE FEMxDEM's biaxialSmooth (smooth platens, the
 middle of the bottom fixed, a lateral pressure sigma0, the top pushed down by 1e-3 of the height per
@@ -32,6 +32,10 @@ in both codes; femxdem's own defaults (its law, the equilibrium protocol, the co
 Newton on the residual) on seed 1 at 32 points, to show what they change. Writes
 validation/FE2_YADE_REPORT.md and validation/figures/fe2_yade_*.png. --quick: 32 points, seed 1,
 5 steps, report and figures into validation/out/fe2_yade/quick/. Exits 1 when a verdict fails.
+--reuse reads a finished YADE run instead of running it again when the RVE rebuilt from femxdem's
+(re-prepared, deterministic) packing has the same parameters and the run's driver and modules are
+those that would run now; femxdem always runs. --no-exact-rate leaves out the YADE variant that
+measures the velGrad lag.
 """
 import argparse
 import json
@@ -62,6 +66,7 @@ POST_SE = 2.0         # post-peak: femxdem's mean within YADE's mean +- 2 combin
 POST_OUTSIDE = 0.1    # ... but for at most this fraction of the post-peak steps (2 SE leaves 1 in 20 out by chance)
 MIN_PACKINGS = 5
 STRESS_STEPS = (1, 5, 10)
+REUSE = False  # --reuse (see yade_run)
 
 
 def log(msg):
@@ -134,14 +139,19 @@ def femxdem_run(out, cells, seed, steps, own=False):
 
 # ---------------------------------------------------------------------------------------------- YADE
 def yade_rve(out, packing, seed):
-    """The RVE of femxdem's packing (yade_scripts/fe2_rve.py), rebuilt for every run."""
+    """The RVE of femxdem's packing (yade_scripts/fe2_rve.py), rebuilt for every run. Returns its
+    folder, its parameters and whether they equal those of the RVE the folder held before (the
+    same packing made the same RVE: a finished YADE run on it may be reused, see yade_run)."""
     d = os.path.join(out, "rve_s%d" % seed)
+    f = os.path.join(d, "rve_params.json")
+    before = json.load(open(f)) if os.path.isfile(f) else None
     if os.path.isdir(d):
         shutil.rmtree(d)
     rc, _ = yb.run(["yade", "-n", "-x", RVE_SCRIPT, packing, d], d + ".log", ROOT, timeout=300)
     if rc != 0:
         raise RuntimeError("fe2_rve.py failed (exit %s):\n%s" % (rc, yb.tail(d + ".log")))
-    return d, json.load(open(os.path.join(d, "rve_params.json")))
+    now = json.load(open(f))
+    return d, now, before == now
 
 
 # Replaces the example's per-step post-processing (void ratio, fabric, Gauss files, VTK): what the
@@ -228,24 +238,47 @@ def yade_modules(variant):
     return m
 
 
-def yade_run(out, rve_dir, rve, cells, seed, steps, p, variant="shipped"):
+def reusable(d, files, steps):
+    """Whether the YADE run in d finished (every step recorded, its Newton reports, exit 0) from
+    exactly the driver and modules `files` ({name: text}) that would run now."""
+    try:
+        if yb.read(os.path.join(d, "exit_code")).strip() != "0":
+            return False
+        if any(yb.read(os.path.join(d, n)) != t for n, t in files.items()):
+            return False
+        recs = [ln for ln in yb.read(os.path.join(d, "fe2_steps.jsonl")).splitlines() if ln.strip()]
+        return len(recs) == steps + 1
+    except OSError:
+        return False
+
+
+def yade_run(out, rve_dir, rve, cells, seed, steps, p, variant="shipped", same_rve=False):
+    """One YADE FEMxDEM run in out/yade[_variant]_<ng>gp_s<seed>_<steps>/. With --reuse, a
+    finished run there is read instead of run again when its RVE is the one just rebuilt
+    (`same_rve`) and its driver and modules are those that would run now."""
     ng = 4 * cells[0] * cells[1]
     d = os.path.join(out, "yade%s_%dgp_s%d_%d" % ("" if variant == "shipped" else "_" + variant, ng, seed, steps))
-    if os.path.isdir(d):
-        shutil.rmtree(d)
-    os.makedirs(d)
-    for name, text in yade_modules(variant).items():
-        with open(os.path.join(d, name), "w") as f:
-            f.write(text)
-    with open(os.path.join(d, "biaxial.py"), "w") as f:
-        f.write(yade_driver(cells, steps, dict(p, depth=rve["depth"])))
-    shutil.copy(os.path.join(rve_dir, "0.yade.gz"), d)
-    log("YADE FEMxDEM (%s), %d Gauss points, seed %d, %d steps" % (variant, ng, seed, steps))
+    files = dict(yade_modules(variant), **{"biaxial.py": yade_driver(cells, steps, dict(p, depth=rve["depth"]))})
     logf = os.path.join(d, "yade.log")
-    rc, wall = yb.run(["yade", "-n", "-x", "biaxial.py"], logf, d, yb.yade_env(d), timeout=7200)
+    if REUSE and same_rve and reusable(d, files, steps):
+        log("YADE FEMxDEM (%s), %d Gauss points, seed %d, %d steps: reusing %s" % (variant, ng, seed, steps, d))
+        # Its wall time: from the driver's writing to the log's last line.
+        wall = os.path.getmtime(logf) - os.path.getmtime(os.path.join(d, "biaxial.py"))
+    else:
+        if os.path.isdir(d):
+            shutil.rmtree(d)
+        os.makedirs(d)
+        for name, text in files.items():
+            with open(os.path.join(d, name), "w") as f:
+                f.write(text)
+        shutil.copy(os.path.join(rve_dir, "0.yade.gz"), d)
+        log("YADE FEMxDEM (%s), %d Gauss points, seed %d, %d steps" % (variant, ng, seed, steps))
+        rc, wall = yb.run(["yade", "-n", "-x", "biaxial.py"], logf, d, yb.yade_env(d), timeout=7200)
+        with open(os.path.join(d, "exit_code"), "w") as f:
+            f.write("%s\n" % rc)
+        if rc != 0:
+            raise RuntimeError("YADE FEMxDEM failed (exit %s):\n%s" % (rc, yb.tail(logf, 15)))
     text = yb.read(logf)
-    if rc != 0:
-        raise RuntimeError("YADE FEMxDEM failed (exit %s):\n%s" % (rc, yb.tail(logf, 15)))
     import re
     its = [int(x) for x in re.findall(r"Convergence reached after (\d+) iteration", text)]
     recs = [json.loads(ln) for ln in yb.read(os.path.join(d, "fe2_steps.jsonl")).splitlines() if ln.strip()]
@@ -428,7 +461,13 @@ def fmt_pct(x):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="32 points, one packing, 5 steps; report into the out folder")
+    ap.add_argument("--reuse", action="store_true",
+                    help="read a finished YADE run instead of running it again when its RVE, driver and modules are "
+                         "those of this run (femxdem, fast, always runs)")
+    ap.add_argument("--no-exact-rate", action="store_true", help="leave out the YADE variant without the velGrad lag")
     a = ap.parse_args()
+    global REUSE
+    REUSE = a.reuse
     quick = a.quick
     t_start = time.time()
     if not os.path.isfile(BIN):
@@ -449,12 +488,13 @@ def main():
         f = femxdem_run(out, cells, seed, steps)
         if seed not in rves:
             rves[seed] = yade_rve(out, f["packing"], seed)
-        y = yade_run(out, rves[seed][0], rves[seed][1], cells, seed, steps, p)
+        y = yade_run(out, rves[seed][0], rves[seed][1], cells, seed, steps, p, same_rve=rves[seed][2])
         pairs.append((f, y))
     own = exact = None
     if not quick:
         own = femxdem_run(out, (2, 4), 1, steps, own=True)
-        exact = yade_run(out, rves[1][0], rves[1][1], (2, 4), 1, steps, p, variant="exact_rate")
+        if not a.no_exact_rate:
+            exact = yade_run(out, rves[1][0], rves[1][1], (2, 4), 1, steps, p, variant="exact_rate", same_rve=rves[1][2])
 
     rows, peaks = [], {}
     for f, y in pairs:
