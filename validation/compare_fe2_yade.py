@@ -626,8 +626,17 @@ def write_report(path, quick, pairs, rows, band, own, exact, rves, width, steps,
           "to step %d; femxdem applies every increment exactly." % (
               fmt_pct(rel(se[1], sy[1])), fmt_pct(max(rel(se[k], sy[k]) for k in range(1, n))), n - 1))
     else:
-        w("- **YADE's velGrad lags one DEM step** (simDEM.shear2D sets `cell.velGrad`, which YADE applies at the end of "
-          "the next step): the full run measures it.")
+        f, y = pairs[0]
+        inc_f = f["steps"][1]["reaction_y"] - f["steps"][0]["reaction_y"]
+        inc_y = y["steps"][1]["reaction_y"] - y["steps"][0]["reaction_y"]
+        w("- **YADE's velGrad lags one DEM step.** simDEM.shear2D sets `cell.velGrad`, which YADE applies at the end of "
+          "the next step: each evaluation's first DEM step runs at the rate of the evaluation that made its starting "
+          "scene — none for the RVE as built, so that YADE's first load step applies 1/ns (1 %% at ns = 100) less of "
+          "its increment than femxdem, which applies every increment exactly. The first step's reaction increments "
+          "differ by %s (%d points, seed %d), as that predicts; the variant that measures the lag over the whole curve, "
+          "making the rate act at once, %s." % (
+              fmt_pct(rel(inc_y, inc_f)), f["ng"], f["seed"],
+              "runs in the full comparison" if quick else "was left out of this run (`--no-exact-rate`)"))
     w("- The integrators: femxdem's Gear predictor-corrector (third order) against YADE's leapfrog; the REV "
       "cross-validation (validation/YADE_REPORT.md) measures what that changes on the same packings.")
     w("- The lateral pressure: femxdem's follows the current normal of each side; msFEM2D's is along x, on the current length.")

@@ -24,7 +24,8 @@ REV seeds, a check of the pipeline) everything goes to validation/out/localizati
   Arthur 45 + (phi + psi)/4, as band angles from the x axis (the minor principal stress direction).
 - Rice: theta* of det Q (the run's det Q tangent) at the band's Gauss points at the onset, as a band
   angle (the band's line is perpendicular to the critical normal); null when no point there has
-  det Q <= 0, with the smallest det Q along the band reported instead.
+  det Q below zero by more than round-off (1e-6 of the points' median |det Q|), with the smallest
+  det Q along the band reported instead.
 """
 import argparse
 import json
@@ -44,6 +45,7 @@ BIN = os.path.join(ROOT, "target", "release", "femxdem")
 PROBLEM = os.path.join(ROOT, "examples", "fe2_localization.json")
 SCENE = os.path.join(ROOT, "examples", "biaxial_drained_400.json")
 THRESHOLD = 0.3  # femxdem bands' default share_top20 of a localized step
+RICE_ROUNDOFF = 1e-6  # det Q counts as lost below -1e-6 x the band points' median |det Q|
 
 
 def run(cmd, **kw):
@@ -135,8 +137,12 @@ def rice(d, m):
             <= 0.5 * m["width"]]
     dq = np.array([common.num(r, "detq_min") for r in near])
     th = np.array([common.num(r, "theta_crit") for r in near])
-    lost = np.isfinite(dq) & (dq <= 0) & np.isfinite(th)
-    out = dict(points=len(near), detq_min=float(np.nanmin(dq)) if len(dq) and np.isfinite(dq).any() else None)
+    # A loss of ellipticity is det Q below zero by more than round-off: a value within 1e-6 of the
+    # points' median |det Q| of zero (a tangent that degenerated at one point) is not one.
+    scale = float(np.nanmedian(np.abs(dq))) if len(dq) and np.isfinite(dq).any() else 0.0
+    lost = np.isfinite(dq) & (dq < -RICE_ROUNDOFF * scale) & np.isfinite(th)
+    out = dict(points=len(near), detq_min=float(np.nanmin(dq)) if len(dq) and np.isfinite(dq).any() else None,
+               lost=int(lost.sum()))
     if not lost.any():
         out["angle_deg"] = None
         return out
@@ -291,10 +297,12 @@ def main():
     for m in results:
         if m:
             r = m["rice"]
-            lines.append("- %d x %d: %s (%d points within half a width of the band; smallest det Q %s)" % (
+            lines.append("- %d x %d: %s (%d points within half a width of the band; smallest det Q %s; det Q counts as "
+                         "lost below −%g of the points' median |det Q|)" % (
                 m["cells"][0], m["cells"][1],
-                "no point has lost ellipticity" if r.get("angle_deg") is None else "θ* gives a band at %.1f°" % r["angle_deg"],
-                r.get("points", 0), fmt(r.get("detq_min"), "%.3g")))
+                "no point has lost ellipticity" if r.get("angle_deg") is None else
+                "θ* of the %d points that lost ellipticity gives a band at %.1f°" % (r["lost"], r["angle_deg"]),
+                r.get("points", 0), fmt(r.get("detq_min"), "%.3g"), RICE_ROUNDOFF))
     lines += ["", "Figures: " + ", ".join("`%s`" % os.path.basename(f) for f in figs),
               "", "Wall times are each mesh's whole run (its `summary.json`) on this 2-core machine, whatever else "
               "ran beside it; finished runs are reused, and this report took %.0f s." % (time.perf_counter() - t0)]
