@@ -151,7 +151,12 @@ def yade_rve(out, packing, seed):
     if rc != 0:
         raise RuntimeError("fe2_rve.py failed (exit %s):\n%s" % (rc, yb.tail(d + ".log")))
     now = json.load(open(f))
-    return d, now, before == now
+    # The same RVE: every parameter both records have is equal (a later fe2_rve.py may record
+    # more measurements of it), the ones that make it among them.
+    core = ("packing", "n", "depth", "dt", "kn", "kt", "damping_ratio (betan)", "mu", "sigma0", "contacts", "cell")
+    same = before is not None and all(k in before and k in now for k in core) and \
+        all(before[k] == now[k] for k in before.keys() & now.keys())
+    return d, now, same
 
 
 # Replaces the example's per-step post-processing (void ratio, fabric, Gauss files, VTK): what the
