@@ -311,7 +311,16 @@ def volumetric(run):
     return [s["j_mean"] - 1.0 for s in run["steps"]]
 
 
+PEAK_WINDOW = 3  # the peak: the first maximum that the next 3 steps do not exceed
+
+
 def peak_of(curve):
+    """(step, value) of the curve's peak: its first maximum that none of the next PEAK_WINDOW steps
+    exceeds, where the curve first softens (a packing's curve may harden again later, in the chaotic
+    post-peak part); the last step when there is none."""
+    for k in range(1, len(curve) - PEAK_WINDOW):
+        if all(curve[k] >= curve[j] for j in range(k + 1, k + 1 + PEAK_WINDOW)) and curve[k] >= max(curve[:k]):
+            return k, curve[k]
     k = max(range(len(curve)), key=lambda i: curve[i])
     return k, curve[k]
 
@@ -373,8 +382,8 @@ def post_peak(fs, ys, width):
     n = min(min(len(c) for c in cf), min(len(c) for c in cy))
     mf = [common.mean_std([c[k] for c in cf]) for k in range(n)]
     my = [common.mean_std([c[k] for c in cy]) for k in range(n)]
-    kf = max(range(n), key=lambda k: mf[k][0])
-    ky = max(range(n), key=lambda k: my[k][0])
+    kf, _ = peak_of([m[0] for m in mf])
+    ky, _ = peak_of([m[0] for m in my])
     start = max(kf, ky) + 1
     data = []
     outside = 0
@@ -560,7 +569,8 @@ def write_report(path, quick, pairs, rows, band, own, exact, rves, width, steps,
     w("")
     w("- the first step's top reaction within %g %%;" % (100 * TOL_FIRST))
     w("- the axial stress within %g %% at every step up to YADE's peak;" % (100 * TOL_CURVE))
-    w("- the peak axial stress within %g %%;" % (100 * TOL_PEAK))
+    w("- the peak axial stress within %g %% (the peak: the first maximum that none of the next %d steps exceeds, "
+      "where the curve first softens);" % (100 * TOL_PEAK, PEAK_WINDOW))
     w("- post-peak (chaotic): over %d packings at 32 points, femxdem's mean axial stress within ± %g combined standard errors "
       "of YADE's mean, at all but %d %% of the steps after the later of the two mean peaks."
       % (MIN_PACKINGS, POST_SE, 100 * POST_OUTSIDE))
