@@ -178,7 +178,13 @@ fn the_displacement_stop_ends_at_the_first_small_correction() {
     s.accept(b, 0.5).unwrap();
     let u_n = s.displacement().to_vec();
     let tol = 1e-2;
-    let newton = NewtonSettings { residual_rtol: 0.0, residual_atol: 0.0, increment_rtol: 0.0, displacement_rtol: tol, ..tight() };
+    let newton = NewtonSettings {
+        residual_rtol: 0.0,
+        residual_atol: 0.0,
+        increment_rtol: 0.0,
+        displacement_rtol: tol,
+        ..tight()
+    };
     let rep = s.solve_increment(b, 1.0, &newton).unwrap();
     assert_eq!(rep.criterion, Criterion::Displacement);
     s.accept(b, 1.0).unwrap();

@@ -70,8 +70,10 @@ fn a_packing_at_rest_predicts_its_relaxed_response() {
         let mut again = pred.state.clone();
         relax(&mut again, &mut ws, &tight(), 1.0).unwrap();
         let drift = (piola_of(&again) - piola_of(&pred.state)).norm() / dp_dem.norm();
-        eprintln!("G {:?}: against B:dF {lin:.2e}, against the relaxed DEM {err:.2e}, relaxing it moves {drift:.2e}",
-                  femxdem::math::flat(&g));
+        eprintln!(
+            "G {:?}: against B:dF {lin:.2e}, against the relaxed DEM {err:.2e}, relaxing it moves {drift:.2e}",
+            femxdem::math::flat(&g)
+        );
         assert!(lin < 1e-2, "{lin}");
         assert!(err < 2e-2, "{err}");
         assert!(drift < 2e-2, "{drift}");
@@ -89,8 +91,8 @@ fn a_large_increment_is_not_elastic() {
     let big = sim.predict_elastic(&resp, &(Mat2::new(1.0, 0.0, 0.0, -1.0) * 2e-2));
     let why = big.not_elastic.expect("2 % strain opens or slides contacts");
     eprintln!("2 % strain: {why}");
-    assert!(["a contact opens", "a contact slides", "a contact forms",
-             "the motion leaves the neighbour list's skin"].contains(&why));
+    assert!(["a contact opens", "a contact slides", "a contact forms", "the motion leaves the neighbour list's skin"]
+        .contains(&why));
 }
 
 /// A packing sheared past its elastic range (contacts sliding) answers a small reversal
@@ -101,11 +103,7 @@ fn a_sheared_packing_unloads_elastically() {
     use femxdem::rev::adaptive::Adaptive;
     use femxdem::rev::material::{RevMaterial, RevSettings};
     use std::sync::Arc;
-    let s = RevSettings {
-        equilibrium: tight(),
-        adaptive: Some(Adaptive::default()),
-        ..RevSettings::default()
-    };
+    let s = RevSettings { equilibrium: tight(), adaptive: Some(Adaptive::default()), ..RevSettings::default() };
     let mut m = RevMaterial::new(at_rest(100, 5), Arc::new(s));
     let mut ws = Workspace::default();
     let g = Mat2::new(-1.0, 0.0, 0.0, 1.0);

@@ -48,22 +48,19 @@ impl Simulation {
         let mut s = self.clone();
         // A list that may be stale (a state just loaded) is rebuilt where the state is, so that
         // every pair that could touch is checked.
-        if s.refresh_neighbours(&mut super::Workspace::default()).is_err() {
-            return Prediction { state: s, not_elastic: Some("the neighbour list cannot be rebuilt") };
-        }
-        let base = s.clone();
+        let base = match s.refresh_neighbours(&mut super::Workspace::default()) {
+            Ok(true) => Some(s.clone()),
+            Ok(false) => None,
+            Err(_) => return Prediction { state: s, not_elastic: Some("the neighbour list cannot be rebuilt") },
+        };
         let sum = kernels(&mut s, &dx, &dth, df, true);
         s.stress = sum / s.cell.area();
         s.control = Control::hold(s.cell.f);
         s.refresh_rates();
         let (frame, _) = s.frame();
-        s.max_ds2 = s
-            .particles
-            .s
-            .iter()
-            .zip(&s.nlist.s_ref)
-            .fold(0.0f64, |m, (a, b)| m.max((a - b).norm_squared()));
-        let not_elastic = base.elastic_check(&s, &frame);
+        s.max_ds2 = s.particles.s.iter().zip(&s.nlist.s_ref).fold(0.0f64, |m, (a, b)| m.max((a - b).norm_squared()));
+        // Checked against the state as listed: this one, or its copy with the list rebuilt.
+        let not_elastic = base.as_ref().unwrap_or(self).elastic_check(&s, &frame);
         Prediction { state: s, not_elastic }
     }
 
@@ -72,7 +69,9 @@ impl Simulation {
     /// let slide, open or form: the force update treats them exactly, and they carry too little
     /// to change the answer the audit measures.
     fn elastic_check(&self, s: &Simulation, frame: &Mat2) -> Option<&'static str> {
-        if s.nlist.s_ref.len() != s.n() || s.nlist.needs_rebuild(frame, &s.cell.h(), s.max_ds2, s.particles.max_radius()) {
+        if s.nlist.s_ref.len() != s.n()
+            || s.nlist.needs_rebuild(frame, &s.cell.h(), s.max_ds2, s.particles.max_radius())
+        {
             return Some("the motion leaves the neighbour list's skin");
         }
         let mu = self.law.mu;

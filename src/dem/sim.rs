@@ -398,21 +398,15 @@ impl Simulation {
 
     /// Rebuilds the neighbour list at the present configuration when the Verlet bound says it
     /// may be stale (a loaded state, say), without the lattice reduction a step may do: what
-    /// the elastic prediction needs to see every pair that could touch.
-    pub fn refresh_neighbours(&mut self, ws: &mut Workspace) -> Result<()> {
+    /// the elastic prediction needs to see every pair that could touch. Returns whether it did.
+    pub fn refresh_neighbours(&mut self, ws: &mut Workspace) -> Result<bool> {
         let (frame, _) = self.frame();
         let h = self.cell.h();
         if !self.nlist.needs_rebuild(&frame, &h, self.max_ds2, self.particles.max_radius()) {
-            return Ok(());
+            return Ok(false);
         }
-        let (p, law, bins) = (&mut self.particles, &self.law, &mut ws.bins);
-        match self.boundary {
-            Boundary::Periodic => self.nlist.rebuild::<true>(p, &frame, &h, law, bins),
-            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, &frame, &h, law, bins),
-        }
-        .map_err(|e| e.at_step(self.step))?;
-        self.max_ds2 = 0.0;
-        Ok(())
+        self.rebuild_neighbours(&frame, &h, ws)?;
+        Ok(true)
     }
 
     /// Rebuilds the neighbour list when the Verlet bound says it may be stale.
@@ -426,16 +420,22 @@ impl Simulation {
         if self.reduce_lattice() {
             (frame, h) = (self.frame().0, self.cell.h());
         }
-        let (p, law, bins) = (&mut self.particles, &self.law, &mut ws.bins);
-        match self.boundary {
-            Boundary::Periodic => self.nlist.rebuild::<true>(p, &frame, &h, law, bins),
-            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, &frame, &h, law, bins),
-        }
-        .map_err(|e| e.at_step(self.step))?;
-        self.max_ds2 = 0.0;
+        self.rebuild_neighbours(&frame, &h, ws)?;
         // The rebuild wrapped s by whole periods: the predictor's lab positions follow.
         let (frame, frame_dot) = self.frame();
         lab_kinematics(&self.particles, &frame, &frame_dot, ws);
+        Ok(())
+    }
+
+    /// The neighbour list rebuilt at `frame` and the box `h`; the Verlet displacement reset.
+    fn rebuild_neighbours(&mut self, frame: &Mat2, h: &Mat2, ws: &mut Workspace) -> Result<()> {
+        let (p, law, bins) = (&mut self.particles, &self.law, &mut ws.bins);
+        match self.boundary {
+            Boundary::Periodic => self.nlist.rebuild::<true>(p, frame, h, law, bins),
+            Boundary::Walls { .. } => self.nlist.rebuild::<false>(p, frame, h, law, bins),
+        }
+        .map_err(|e| e.at_step(self.step))?;
+        self.max_ds2 = 0.0;
         Ok(())
     }
 

@@ -43,7 +43,13 @@ pub fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
     }
     if let Some(a) = r.adaptive {
         check(file, "material.rev.adaptive.audit", a.audit, a.audit > 0.0 && a.audit <= 1.0, "must be in (0, 1]")?;
-        check(file, "material.rev.adaptive.tolerance", a.tolerance, a.tolerance > 0.0 && a.tolerance < 1.0, "must be in (0, 1)")?;
+        check(
+            file,
+            "material.rev.adaptive.tolerance",
+            a.tolerance,
+            a.tolerance > 0.0 && a.tolerance < 1.0,
+            "must be in (0, 1)",
+        )?;
     }
     check_assign(r, file)?;
     check_packing_files(r, file)?;
