@@ -14,7 +14,8 @@ fn show(v: &Value) -> String {
 }
 
 /// The first place where two JSON values differ: its path (`a.b[2]`), the old and the new value
-/// (`(absent)` where one has no such field).
+/// (`(absent)` where one has no such field). A member whose value is `null` is the same as an
+/// absent one, as it is for an optional field of a scene or problem.
 pub fn difference(a: &Value, b: &Value) -> Option<(String, String, String)> {
     fn join(head: &str, tail: &str) -> String {
         match (head.is_empty(), tail.starts_with('[') || tail.is_empty()) {
@@ -32,10 +33,14 @@ pub fn difference(a: &Value, b: &Value) -> Option<(String, String, String)> {
                             return Some((join(k, &p), o, n));
                         }
                     }
+                    // An optional field left off reads as absent (serde's default for `Option`).
+                    None if va.is_null() => {}
                     None => return Some((k.clone(), show(va), "(absent)".into())),
                 }
             }
-            y.iter().find(|(k, _)| !x.contains_key(*k)).map(|(k, v)| (k.clone(), "(absent)".into(), show(v)))
+            y.iter()
+                .find(|(k, v)| !v.is_null() && !x.contains_key(*k))
+                .map(|(k, v)| (k.clone(), "(absent)".into(), show(v)))
         }
         (Value::Array(x), Value::Array(y)) if x.len() == y.len() => x
             .iter()
@@ -60,5 +65,8 @@ mod tests {
         let d = serde_json::json!({"mesh": {"cells": [3, 6, 1]}, "steps": 4});
         assert_eq!(difference(&a, &d), Some(("mesh.cells".into(), "[3,6]".into(), "[3,6,1]".into())));
         assert_eq!(difference(&a, &a), None);
+        let e = serde_json::json!({"mesh": {"cells": [3, 6], "adaptive": null}, "steps": 4});
+        assert_eq!(difference(&a, &e), None);
+        assert_eq!(difference(&e, &a), None);
     }
 }

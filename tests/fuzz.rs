@@ -1317,6 +1317,7 @@ struct Fe2Checkpoint {
     cutbacks: Vec<usize>,
     first_loss: Option<femxdem::app::fe2::FirstLoss>,
     adaptive: Vec<femxdem::app::fe2::StepAdaptive>,
+    particle_steps_from: usize,
 }
 
 struct Fe2Fixture {

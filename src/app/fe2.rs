@@ -31,7 +31,11 @@ pub const REACTION_HEADER: &str = "step,load,tag,reaction_x,reaction_y,newton_it
 pub const GAUSS_HEADER: &str = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit";
 
 const CHECKPOINT: &str = "checkpoint.bin";
-const FORMAT: &str = "femxdem-fe2-checkpoint-5";
+const FORMAT: &str = "femxdem-fe2-checkpoint-6";
+/// Earlier formats a `--resume` still reads: 5 (without `particle_steps_from`) and 4 (without
+/// the per-step adaptive record), so a long run continues across an upgrade.
+const FORMAT_5: &str = "femxdem-fe2-checkpoint-5";
+const FORMAT_4: &str = "femxdem-fe2-checkpoint-4";
 /// The format name of `checkpoint.bin`, sealed with its content hash (`io::seal`).
 pub const CHECKPOINT_FORMAT: &str = FORMAT;
 
@@ -73,6 +77,10 @@ pub struct Fe2Summary {
     /// audit errors' mean and max, fallbacks, particle-steps.
     #[serde(default)]
     pub adaptive: Vec<StepAdaptive>,
+    /// The first step whose particle-steps `rev_particle_steps` counts: 0, or the step a run
+    /// resumed at from a checkpoint of a femxdem that did not count them.
+    #[serde(default)]
+    pub rev_particle_steps_from_step: usize,
     /// Where the Newton iterations of this run spent their time, summed over iterations.
     #[serde(default)]
     pub time_split: TimeSplit,
@@ -97,6 +105,87 @@ struct Checkpoint {
     cutbacks: Vec<usize>,
     first_loss: Option<FirstLoss>,
     adaptive: Vec<StepAdaptive>,
+    /// `History::particle_steps_from`.
+    particle_steps_from: usize,
+}
+
+/// A checkpoint of format 5: format 6 without `particle_steps_from`.
+#[derive(Deserialize)]
+struct Checkpoint5 {
+    format: String,
+    problem: String,
+    state: State,
+    reaction_rows: usize,
+    gauss_rows: usize,
+    newton_iterations: Vec<usize>,
+    cutbacks: Vec<usize>,
+    first_loss: Option<FirstLoss>,
+    adaptive: Vec<StepAdaptive>,
+}
+
+/// A checkpoint of format 4: format 5 without the per-step adaptive record (every point ran
+/// in full then; its particle-steps were not counted).
+#[derive(Deserialize)]
+struct Checkpoint4 {
+    format: String,
+    problem: String,
+    state: State,
+    reaction_rows: usize,
+    gauss_rows: usize,
+    newton_iterations: Vec<usize>,
+    cutbacks: Vec<usize>,
+    first_loss: Option<FirstLoss>,
+}
+
+impl From<Checkpoint5> for Checkpoint {
+    fn from(c: Checkpoint5) -> Self {
+        let Checkpoint5 {
+            format,
+            problem,
+            state,
+            reaction_rows,
+            gauss_rows,
+            newton_iterations,
+            cutbacks,
+            first_loss,
+            adaptive,
+        } = c;
+        Checkpoint {
+            format,
+            problem,
+            state,
+            reaction_rows,
+            gauss_rows,
+            newton_iterations,
+            cutbacks,
+            first_loss,
+            adaptive,
+            particle_steps_from: 0,
+        }
+    }
+}
+
+impl Checkpoint4 {
+    /// As format 6, for a batch of `points` points: each step done ran every point in full,
+    /// its particle-steps unknown (counted from the step it resumes at).
+    fn upgrade(self, points: usize) -> Checkpoint {
+        let Checkpoint4 { format, problem, state, reaction_rows, gauss_rows, newton_iterations, cutbacks, first_loss } =
+            self;
+        let done = newton_iterations.len();
+        let adaptive = vec![StepAdaptive { run: points, ..StepAdaptive::default() }; done];
+        Checkpoint {
+            format,
+            problem,
+            state,
+            reaction_rows,
+            gauss_rows,
+            newton_iterations,
+            cutbacks,
+            first_loss,
+            adaptive,
+            particle_steps_from: done,
+        }
+    }
 }
 
 /// A run's files — its tables with their row counts, the VTU fields, the checkpoint — and its
@@ -325,21 +414,37 @@ fn prepared(scene: &crate::io::scene::Scene, seed: u64, cache: Option<&Path>) ->
     Ok(sim)
 }
 
-fn read_checkpoint(out: &Path, key: &str) -> Result<Option<Checkpoint>> {
+fn read_checkpoint(out: &Path, key: &str, points: usize) -> Result<Option<Checkpoint>> {
     let f = out.join(CHECKPOINT);
     if !f.is_file() {
         return Ok(None);
     }
     let name = f.display().to_string();
     let bytes = std::fs::read(&f).map_err(|e| Error::io(&f, e))?;
-    let payload = crate::io::seal::open(&bytes, FORMAT, &name)?;
-    let ck: Checkpoint = bincode::deserialize(payload)
-        .map_err(|e| Error::input(&name, "checkpoint", "", &format!("not an FE² checkpoint of this version: {e}")))?;
-    if ck.format != FORMAT {
+    let bad = |e: bincode::Error| {
+        Error::input(&name, "checkpoint", "", &format!("not an FE² checkpoint of this version: {e}"))
+    };
+    let ck: Checkpoint = if let Ok(p) = crate::io::seal::open(&bytes, FORMAT_4, &name) {
+        bincode::deserialize::<Checkpoint4>(p).map_err(bad)?.upgrade(points)
+    } else if let Ok(p) = crate::io::seal::open(&bytes, FORMAT_5, &name) {
+        bincode::deserialize::<Checkpoint5>(p).map_err(bad)?.into()
+    } else {
+        bincode::deserialize(crate::io::seal::open(&bytes, FORMAT, &name)?).map_err(bad)?
+    };
+    let expected = [FORMAT, FORMAT_5, FORMAT_4];
+    if !expected.contains(&ck.format.as_str()) {
         return Err(Error::input(&name, "format", &ck.format, &format!("expected {FORMAT}")));
     }
     if ck.problem != key {
         return Err(Error::input(&name, "problem", "", "the checkpoint was written for a different problem"));
+    }
+    if ck.adaptive.len() != ck.newton_iterations.len() {
+        return Err(Error::input(
+            &name,
+            "adaptive",
+            ck.adaptive.len(),
+            &format!("one record per step done expected ({})", ck.newton_iterations.len()),
+        ));
     }
     Ok(Some(ck))
 }
@@ -389,6 +494,8 @@ impl<'a> Outputs<'a> {
     ) -> Result<Self> {
         let (reaction, kept) = Table::resume(&out.join("reaction.csv"), REACTION_HEADER, ck.reaction_rows)?;
         let (gauss, _) = Table::resume(&out.join("gauss.csv"), GAUSS_HEADER, ck.gauss_rows)?;
+        // A signal before the next checkpoint: the one resumed from is still there.
+        crate::app::signals::checkpointed(ck.state.step as u64);
         Ok(Outputs {
             out,
             key,
@@ -493,6 +600,7 @@ impl Checkpointer for Outputs<'_> {
             cutbacks: h.cutbacks.clone(),
             first_loss: h.first_loss.clone(),
             adaptive: h.adaptive.clone(),
+            particle_steps_from: h.particle_steps_from,
         };
         let bytes = bincode::serialize(&ck).map_err(|e| Error::Runtime(format!("serialising the checkpoint: {e}")))?;
         crate::io::atomic::write(&self.out.join(CHECKPOINT), &seal_checkpoint(&bytes))?;
@@ -520,7 +628,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         return finished_summary(out, v);
     }
     let (mut solver, mut batch, warnings) = set_up(problem, out, progress)?;
-    let resumed = if matches!(found, Resume::Continue) { read_checkpoint(out, &key)? } else { None };
+    let resumed = if matches!(found, Resume::Continue) { read_checkpoint(out, &key, solver.n_points())? } else { None };
     let mut history = History::default();
     let (mut outputs, resumed_at) = match resumed {
         Some(ck) => {
@@ -529,6 +637,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             history.cutbacks.clone_from(&ck.cutbacks);
             history.first_loss.clone_from(&ck.first_loss);
             history.adaptive.clone_from(&ck.adaptive);
+            history.particle_steps_from = ck.particle_steps_from;
             let every = (problem.output_every, problem.stepping().steps);
             (Outputs::resume(out, &key, every, progress, (&ck, &solver))?, Some(ck.state.step))
         }
@@ -552,7 +661,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let Outputs { reaction, gauss, .. } = outputs;
     reaction.finish()?;
     gauss.finish()?;
-    let History { newton_iterations, cutbacks, first_loss, adaptive } = history;
+    let History { newton_iterations, cutbacks, first_loss, adaptive, particle_steps_from } = history;
     // The particle-steps of the whole run (a resumed one's earlier part included).
     let counters = crate::material::Counters {
         rev_particle_steps: adaptive.iter().map(|a| a.particle_steps).sum(),
@@ -570,6 +679,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         first_loss,
         counters,
         adaptive,
+        rev_particle_steps_from_step: particle_steps_from,
         time_split: stats.time_split,
         resumed_at_step: resumed_at,
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),

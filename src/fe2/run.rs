@@ -57,6 +57,9 @@ pub struct History {
     pub first_loss: Option<FirstLoss>,
     /// Per nominal step, what adaptive fidelity did and the DEM particle-steps it cost.
     pub adaptive: Vec<StepAdaptive>,
+    /// The first step whose particle-steps `adaptive` counts (0, or the step a run resumed at
+    /// from a record that did not count them).
+    pub particle_steps_from: usize,
 }
 
 /// What a nominal step's sub-steps did with adaptive fidelity (`MaterialBatch::audit`): points

@@ -140,7 +140,9 @@ pub struct RevSpec {
     pub accept_unsettled: bool,
     pub weak_zones: Vec<WeakZoneSpec>,
     /// `{"predictor": "condensed", "audit": f, "tolerance": t}`: answer from the elastic
-    /// prediction where it holds (`rev::adaptive`); `{}` takes the defaults.
+    /// prediction where it holds (`rev::adaptive`); `{}` takes the defaults. Not written when
+    /// off, so a run started before the field existed keeps its key and resumes.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub adaptive: Option<crate::rev::adaptive::Adaptive>,
 }
 

@@ -420,10 +420,11 @@ impl<M: Material> MaterialBatch for Batch<M> {
         for (k, (m, saved)) in self.points.iter().zip(&s.identities).enumerate() {
             let now = m.identity();
             let was: serde_json::Value = serde_json::from_str(saved).unwrap_or(serde_json::Value::Null);
-            if now.is_null() || was == now {
+            if now.is_null() {
                 continue;
             }
-            let (field, a, b) = crate::diff::difference(&was, &now).unwrap_or_default();
+            // (A field saved as `null` and now absent, or the reverse, is no difference.)
+            let Some((field, a, b)) = crate::diff::difference(&was, &now) else { continue };
             return Err(Error::input(
                 "(batch state)",
                 &format!("points[{k}]{}{field}", if field.is_empty() { "" } else { "." }),

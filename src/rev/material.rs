@@ -363,7 +363,7 @@ impl Material for RevMaterial {
     /// The REV's size, boundary, contact law and the settings that decide its answers.
     fn identity(&self) -> serde_json::Value {
         let s = &*self.settings;
-        serde_json::json!({"rev": {
+        let mut id = serde_json::json!({"rev": {
             "n": self.committed.n(),
             "boundary": self.committed.boundary,
             "law": self.committed.law,
@@ -374,8 +374,13 @@ impl Material for RevMaterial {
             "tangent": s.tangent,
             "analysis": s.analysis,
             "accept_unsettled": s.accept_unsettled,
-            "adaptive": s.adaptive,
-        }})
+        }});
+        // Only when on: a state saved before adaptive fidelity existed restores into a batch
+        // that does not use it.
+        if let Some(a) = s.adaptive {
+            id["rev"]["adaptive"] = serde_json::json!(a);
+        }
+        id
     }
     fn save(&self) -> Result<Vec<u8>> {
         let s = Saved { state: self.committed.clone(), tangent: self.committed_b, last_increment: self.last_increment };

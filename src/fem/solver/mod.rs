@@ -60,9 +60,15 @@ pub struct NewtonSettings {
     pub max_strain_increment: f64,
     /// YADE FEMxDEM's stop (0: off): converged at iterate k ≥ 2 when
     /// `‖δu_k‖ ≤ displacement_rtol · ‖u_k − u_n‖` (the correction against the step's
-    /// displacement, Euclidean over all dofs), whatever the residual. Default 0.
-    #[serde(default)]
+    /// displacement, Euclidean over all dofs), whatever the residual. Default 0, not written
+    /// (a run started before the field existed keeps its key and resumes).
+    #[serde(default, skip_serializing_if = "is_off")]
     pub displacement_rtol: f64,
+}
+
+/// A tolerance left at its off value 0.
+fn is_off(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for NewtonSettings {
