@@ -82,6 +82,38 @@ fn elastic_increments_are_predicted_and_audited() {
     assert!(sf["adaptive"].as_array().unwrap().iter().all(|s| s["predicted"] == 0 && s["run"] == 16));
 }
 
+/// Increments too large to stay elastic run the DEM, and the run says why: every evaluation
+/// counted under one reason, per step and in the run's total, and named on the progress line.
+#[test]
+fn increments_that_are_not_elastic_are_counted_by_reason() {
+    let dir = tmp_dir("adaptive", "refused");
+    let p = rev_problem(&dir, "large.json", |v| {
+        v["mesh"]["rectangle"]["cells"] = serde_json::json!([2, 2]);
+        v["steps"] = 2.into();
+        v["dirichlet"][1]["uy"] = (-2e-3).into();
+        v["material"]["rev"]["adaptive"] = serde_json::json!({});
+    });
+    let out = dir.join("o");
+    let o = fe2(&p, &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not predicted: "), "{}", stderr(&o));
+    let s = summary(&out);
+    let total = |r: &serde_json::Value| {
+        ["unrelaxed", "skin", "contact_change", "sliding"].iter().map(|k| r[k].as_u64().unwrap()).sum::<u64>()
+    };
+    assert_eq!(s["predicted_evaluations"], 0, "{s}");
+    // Evaluations at the committed F (the initial state, a zero increment) predict nothing.
+    let (refused, evaluations) = (total(&s["refused"]), s["evaluations"].as_u64().unwrap());
+    assert!(refused > 0 && refused <= evaluations, "{refused} of {evaluations}: {}", s["refused"]);
+    let per_step: u64 = s["adaptive"].as_array().unwrap().iter().map(|a| total(&a["refused_evaluations"])).sum();
+    assert_eq!(per_step, total(&s["refused"]));
+    assert!(
+        s["refused"]["sliding"].as_u64().unwrap() + s["refused"]["contact_change"].as_u64().unwrap() > 0,
+        "{}",
+        s["refused"]
+    );
+}
+
 /// A tolerance no prediction meets: every increment is solved again in full, and the run gives
 /// the full run's numbers exactly.
 #[test]

@@ -125,9 +125,37 @@ fn a_stopped_or_killed_run_resumes_to_the_same_files() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
-/// The checkpoint of an FE² run of femxdem's format 4 (before the per-step adaptive record):
-/// bincode is positional, the same fields in the same order.
+/// The checkpoint of an FE² run as this femxdem writes it, and as formats 5 and 4 did (bincode
+/// is positional: the same fields in the same order).
 #[derive(serde::Serialize, serde::Deserialize)]
+struct CheckpointOf6 {
+    format: String,
+    problem: String,
+    state: femxdem::fem::State,
+    reaction_rows: usize,
+    gauss_rows: usize,
+    newton_iterations: Vec<usize>,
+    cutbacks: Vec<usize>,
+    first_loss: Option<femxdem::app::fe2::FirstLoss>,
+    adaptive: Vec<femxdem::app::fe2::StepAdaptive>,
+    particle_steps_from: usize,
+}
+
+#[derive(serde::Serialize)]
+struct CheckpointOf5 {
+    format: String,
+    problem: String,
+    state: femxdem::fem::State,
+    reaction_rows: usize,
+    gauss_rows: usize,
+    newton_iterations: Vec<usize>,
+    cutbacks: Vec<usize>,
+    first_loss: Option<femxdem::app::fe2::FirstLoss>,
+    /// Without `refused_evaluations`.
+    adaptive: Vec<(usize, usize, usize, f64, f64, usize, u64)>,
+}
+
+#[derive(serde::Serialize)]
 struct CheckpointOf4 {
     format: String,
     problem: String,
@@ -139,45 +167,74 @@ struct CheckpointOf4 {
     first_loss: Option<femxdem::app::fe2::FirstLoss>,
 }
 
-/// A run stopped by a femxdem whose checkpoint was of format 4, and whose manifest had no
-/// `adaptive` field, resumes with this one to the files of an uninterrupted run; its summary
-/// says from which step the particle-steps are counted.
+/// A run stopped by a femxdem whose checkpoint was of format 4 or 5, and whose manifest wrote
+/// `adaptive` as null, resumes with this one to the files of an uninterrupted run; its summary
+/// says from which step the particle-steps are counted (format 4 did not count them).
 #[test]
 fn a_run_stopped_by_an_older_version_resumes() {
     let dir = tmp_dir("fe2", "resume-old");
     let p = rev_problem(&dir, "p.json", |v| v["steps"] = 4.into());
     let full = dir.join("full");
     assert!(fe2(&p, &full, &[]).status.success());
-    let part = dir.join("part");
-    assert_eq!(fe2(&p, &part, &["--max-steps", "2"]).status.code(), Some(1));
-    // The checkpoint as format 4 wrote it: the leading fields, sealed under its name.
-    let f = part.join("checkpoint.bin");
-    let sealed = std::fs::read(&f).unwrap();
-    let bytes = femxdem::io::seal::open(&sealed, femxdem::app::fe2::CHECKPOINT_FORMAT, "checkpoint.bin").unwrap();
-    let mut old: CheckpointOf4 = bincode::deserialize(bytes).unwrap();
-    old.format = "femxdem-fe2-checkpoint-4".into();
-    let v4 = femxdem::io::seal::seal(&old.format, &bincode::serialize(&old).unwrap());
-    std::fs::write(&f, v4).unwrap();
-    // Its manifest with the optional field written as null, as some versions did.
-    let m = part.join("run.json");
-    let mut run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
-    assert!(run["input"]["material"]["rev"].get("adaptive").is_none(), "an adaptive field left off is not written");
-    run["input"]["material"]["rev"]["adaptive"] = serde_json::Value::Null;
-    std::fs::write(&m, run.to_string()).unwrap();
-    let o = fe2(&p, &part, &["--resume"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    assert_eq!(results(&part), results(&full));
-    let s: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(part.join("summary.json")).unwrap()).unwrap();
-    let whole: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(full.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(s["rev_particle_steps_from_step"], 2);
-    assert_eq!(whole["rev_particle_steps_from_step"], 0);
+    let read = |d: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+    };
+    let whole = read(&full);
     let counted = |v: &serde_json::Value, from: usize| {
         v["adaptive"].as_array().unwrap()[from..].iter().map(|a| a["particle_steps"].as_u64().unwrap()).sum::<u64>()
     };
-    assert_eq!(s["rev_particle_steps"].as_u64(), Some(counted(&whole, 2)));
+    assert_eq!(whole["rev_particle_steps_from_step"], 0);
     assert!(counted(&whole, 0) > counted(&whole, 2));
+    for format in [4, 5] {
+        let part = dir.join(format!("part{format}"));
+        assert_eq!(fe2(&p, &part, &["--max-steps", "2"]).status.code(), Some(1));
+        let f = part.join("checkpoint.bin");
+        let sealed = std::fs::read(&f).unwrap();
+        let bytes = femxdem::io::seal::open(&sealed, femxdem::app::fe2::CHECKPOINT_FORMAT, "checkpoint.bin").unwrap();
+        let c: CheckpointOf6 = bincode::deserialize(bytes).unwrap();
+        let name = format!("femxdem-fe2-checkpoint-{format}");
+        let old = match format {
+            4 => bincode::serialize(&CheckpointOf4 {
+                format: name.clone(),
+                problem: c.problem,
+                state: c.state,
+                reaction_rows: c.reaction_rows,
+                gauss_rows: c.gauss_rows,
+                newton_iterations: c.newton_iterations,
+                cutbacks: c.cutbacks,
+                first_loss: c.first_loss,
+            }),
+            _ => bincode::serialize(&CheckpointOf5 {
+                format: name.clone(),
+                problem: c.problem,
+                state: c.state,
+                reaction_rows: c.reaction_rows,
+                gauss_rows: c.gauss_rows,
+                newton_iterations: c.newton_iterations,
+                cutbacks: c.cutbacks,
+                first_loss: c.first_loss,
+                adaptive: c
+                    .adaptive
+                    .iter()
+                    .map(|a| (a.predicted, a.run, a.audited, a.error_mean, a.error_max, a.fallbacks, a.particle_steps))
+                    .collect(),
+            }),
+        };
+        std::fs::write(&f, femxdem::io::seal::seal(&name, &old.unwrap())).unwrap();
+        // The manifest with the optional field written as null, as some versions did.
+        let m = part.join("run.json");
+        let mut run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
+        assert!(run["input"]["material"]["rev"].get("adaptive").is_none(), "an adaptive field left off is not written");
+        run["input"]["material"]["rev"]["adaptive"] = serde_json::Value::Null;
+        std::fs::write(&m, run.to_string()).unwrap();
+        let o = fe2(&p, &part, &["--resume"]);
+        assert!(o.status.success(), "format {format}: {}", stderr(&o));
+        assert_eq!(results(&part), results(&full), "format {format}");
+        let s = read(&part);
+        let from = if format == 4 { 2 } else { 0 };
+        assert_eq!(s["rev_particle_steps_from_step"], from, "format {format}");
+        assert_eq!(s["rev_particle_steps"].as_u64(), Some(counted(&whole, from)), "format {format}");
+    }
 }
 
 /// Each file in examples/bad that holds a mesh is an FE² problem refused with exit 2, naming

@@ -91,8 +91,8 @@ fn a_large_increment_is_not_elastic() {
     let big = sim.predict_elastic(&resp, &(Mat2::new(1.0, 0.0, 0.0, -1.0) * 2e-2));
     let why = big.not_elastic.expect("2 % strain opens or slides contacts");
     eprintln!("2 % strain: {why}");
-    assert!(["a contact opens", "a contact slides", "a contact forms", "the motion leaves the neighbour list's skin"]
-        .contains(&why));
+    use femxdem::dem::predict::NotElastic;
+    assert!([NotElastic::Opens, NotElastic::Slides, NotElastic::Forms, NotElastic::Skin].contains(&why));
 }
 
 /// A packing sheared past its elastic range (contacts sliding) answers a small reversal

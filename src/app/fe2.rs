@@ -109,7 +109,20 @@ struct Checkpoint {
     particle_steps_from: usize,
 }
 
-/// A checkpoint of format 5: format 6 without `particle_steps_from`.
+/// A step's adaptive record in format 5: without `refused_evaluations`.
+#[derive(Deserialize)]
+struct StepAdaptive5 {
+    predicted: usize,
+    run: usize,
+    audited: usize,
+    error_mean: f64,
+    error_max: f64,
+    fallbacks: usize,
+    particle_steps: u64,
+}
+
+/// A checkpoint of format 5: format 6 without `particle_steps_from`, its steps' records
+/// without the refusals.
 #[derive(Deserialize)]
 struct Checkpoint5 {
     format: String,
@@ -120,7 +133,7 @@ struct Checkpoint5 {
     newton_iterations: Vec<usize>,
     cutbacks: Vec<usize>,
     first_loss: Option<FirstLoss>,
-    adaptive: Vec<StepAdaptive>,
+    adaptive: Vec<StepAdaptive5>,
 }
 
 /// A checkpoint of format 4: format 5 without the per-step adaptive record (every point ran
@@ -159,7 +172,19 @@ impl From<Checkpoint5> for Checkpoint {
             newton_iterations,
             cutbacks,
             first_loss,
-            adaptive,
+            adaptive: adaptive
+                .into_iter()
+                .map(|a| StepAdaptive {
+                    predicted: a.predicted,
+                    run: a.run,
+                    audited: a.audited,
+                    error_mean: a.error_mean,
+                    error_max: a.error_max,
+                    fallbacks: a.fallbacks,
+                    particle_steps: a.particle_steps,
+                    refused_evaluations: Default::default(),
+                })
+                .collect(),
             particle_steps_from: 0,
         }
     }
@@ -743,16 +768,36 @@ fn failure(e: Error, checkpointed: usize, out: &Path) -> Error {
 /// What a progress line says of a step's adaptive fidelity: nothing when no point predicts.
 fn adaptive_note(a: Option<&StepAdaptive>) -> String {
     match a {
-        Some(a) if a.predicted + a.audited + a.fallbacks > 0 => format!(
-            ", predicted {:.0} % ({} of {}), audited {} (error max {:.2e}){}",
+        Some(a) if a.predicted + a.audited + a.fallbacks > 0 || a.refused_evaluations.total() > 0 => format!(
+            ", predicted {:.0} % ({} of {}), audited {} (error max {:.2e}){}{}",
             100.0 * a.predicted as f64 / (a.predicted + a.run).max(1) as f64,
             a.predicted,
             a.predicted + a.run,
             a.audited,
             a.error_max,
-            if a.fallbacks > 0 { format!(", {} increment(s) again in full", a.fallbacks) } else { String::new() }
+            if a.fallbacks > 0 { format!(", {} increment(s) again in full", a.fallbacks) } else { String::new() },
+            refused_note(&a.refused_evaluations)
         ),
         _ => String::new(),
+    }
+}
+
+/// Why a step's evaluations were not predicted: nothing when all were.
+fn refused_note(r: &crate::material::Refused) -> String {
+    let parts: Vec<String> = [
+        (r.unrelaxed, "state far from equilibrium"),
+        (r.skin, "motion beyond the skin"),
+        (r.contact_change, "contact opens or forms"),
+        (r.sliding, "contact slides"),
+    ]
+    .iter()
+    .filter(|(n, _)| *n > 0)
+    .map(|(n, why)| format!("{n} {why}"))
+    .collect();
+    if parts.is_empty() {
+        String::new()
+    } else {
+        format!("; not predicted: {}", parts.join(", "))
     }
 }
 

@@ -33,11 +33,45 @@ pub const COULOMB_MARGIN: f64 = 1e-9;
 /// increment) may slide, open or form in an elastic increment.
 pub const WEAK_CONTACT: f64 = 1e-2;
 
+/// Why an increment is not elastic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum NotElastic {
+    /// The neighbour list could not be rebuilt where the state is.
+    ListRebuild,
+    /// The predicted motion leaves the neighbour list's skin (an unlisted pair might touch).
+    Skin,
+    /// A contact that carried force opens.
+    Opens,
+    /// A pair that did not touch comes into contact.
+    Forms,
+    /// A contact reaches its Coulomb limit.
+    Slides,
+}
+
+impl NotElastic {
+    /// In words, for messages.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            NotElastic::ListRebuild => "the neighbour list cannot be rebuilt",
+            NotElastic::Skin => "the motion leaves the neighbour list's skin",
+            NotElastic::Opens => "a contact opens",
+            NotElastic::Forms => "a contact forms",
+            NotElastic::Slides => "a contact slides",
+        }
+    }
+}
+
+impl std::fmt::Display for NotElastic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A predicted state and, when the increment does not stay elastic, why.
 #[derive(Clone, Debug)]
 pub struct Prediction {
     pub state: Simulation,
-    pub not_elastic: Option<&'static str>,
+    pub not_elastic: Option<NotElastic>,
 }
 
 impl Simulation {
@@ -51,7 +85,7 @@ impl Simulation {
         let base = match s.refresh_neighbours(&mut super::Workspace::default()) {
             Ok(true) => Some(s.clone()),
             Ok(false) => None,
-            Err(_) => return Prediction { state: s, not_elastic: Some("the neighbour list cannot be rebuilt") },
+            Err(_) => return Prediction { state: s, not_elastic: Some(NotElastic::ListRebuild) },
         };
         let sum = kernels(&mut s, &dx, &dth, df, true);
         s.stress = sum / s.cell.area();
@@ -68,11 +102,11 @@ impl Simulation {
     /// Contacts weaker than [`WEAK_CONTACT`] of the mean normal force (before and after) are
     /// let slide, open or form: the force update treats them exactly, and they carry too little
     /// to change the answer the audit measures.
-    fn elastic_check(&self, s: &Simulation, frame: &Mat2) -> Option<&'static str> {
+    fn elastic_check(&self, s: &Simulation, frame: &Mat2) -> Option<NotElastic> {
         if s.nlist.s_ref.len() != s.n()
             || s.nlist.needs_rebuild(frame, &s.cell.h(), s.max_ds2, s.particles.max_radius())
         {
-            return Some("the motion leaves the neighbour list's skin");
+            return Some(NotElastic::Skin);
         }
         let mu = self.law.mu;
         let mu_w = match self.boundary {
@@ -97,9 +131,9 @@ impl Simulation {
             }
             match (fn0 > 0.0, fn1 > 0.0) {
                 (false, false) => {}
-                (false, true) => return Some("a contact forms"),
-                (true, false) => return Some("a contact opens"),
-                (true, true) if mu > 0.0 && ft1.abs() >= limit * mu * fn1 => return Some("a contact slides"),
+                (false, true) => return Some(NotElastic::Forms),
+                (true, false) => return Some(NotElastic::Opens),
+                (true, true) if mu > 0.0 && ft1.abs() >= limit * mu * fn1 => return Some(NotElastic::Slides),
                 (true, true) => {}
             }
         }

@@ -64,8 +64,9 @@ pub struct History {
 
 /// What a nominal step's sub-steps did with adaptive fidelity (`MaterialBatch::audit`): points
 /// answered from predictions and in full (summed over sub-steps), audited and their errors' mean
-/// and max, increments solved again in full after an audit, and the REV particle-steps of the
-/// step's evaluations (`Counters::rev_particle_steps`).
+/// and max, increments solved again in full after an audit, the REV particle-steps of the
+/// step's evaluations (`Counters::rev_particle_steps`) and its evaluations (every Newton
+/// iterate's) that could not be predicted, by reason (`Counters::refused`).
 #[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq)]
 pub struct StepAdaptive {
     pub predicted: usize,
@@ -75,6 +76,8 @@ pub struct StepAdaptive {
     pub error_max: f64,
     pub fallbacks: usize,
     pub particle_steps: u64,
+    #[serde(default)]
+    pub refused_evaluations: crate::material::Refused,
 }
 
 impl StepAdaptive {
@@ -239,7 +242,7 @@ pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
     let (evals0, counters0) = (batch.evaluations(), batch.counters());
     let t_run = Instant::now();
     let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
-    let (mut adaptive, mut steps0) = (StepAdaptive::default(), counters0.rev_particle_steps);
+    let (mut adaptive, mut seen) = (StepAdaptive::default(), counters0);
     let (sp, mut forward) = (split.clone(), sink.solver_events());
     s.observe(Box::new(move |ev| {
         if let (Event::Iteration(it), Ok(mut t)) = (ev, sp.lock()) {
@@ -256,10 +259,12 @@ pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
         let Some(k) = a.nominal else { return Ok(()) };
         history.newton_iterations.push(iters);
         history.cutbacks.push(cuts);
-        let steps_now = b.counters().rev_particle_steps;
-        adaptive.particle_steps = steps_now - steps0;
+        let now = b.counters();
+        let step = now - seen;
+        adaptive.particle_steps = step.rev_particle_steps;
+        adaptive.refused_evaluations = step.refused;
         history.adaptive.push(std::mem::take(&mut adaptive));
-        steps0 = steps_now;
+        seen = now;
         let detq = b.det_q();
         history.observe_loss(k, s, &detq);
         let done = StepDone {

@@ -112,6 +112,40 @@ pub struct Counters {
     /// runs not included), audits included.
     #[serde(default)]
     pub rev_particle_steps: u64,
+    /// Adaptive REVs: evaluations that could not be predicted, by reason (audits not
+    /// included).
+    #[serde(default)]
+    pub refused: Refused,
+}
+
+/// Why evaluations of adaptive REVs ran the DEM instead of answering from the prediction
+/// (`rev::adaptive::predict`), counted per evaluation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Refused {
+    /// The committed state was too far from equilibrium to condense (a fixed-steps or
+    /// strain-steps REV is never relaxed), or its condensation failed.
+    pub unrelaxed: u64,
+    /// The predicted motion left the neighbour list's skin.
+    pub skin: u64,
+    /// A contact carrying force would open, or a new one form.
+    pub contact_change: u64,
+    /// A contact would reach its Coulomb limit.
+    pub sliding: u64,
+}
+
+impl Refused {
+    /// Evaluations refused, all reasons.
+    pub fn total(&self) -> u64 {
+        self.unrelaxed + self.skin + self.contact_change + self.sliding
+    }
+    fn zip(self, o: Refused, f: impl Fn(u64, u64) -> u64) -> Refused {
+        Refused {
+            unrelaxed: f(self.unrelaxed, o.unrelaxed),
+            skin: f(self.skin, o.skin),
+            contact_change: f(self.contact_change, o.contact_change),
+            sliding: f(self.sliding, o.sliding),
+        }
+    }
 }
 
 impl std::ops::Add for Counters {
@@ -123,6 +157,7 @@ impl std::ops::Add for Counters {
             unrelaxed_condensations: self.unrelaxed_condensations + o.unrelaxed_condensations,
             predicted_evaluations: self.predicted_evaluations + o.predicted_evaluations,
             rev_particle_steps: self.rev_particle_steps + o.rev_particle_steps,
+            refused: self.refused.zip(o.refused, |a, b| a + b),
         }
     }
 }
@@ -136,6 +171,7 @@ impl std::ops::Sub for Counters {
             unrelaxed_condensations: self.unrelaxed_condensations - o.unrelaxed_condensations,
             predicted_evaluations: self.predicted_evaluations - o.predicted_evaluations,
             rev_particle_steps: self.rev_particle_steps - o.rev_particle_steps,
+            refused: self.refused.zip(o.refused, |a, b| a - b),
         }
     }
 }

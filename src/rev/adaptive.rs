@@ -15,6 +15,7 @@
 //! increment of stress it predicts (`P_c` the committed stress, ε = 1e-2 so that a vanishing
 //! increment is measured against 1 % of the stress). The trial stays the prediction.
 
+use crate::dem::predict::NotElastic;
 use crate::dem::{CondensedOptions, LinearResponse, Simulation, Sliding, Workspace};
 use crate::math::{Mat2, Tensor4};
 use serde::{Deserialize, Serialize};
@@ -61,27 +62,50 @@ pub fn audit_error(p_pred: &Mat2, p_dem: &Mat2, p_c: &Mat2) -> f64 {
     (p_pred - p_dem).norm() / (p_dem - p_c).norm().max(AUDIT_FLOOR * p_c.norm()).max(f64::MIN_POSITIVE)
 }
 
+/// Why an increment was not predicted.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Refusal {
+    /// The committed state is farther from equilibrium than the condensation allows, or its
+    /// condensation failed.
+    Unrelaxed,
+    /// The prediction is not an elastic increment.
+    NotElastic(NotElastic),
+}
+
+impl Refusal {
+    /// Counts this refusal in `r`.
+    pub fn count(self, r: &mut crate::material::Refused) {
+        match self {
+            Refusal::Unrelaxed => r.unrelaxed += 1,
+            Refusal::NotElastic(NotElastic::Skin | NotElastic::ListRebuild) => r.skin += 1,
+            Refusal::NotElastic(NotElastic::Opens | NotElastic::Forms) => r.contact_change += 1,
+            Refusal::NotElastic(NotElastic::Slides) => r.sliding += 1,
+        }
+    }
+}
+
 /// The elastic prediction of the increment from `committed` to `f`: the predicted state and
-/// the condensed tangent, when the increment stays elastic (see the module doc). `cache` holds
-/// the committed state's linear response, computed here at the first call for that state; a
-/// state farther from equilibrium than `max_unbalanced` is not condensed (None).
+/// the condensed tangent, when the increment stays elastic (see the module doc), else why not.
+/// `cache` holds the committed state's linear response, computed here at the first call for
+/// that state; a state farther from equilibrium than `max_unbalanced` is not condensed.
 pub fn predict(
     committed: &Simulation,
     cache: &mut Option<Arc<LinearResponse>>,
     f: &Mat2,
     ws: &mut Workspace,
     max_unbalanced: f64,
-) -> Option<(Simulation, Tensor4)> {
+) -> Result<(Simulation, Tensor4), Refusal> {
     if cache.is_none() {
         if crate::dem::measure::balance(committed).unbalanced > max_unbalanced {
-            return None;
+            return Err(Refusal::Unrelaxed);
         }
-        *cache = Some(Arc::new(committed.linear_response(PREDICTOR, &mut ws.condensed).ok()?));
+        let r = committed.linear_response(PREDICTOR, &mut ws.condensed).map_err(|_| Refusal::Unrelaxed)?;
+        *cache = Some(Arc::new(r));
     }
-    let r = cache.as_ref()?;
+    let r = cache.as_ref().ok_or(Refusal::Unrelaxed)?;
     let pred = committed.predict_elastic(r, &(f - committed.cell.f));
-    if pred.not_elastic.is_some() {
-        return None;
+    match pred.not_elastic {
+        Some(why) => Err(Refusal::NotElastic(why)),
+        None => Ok((pred.state, r.condensed.b)),
     }
-    Some((pred.state, r.condensed.b))
 }

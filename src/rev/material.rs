@@ -169,9 +169,16 @@ impl RevMaterial {
     /// The elastic prediction of the increment to `f` as a trial and its answer, when it holds
     /// (`rev::adaptive`).
     fn predict(&mut self, f: &Mat2, ws: &mut Workspace) -> Option<(Trial, Response)> {
-        let (sim, b) = adaptive::predict(&self.committed, &mut self.response, f, ws, CONDENSE_UNBALANCED)?;
-        let p = piola_of(&sim);
-        Some((Trial { sim, b: Some(b), predicted: true }, Response { p, b: Some(b) }))
+        match adaptive::predict(&self.committed, &mut self.response, f, ws, CONDENSE_UNBALANCED) {
+            Ok((sim, b)) => {
+                let p = piola_of(&sim);
+                Some((Trial { sim, b: Some(b), predicted: true }, Response { p, b: Some(b) }))
+            }
+            Err(why) => {
+                why.count(&mut self.counters.refused);
+                None
+            }
+        }
     }
 
     /// The audit of a predicted trial: the DEM from the committed state to its F, and the
