@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Plots of a `femxdem fe2` run: the load–displacement curve of each Dirichlet tag, and maps on the
 deformed mesh of det Q (its sign), q/p and the deviatoric strain, at the last VTU step, with the first
-Gauss point where det Q <= 0 marked; and, on the reference mesh, the step's incremental deviatoric
+Gauss point where det Q < 0 (beyond round-off) marked; and, on the reference mesh, the step's incremental deviatoric
 strain with the bands `femxdem bands` found at that step drawn as lines with their angles.
 
     python3 validation/plot_fe2.py DIR [OUT_DIR]
@@ -101,7 +101,7 @@ def main():
         ax.plot(lam, [common.num(r, "reaction_x") for r in rows], "--", lw=1, label="%s: reaction x" % tag)
     fl = summary.get("first_loss")
     if fl:
-        ax.axvline(fl["load"], color="k", lw=0.8, ls=":", label="det Q <= 0 first (step %d)" % fl["step"])
+        ax.axvline(fl["load"], color="k", lw=0.8, ls=":", label="det Q < 0 first (step %d)" % fl["step"])
     ax.set_xlabel("load factor lambda")
     ax.set_ylabel("reaction (force per unit thickness)")
     ax.legend(fontsize=7)
@@ -126,7 +126,7 @@ def main():
             tris.append([c[0], c[j], c[j + 1]])
             owner.append(k)
     tri = mtri.Triangulation(pts[:, 0], pts[:, 1], tris)
-    fields = [("det Q sign (-1: det Q <= 0)", cd.get("detq_sign"), "coolwarm"),
+    fields = [("det Q sign (-1 lost, 0 round-off)", cd.get("detq_sign"), "coolwarm"),
               ("q/p", cd.get("q_over_p"), "viridis"), ("deviatoric strain", np.array(dev), "magma")]
     fig, axes = plt.subplots(1, 4, figsize=(14.5, 5))
     # The step's incremental deviatoric strain on the reference mesh (where the bands are measured).
@@ -154,7 +154,7 @@ def main():
         ax.set_aspect("equal")
         ax.set_title("%s, step %d" % (name, step), fontsize=9)
         if fl:
-            ax.plot([fl["x"]], [fl["y"]], "k*", ms=12, label="first det Q <= 0 (step %d)" % fl["step"])
+            ax.plot([fl["x"]], [fl["y"]], "k*", ms=12, label="first det Q < 0 (step %d)" % fl["step"])
             ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(os.path.join(out, "fe2_maps.png"), dpi=130)

@@ -79,10 +79,12 @@ pub fn fe2(s: &crate::app::fe2::Fe2Summary, out: &Path) {
     }
     match &s.first_loss {
         Some(f) => println!(
-            "det Q <= 0 first at step {} (load {:.4}), Gauss point {} at ({:.4}, {:.4}): det Q = {:.4e}, theta = {:.3}",
+            "det Q < 0 (beyond round-off) first at step {} (load {:.4}), Gauss point {} at ({:.4}, {:.4}): det Q = {:.4e}, theta = {:.3}",
             f.step, f.load, f.point, f.x, f.y, f.detq_min, f.theta_crit
         ),
-        None => println!("det Q > 0 at every Gauss point and step (or no tangent was computed)"),
+        None => println!(
+            "det Q > 0 at every Gauss point and step, up to round-off (or no tangent was computed)"
+        ),
     }
     println!("wrote {}/reaction.csv, {}/gauss.csv, {}/step_*.vtu", out.display(), out.display(), out.display());
 }

@@ -95,20 +95,46 @@ impl StepAdaptive {
     }
 }
 
+/// The first point whose `(min det Q, θ*)` in `dq` has lost ellipticity beyond round-off
+/// ([`crate::fe2::maps::detq_class`] −1).
+pub fn first_lost(dq: &[(f64, f64)]) -> Option<usize> {
+    let floor = crate::fe2::maps::detq_floor(dq);
+    dq.iter().position(|d| crate::fe2::maps::detq_class(d.0, floor) == -1.0)
+}
+
 impl History {
     /// Records the first Gauss point of `s` whose committed `(min det Q, θ*)` in `dq`
-    /// (`MaterialBatch::det_q`) has det Q ≤ 0, at nominal step `step`, unless one is recorded
-    /// already.
+    /// (`MaterialBatch::det_q`) has lost ellipticity ([`first_lost`]: det Q ≤ 0 beyond
+    /// round-off), at nominal step `step`, unless one is recorded already.
     pub fn observe_loss(&mut self, step: usize, s: &Solver, dq: &[(f64, f64)]) {
         if self.first_loss.is_some() {
             return;
         }
         let x = s.gauss_points();
-        if let Some(g) = (0..x.len()).find(|&g| dq[g].0 <= 0.0) {
+        if let Some(g) = first_lost(&dq[..x.len().min(dq.len())]) {
             let (load, [px, py]) = (s.lambda(), x[g]);
             self.first_loss =
                 Some(FirstLoss { step, load, point: g, x: px, y: py, detq_min: dq[g].0, theta_crit: dq[g].1 });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::first_lost;
+
+    #[test]
+    fn det_q_is_lost_beyond_round_off_only() {
+        let nan = (f64::NAN, 0.0);
+        // Round-off below a median of 1e3: not lost; a clear negative value: lost.
+        assert_eq!(first_lost(&[(1e3, 0.0), (-6.6e-24, 1.0), (2e3, 0.0)]), None);
+        assert_eq!(first_lost(&[(1e3, 0.0), (-6.6e-24, 1.0), (-5.0, 0.3), (2e3, 0.0)]), Some(2));
+        // Every point at det Q = 0 (a vanishing tangent everywhere): the Rice condition holds.
+        assert_eq!(first_lost(&[(0.0, 0.0), (0.0, 0.0)]), Some(0));
+        // Points without a tangent are not counted.
+        assert_eq!(first_lost(&[nan, (-1.0, 0.0), (3.0, 0.0)]), Some(1));
+        assert_eq!(first_lost(&[nan, nan]), None);
+        assert_eq!(first_lost(&[]), None);
     }
 }
 
