@@ -209,6 +209,8 @@ impl Run {
         // resume is located to its tangent row only.
         let onset = OnsetTracker::resumed(ck.onset);
         let resumed_at = Some(ck.state.step);
+        // A signal before the next checkpoint: the one resumed from is still there.
+        crate::app::signals::checkpointed(ck.rows as u64);
         Ok(Run {
             sim: ck.state,
             prep: ck.prep,
