@@ -449,12 +449,16 @@ fn read_checkpoint(out: &Path, key: &str, points: usize) -> Result<Option<Checkp
     let bad = |e: bincode::Error| {
         Error::input(&name, "checkpoint", "", &format!("not an FE² checkpoint of this version: {e}"))
     };
-    let ck: Checkpoint = if let Ok(p) = crate::io::seal::open(&bytes, FORMAT_4, &name) {
-        bincode::deserialize::<Checkpoint4>(p).map_err(bad)?.upgrade(points)
-    } else if let Ok(p) = crate::io::seal::open(&bytes, FORMAT_5, &name) {
-        bincode::deserialize::<Checkpoint5>(p).map_err(bad)?.into()
-    } else {
-        bincode::deserialize(crate::io::seal::open(&bytes, FORMAT, &name)?).map_err(bad)?
+    // The format its header names decides the layout; any other name, a changed byte or a
+    // short file is refused by `seal::open` naming what is wrong.
+    let ck: Checkpoint = match crate::io::seal::format_of(&bytes) {
+        Some(FORMAT_4) => bincode::deserialize::<Checkpoint4>(crate::io::seal::open(&bytes, FORMAT_4, &name)?)
+            .map_err(bad)?
+            .upgrade(points),
+        Some(FORMAT_5) => {
+            bincode::deserialize::<Checkpoint5>(crate::io::seal::open(&bytes, FORMAT_5, &name)?).map_err(bad)?.into()
+        }
+        _ => bincode::deserialize(crate::io::seal::open(&bytes, FORMAT, &name)?).map_err(bad)?,
     };
     let expected = [FORMAT, FORMAT_5, FORMAT_4];
     if !expected.contains(&ck.format.as_str()) {

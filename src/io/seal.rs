@@ -55,6 +55,15 @@ pub fn seal(format: &str, payload: &[u8]) -> Vec<u8> {
     out
 }
 
+/// The format name in the header of a sealed file, if it has one (its content not checked).
+pub fn format_of(bytes: &[u8]) -> Option<&str> {
+    if bytes.get(0..4) != Some(MAGIC.as_slice()) {
+        return None;
+    }
+    let nlen = u32::from_le_bytes(bytes.get(4..8)?.try_into().ok()?) as usize;
+    std::str::from_utf8(bytes.get(8..8usize.checked_add(nlen)?)?).ok()
+}
+
 /// The payload of a file sealed by [`seal`] with format `format`; `file` names it in errors. A
 /// file of another format, cut short, extended or changed in any byte is an input error.
 pub fn open<'a>(bytes: &'a [u8], format: &str, file: &str) -> Result<&'a [u8]> {
