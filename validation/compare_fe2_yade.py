@@ -41,6 +41,7 @@ import argparse
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -97,6 +98,36 @@ def problem(cells, seed, steps, own=False):
     return p
 
 
+def timed(cmd, logf, cwd, env_or_timeout, load_file, **kw):
+    """yb.run with the 1-minute load average at the start and at the end, kept in `load_file`
+    (the timings include whatever else ran on the machine)."""
+    start = os.getloadavg()[0]
+    rc, wall = yb.run(cmd, logf, cwd, env_or_timeout, **kw)
+    with open(load_file, "w") as fh:
+        json.dump({"start": start, "end": os.getloadavg()[0]}, fh)
+    return rc, wall
+
+
+def load_of(load_file):
+    """The load averages a run recorded, as "a / b", or "not recorded"."""
+    try:
+        with open(load_file) as fh:
+            l = json.load(fh)
+        return "%.1f / %.1f" % (l["start"], l["end"])
+    except (OSError, ValueError, KeyError):
+        return "not recorded"
+
+
+def failure_line(logf):
+    """femxdem's failure message from its log, without the residual history and the resume hint."""
+    lines = [l for l in open(logf, errors="replace").read().splitlines() if l.startswith("femxdem: ")]
+    if not lines:
+        return yb.tail(logf, 3)
+    m = lines[-1]
+    m = re.sub(r" \(residuals [^)]*\)", "", m)
+    return m.split("; the last good checkpoint")[0]
+
+
 def femxdem_run(out, cells, seed, steps, own=False):
     ng = 4 * cells[0] * cells[1]
     name = "femxdem%s_%dgp_s%d_%d" % ("_own" if own else "", ng, seed, steps)
@@ -104,13 +135,14 @@ def femxdem_run(out, cells, seed, steps, own=False):
     f = d + ".json"
     common.write_scene(problem(cells, seed, steps, own), f)
     log("femxdem%s, %d Gauss points, seed %d, %d steps" % (" (own defaults)" if own else "", ng, seed, steps))
-    rc, wall = yb.run([BIN, "fe2", f, "--out", d, "--threads", str(THREADS)], d + ".log", ROOT, timeout=3600)
+    rc, wall = timed([BIN, "fe2", f, "--out", d, "--threads", str(THREADS)], d + ".log", ROOT, None, d + ".load.json",
+                     timeout=3600)
     error = None
     if rc != 0:
         # The run with femxdem's defaults is reported as far as it went; the runs compared must finish.
         if not own or not os.path.isfile(os.path.join(d, "reaction.csv.part")):
             raise RuntimeError("femxdem failed (exit %s):\n%s" % (rc, yb.tail(d + ".log")))
-        error = yb.tail(d + ".log", 3)
+        error = failure_line(d + ".log")
     ext = "" if rc == 0 else ".part"
     top = [x for x in common.read_csv(os.path.join(d, "reaction.csv" + ext)) if x["tag"] == "top"]
     gauss = {}
@@ -278,7 +310,8 @@ def yade_run(out, rve_dir, rve, cells, seed, steps, p, variant="shipped", same_r
                 f.write(text)
         shutil.copy(os.path.join(rve_dir, "0.yade.gz"), d)
         log("YADE FEMxDEM (%s), %d Gauss points, seed %d, %d steps" % (variant, ng, seed, steps))
-        rc, wall = yb.run(["yade", "-n", "-x", "biaxial.py"], logf, d, yb.yade_env(d), timeout=7200)
+        rc, wall = timed(["yade", "-n", "-x", "biaxial.py"], logf, d, yb.yade_env(d), os.path.join(d, "load.json"),
+                         timeout=7200)
         with open(os.path.join(d, "exit_code"), "w") as f:
             f.write("%s\n" % rc)
         if rc != 0:
@@ -606,17 +639,20 @@ def write_report(path, quick, pairs, rows, band, own, exact, rves, width, steps,
     w("")
     w("## Newton and wall time")
     w("")
-    w("| run | femxdem solves | YADE solves | femxdem Newton s | YADE `prob.solve` s | femxdem process s | YADE process s | YADE / femxdem |")
-    w("|---|---|---|---|---|---|---|---|")
+    w("| run | femxdem solves | YADE solves | femxdem Newton s | YADE `prob.solve` s | femxdem process s | YADE process s | YADE / femxdem | load average, femxdem | load average, YADE |")
+    w("|---|---|---|---|---|---|---|---|---|---|")
     for f, y in pairs:
         nf = sum(s["wall_s"] for s in f["steps"][1:])
         ny = sum(s["wall_s"] for s in y["steps"][1:])
-        w("| %d points, seed %d | %d | %d | %.2f | %.1f | %.1f | %.1f | %.0f× |" % (
+        w("| %d points, seed %d | %d | %d | %.2f | %.1f | %.1f | %.1f | %.0f× | %s | %s |" % (
             f["ng"], f["seed"], sum(s["solves"] for s in f["steps"]), sum(s["solves"] for s in y["steps"]), nf, ny,
-            f["wall"], y["wall"], y["wall"] / f["wall"]))
+            f["wall"], y["wall"], y["wall"] / f["wall"], load_of(f["dir"] + ".load.json"),
+            load_of(os.path.join(y["dir"], "load.json"))))
     w("")
     w("Both codes on the same 2 cores (femxdem `--threads 2`, YADE a pool of 2), one run after the other. The process "
-      "times include setup: femxdem's packing preparation, YADE's start, scene loading and escript.")
+      "times include setup: femxdem's packing preparation, YADE's start, scene loading and escript. They also include "
+      "whatever else ran on the machine: the 1-minute load average at the start and at the end of each run is given "
+      "where the run recorded it (a reused run of an earlier version did not); above 2, the run shared the cores.")
     w("")
     w("## Differences by construction")
     w("")
@@ -684,7 +720,7 @@ def write_report(path, quick, pairs, rows, band, own, exact, rves, width, steps,
             n - 1, fmt_pct(max(rel(so[k], sf[k]) for k in range(1, n)))))
         w("")
         if own["error"]:
-            w("The run with femxdem's defaults stopped after step %d: `%s`" % (len(so) - 1, " ".join(own["error"].split())))
+            w("The run with femxdem's defaults stopped after step %d: `%s`" % (len(so) - 1, own["error"]))
             w("")
     w("## Figures")
     w("")
