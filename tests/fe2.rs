@@ -167,9 +167,10 @@ struct CheckpointOf4 {
     first_loss: Option<femxdem::app::fe2::FirstLoss>,
 }
 
-/// A run stopped by a femxdem whose checkpoint was of format 4 or 5, and whose manifest wrote
-/// `adaptive` as null, resumes with this one to the files of an uninterrupted run; its summary
-/// says from which step the particle-steps are counted (format 4 did not count them).
+/// A run stopped by a femxdem whose checkpoint was of format 4 (its manifest without the later
+/// fields) or 5 (its manifest with `adaptive` null and `displacement_rtol` 0, keyed so), resumes
+/// with this one, in two chunks, to the files of an uninterrupted run; its summary says from
+/// which step the particle-steps are counted (format 4 did not count them).
 #[test]
 fn a_run_stopped_by_an_older_version_resumes() {
     let dir = tmp_dir("fe2", "resume-old");
@@ -191,8 +192,23 @@ fn a_run_stopped_by_an_older_version_resumes() {
         let f = part.join("checkpoint.bin");
         let sealed = std::fs::read(&f).unwrap();
         let bytes = femxdem::io::seal::open(&sealed, femxdem::app::fe2::CHECKPOINT_FORMAT, "checkpoint.bin").unwrap();
-        let c: CheckpointOf6 = bincode::deserialize(bytes).unwrap();
+        let mut c: CheckpointOf6 = bincode::deserialize(bytes).unwrap();
         let name = format!("femxdem-fe2-checkpoint-{format}");
+        // The manifest as that version wrote it: format 4's without the later fields (as this
+        // one writes them while off), format 5's with them at their off values; its key is the
+        // checkpoint's.
+        let m = part.join("run.json");
+        let mut run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
+        assert!(run["input"]["material"]["rev"].get("adaptive").is_none(), "an adaptive field left off is not written");
+        assert!(run["input"]["newton"].get("displacement_rtol").is_none());
+        if format == 5 {
+            run["input"]["material"]["rev"]["adaptive"] = serde_json::Value::Null;
+            run["input"]["newton"]["displacement_rtol"] = 0.0.into();
+        }
+        std::fs::write(&m, run.to_string()).unwrap();
+        let manifest: femxdem::io::manifest::Manifest = serde_json::from_value(run).unwrap();
+        assert_eq!(manifest.key() == c.problem, format == 4);
+        c.problem = manifest.key();
         let old = match format {
             4 => bincode::serialize(&CheckpointOf4 {
                 format: name.clone(),
@@ -221,12 +237,9 @@ fn a_run_stopped_by_an_older_version_resumes() {
             }),
         };
         std::fs::write(&f, femxdem::io::seal::seal(&name, &old.unwrap())).unwrap();
-        // The manifest with the optional field written as null, as some versions did.
-        let m = part.join("run.json");
-        let mut run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
-        assert!(run["input"]["material"]["rev"].get("adaptive").is_none(), "an adaptive field left off is not written");
-        run["input"]["material"]["rev"]["adaptive"] = serde_json::Value::Null;
-        std::fs::write(&m, run.to_string()).unwrap();
+        // Stopped once more by this version (its checkpoint keeps the manifest's key), resumed.
+        let o = fe2(&p, &part, &["--resume", "--max-steps", "3"]);
+        assert_eq!(o.status.code(), Some(1), "format {format}: {}", stderr(&o));
         let o = fe2(&p, &part, &["--resume"]);
         assert!(o.status.success(), "format {format}: {}", stderr(&o));
         assert_eq!(results(&part), results(&full), "format {format}");

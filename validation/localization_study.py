@@ -71,12 +71,19 @@ def mesh_problem(base, nx, ny, out, quick):
     return f
 
 
+def steps_done(d):
+    """The last load step in D's reaction table (0 for a fresh folder)."""
+    return max((int(r["step"]) for r in table(d, "reaction.csv")), default=0)
+
+
 def run_mesh(problem, d, max_steps):
-    """`femxdem fe2 PROBLEM --out D --resume [--max-steps K]`: (finished, wall seconds of this call)."""
+    """`femxdem fe2 PROBLEM --out D --resume [--max-steps K']`, K' = the steps done + max_steps
+    (femxdem's --max-steps counts the run's steps, this study's the steps of this call):
+    (finished, wall seconds of this call)."""
     t0 = time.perf_counter()
     cmd = [BIN, "fe2", problem, "--out", d, "--resume"]
     if max_steps:
-        cmd += ["--max-steps", str(max_steps)]
+        cmd += ["--max-steps", str(steps_done(d) + max_steps)]
     p = run(cmd)
     wall = time.perf_counter() - t0
     if p.returncode == 0:

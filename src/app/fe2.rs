@@ -651,13 +651,19 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     check_writable(out)?;
     let t0 = Instant::now();
     let mut manifest = Manifest::new("fe2", problem, &problem.input_files(), &problem.file)?;
-    let key = manifest.key();
-    let found = if opts.resume { manifest.resume(out)? } else { Resume::Fresh };
+    let mut key = manifest.key();
+    let found = if opts.resume { manifest.resume_as(out, &normalized)? } else { Resume::Fresh };
     if let Resume::Finished(v) = found {
         return finished_summary(out, v);
     }
+    // The checkpoints of a run carry the key of the manifest it started with (an earlier
+    // version's serialisation of the same problem), the ones it writes from here too.
+    if let Resume::Continue(Some(k)) = &found {
+        key.clone_from(k);
+    }
     let (mut solver, mut batch, warnings) = set_up(problem, out, progress)?;
-    let resumed = if matches!(found, Resume::Continue) { read_checkpoint(out, &key, solver.n_points())? } else { None };
+    let resumed =
+        if matches!(found, Resume::Continue(_)) { read_checkpoint(out, &key, solver.n_points())? } else { None };
     let mut history = History::default();
     let (mut outputs, resumed_at) = match resumed {
         Some(ck) => {
@@ -719,6 +725,20 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     manifest.finish(out, &summary)?;
     remove_if_present(&out.join(CHECKPOINT))?;
     Ok(summary)
+}
+
+/// A problem as `run.json` holds it, read back and written again by this version (defaults
+/// filled, fields at their off value left out); as it is when it does not read as a problem.
+fn normalized(v: &serde_json::Value) -> serde_json::Value {
+    match serde_json::from_value::<Problem>(v.clone()).and_then(serde_json::to_value) {
+        Ok(mut p) => {
+            if let serde_json::Value::Object(m) = &mut p {
+                m.remove("description");
+            }
+            p
+        }
+        Err(_) => v.clone(),
+    }
 }
 
 /// The summary of a finished run that `run.json` keeps, marked `already_finished`.

@@ -466,7 +466,7 @@ pub fn run_scene_from(
             s.already_finished = true;
             return Ok(s);
         }
-        Resume::Continue => checkpoint::read(out, scene)?,
+        Resume::Continue(_) => checkpoint::read(out, scene)?,
         Resume::Fresh => None,
     };
     let mut run = match resumed {

@@ -37,8 +37,9 @@ pub enum Resume {
     /// Nothing to resume: start afresh.
     Fresh,
     /// The same input, unfinished (or a folder of this command without a manifest): continue
-    /// from its checkpoint when there is one.
-    Continue,
+    /// from its checkpoint when there is one. With the key of the manifest on disk, which its
+    /// checkpoints carry: the run's own key unless an earlier version wrote the input.
+    Continue(Option<String>),
     /// The same input, finished: its summary.
     Finished(Value),
 }
@@ -94,6 +95,14 @@ impl Manifest {
 
     /// What a `--resume` of this run into `out` finds (see the module doc).
     pub fn resume(&self, out: &Path) -> Result<Resume> {
+        self.resume_as(out, &|v: &Value| v.clone())
+    }
+
+    /// [`Manifest::resume`], the input on disk first passed through `normalize`: read back and
+    /// written again by this version, so that an input an earlier version wrote (a field it did
+    /// not have, or one it wrote at its off value where this one leaves it out) compares as the
+    /// same problem.
+    pub fn resume_as(&self, out: &Path, normalize: &dyn Fn(&Value) -> Value) -> Result<Resume> {
         let f = out.join(FILE);
         let name = f.display().to_string();
         if !f.is_file() {
@@ -101,7 +110,7 @@ impl Manifest {
                 Some(other) if other != self.command => Err(refuse_other(out, &other, &self.command)),
                 // A run of this command without its manifest: its checkpoint, if any, decides
                 // (its key still binds it to the input).
-                Some(_) => Ok(Resume::Continue),
+                Some(_) => Ok(Resume::Continue(None)),
                 None => Ok(Resume::Fresh),
             };
         }
@@ -113,7 +122,7 @@ impl Manifest {
             return Err(refuse_other(out, &old.command, &self.command));
         }
         let what = if self.command == "fe2" { "problem" } else { "scene" };
-        if let Some((path, was, now)) = crate::diff::difference(&old.input, &self.input) {
+        if let Some((path, was, now)) = crate::diff::difference(&normalize(&old.input), &self.input) {
             return Err(Error::input(
                 &name,
                 &path,
@@ -144,7 +153,7 @@ impl Manifest {
         if old.finished {
             return Ok(Resume::Finished(old.summary.unwrap_or(Value::Null)));
         }
-        Ok(Resume::Continue)
+        Ok(Resume::Continue(Some(old.key())))
     }
 }
 
