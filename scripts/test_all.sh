@@ -24,6 +24,9 @@ bash validation/stability_study.sh quick
 # Shear bands in FE², quick form (a 2 x 4 Q8 mesh to 3 %, three drained REV seeds, ≈ 30 s): the
 # pipeline of the mesh study (femxdem fe2, femxdem bands, classical angles, Rice, the report).
 .venv/bin/python validation/localization_study.py --quick
+# Adaptive fidelity against the full run, quick form (2 x 4 meshes, a few steps, ≈ 40 s): the pipeline
+# (full, the reference's spread, adaptive, continued iterates, the report).
+.venv/bin/python validation/adaptive_study.py --quick
 # The YADE cross-validation, quick form (N = 400, 2 seeds, 2 % strain, elastic and dt checks).
 .venv/bin/python validation/compare_yade.py --quick
 # FE² against YADE's FEMxDEM with the same REV, quick form (32 Gauss points, one packing, 5 load

@@ -158,3 +158,62 @@ fn an_adaptive_run_resumes_bit_for_bit() {
     }
     assert_eq!(sa["rev_particle_steps"], sb["rev_particle_steps"]);
 }
+
+/// `"continued": true`: the Newton iterates after a point's first DEM run of a step continue
+/// that run instead of starting again from the committed state. Fewer particle-steps, the
+/// reactions within 1 % of the full run's before the peak, every continued trial audited as a
+/// prediction is, the same numbers for 1 and 2 threads and across a resume.
+#[test]
+fn continued_iterates_cost_less_and_resume_bit_for_bit() {
+    let dir = tmp_dir("adaptive", "continued");
+    let make = |name: &str, adaptive: Option<serde_json::Value>| {
+        rev_problem(&dir, name, |v| {
+            v["mesh"]["rectangle"]["cells"] = serde_json::json!([2, 2]);
+            v["steps"] = 2.into();
+            v["dirichlet"][1]["uy"] = (-2e-3).into();
+            v["newton"]["modified"] = false.into();
+            if let Some(a) = &adaptive {
+                v["material"]["rev"]["adaptive"] = a.clone();
+            }
+        })
+    };
+    let full = make("full.json", None);
+    let cont = make("cont.json", Some(serde_json::json!({"continued": true, "tolerance": 1e3})));
+    let (a, b, c, d) = (dir.join("full"), dir.join("c1"), dir.join("c2"), dir.join("resumed"));
+    assert!(fe2(&full, &a, &[]).status.success());
+    let o = fe2(&cont, &b, &["--threads", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("continued from the step's previous iterate"), "{}", stderr(&o));
+    assert!(fe2(&cont, &c, &["--threads", "2"]).status.success());
+    assert_eq!(results(&b), results(&c), "continued runs do not depend on the thread count");
+    assert_eq!(fe2(&cont, &d, &["--max-steps", "1"]).status.code(), Some(1));
+    assert!(fe2(&cont, &d, &["--resume"]).status.success());
+    assert_eq!(results(&b), results(&d), "a continued run resumes bit for bit");
+    let (sf, sc) = (summary(&a), summary(&b));
+    assert!(sc["continued_evaluations"].as_u64().unwrap() > 0, "{sc}");
+    let (pf, pc) = (sf["rev_particle_steps"].as_u64().unwrap(), sc["rev_particle_steps"].as_u64().unwrap());
+    eprintln!("particle-steps full {pf}, continued {pc}; steps {}", sc["adaptive"]);
+    assert!(pc < pf, "continued {pc} against full {pf}");
+    for st in sc["adaptive"].as_array().unwrap() {
+        assert!(st["predicted"].as_u64().unwrap() > 0 && st["audited"].as_u64().unwrap() >= 1, "{st}");
+        assert_eq!(st["fallbacks"], 0, "{st}");
+    }
+    let (rf, rc) = (top(&a), top(&b));
+    for k in 1..rf.len() {
+        assert!((rc[k] - rf[k]).abs() <= 1e-2 * rf[k].abs(), "step {k}: reaction {} against {}", rc[k], rf[k]);
+    }
+}
+
+/// Continuing a fixed-steps or strain-steps evaluation would change what the protocol answers
+/// (its run from the committed state in its steps): refused with the field named.
+#[test]
+fn continued_iterates_need_the_equilibrium_protocol() {
+    let dir = tmp_dir("adaptive", "continued_fixed");
+    let p = rev_problem(&dir, "fixed.json", |v| {
+        v["material"]["rev"]["protocol"] = serde_json::json!({"fixed_steps": {"steps": 100}});
+        v["material"]["rev"]["adaptive"] = serde_json::json!({"continued": true});
+    });
+    let o = fe2(&p, &dir.join("o"), &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("material.rev.adaptive.continued"), "{}", stderr(&o));
+}

@@ -9,7 +9,9 @@ Writes validation/LOCALIZATION.md, its figures (validation/localization_*.png) a
 validation/localization_summary.json; with --quick (a 2 x 4 Q8 mesh to 3 % axial strain and three
 REV seeds, a check of the pipeline) everything goes to validation/out/localization_quick/ instead.
 
-- Meshes: each is a `femxdem fe2` run into validation/out/localization/mesh_<nx>x<ny>, resumed where it
+- Meshes: NXxNY (structured Q8), NXxNY@N (the same with N-disc REVs: 8x16@400 shows whether the angle
+  depends on the REV's size) or gmsh (examples/meshes/fe2_localization_unstructured.msh, 510 Q8, 2040 Gauss
+  points); each is a `femxdem fe2` run into validation/out/localization/mesh_<label>, resumed where it
   stopped (`--resume`); `--max-steps K` runs at most K more load steps of each and reports what is
   done so far, so that the finest mesh runs in chunks. `femxdem bands` measures each run: the onset
   (the first localized step) and the band: the strongest band of each step from the onset on, its
@@ -22,7 +24,8 @@ REV seeds, a check of the pipeline) everything goes to validation/out/localizati
   psi = max asin(-d(eps_v)/d(gamma)) (compression positive, eps_v = eps1 + eps3, gamma = eps1 - eps3,
   logarithmic strains), with their standard errors; Mohr-Coulomb 45 + phi/2, Roscoe 45 + psi/2 and
   Arthur 45 + (phi + psi)/4, as band angles from the x axis (the minor principal stress direction).
-- Rice: theta* of det Q (the run's det Q tangent) at the band's Gauss points at the onset, as a band
+- Rice: theta* of det Q (the run's det Q tangent; with --rice-tangents also others, each from the first
+  mesh's run again to its onset with that `detq_tangent`) at the band's Gauss points at the onset, as a band
   angle (the band's line is perpendicular to the critical normal); null when no point there has
   det Q below zero by more than round-off (1e-6 of the points' median |det Q|), with the smallest
   det Q along the band reported instead.
@@ -43,6 +46,7 @@ import common  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 BIN = os.path.join(ROOT, "target", "release", "femxdem")
 PROBLEM = os.path.join(ROOT, "examples", "fe2_localization.json")
+GMSH = os.path.join(ROOT, "examples", "meshes", "fe2_localization_unstructured.msh")
 SCENE = os.path.join(ROOT, "examples", "biaxial_drained_400.json")
 THRESHOLD = 0.3  # femxdem bands' default share_top20 of a localized step
 RICE_ROUNDOFF = 1e-6  # det Q counts as lost below -1e-6 x the band points' median |det Q|
@@ -54,18 +58,51 @@ def run(cmd, **kw):
     return p
 
 
-def mesh_problem(base, nx, ny, out, quick):
-    """The study's problem on nx x ny elements (examples/fe2_localization.json itself at 8 x 16)."""
-    if (nx, ny) == tuple(base["mesh"]["rectangle"]["cells"]) and not quick:
+def gmsh_cells(path):
+    """The 8-node quadrilaterals (Gmsh element type 16) of an MSH 4.1 ASCII file."""
+    lines = open(path).read().split("$Elements")[1].split("$EndElements")[0].split("\n")[2:]
+    n, i = 0, 0
+    while i < len(lines) and lines[i].strip():
+        _, _, kind, count = (int(v) for v in lines[i].split())
+        n += count if kind == 16 else 0
+        i += 1 + count
+    return n
+
+
+def parse_mesh(token, base):
+    """A mesh of the study: "NXxNY" (structured Q8), "NXxNY@N" (the same with N-disc REVs) or "gmsh"
+    (examples/meshes/fe2_localization_unstructured.msh): its label, cells ([nx, ny], or [elements]
+    unstructured), Gauss points and element size."""
+    lx, ly = base["mesh"]["rectangle"]["size"]
+    if token == "gmsh":
+        n = gmsh_cells(GMSH)
+        return dict(label="gmsh", name="unstructured, %d Q8" % n, cells=[n], points=4 * n, h=math.sqrt(lx * ly / n))
+    cells, _, n = token.partition("@")
+    nx, ny = (int(v) for v in cells.split("x"))
+    m = dict(label=cells, name="%d x %d" % (nx, ny), cells=[nx, ny], points=4 * nx * ny, h=lx / nx)
+    if n:
+        m |= dict(label="%s_n%s" % (cells, n), name="%d x %d, %s-disc REVs" % (nx, ny, n), discs=int(n))
+    return m
+
+
+def mesh_problem(base, mesh, out, quick):
+    """The study's problem on a mesh (examples/fe2_localization.json itself at 8 x 16)."""
+    if mesh["cells"] == base["mesh"]["rectangle"]["cells"] and "discs" not in mesh and not quick:
         return PROBLEM
     p = json.loads(json.dumps(base))
-    p["mesh"]["rectangle"]["cells"] = [nx, ny]
+    if "discs" in mesh:
+        p["material"]["rev"]["sample"]["n"] = mesh["discs"]
+    if mesh["label"] == "gmsh":
+        # Relative to the problem's folder, so that the run's key does not depend on where the checkout is.
+        p["mesh"] = {"gmsh": os.path.relpath(GMSH, out)}
+    else:
+        p["mesh"]["rectangle"]["cells"] = mesh["cells"]
     if quick:
         p["steps"] = 10
         p["dirichlet"][-1]["uy"] = -0.06
         p["output_every"] = 2
     os.makedirs(out, exist_ok=True)
-    f = os.path.join(out, f"problem_{nx}x{ny}.json")
+    f = os.path.join(out, "problem_%s.json" % mesh["label"])
     with open(f, "w") as fh:
         json.dump(p, fh, indent=1)
     return f
@@ -100,7 +137,7 @@ def table(d, name):
     return []
 
 
-def measure_mesh(d, nx, ny, height, top):
+def measure_mesh(d, mesh, height, top):
     """The run's curve, onset and band at its last step."""
     p = run([BIN, "bands", d, "--json"])
     if p.returncode != 0:
@@ -122,10 +159,12 @@ def measure_mesh(d, nx, ny, height, top):
         band = dict(angle_deg=med("angle_deg"), orientation=orient, width=med("width"), steps=len(same),
                     center=[float(np.median([x["center"][c] for x in same])) for c in (0, 1)])
     onset = b["onset_load"]
-    return dict(cells=[nx, ny], points=nx * ny * 4, curve=curve, bands=b,
+    extra = {"discs": mesh["discs"]} if "discs" in mesh else {}
+    return dict(cells=mesh["cells"], name=mesh["name"], label=mesh["label"], points=mesh["points"], curve=curve, bands=b,
+                **extra,
                 onset_strain=None if onset is None else -onset * top / height,
                 angle_deg=band["angle_deg"] if band else None, orientation=band["orientation"] if band else None,
-                width=band["width"] if band else None, width_elements=band["width"] * nx if band else None,
+                width=band["width"] if band else None, width_elements=band["width"] / mesh["h"] if band else None,
                 center=band["center"] if band else None, band_steps=band["steps"] if band else 0,
                 share_top20=[s["share_top20"] for s in steps])
 
@@ -159,6 +198,45 @@ def rice(d, m):
     folded = [x if x <= 90.0 else 180.0 - x for x in lines]
     out["angle_deg"] = float(np.median(folded))
     return out
+
+
+def tangent_spec(name):
+    """A det Q tangent by name: "KIND" or "KIND:SLIDING" (e.g. contact_stiffness, perturbation,
+    condensed:drop_kt), as the problem's `detq_tangent`."""
+    kind, _, sliding = name.partition(":")
+    return {"kind": kind} | ({"sliding": sliding} if sliding else {})
+
+
+def rice_other(prob, d, m, name, report_only):
+    """Rice with another det Q tangent: the mesh's run again up to its onset step with `detq_tangent`
+    that tangent (det Q does not change Newton's path: the states are the run's, which the reactions at
+    the onset confirm), det Q at the band's points there. None before the run has an onset."""
+    if m is None or m["bands"]["onset_step"] is None or m["center"] is None:
+        return None
+    k = m["bands"]["onset_step"]
+    with open(prob) as fh:
+        p = json.load(fh)
+    # The same problem stopped at the onset (--max-steps): the same load factors to the last bit, which
+    # the REVs need to follow the same path (a problem of k steps to k/n of the displacement differs
+    # from the run by round-off in λ, and the DEM does not keep such a difference small).
+    p["material"]["rev"]["detq_tangent"] = tangent_spec(name)
+    rd = d + "_rice_" + name.replace(":", "_")
+    os.makedirs(rd, exist_ok=True)
+    if "gmsh" in p["mesh"]:
+        p["mesh"]["gmsh"] = os.path.relpath(os.path.join(os.path.dirname(prob), p["mesh"]["gmsh"]), rd)
+    f = os.path.join(rd, "problem.json")
+    with open(f, "w") as fh:
+        json.dump(p, fh, indent=1)
+    out = os.path.join(rd, "out")
+    if not report_only and steps_done(out) < k:
+        run_mesh(f, out, k - steps_done(out))
+    if steps_done(out) < k:
+        return dict(angle_deg=None, detq_min=None, points=0, in_progress=True)
+    react = lambda dd: [common.num(r, "reaction_y") for r in table(dd, "reaction.csv")  # noqa: E731
+                        if r["tag"] == "top" and int(r["step"]) == k]
+    r = rice(out, m)
+    r["same_states"] = react(out) == react(d)
+    return r
 
 
 def classical(out, n, seeds, quick):
@@ -209,7 +287,7 @@ def figures(results, out, prefix):
     for m in results:
         if m and m["curve"]:
             e, q = zip(*m["curve"])
-            ax.plot(np.array(e) * 100, q, "-", label="%d x %d" % tuple(m["cells"]))
+            ax.plot(np.array(e) * 100, q, "-", label=m["name"])
     ax.set_xlabel("axial strain (%)")
     ax.set_ylabel("top reaction / (sigma0 L)")
     ax.legend(fontsize=8)
@@ -220,58 +298,73 @@ def figures(results, out, prefix):
         ax.axhline(THRESHOLD, color="k", ls=":", lw=0.8)  # femxdem bands' default
         ax.set_xlabel("load step")
         ax.set_ylabel("share_top20")
-        ax.set_title("%d x %d" % tuple(m["cells"]))
-        common.save_figure(plt, fig, os.path.join(out, prefix + "share_%dx%d.png" % tuple(m["cells"])), files)
+        ax.set_title(m["name"])
+        common.save_figure(plt, fig, os.path.join(out, prefix + "share_%s.png" % m["label"]), files)
     return files
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
-    ap.add_argument("--meshes", default=None, help="e.g. 8x16,16x32,32x64")
+    ap.add_argument("--meshes", default=None, help="e.g. 8x16,16x32,32x64,gmsh,8x16@400")
     ap.add_argument("--max-steps", type=int, default=None, help="at most this many more load steps per mesh")
     ap.add_argument("--seeds", type=int, default=None)
+    ap.add_argument("--rice-tangents", default=None,
+                    help="det Q tangents besides the run's for Rice, e.g. contact_stiffness,perturbation "
+                         "(each reruns the first mesh to its onset; quick: contact_stiffness)")
     ap.add_argument("--report-only", action="store_true",
                     help="run nothing: report the meshes as their folders hold them (a run in progress elsewhere included)")
     a = ap.parse_args()
     meshes = a.meshes or ("2x4" if a.quick else "8x16,16x32,32x64")
-    meshes = [tuple(int(v) for v in m.split("x")) for m in meshes.split(",")]
+    with open(PROBLEM) as fh:
+        base = json.load(fh)
+    meshes = [parse_mesh(m, base) for m in meshes.split(",")]
     seeds = a.seeds or (3 if a.quick else 10)
     out = os.path.join(ROOT, "validation", "out", "localization_quick" if a.quick else "localization")
     dest = out if a.quick else os.path.join(ROOT, "validation")
     os.makedirs(out, exist_ok=True)
-    with open(PROBLEM) as fh:
-        base = json.load(fh)
     height = base["mesh"]["rectangle"]["size"][1]
     results, walls, done = [], {}, {}
     t0 = time.perf_counter()
-    for nx, ny in meshes:
-        d = os.path.join(out, f"mesh_{nx}x{ny}")
-        prob = mesh_problem(base, nx, ny, out, a.quick)
+    for mesh in meshes:
+        key = mesh["label"]
+        d = os.path.join(out, "mesh_%s" % key)
+        prob = mesh_problem(base, mesh, out, a.quick)
         with open(prob) as fh:
             top = json.load(fh)["dirichlet"][-1]["uy"]
         if a.report_only:
-            done[(nx, ny)] = os.path.isfile(os.path.join(d, "summary.json"))
+            done[key] = os.path.isfile(os.path.join(d, "summary.json"))
         else:
-            done[(nx, ny)], _ = run_mesh(prob, d, a.max_steps)
+            done[key], _ = run_mesh(prob, d, a.max_steps)
         s = os.path.join(d, "summary.json")
         # A run in progress: the seconds of its steps so far (reaction.csv's wall_s, one per step).
-        walls[(nx, ny)] = json.load(open(s))["wall_seconds"] if os.path.isfile(s) else \
+        walls[key] = json.load(open(s))["wall_seconds"] if os.path.isfile(s) else \
             sum(common.num(r, "wall_s") for r in table(d, "reaction.csv") if r["tag"] == "top") or None
-        results.append(measure_mesh(d, nx, ny, height, top))
+        results.append(measure_mesh(d, mesh, height, top))
         if results[-1] is not None:
-            results[-1]["wall_s"] = walls[(nx, ny)]
-            results[-1]["finished"] = done[(nx, ny)]
+            results[-1]["wall_s"] = walls[key]
+            results[-1]["finished"] = done[key]
             results[-1]["rice"] = rice(d, results[-1])
+    # Rice with the other tangents, on the first mesh (the cheapest to run again to its onset).
+    others = (a.rice_tangents or ("contact_stiffness" if a.quick else "")).split(",")
+    rice_others = {}
+    if results and results[0] is not None:
+        first = meshes[0]
+        for name in filter(None, others):
+            rice_others[name] = rice_other(mesh_problem(base, first, out, a.quick), os.path.join(out, "mesh_%s" % first["label"]),
+                                           results[0], name, a.report_only)
     n = base["material"]["rev"]["sample"]["n"]
     cl = classical(out, n, seeds, a.quick)
+    row = lambda m: {k: m[k] for k in ("cells", "points", "onset_strain", "angle_deg", "width", "wall_s")} | {  # noqa: E731
+        "orientation": m["orientation"], "width_elements": m["width_elements"], "finished": m["finished"]}
     summary = {
-        "meshes": [{k: m[k] for k in ("cells", "points", "onset_strain", "angle_deg", "width", "wall_s")}
-                   | {"orientation": m["orientation"], "width_elements": m["width_elements"], "finished": m["finished"]}
-                   for m in results if m],
+        "meshes": [row(m) for m in results if m and "discs" not in m],
+        # Runs with another REV size than the problem's (NXxNY@N): the angle against the REV's size.
+        "rev_size": [row(m) | {"discs": m["discs"]} for m in results if m and "discs" in m],
         "classical": {"phi_deg": cl["phi_deg"], "psi_deg": cl["psi_deg"], "phi_se": cl["phi_se"], "psi_se": cl["psi_se"],
                       "mohr_coulomb": cl["mohr_coulomb"], "roscoe": cl["roscoe"], "arthur": cl["arthur"]},
-        "rice": {"condensed": (results[-1] or {}).get("rice", {}).get("angle_deg") if results else None},
+        "rice": {"condensed": (results[-1] or {}).get("rice", {}).get("angle_deg") if results else None}
+        | {k: (v or {}).get("angle_deg") for k, v in rice_others.items()},
     }
     with open(os.path.join(dest, "localization_summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
@@ -286,12 +379,13 @@ def main():
     fmt = lambda v, f="%.3g": "—" if v is None else f % v  # noqa: E731
     for m in results:
         if m:
-            lines.append("| %d x %d | %d | %s | %s | %s | %s | %s | %s | %d of %d | %s |" % (
-                m["cells"][0], m["cells"][1], m["points"], "yes" if m["finished"] else "in progress",
+            lines.append("| %s | %d | %s | %s | %s | %s | %s | %s | %d of %d | %s |" % (
+                m["name"], m["points"], "yes" if m["finished"] else "in progress",
                 fmt(m["onset_strain"], "%.4f"), fmt(m["angle_deg"], "%.1f°"), m["orientation"] or "—",
                 fmt(m["width"], "%.3f"), fmt(m["width_elements"], "%.2f"), m["band_steps"],
                 len(m["share_top20"]), fmt(m["wall_s"], "%.0f s") + ("" if m["finished"] else " so far")))
-    pending = [m for m in ("8x16", "16x32", "32x64") if not a.quick and tuple(int(v) for v in m.split("x")) not in meshes]
+    pending = [m for m in ("8x16", "16x32", "32x64", "gmsh", "8x16@400")
+               if not a.quick and parse_mesh(m, base)["label"] not in [x["label"] for x in meshes]]
     if pending:
         lines += ["", "Not run in this report: %s (each a resumable run: `--meshes %s [--max-steps K]`)." % (
             ", ".join(pending), ",".join(pending))]
@@ -304,12 +398,23 @@ def main():
     for m in results:
         if m:
             r = m["rice"]
-            lines.append("- %d x %d: %s (%d points within half a width of the band; smallest det Q %s; det Q counts as "
+            lines.append("- %s: %s (%d points within half a width of the band; smallest det Q %s; det Q counts as "
                          "lost below −%g of the points' median |det Q|)" % (
-                m["cells"][0], m["cells"][1],
+                m["name"],
                 "no point has lost ellipticity" if r.get("angle_deg") is None else
                 "θ* of the %d points that lost ellipticity gives a band at %.1f°" % (r["lost"], r["angle_deg"]),
                 r.get("points", 0), fmt(r.get("detq_min"), "%.3g"), RICE_ROUNDOFF))
+    for name, r in rice_others.items():
+        if r is None:
+            continue
+        lines.append("- %s, det Q from `%s` (the run again to its onset%s): %s (%d points; smallest det Q %s)" % (
+            meshes[0]["name"], json.dumps(tangent_spec(name)),
+            "" if r.get("in_progress") else (", the same states: the reactions there identical" if r.get("same_states")
+                                             else ", **the reactions at the onset differ from the run's**"),
+            "in progress" if r.get("in_progress") else "no point has lost ellipticity" if r.get("angle_deg") is None
+            else "θ* of the %d points that lost ellipticity gives a band at %.1f°, %.1f° from the measured %.1f°" % (
+                r["lost"], r["angle_deg"], r["angle_deg"] - results[0]["angle_deg"], results[0]["angle_deg"]),
+            r.get("points", 0), fmt(r.get("detq_min"), "%.3g")))
     lines += ["", "Figures: " + ", ".join("`%s`" % os.path.basename(f) for f in figs),
               "", "Wall times are each mesh's whole run (its `summary.json`) on this 2-core machine, whatever else "
               "ran beside it; finished runs are reused, and this report took %.0f s." % (time.perf_counter() - t0)]

@@ -69,7 +69,8 @@ pub struct Fe2Summary {
     /// What the material points counted in this run: REV perturbation tangents that could not
     /// settle and were replaced, evaluations answered unsettled (`accept_unsettled`), condensed
     /// tangents of states far from equilibrium answered with their affine part (these change
-    /// the Newton path, not the solution), evaluations answered from predictions; and
+    /// the Newton path, not the solution), evaluations answered from predictions or continued
+    /// from the step's previous iterate (adaptive, `continued`); and
     /// `rev_particle_steps`, the DEM particle-steps of every REV evaluation of the whole run.
     #[serde(flatten)]
     pub counters: crate::material::Counters,
@@ -836,6 +837,9 @@ fn counters_note(c: crate::material::Counters) -> String {
     }
     if c.unrelaxed_condensations > 0 {
         parts.push(format!("{} condensation(s) of unrelaxed states answered affine", c.unrelaxed_condensations));
+    }
+    if c.continued_evaluations > 0 {
+        parts.push(format!("{} evaluation(s) continued from the step's previous iterate", c.continued_evaluations));
     }
     if parts.is_empty() {
         String::new()

@@ -139,9 +139,10 @@ pub struct RevSpec {
     /// `equilibrium.max_steps` (counted and reported), instead of cutting the step back.
     pub accept_unsettled: bool,
     pub weak_zones: Vec<WeakZoneSpec>,
-    /// `{"predictor": "condensed", "audit": f, "tolerance": t}`: answer from the elastic
-    /// prediction where it holds (`rev::adaptive`); `{}` takes the defaults. Not written when
-    /// off, so a run started before the field existed keeps its key and resumes.
+    /// `{"predictor": "condensed", "audit": f, "tolerance": t, "continued": c}`: answer from the
+    /// elastic prediction where it holds, and with `continued` continue the step's previous DEM
+    /// trial (`rev::adaptive`); `{}` takes the defaults. Not written when off (nor `continued`
+    /// when false), so a run started before the field existed keeps its key and resumes.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub adaptive: Option<crate::rev::adaptive::Adaptive>,
 }

@@ -112,6 +112,10 @@ pub struct Counters {
     /// runs not included), audits included.
     #[serde(default)]
     pub rev_particle_steps: u64,
+    /// Evaluations that continued the DEM from the step's previous trial (adaptive REVs,
+    /// `continued`), audits not included.
+    #[serde(default)]
+    pub continued_evaluations: u64,
     /// Adaptive REVs: evaluations that could not be predicted, by reason (audits not
     /// included).
     #[serde(default)]
@@ -157,6 +161,7 @@ impl std::ops::Add for Counters {
             unrelaxed_condensations: self.unrelaxed_condensations + o.unrelaxed_condensations,
             predicted_evaluations: self.predicted_evaluations + o.predicted_evaluations,
             rev_particle_steps: self.rev_particle_steps + o.rev_particle_steps,
+            continued_evaluations: self.continued_evaluations + o.continued_evaluations,
             refused: self.refused.zip(o.refused, |a, b| a + b),
         }
     }
@@ -171,6 +176,7 @@ impl std::ops::Sub for Counters {
             unrelaxed_condensations: self.unrelaxed_condensations - o.unrelaxed_condensations,
             predicted_evaluations: self.predicted_evaluations - o.predicted_evaluations,
             rev_particle_steps: self.rev_particle_steps - o.rev_particle_steps,
+            continued_evaluations: self.continued_evaluations - o.continued_evaluations,
             refused: self.refused.zip(o.refused, |a, b| a - b),
         }
     }

@@ -9,8 +9,13 @@
 //! then the predicted DEM state, its stress that state's `P`, its tangent the condensed one.
 //! Any other increment, or a state too far from equilibrium, runs the DEM as a full point does.
 //!
-//! The audit (per accepted increment, chosen by the batch): a predicted trial is run again with
-//! the DEM from the committed state, and its error is
+//! With `continued`, an iterate that is not predicted and lies nearer the step's last DEM
+//! trial than the committed state continues the DEM from that trial (the equilibrium protocol:
+//! driven and relaxed from there); its answer depends on the path of the step's iterates, so
+//! it is audited as a prediction is.
+//!
+//! The audit (per accepted increment, chosen by the batch): a predicted or continued trial is
+//! run again with the DEM from the committed state, and its error is
 //! `‖P_pred − P_DEM‖ / max(‖P_DEM − P_c‖, ε‖P_c‖)` — the prediction's error relative to the
 //! increment of stress it predicts (`P_c` the committed stress, ε = 1e-2 so that a vanishing
 //! increment is measured against 1 % of the stress). The trial stays the prediction.
@@ -40,11 +45,21 @@ pub struct Adaptive {
     /// The largest audit error an increment accepts; above it every point of the increment
     /// runs the DEM. Default 0.05.
     pub tolerance: f64,
+    /// Whether a Newton iterate that is not predicted continues the DEM from the point's
+    /// previous trial of the step instead of starting again from the committed state (the
+    /// equilibrium protocol only). Default false: measured on the localization problem, it
+    /// needs 1.75× fewer particle-steps, but its post-peak reaction is 13 % low (docs/model.md).
+    #[serde(skip_serializing_if = "is_false")]
+    pub continued: bool,
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
 }
 
 impl Default for Adaptive {
     fn default() -> Self {
-        Adaptive { predictor: Predictor::Condensed, audit: 0.1, tolerance: 0.05 }
+        Adaptive { predictor: Predictor::Condensed, audit: 0.1, tolerance: 0.05, continued: false }
     }
 }
 

@@ -118,8 +118,27 @@ pub struct RevMaterial {
 struct Trial {
     sim: Simulation,
     b: Option<Tensor4>,
-    /// Answered from the elastic prediction.
-    predicted: bool,
+    source: Source,
+}
+
+/// Where a trial's answer came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Source {
+    /// The committed state itself (the trial F is the committed one).
+    Committed,
+    /// The DEM from the committed state.
+    Dem,
+    /// The elastic prediction from the committed state.
+    Predicted,
+    /// The DEM continued from the step's previous trial (adaptive, `continued`).
+    Continued,
+}
+
+impl Source {
+    /// Answered by a cheaper model than the full one, and so audited.
+    fn audited(self) -> bool {
+        matches!(self, Source::Predicted | Source::Continued)
+    }
 }
 
 /// The saved form of a point.
@@ -172,7 +191,7 @@ impl RevMaterial {
         match adaptive::predict(&self.committed, &mut self.response, f, ws, CONDENSE_UNBALANCED) {
             Ok((sim, b)) => {
                 let p = piola_of(&sim);
-                Some((Trial { sim, b: Some(b), predicted: true }, Response { p, b: Some(b) }))
+                Some((Trial { sim, b: Some(b), source: Source::Predicted }, Response { p, b: Some(b) }))
             }
             Err(why) => {
                 why.count(&mut self.counters.refused);
@@ -181,12 +200,12 @@ impl RevMaterial {
         }
     }
 
-    /// The audit of a predicted trial: the DEM from the committed state to its F, and the
-    /// prediction's error against it (`adaptive::audit_error`); `None` when the trial was not
-    /// predicted. The DEM's run counts its particle-steps; the trial stays the prediction.
+    /// The audit of a predicted or continued trial: the DEM from the committed state to its F,
+    /// and the trial's error against it (`adaptive::audit_error`); `None` when the trial was
+    /// the full model's. The DEM's run counts its particle-steps; the trial stays the prediction.
     fn audit_trial(&mut self, ws: &mut Workspace, par: Par) -> Result<Option<f64>> {
         let Some(t) = self.trial.take() else { return Ok(None) };
-        if !t.predicted {
+        if !t.source.audited() {
             self.trial = Some(t);
             return Ok(None);
         }
@@ -201,24 +220,54 @@ impl RevMaterial {
     /// The full model's answer at `f`: the DEM from the committed state under the protocol, and
     /// the tangent when wanted. Counts its particle-steps.
     fn full(&mut self, f: &Mat2, want: Want, ws: &mut Workspace, par: Par) -> Result<(Trial, Response)> {
+        let steps = self.settings.protocol.steps_for(&self.committed.cell.f, f);
+        self.run_dem(self.committed.clone(), f, steps, want, ws, par)
+    }
+
+    /// Adaptive, continued iterates (the equilibrium protocol): the DEM driven and relaxed to
+    /// `f` from this step's last DEM trial, when there is one and it is nearer `f` than the
+    /// committed state is (`max_ij |F − F_t|` against `max_ij |F − F_c|`; see `rev::adaptive`).
+    fn continued(&mut self, f: &Mat2, want: Want, ws: &mut Workspace, par: Par) -> Option<Result<(Trial, Response)>> {
+        if self.settings.protocol != Protocol::Equilibrium {
+            return None;
+        }
+        let t = self.trial.as_ref().filter(|t| matches!(t.source, Source::Dem | Source::Continued))?;
+        if max_abs(&(f - t.sim.cell.f)) >= max_abs(&(f - self.committed.cell.f)) {
+            return None;
+        }
+        let base = t.sim.clone();
+        Some(self.run_dem(base, f, None, want, ws, par).map(|(mut t, r)| {
+            t.source = Source::Continued;
+            (t, r)
+        }))
+    }
+
+    /// The DEM from `sim` to `f`: `steps` DEM steps (step-counted protocols) or driven and
+    /// relaxed (the equilibrium protocol), and the tangent when wanted. Counts its particle-steps.
+    fn run_dem(
+        &mut self,
+        mut sim: Simulation,
+        f: &Mat2,
+        steps: Option<u64>,
+        want: Want,
+        ws: &mut Workspace,
+        par: Par,
+    ) -> Result<(Trial, Response)> {
         let s = &*self.settings;
-        let mut sim = self.committed.clone();
-        let increment = f - sim.cell.f;
-        let driven = match s.protocol {
-            Protocol::Equilibrium => match settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0) {
+        let start = sim.step;
+        let increment = f - self.committed.cell.f;
+        let driven = match steps {
+            None => match settle(&mut sim, ws, f, s.inertial, &s.equilibrium, s.sigma0) {
                 Err(Error::NotSettled(_)) if s.accept_unsettled => {
                     self.counters.unsettled_evaluations += 1;
                     Ok(())
                 }
                 r => r.map(|_| ()),
             },
-            Protocol::FixedSteps { .. } | Protocol::StrainSteps { .. } => {
-                let steps = s.protocol.steps_for(&self.committed.cell.f, f).unwrap_or(0);
-                drive_in_steps(&mut sim, ws, f, steps).map(|_| ())
-            }
+            Some(steps) => drive_in_steps(&mut sim, ws, f, steps).map(|_| ()),
         };
-        self.counters.rev_particle_steps += (sim.step - self.committed.step) * sim.n() as u64;
-        let size = increment.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+        self.counters.rev_particle_steps += (sim.step - start) * sim.n() as u64;
+        let size = max_abs(&increment);
         driven.map_err(|e| e.context(&format!("at an increment max|dF| = {size:.3e} from the committed F")))?;
         let b = match want {
             Want::Stress => None,
@@ -228,7 +277,7 @@ impl RevMaterial {
         if !p.iter().all(|v| v.is_finite()) {
             return Err(Error::NonFinite(format!("REV stress P = {:?} at step {}", crate::math::flat(&p), sim.step)));
         }
-        Ok((Trial { sim, b, predicted: false }, Response { p, b }))
+        Ok((Trial { sim, b, source: Source::Dem }, Response { p, b }))
     }
 
     /// The tangent of a settled state `sim` whose increment from the committed state is
@@ -254,6 +303,11 @@ impl RevMaterial {
             }
         })
     }
+}
+
+/// `max_ij |A_ij|`.
+fn max_abs(a: &Mat2) -> f64 {
+    a.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
 /// The unbalanced-force ratio above which an REV state is not condensed: far from
@@ -298,14 +352,22 @@ impl Material for RevMaterial {
                     Some(self.tangent_of(&sim, &last, ws, par)?)
                 }
             };
-            self.trial = Some(Trial { sim, b: b.or(self.committed_b), predicted: false });
+            self.trial = Some(Trial { sim, b: b.or(self.committed_b), source: Source::Committed });
             return Ok(Response { p: piola_of(&self.committed), b });
         }
-        if self.predictions && s.adaptive.is_some() {
+        if let Some(a) = s.adaptive.filter(|_| self.predictions) {
             if let Some((trial, r)) = self.predict(f, ws) {
                 self.counters.predicted_evaluations += 1;
                 self.trial = Some(trial);
                 return Ok(r);
+            }
+            if a.continued {
+                if let Some(c) = self.continued(f, want, ws, par) {
+                    let (trial, r) = c?;
+                    self.counters.continued_evaluations += 1;
+                    self.trial = Some(trial);
+                    return Ok(r);
+                }
             }
         }
         let (trial, r) = self.full(f, want, ws, par)?;
@@ -359,7 +421,7 @@ impl Material for RevMaterial {
         self.settings.adaptive.map(|a| (a.audit, a.tolerance))
     }
     fn predicted(&self) -> bool {
-        self.trial.as_ref().is_some_and(|t| t.predicted)
+        self.trial.as_ref().is_some_and(|t| t.source.audited())
     }
     fn allow_predictions(&mut self, on: bool) {
         self.predictions = on;

@@ -47,9 +47,17 @@ pub fn validate_rev(r: &RevSpec, file: &str) -> Result<()> {
             file,
             "material.rev.adaptive.tolerance",
             a.tolerance,
-            a.tolerance > 0.0 && a.tolerance < 1.0,
-            "must be in (0, 1)",
+            a.tolerance > 0.0 && a.tolerance.is_finite(),
+            "must be positive and finite",
         )?;
+        if a.continued && r.protocol != Protocol::Equilibrium {
+            return Err(Error::input(
+                file,
+                "material.rev.adaptive.continued",
+                a.continued,
+                "only with the equilibrium protocol: a fixed-steps or strain-steps answer is the run from the committed state in its steps, which a continued run is not",
+            ));
+        }
     }
     check_assign(r, file)?;
     check_packing_files(r, file)?;
