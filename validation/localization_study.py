@@ -160,7 +160,8 @@ def measure_mesh(d, mesh, height, top):
                     center=[float(np.median([x["center"][c] for x in same])) for c in (0, 1)])
     onset = b["onset_load"]
     extra = {"discs": mesh["discs"]} if "discs" in mesh else {}
-    return dict(cells=mesh["cells"], name=mesh["name"], label=mesh["label"], points=mesh["points"], curve=curve, bands=b,
+    return dict(cells=mesh["cells"], name=mesh["name"], label=mesh["label"], points=mesh["points"], h=mesh["h"],
+                curve=curve, bands=b,
                 **extra,
                 onset_strain=None if onset is None else -onset * top / height,
                 angle_deg=band["angle_deg"] if band else None, orientation=band["orientation"] if band else None,
@@ -197,6 +198,8 @@ def rice(d, m):
     lines = [(math.degrees(x) + 90.0) % 180.0 for x in th[lost]]
     folded = [x if x <= 90.0 else 180.0 - x for x in lines]
     out["angle_deg"] = float(np.median(folded))
+    # Their spread: a tangent whose noise decides the sign scatters θ* as well.
+    out["angle_iqr"] = [float(v) for v in np.percentile(folded, [25, 75])]
     return out
 
 
@@ -336,10 +339,9 @@ def main():
             done[key] = os.path.isfile(os.path.join(d, "summary.json"))
         else:
             done[key], _ = run_mesh(prob, d, a.max_steps)
-        s = os.path.join(d, "summary.json")
-        # A run in progress: the seconds of its steps so far (reaction.csv's wall_s, one per step).
-        walls[key] = json.load(open(s))["wall_seconds"] if os.path.isfile(s) else \
-            sum(common.num(r, "wall_s") for r in table(d, "reaction.csv") if r["tag"] == "top") or None
+        # The seconds of its steps (reaction.csv's wall_s, one per step) over every chunk it ran in: a
+        # resumed run's summary.json counts its last chunk only.
+        walls[key] = sum(common.num(r, "wall_s") for r in table(d, "reaction.csv") if r["tag"] == "top") or None
         results.append(measure_mesh(d, mesh, height, top))
         if results[-1] is not None:
             results[-1]["wall_s"] = walls[key]
@@ -384,6 +386,19 @@ def main():
                 fmt(m["onset_strain"], "%.4f"), fmt(m["angle_deg"], "%.1f°"), m["orientation"] or "—",
                 fmt(m["width"], "%.3f"), fmt(m["width_elements"], "%.2f"), m["band_steps"],
                 len(m["share_top20"]), fmt(m["wall_s"], "%.0f s") + ("" if m["finished"] else " so far")))
+    # The width against the element size, over the structured meshes of the problem's REV with a band,
+    # coarsest first: a width set by the mesh shrinks with h, one set by the material stays.
+    graded = sorted((m for m in results if m and m["width"] is not None and len(m["cells"]) == 2 and "discs" not in m),
+                    key=lambda m: -m["h"])
+    if len(graded) >= 2:
+        lines += ["", "Width against element size: " + "; ".join(
+            "from %s to %s the element size goes ×%.2f and the width ×%.2f (%.3f to %.3f, %.2f to %.2f elements%s)" % (
+                a_["name"], b_["name"], b_["h"] / a_["h"], b_["width"] / a_["width"], a_["width"], b_["width"],
+                a_["width_elements"], b_["width_elements"],
+                "" if a_["finished"] and b_["finished"] else "; a run in progress") for a_, b_ in zip(graded, graded[1:])) +
+            ". A width that follows the mesh goes as the element size; one set by the material stays." + "".join(
+                " The weak zone that nucleates the band is a disc of diameter %.3f." % (2 * z["region"]["disc"]["radius"])
+                for z in base["material"]["rev"].get("weak_zones", [])[:1] if "disc" in z["region"])]
     pending = [m for m in ("8x16", "16x32", "32x64", "gmsh", "8x16@400")
                if not a.quick and parse_mesh(m, base)["label"] not in [x["label"] for x in meshes]]
     if pending:
@@ -394,13 +409,17 @@ def main():
                   cl["phi_deg"], cl["phi_se"], cl["psi_deg"], cl["psi_se"]), "",
               "| Mohr–Coulomb 45 + φ/2 | Arthur 45 + (φ + ψ)/4 | Roscoe 45 + ψ/2 |", "|---|---|---|",
               "| %.1f° | %.1f° | %.1f° |" % (cl["mohr_coulomb"], cl["arthur"], cl["roscoe"]), "",
-              "## Rice (det Q of the run's tangent at the band's Gauss points at the onset)", ""]
+              "## Rice (det Q of the run's tangent at the band's Gauss points at the onset)", "",
+              "A det Q sign is a measurement only as far as its tangent predicts the REV: how well each kind does, at "
+              "which strain scale, is in [TANGENT_CONSISTENCY.md](TANGENT_CONSISTENCY.md) (the condensed tangent "
+              "with its geometric terms best; the paper's perturbation tangent with the finite differences' noise; "
+              "the contact-stiffness operator, the network before its discs follow, stiffest).", ""]
     for m in results:
         if m:
             r = m["rice"]
-            lines.append("- %s: %s (%d points within half a width of the band; smallest det Q %s; det Q counts as "
-                         "lost below −%g of the points' median |det Q|)" % (
-                m["name"],
+            lines.append("- %s, det Q from the run's `detq_tangent` (`%s`): %s (%d points within half a width of the "
+                         "band; smallest det Q %s; det Q counts as lost below −%g of the points' median |det Q|)" % (
+                m["name"], json.dumps(base["material"]["rev"].get("detq_tangent")),
                 "no point has lost ellipticity" if r.get("angle_deg") is None else
                 "θ* of the %d points that lost ellipticity gives a band at %.1f°" % (r["lost"], r["angle_deg"]),
                 r.get("points", 0), fmt(r.get("detq_min"), "%.3g"), RICE_ROUNDOFF))
@@ -412,12 +431,14 @@ def main():
             "" if r.get("in_progress") else (", the same states: the reactions there identical" if r.get("same_states")
                                              else ", **the reactions at the onset differ from the run's**"),
             "in progress" if r.get("in_progress") else "no point has lost ellipticity" if r.get("angle_deg") is None
-            else "θ* of the %d points that lost ellipticity gives a band at %.1f°, %.1f° from the measured %.1f°" % (
-                r["lost"], r["angle_deg"], r["angle_deg"] - results[0]["angle_deg"], results[0]["angle_deg"]),
+            else "θ* of the %d points that lost ellipticity gives a band at %.1f° (median; quartiles %.1f° and %.1f°), "
+            "%.1f° from the measured %.1f°" % (
+                r["lost"], r["angle_deg"], r["angle_iqr"][0], r["angle_iqr"][1], r["angle_deg"] - results[0]["angle_deg"],
+                results[0]["angle_deg"]),
             r.get("points", 0), fmt(r.get("detq_min"), "%.3g")))
     lines += ["", "Figures: " + ", ".join("`%s`" % os.path.basename(f) for f in figs),
-              "", "Wall times are each mesh's whole run (its `summary.json`) on this 2-core machine, whatever else "
-              "ran beside it; finished runs are reused, and this report took %.0f s." % (time.perf_counter() - t0)]
+              "", "Wall times are each mesh's whole run (the sum of its steps' seconds in `reaction.csv`, over every "
+              "chunk it ran in) on this 2-core machine, whatever else ran beside it; finished runs are reused, and this report took %.0f s." % (time.perf_counter() - t0)]
     with open(os.path.join(dest, "LOCALIZATION.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print("localization_study: %s" % os.path.join(dest, "LOCALIZATION.md"))
