@@ -59,7 +59,7 @@ OUT = os.path.join(ROOT, "validation", "out", "fe2_vs_yade")
 YADE_EXAMPLES = "/usr/share/doc/yade/examples/FEMxDEM"
 ESCRIPT = "/usr/lib/python3-escript"
 THREADS = 2          # femxdem --threads; YADE's pool size
-BUDGET = 1650.0      # seconds for the whole script (the check allows 2400); YADE's curve run is cut to fit
+BUDGET = 1650.0      # seconds for the whole script; YADE's curve run is cut to fit
 FULL_STEPS = 100     # load steps of the whole problem (both codes' example)
 # YADE's curve run (32 points, step_loop): past its peak (about 2 % strain here), not the whole 100 steps:
 # after the peak msFEM2D needs tens of Newton iterations per step, so 100 steps would take hours.
