@@ -10,7 +10,8 @@ validation/localization_summary.json; with --quick (a 2 x 4 Q8 mesh to 3 % axial
 REV seeds, a check of the pipeline) everything goes to validation/out/localization_quick/ instead.
 
 - Meshes: NXxNY (structured Q8), NXxNY@N (the same with N-disc REVs: 8x16@400 shows whether the angle
-  depends on the REV's size) or gmsh (examples/meshes/fe2_localization_unstructured.msh, 510 Q8, 2040 Gauss
+  depends on the REV's size), NXxNY:rR (the weak zone's radius R: 8x16:r0.1 shows whether the width
+  follows the imperfection) or gmsh (examples/meshes/fe2_localization_unstructured.msh, 510 Q8, 2040 Gauss
   points); each is a `femxdem fe2` run into validation/out/localization/mesh_<label>, resumed where it
   stopped (`--resume`); `--max-steps K` runs at most K more load steps of each and reports what is
   done so far, so that the finest mesh runs in chunks. `femxdem bands` measures each run: the onset
@@ -26,9 +27,11 @@ REV seeds, a check of the pipeline) everything goes to validation/out/localizati
   Arthur 45 + (phi + psi)/4, as band angles from the x axis (the minor principal stress direction).
 - Rice: theta* of det Q (the run's det Q tangent; with --rice-tangents also others, each from the first
   mesh's run again to its onset with that `detq_tangent`) at the band's Gauss points at the onset, as a band
-  angle (the band's line is perpendicular to the critical normal); null when no point there has
-  det Q below zero by more than round-off (1e-6 of the points' median |det Q|), with the smallest
-  det Q along the band reported instead.
+  angle (the band's line is perpendicular to the critical normal: the median over the points that
+  lost ellipticity, det Q below zero by more than round-off, 1e-6 of the points' median |det Q|). The
+  summary's `rice` gives it per tangent on the first mesh only when most of the band's points lost
+  ellipticity (`rice_lost_share`); a loss at a minority is a sign pattern, reported in the text with the
+  smallest det Q and det Q along the band (localization_rice_detq.png).
 """
 import argparse
 import json
@@ -77,21 +80,27 @@ def parse_mesh(token, base):
     if token == "gmsh":
         n = gmsh_cells(GMSH)
         return dict(label="gmsh", name="unstructured, %d Q8" % n, cells=[n], points=4 * n, h=math.sqrt(lx * ly / n))
+    token, _, radius = token.partition(":r")
     cells, _, n = token.partition("@")
     nx, ny = (int(v) for v in cells.split("x"))
     m = dict(label=cells, name="%d x %d" % (nx, ny), cells=[nx, ny], points=4 * nx * ny, h=lx / nx)
     if n:
         m |= dict(label="%s_n%s" % (cells, n), name="%d x %d, %s-disc REVs" % (nx, ny, n), discs=int(n))
+    if radius:
+        m |= dict(label="%s_r%s" % (m["label"], radius), name="%s, weak zone radius %s" % (m["name"], radius),
+                  weak_radius=float(radius))
     return m
 
 
 def mesh_problem(base, mesh, out, quick):
     """The study's problem on a mesh (examples/fe2_localization.json itself at 8 x 16)."""
-    if mesh["cells"] == base["mesh"]["rectangle"]["cells"] and "discs" not in mesh and not quick:
+    if mesh["label"] == "x".join(map(str, base["mesh"]["rectangle"]["cells"])) and not quick:
         return PROBLEM
     p = json.loads(json.dumps(base))
     if "discs" in mesh:
         p["material"]["rev"]["sample"]["n"] = mesh["discs"]
+    if "weak_radius" in mesh:
+        p["material"]["rev"]["weak_zones"][0]["region"]["disc"]["radius"] = mesh["weak_radius"]
     if mesh["label"] == "gmsh":
         # Relative to the problem's folder, so that the run's key does not depend on where the checkout is.
         p["mesh"] = {"gmsh": os.path.relpath(GMSH, out)}
@@ -137,6 +146,11 @@ def table(d, name):
     return []
 
 
+def variant(m):
+    """Which of the problem's settings a mesh of the study changes: None, "discs" or "weak_radius"."""
+    return next((k for k in ("discs", "weak_radius") if k in m), None)
+
+
 def measure_mesh(d, mesh, height, top):
     """The run's curve, onset and band at its last step."""
     p = run([BIN, "bands", d, "--json"])
@@ -159,7 +173,7 @@ def measure_mesh(d, mesh, height, top):
         band = dict(angle_deg=med("angle_deg"), orientation=orient, width=med("width"), steps=len(same),
                     center=[float(np.median([x["center"][c] for x in same])) for c in (0, 1)])
     onset = b["onset_load"]
-    extra = {"discs": mesh["discs"]} if "discs" in mesh else {}
+    extra = {k: mesh[k] for k in ("discs", "weak_radius") if k in mesh}
     return dict(cells=mesh["cells"], name=mesh["name"], label=mesh["label"], points=mesh["points"], h=mesh["h"],
                 curve=curve, bands=b,
                 **extra,
@@ -190,6 +204,10 @@ def rice(d, m):
     lost = np.isfinite(dq) & (dq < -RICE_ROUNDOFF * scale) & np.isfinite(th)
     out = dict(points=len(near), detq_min=float(np.nanmin(dq)) if len(dq) and np.isfinite(dq).any() else None,
                lost=int(lost.sum()))
+    # det Q along the band (position on its centre line from the centre), for the figure.
+    out["along"] = [((common.num(r, "x") - m["center"][0]) * t[0] + (common.num(r, "y") - m["center"][1]) * t[1], q)
+                    for r, q in zip(near, dq)]
+    out["scale"] = scale
     if not lost.any():
         out["angle_deg"] = None
         return out
@@ -201,6 +219,41 @@ def rice(d, m):
     # Their spread: a tangent whose noise decides the sign scatters θ* as well.
     out["angle_iqr"] = [float(v) for v in np.percentile(folded, [25, 75])]
     return out
+
+
+def lost_share(r):
+    """The share of the band's points at the onset where det Q is lost (None without points)."""
+    return r.get("lost", 0) / r["points"] if r and r.get("points") else None
+
+
+def rice_angle(r):
+    """Rice's band angle when most of the band's points lost ellipticity, else None."""
+    return r["angle_deg"] if r and r.get("angle_deg") is not None and lost_share(r) > 0.5 else None
+
+
+def rice_conclusion(results, rice_others):
+    """What Rice's criterion says of the band, over the meshes (the run's det Q tangent) and the other
+    tangents: the share of the band's points that lost ellipticity at the onset, and where a share is
+    a small minority, that it is a sign pattern, not a prediction."""
+    runs = [(m["name"], m["rice"]) for m in results if m and m["rice"].get("points")]
+    if not runs:
+        return "No mesh has a band with Gauss points at its onset yet."
+    share = lambda r: "%d of %d" % (r.get("lost", 0), r["points"])  # noqa: E731
+    text = "At the onset, the band's points where the run's det Q tangent has lost ellipticity: %s." % "; ".join(
+        "%s: %s" % (n, share(r)) for n, r in runs)
+    most = [n for n, r in runs if rice_angle(r) is not None]
+    if not most:
+        text += (" On no mesh has most of the band lost ellipticity when the band forms: the band nucleates at the "
+                 "weak zone while the tangent stays elliptic along it (det Q along the band, over its median, for each "
+                 "tangent: `localization_rice_detq.png`), so Rice's criterion with this tangent does not predict the "
+                 "band here; a loss at a few isolated points is a sign pattern, not a band.")
+    others = [(k, v) for k, v in rice_others.items() if v and v.get("points")]
+    if others:
+        text += " With the other tangents on %s: %s." % (results[0]["name"], "; ".join(
+            "%s %s lost%s" % (k, share(v), "" if v.get("angle_deg") is None else
+                              ", θ* giving %.1f°, %.1f° off the band" % (v["angle_deg"], abs(v["angle_deg"] - results[0]["angle_deg"])))
+            for k, v in others))
+    return text
 
 
 def tangent_spec(name):
@@ -281,7 +334,82 @@ def classical(out, n, seeds, quick):
                 mohr_coulomb=45 + phi / 2, roscoe=45 + psi / 2, arthur=45 + (phi + psi) / 4)
 
 
-def figures(results, out, prefix):
+def strain_increments(d):
+    """femxdem bands' measure from the run's gauss.csv: {step: (xy, gamma)}, gamma the incremental
+    deviatoric strain sqrt(2 e:e) of each Gauss point from the step before (e the deviator of the
+    symmetric part of (F1 - F0) F0^-1)."""
+    by = {}
+    for r in table(d, "gauss.csv"):
+        by.setdefault(int(r["step"]), []).append(r)
+    out, prev = {}, None
+    for k in sorted(by):
+        rows = sorted(by[k], key=lambda r: int(r["point"]))
+        f = np.array([[common.num(r, c) for c in ("F11", "F12", "F21", "F22")] for r in rows]).reshape(-1, 2, 2)
+        if prev is not None and len(prev) == len(f):
+            dl = (f - prev) @ np.linalg.inv(prev)
+            eps = 0.5 * (dl + dl.transpose(0, 2, 1))
+            half = 0.5 * (eps[:, 0, 0] + eps[:, 1, 1])
+            e11, e22, e12 = eps[:, 0, 0] - half, eps[:, 1, 1] - half, eps[:, 0, 1]
+            xy = np.array([[common.num(r, "x"), common.num(r, "y")] for r in rows])
+            out[k] = (xy, np.sqrt(2.0 * (e11 ** 2 + e22 ** 2 + 2.0 * e12 ** 2)))
+        prev = f
+    return out
+
+
+def stages(m):
+    """Three steps to map: the onset, the middle of the band's life and the last step (without an
+    onset: a third, two thirds and the end of the run)."""
+    last = len(m["share_top20"])
+    k0 = m["bands"]["onset_step"]
+    ks = [k0, (k0 + last) // 2, last] if k0 is not None else [max(1, last // 3), max(1, 2 * last // 3), last]
+    return sorted(set(k for k in ks if k >= 1))
+
+
+def maps_figure(plt, m, d, path, files):
+    """The incremental strain map of a mesh at three stages, with the bands found there."""
+    from plot_fe2 import draw_band
+    import matplotlib.tri as mtri
+    inc = strain_increments(d)
+    ks = [k for k in stages(m) if k in inc]
+    if not ks:
+        return
+    bands = {s["step"]: s for s in m["bands"]["steps"]}
+    fig, axes = plt.subplots(1, len(ks), figsize=(3.2 * len(ks), 5), squeeze=False)
+    for ax, k in zip(axes[0], ks):
+        xy, g = inc[k]
+        tri = mtri.Triangulation(xy[:, 0], xy[:, 1])
+        pc = ax.tripcolor(tri, g / max(float(np.mean(g)), 1e-300), shading="gouraud", cmap="magma")
+        fig.colorbar(pc, ax=ax, shrink=0.6, label="gamma / its mean")
+        box = (xy[:, 0].min(), xy[:, 0].max(), xy[:, 1].min(), xy[:, 1].max())
+        for b in bands.get(k, {}).get("bands", []):
+            draw_band(ax, b, box)
+        ax.set_aspect("equal")
+        ax.set_title("step %d: share_top20 %.2f" % (k, bands.get(k, {}).get("share_top20", float("nan"))), fontsize=8)
+    fig.suptitle("%s: incremental deviatoric strain" % m["name"], fontsize=9)
+    common.save_figure(plt, fig, path, files)
+
+
+def rice_figure(plt, first, rice_others, path, files):
+    """det Q (over its median |det Q|) at the band's Gauss points at the onset, along the band, for
+    each tangent: where it stays positive, no tangent predicts the band there."""
+    curves = [("the run's detq_tangent", first["rice"])] + [(k, v) for k, v in rice_others.items() if v and "along" in v]
+    curves = [(k, v) for k, v in curves if v.get("along")]
+    if not curves:
+        return
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for (name, r), mk in zip(curves, "os^vd"):
+        s, q = zip(*sorted(r["along"]))
+        ax.plot(s, np.array(q) / max(r["scale"], 1e-300), mk, ms=3, label=name)
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_yscale("symlog", linthresh=1e-2)
+    ax.set_xlabel("position along the band's centre line")
+    ax.set_ylabel("det Q / median |det Q|")
+    ax.set_title("%s, step %s (onset): det Q at the band's points" % (first["name"], first["bands"]["onset_step"]), fontsize=9)
+    ax.legend(fontsize=7)
+    common.save_figure(plt, fig, path, files)
+
+
+def figures(results, out, prefix, dirs, rice_others):
     plt = common.pyplot(print)
     files = []
     if plt is None:
@@ -303,6 +431,9 @@ def figures(results, out, prefix):
         ax.set_ylabel("share_top20")
         ax.set_title(m["name"])
         common.save_figure(plt, fig, os.path.join(out, prefix + "share_%s.png" % m["label"]), files)
+        maps_figure(plt, m, dirs[m["label"]], os.path.join(out, prefix + "maps_%s.png" % m["label"]), files)
+    if results and results[0] is not None:
+        rice_figure(plt, results[0], rice_others, os.path.join(out, prefix + "rice_detq.png"), files)
     return files
 
 
@@ -357,21 +488,32 @@ def main():
                                            results[0], name, a.report_only)
     n = base["material"]["rev"]["sample"]["n"]
     cl = classical(out, n, seeds, a.quick)
+    run_kind = (base["material"]["rev"].get("detq_tangent") or base["material"]["rev"].get("tangent") or {}).get("kind", "condensed")
     row = lambda m: {k: m[k] for k in ("cells", "points", "onset_strain", "angle_deg", "width", "wall_s")} | {  # noqa: E731
         "orientation": m["orientation"], "width_elements": m["width_elements"], "finished": m["finished"]}
     summary = {
-        "meshes": [row(m) for m in results if m and "discs" not in m],
+        # Finished runs only: a run in progress (the finest, in chunks) has no band yet, or one it may lose.
+        "meshes": [row(m) for m in results if m and variant(m) is None and m["finished"]],
+        "in_progress": [row(m) | {"steps_done": len(m["share_top20"])} for m in results
+                        if m and variant(m) is None and not m["finished"]],
         # Runs with another REV size than the problem's (NXxNY@N): the angle against the REV's size.
-        "rev_size": [row(m) | {"discs": m["discs"]} for m in results if m and "discs" in m],
+        "rev_size": [row(m) | {"discs": m["discs"]} for m in results if m and variant(m) == "discs"],
+        # Runs with another weak zone radius (NXxNY:rR): what sets the band's width.
+        "weak_zone": [row(m) | {"radius": m["weak_radius"]} for m in results if m and variant(m) == "weak_radius"],
         "classical": {"phi_deg": cl["phi_deg"], "psi_deg": cl["psi_deg"], "phi_se": cl["phi_se"], "psi_se": cl["psi_se"],
                       "mohr_coulomb": cl["mohr_coulomb"], "roscoe": cl["roscoe"], "arthur": cl["arthur"]},
-        "rice": {"condensed": (results[-1] or {}).get("rice", {}).get("angle_deg") if results else None}
-        | {k: (v or {}).get("angle_deg") for k, v in rice_others.items()},
+        # Rice's angle per det Q tangent on the first mesh (where each tangent ran), null unless most of the
+        # band's points lost ellipticity at the onset: a loss at a minority of them is a sign pattern.
+        "rice": {run_kind: rice_angle((results[0] or {}).get("rice") if results else None)}
+        | {k: rice_angle(v) for k, v in rice_others.items()},
+        "rice_lost_share": {run_kind: lost_share((results[0] or {}).get("rice") if results else None)}
+        | {k: lost_share(v) for k, v in rice_others.items()},
     }
     with open(os.path.join(dest, "localization_summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
     prefix = "localization_"
-    figs = figures(results, dest, prefix)
+    figs = figures(results, dest, prefix, {m["label"]: os.path.join(out, "mesh_%s" % m["label"]) for m in meshes},
+                   rice_others)
     lines = ["# Shear bands in FE²: mesh study, classical angles and Rice", "",
              "Generated by `validation/localization_study.py%s` on %s (%s). Problem: `examples/fe2_localization.json` "
              "(its description gives the setting); each mesh is a `femxdem fe2` run measured by `femxdem bands` "
@@ -388,7 +530,7 @@ def main():
                 len(m["share_top20"]), fmt(m["wall_s"], "%.0f s") + ("" if m["finished"] else " so far")))
     # The width against the element size, over the structured meshes of the problem's REV with a band,
     # coarsest first: a width set by the mesh shrinks with h, one set by the material stays.
-    graded = sorted((m for m in results if m and m["width"] is not None and len(m["cells"]) == 2 and "discs" not in m),
+    graded = sorted((m for m in results if m and m["width"] is not None and len(m["cells"]) == 2 and variant(m) is None),
                     key=lambda m: -m["h"])
     if len(graded) >= 2:
         lines += ["", "Width against element size: " + "; ".join(
@@ -399,6 +541,18 @@ def main():
             ". A width that follows the mesh goes as the element size; one set by the material stays." + "".join(
                 " The weak zone that nucleates the band is a disc of diameter %.3f." % (2 * z["region"]["disc"]["radius"])
                 for z in base["material"]["rev"].get("weak_zones", [])[:1] if "disc" in z["region"])]
+    # The width against the weak zone's size on the same mesh: a width set by the imperfection follows it.
+    zone = base["material"]["rev"].get("weak_zones", [{}])[0].get("region", {}).get("disc", {}).get("radius")
+    for m in results:
+        ref = next((x for x in results if x and m and variant(m) == "weak_radius" and variant(x) is None
+                    and x["cells"] == m["cells"] and x["width"] is not None), None)
+        if ref and m["width"] is not None and zone:
+            lines += ["", "Width against the weak zone: on %s, a weak zone of diameter %.3f gives a width of %.3f "
+                      "(%.2f elements%s), against %.3f (%.2f elements) with the problem's diameter %.3f: the zone "
+                      "goes ×%.2f and the width ×%.2f." % (
+                          ref["name"], 2 * m["weak_radius"], m["width"], m["width_elements"],
+                          "" if m["finished"] else ", a run in progress", ref["width"], ref["width_elements"],
+                          2 * zone, m["weak_radius"] / zone, m["width"] / ref["width"])]
     pending = [m for m in ("8x16", "16x32", "32x64", "gmsh", "8x16@400")
                if not a.quick and parse_mesh(m, base)["label"] not in [x["label"] for x in meshes]]
     if pending:
@@ -436,6 +590,7 @@ def main():
                 r["lost"], r["angle_deg"], r["angle_iqr"][0], r["angle_iqr"][1], r["angle_deg"] - results[0]["angle_deg"],
                 results[0]["angle_deg"]),
             r.get("points", 0), fmt(r.get("detq_min"), "%.3g")))
+    lines += ["", rice_conclusion(results, rice_others)]
     lines += ["", "Figures: " + ", ".join("`%s`" % os.path.basename(f) for f in figs),
               "", "Wall times are each mesh's whole run (the sum of its steps' seconds in `reaction.csv`, over every "
               "chunk it ran in) on this 2-core machine, whatever else ran beside it; finished runs are reused, and this report took %.0f s." % (time.perf_counter() - t0)]
