@@ -356,6 +356,30 @@ def strain_increments(d):
     return out
 
 
+def loose_points(d, m):
+    """The Gauss points whose REV carries no stress (p <= 0: no contact force left; a periodic REV
+    dilated by the macro F beyond its contacts): the first step with one, how many there are at the
+    last step, and how many of those lie within half a width of the band's line."""
+    by = {}
+    for r in table(d, "gauss.csv"):
+        by.setdefault(int(r["step"]), []).append(r)
+    if not by:
+        return None
+    first = next((k for k in sorted(by) if any(common.num(r, "p") <= 0.0 for r in by[k])), None)
+    last = [r for r in by[max(by)] if common.num(r, "p") <= 0.0]
+    near = None
+    if m["center"] is not None:
+        a = math.radians(m["angle_deg"])
+        n = np.array([-math.sin(a) if m["orientation"] == "rising" else math.sin(a), math.cos(a)])
+        near = sum(abs((common.num(r, "x") - m["center"][0]) * n[0] + (common.num(r, "y") - m["center"][1]) * n[1])
+                   <= 0.5 * m["width"] for r in last)
+    jac = lambda r: common.num(r, "F11") * common.num(r, "F22") - common.num(r, "F12") * common.num(r, "F21")  # noqa: E731
+    others = [jac(r) for r in by[max(by)] if common.num(r, "p") > 0.0]
+    return dict(first_step=first, last=len(last), points=len(by[max(by)]), in_band=near,
+                j_loose=float(np.median([jac(r) for r in last])) if last else None,
+                j_others=float(np.median(others)) if others else None)
+
+
 def stages(m):
     """Three steps to map: the onset, the middle of the band's life and the last step (without an
     onset: a third, two thirds and the end of the run)."""
@@ -478,6 +502,7 @@ def main():
             results[-1]["wall_s"] = walls[key]
             results[-1]["finished"] = done[key]
             results[-1]["rice"] = rice(d, results[-1])
+            results[-1]["loose"] = loose_points(d, results[-1])
     # Rice with the other tangents, on the first mesh (the cheapest to run again to its onset).
     others = (a.rice_tangents or ("contact_stiffness" if a.quick else "")).split(",")
     rice_others = {}
@@ -541,6 +566,18 @@ def main():
             ". A width that follows the mesh goes as the element size; one set by the material stays." + "".join(
                 " The weak zone that nucleates the band is a disc of diameter %.3f." % (2 * z["region"]["disc"]["radius"])
                 for z in base["material"]["rev"].get("weak_zones", [])[:1] if "disc" in z["region"])]
+    loose = [(m["name"], m["loose"]) for m in results if m and m.get("loose")]
+    if loose:
+        lines += ["", "REVs without a contact network (p = 0: no contact force left, the point carries no stress; "
+                  "J = det F their median against the other points' at the last step): " + "; ".join(
+                      "%s: %s" % (n, "none" if x["first_step"] is None else
+                                  "from step %d on, %d of %d points at the last step%s" % (
+                                      x["first_step"], x["last"], x["points"],
+                                      "" if x["in_band"] is None else ", %d of them within half a width of the band's line"
+                                      % x["in_band"]) + ("" if x["j_loose"] is None or x["j_others"] is None else
+                                                         ", J %.3f against %.3f" % (x["j_loose"], x["j_others"])))
+                      for n, x in loose) + ". Such cells have dilated past their packing's contacts: a periodic REV "
+                  "under a prescribed F cannot close them again until the macro strain does."]
     # The width against the weak zone's size on the same mesh: a width set by the imperfection follows it.
     zone = base["material"]["rev"].get("weak_zones", [{}])[0].get("region", {}).get("disc", {}).get("radius")
     for m in results:
