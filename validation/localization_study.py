@@ -576,8 +576,9 @@ def main():
                                       "" if x["in_band"] is None else ", %d of them within half a width of the band's line"
                                       % x["in_band"]) + ("" if x["j_loose"] is None or x["j_others"] is None else
                                                          ", J %.3f against %.3f" % (x["j_loose"], x["j_others"])))
-                      for n, x in loose) + ". Such cells have dilated past their packing's contacts: a periodic REV "
-                  "under a prescribed F cannot close them again until the macro strain does."]
+                      for n, x in loose) + "." + (" Such cells have dilated past their packing's contacts: a periodic "
+                                                  "REV under a prescribed F cannot close them again until the macro "
+                                                  "strain does." if any(x["last"] for _, x in loose) else "")]
     # The width against the weak zone's size on the same mesh: a width set by the imperfection follows it.
     zone = base["material"]["rev"].get("weak_zones", [{}])[0].get("region", {}).get("disc", {}).get("radius")
     for m in results:
