@@ -381,11 +381,16 @@ def loose_points(d, m):
 
 
 def stages(m):
-    """Three steps to map: the onset, the middle of the band's life and the last step (without an
-    onset: a third, two thirds and the end of the run)."""
+    """Three steps to map: the onset, the step where the band (the mesh's orientation) carries the
+    largest share, and the last step (without a band: a third, two thirds and the end of the run)."""
     last = len(m["share_top20"])
     k0 = m["bands"]["onset_step"]
-    ks = [k0, (k0 + last) // 2, last] if k0 is not None else [max(1, last // 3), max(1, 2 * last // 3), last]
+    strong = [(max(b["share"] for b in s["bands"] if b["orientation"] == m["orientation"]), s["step"])
+              for s in m["bands"]["steps"] if any(b["orientation"] == m["orientation"] for b in s["bands"])]
+    if k0 is not None and strong:
+        ks = [k0, max(strong)[1], last]
+    else:
+        ks = [max(1, last // 3), max(1, 2 * last // 3), last]
     return sorted(set(k for k in ks if k >= 1))
 
 
@@ -600,7 +605,18 @@ def main():
               "phi = %.2f ± %.2f°, psi = %.2f ± %.2f° (mean ± SE over seeds)." % (
                   cl["phi_deg"], cl["phi_se"], cl["psi_deg"], cl["psi_se"]), "",
               "| Mohr–Coulomb 45 + φ/2 | Arthur 45 + (φ + ψ)/4 | Roscoe 45 + ψ/2 |", "|---|---|---|",
-              "| %.1f° | %.1f° | %.1f° |" % (cl["mohr_coulomb"], cl["arthur"], cl["roscoe"]), "",
+              "| %.1f° | %.1f° | %.1f° |" % (cl["mohr_coulomb"], cl["arthur"], cl["roscoe"]), ""]
+    measured = [m["angle_deg"] for m in results if m and m["angle_deg"] is not None and variant(m) is None]
+    if measured:
+        lo_, hi_ = min(measured), max(measured)
+        dist = lambda c: "%.1f° to %.1f°" % (lo_ - c, hi_ - c)  # noqa: E731
+        lines += ["The measured band angles (%.1f° to %.1f° over %d meshes, a spread of %.1f°) against them: %s from "
+                  "Roscoe's %.1f ± %.1f°, %s from Arthur's %.1f ± %.1f° and %s from Mohr–Coulomb's %.1f ± %.1f° "
+                  "(the SE from φ's and ψ's)." % (
+                      lo_, hi_, len(measured), hi_ - lo_, dist(cl["roscoe"]), cl["roscoe"], cl["psi_se"] / 2,
+                      dist(cl["arthur"]), cl["arthur"], math.hypot(cl["phi_se"], cl["psi_se"]) / 4,
+                      dist(cl["mohr_coulomb"]), cl["mohr_coulomb"], cl["phi_se"] / 2), ""]
+    lines += [
               "## Rice (det Q of the run's tangent at the band's Gauss points at the onset)", "",
               "A det Q sign is a measurement only as far as its tangent predicts the REV: how well each kind does, at "
               "which strain scale, is in [TANGENT_CONSISTENCY.md](TANGENT_CONSISTENCY.md) (the condensed tangent "
