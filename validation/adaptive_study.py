@@ -95,7 +95,8 @@ def run_fe2(problem, d, log):
         raise SystemExit("adaptive_study: femxdem fe2 %s failed (%d): %s" % (f, p.returncode, p.stderr[-1200:]))
     load = [load0, os.getloadavg()[0]]
     lf = os.path.join(d, "load.json")
-    if "already finished" in p.stderr and os.path.isfile(lf):
+    # A finished run is not run again: its load average is the one recorded when it ran.
+    if "nothing to resume" in p.stdout + p.stderr and os.path.isfile(lf):
         load = json.load(open(lf))
     else:
         json.dump(load, open(lf, "w"))
