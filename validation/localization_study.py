@@ -600,6 +600,7 @@ def main():
                                                   "REV under a prescribed F cannot close them again until the macro "
                                                   "strain does." if any(x["last"] for _, x in loose) else "")]
     # The width against the weak zone's size on the same mesh: a width set by the imperfection follows it.
+    lx = base["mesh"]["rectangle"]["size"][0]
     zone = base["material"]["rev"].get("weak_zones", [{}])[0].get("region", {}).get("disc", {}).get("radius")
     for m in results:
         ref = next((x for x in results if x and m and variant(m) == "weak_radius" and variant(x) is None
@@ -607,10 +608,16 @@ def main():
         if ref and m["width"] is not None and zone:
             lines += ["", "Width against the weak zone: on %s, a weak zone of diameter %.3f gives a width of %.3f "
                       "(%.2f elements%s), against %.3f (%.2f elements) with the problem's diameter %.3f: the zone "
-                      "goes ×%.2f and the width ×%.2f." % (
+                      "goes ×%.2f and the width ×%.2f, as the zone's size to the power %.2f." % (
                           ref["name"], 2 * m["weak_radius"], m["width"], m["width_elements"],
                           "" if m["finished"] else ", a run in progress", ref["width"], ref["width_elements"],
-                          2 * zone, m["weak_radius"] / zone, m["width"] / ref["width"])]
+                          2 * zone, m["weak_radius"] / zone, m["width"] / ref["width"],
+                          math.log(m["width"] / ref["width"]) / math.log(m["weak_radius"] / zone))]
+            widths = [x["width"] for x in results if x and x["width"] is not None]
+            lines[-1] += (" Every band of this report is %.2f to %.2f wide, %.0f to %.0f %% of the specimen's width "
+                          "%.3g: a zone of concentrated strain at the specimen's scale, which neither the mesh nor the "
+                          "imperfection sets in proportion on these meshes." % (
+                              min(widths), max(widths), 100 * min(widths) / lx, 100 * max(widths) / lx, lx))
     pending = [m for m in ("8x16", "16x32", "32x64", "gmsh", "8x16@400")
                if not a.quick and parse_mesh(m, base)["label"] not in [x["label"] for x in meshes]]
     if pending:
