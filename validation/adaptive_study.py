@@ -89,14 +89,16 @@ def run_fe2(problem, d, log):
     with open(f, "w") as fh:
         json.dump(problem, fh, indent=1)
     out = os.path.join(d, "out")
+    # A finished run (its summary.json written) is not run again: its load average is the one recorded
+    # when it ran.
+    finished = os.path.isfile(os.path.join(out, "summary.json"))
     load0 = os.getloadavg()[0]
     p = subprocess.run([BIN, "fe2", f, "--out", out, "--resume", "--threads", "1"], capture_output=True, text=True)
     if p.returncode != 0:
         raise SystemExit("adaptive_study: femxdem fe2 %s failed (%d): %s" % (f, p.returncode, p.stderr[-1200:]))
     load = [load0, os.getloadavg()[0]]
     lf = os.path.join(d, "load.json")
-    # A finished run is not run again: its load average is the one recorded when it ran.
-    if "nothing to resume" in p.stdout + p.stderr and os.path.isfile(lf):
+    if finished and os.path.isfile(lf):
         load = json.load(open(lf))
     else:
         json.dump(load, open(lf, "w"))

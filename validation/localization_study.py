@@ -36,6 +36,7 @@ REV seeds, a check of the pipeline) everything goes to validation/out/localizati
   smallest det Q and det Q along the band (localization_rice_detq.png).
 """
 import argparse
+import functools
 import json
 import math
 import os
@@ -154,6 +155,20 @@ def variant(m):
     return next((k for k in ("discs", "weak_radius") if k in m), None)
 
 
+def gauss_steps(d):
+    """D's gauss.csv (or .part) as {step: rows sorted by point}, read once per version of the file."""
+    f = next((x for x in (os.path.join(d, "gauss.csv"), os.path.join(d, "gauss.csv.part")) if os.path.isfile(x)), None)
+    return _gauss_steps(f, os.path.getmtime(f)) if f else {}
+
+
+@functools.lru_cache(maxsize=4)
+def _gauss_steps(path, _mtime):
+    by = {}
+    for r in common.read_csv(path):
+        by.setdefault(int(r["step"]), []).append(r)
+    return {k: sorted(v, key=lambda r: int(r["point"])) for k, v in by.items()}
+
+
 def measure_mesh(d, mesh, height, top):
     """The run's curve, onset and band at its last step."""
     p = run([BIN, "bands", d, "--json"])
@@ -201,7 +216,7 @@ def rice(d, m):
     a = math.radians(m["angle_deg"])
     t = np.array([math.cos(a), math.sin(a) if m["orientation"] == "rising" else -math.sin(a)])
     n = np.array([-t[1], t[0]])
-    rows = [r for r in table(d, "gauss.csv") if int(r["step"]) == k]
+    rows = gauss_steps(d).get(k, [])
     near = [r for r in rows
             if abs((common.num(r, "x") - m["center"][0]) * n[0] + (common.num(r, "y") - m["center"][1]) * n[1])
             <= 0.5 * m["width"]]
@@ -347,12 +362,10 @@ def strain_increments(d):
     """femxdem bands' measure from the run's gauss.csv: {step: (xy, gamma)}, gamma the incremental
     deviatoric strain sqrt(2 e:e) of each Gauss point from the step before (e the deviator of the
     symmetric part of (F1 - F0) F0^-1)."""
-    by = {}
-    for r in table(d, "gauss.csv"):
-        by.setdefault(int(r["step"]), []).append(r)
+    by = gauss_steps(d)
     out, prev = {}, None
     for k in sorted(by):
-        rows = sorted(by[k], key=lambda r: int(r["point"]))
+        rows = by[k]
         f = np.array([[common.num(r, c) for c in ("F11", "F12", "F21", "F22")] for r in rows]).reshape(-1, 2, 2)
         if prev is not None and len(prev) == len(f):
             dl = (f - prev) @ np.linalg.inv(prev)
@@ -369,9 +382,7 @@ def loose_points(d, m):
     """The Gauss points whose REV carries no stress (p <= 0: no contact force left; a periodic REV
     dilated by the macro F beyond its contacts): the first step with one, how many there are at the
     last step, and how many of those lie within half a width of the band's line."""
-    by = {}
-    for r in table(d, "gauss.csv"):
-        by.setdefault(int(r["step"]), []).append(r)
+    by = gauss_steps(d)
     if not by:
         return None
     first = next((k for k in sorted(by) if any(common.num(r, "p") <= 0.0 for r in by[k])), None)
