@@ -292,6 +292,15 @@ impl PyBatch {
     fn evaluations(&self) -> u64 {
         self.lock().evaluations()
     }
+    /// The points' counters, summed over the batch's life: a dict with `summary.json`'s
+    /// `rev_particle_steps` (DEM steps × discs of every evaluation), `unsettled_evaluations`,
+    /// `tangent_fallbacks`, `unrelaxed_condensations`, `predicted_evaluations`,
+    /// `continued_evaluations` and `refused` (by reason); all 0 for a law.
+    #[getter]
+    fn counters<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
+        let c = self.lock().counters();
+        py.import("json")?.call_method1("loads", (summary_json(&c),))
+    }
     /// "rev", "neo_hookean" or "linear_elastic".
     #[getter]
     fn kind(&self) -> &'static str {

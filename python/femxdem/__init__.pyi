@@ -1,7 +1,7 @@
 """Type stubs of femxdem (the compiled core femxdem._femxdem and the veneer)."""
 
 import os
-from typing import Any, Optional, Sequence, Tuple, Union
+from typing import Any, Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -51,6 +51,9 @@ class Batch:
     @property
     def evaluations(self) -> int:
         """Material-point evaluations so far."""
+    @property
+    def counters(self) -> Dict[str, Any]:
+        """The points' counters, summed: rev_particle_steps, unsettled_evaluations, ... (summary.json's)."""
     @property
     def kind(self) -> str:
         """"rev", "neo_hookean" or "linear_elastic"."""

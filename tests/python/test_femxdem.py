@@ -147,6 +147,21 @@ def test_rev_commit_rollback_det_q(cache):
     assert P0.shape == (2, 2, 2) and b.evaluations >= 3
 
 
+def test_counters_count_every_particle_step(cache):
+    # SCENE's fixed-steps protocol runs exactly 50 DEM steps of 60 discs per evaluation.
+    b = femxdem.RevBatch(SCENE, 3, cache=cache)
+    assert b.counters["rev_particle_steps"] == 0
+    b.evaluate(stretch(3))
+    b.evaluate(stretch(3)[:1], points=[2], tangent=False)
+    c = b.counters
+    assert c["rev_particle_steps"] == 4 * 50 * 60
+    assert c["unsettled_evaluations"] == 0 and c["predicted_evaluations"] == 0
+    assert set(c["refused"]) == {"unrelaxed", "skin", "contact_change", "sliding"}
+    law = femxdem.NeoHookeanBatch(2, 1.0, 1.0)
+    law.evaluate(stretch(2))
+    assert law.counters["rev_particle_steps"] == 0
+
+
 def test_save_load_round_trip(cache, tmp_path):
     b = femxdem.RevBatch(SCENE, 3, assign="per_point", cache=cache)
     b.evaluate(stretch(3))
