@@ -13,6 +13,11 @@ For each problem, every run one `femxdem fe2 ... --threads 1` into validation/ou
 - `spread`: the full run again with Newton's residual_rtol 10 % tighter (0.9 x). Both stop inside the
   same tolerance, so their difference is what the reference itself can say: an adaptive run that
   differs from `full` by less than `spread` does is as good as the reference can tell;
+- `tight` (the equilibrium protocol only): Newton's residual_rtol at 0.3 of the problem's, its increment
+  test (increment_rtol) a hundred times tighter, an absolute floor residual_atol = 3e-2 (Newton stalls on
+  the REVs' equilibrium noise near 1e-2, which a cut-back step's relative tolerance would ask to beat), up
+  to 40 iterations: how far the problem's own Newton tolerance leaves the reaction and the band from a
+  better converged solution;
 - `adaptive`: `"adaptive": {}` (the defaults: the elastic prediction, audited);
 - `continued` (the equilibrium protocol only): `"adaptive": {"continued": true, "tolerance": 1e3}`, the
   Newton iterates continuing the step's previous DEM trial, audited but never sent back to the full DEM,
@@ -22,10 +27,16 @@ Measured for each run against `full`: the REV particle-steps ratio (full / run),
 error over the steps relative to the full run's peak |reaction|, the band's onset step and angle
 (`femxdem bands`, as validation/localization_study.py measures them), the wall time (one thread, with
 the load average of the machine at the start and end).
+
+Where the particle-steps go: validation/cost_replay.py replays the equilibrium-protocol full runs (this
+study's, and validation/localization_study.py's 8 x 16 run when it has finished) point by point and
+splits their particle-steps by what each evaluation was (unsettled, gas, unloading, elastic candidates),
+with the ratio an oracle answering a class for free would give.
 """
 import argparse
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -33,6 +44,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import common  # noqa: E402
+import cost_replay  # noqa: E402
 import localization_study as loc  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -73,6 +85,16 @@ def variants(base, equilibrium):
     spread = json.loads(json.dumps(base))
     spread["newton"]["residual_rtol"] = 0.9 * base["newton"]["residual_rtol"]
     out["spread"] = spread
+    if equilibrium:
+        # Newton to 0.3 of the problem's relative residual tolerance, the increment test all but off, and
+        # an absolute floor of 3e-2, above the residuals near 1e-2 where the REVs' equilibrium noise
+        # stalls Newton (a cut-back step's tolerance would fall below it): what the problem's own
+        # tolerance costs in accuracy.
+        tight = json.loads(json.dumps(base))
+        tight["newton"].update(residual_rtol=0.3 * base["newton"]["residual_rtol"], residual_atol=3e-2,
+                               increment_rtol=0.01 * base["newton"]["increment_rtol"],
+                               max_iterations=max(40, base["newton"]["max_iterations"]))
+        out["tight"] = tight
     ad = json.loads(json.dumps(base))
     ad["material"]["rev"]["adaptive"] = {}
     out["adaptive"] = ad
@@ -81,6 +103,48 @@ def variants(base, equilibrium):
         c["material"]["rev"]["adaptive"] = {"continued": True, "tolerance": 1e3}
         out["continued"] = c
     return out
+
+
+def paper_finer_cost(d, measured):
+    """What the band study's 8 x 16 run with 400-disc REVs (the paper's finer setting with a weak zone, 80
+    steps) cost and what the 1 h goal asks of an adaptive run against the ratios `measured` on the
+    localization problem, in words; None when that run has not finished."""
+    f = os.path.join(d, "summary.json")
+    if not os.path.isfile(f):
+        return None
+    s = json.load(open(f))
+    steps = len(s["newton_iterations"])
+    # The seconds of its steps over every chunk it ran in (reaction.csv's wall_s, one per step).
+    wall = sum(common.num(r, "wall_s") for r in common.read_csv(os.path.join(d, "reaction.csv")) if r["tag"] == "top")
+    return ("the band study's run of that setting (its problem with 400-disc REVs, %d steps) took %.0f s at 2 threads, "
+            "other jobs sharing the machine at times (%.0f s per step; %d of its last chunk's %d evaluations "
+            "unsettled), so 60 steps full take about %.1f h at 2 threads" % (
+                steps, wall, wall / steps, s["unsettled_evaluations"], s["evaluations"], 60 * wall / steps / 3600)) + (
+        "; the 1 h goal asks %.2f× of an adaptive run, against %s measured on the localization problem" % (
+            60 * wall / steps / 3600, ", ".join(
+                "%.2f× (adaptive%s)" % (e["particle_steps_ratio"], ", %s" % e["name"]) + (
+                    ", %.2f× (continued, %.1f %% reaction error)" % (
+                        e["continued"]["particle_steps_ratio"], 100 * e["continued"]["max_reaction_error"])
+                    if "continued" in e else "") for e in measured) or "nothing")
+        if 60 * wall / steps > 3600 else "; the full run already meets the 1 h goal")
+
+
+class RunFailed(Exception):
+    """A femxdem fe2 run that ended with a runtime failure: its stderr's last line."""
+
+
+def failure_of(message):
+    """The load step a failed run stopped at and the residuals of its last Newton solve, from femxdem's
+    message "load step K of M failed ... cut to x (c of the nominal ...) ... (residuals r1, r2, ...; asked
+    for t)": {step, steps, cut, residual_min, residual_max, asked}, None where the message lacks one."""
+    m = re.search(r"load step (\d+) of (\d+) failed", message)
+    r = re.search(r"residuals ([0-9eE.,+\- ]+); asked for ([0-9eE.+\-]+)", message)
+    res = [float(x) for x in r.group(1).split(",") if x.strip()] if r else []
+    c = re.search(r"\(([0-9.eE+\-]+) of the nominal", message)
+    return dict(step=int(m.group(1)) if m else None, steps=int(m.group(2)) if m else None,
+                cut=float(c.group(1)) if c else None,
+                residual_min=min(res) if res else None, residual_max=max(res) if res else None,
+                asked=float(r.group(2)) if r else None)
 
 
 def run_fe2(problem, d, log):
@@ -92,8 +156,21 @@ def run_fe2(problem, d, log):
     # A finished run (its summary.json written) is not run again: its load average is the one recorded
     # when it ran.
     finished = os.path.isfile(os.path.join(out, "summary.json"))
+    # A run that failed on this very problem fails again (the runs are deterministic): its recorded
+    # failure stands until --fresh, as a finished run's results do.
+    ff = os.path.join(d, "failed.json")
+    if os.path.isfile(ff):
+        rec = json.load(open(ff))
+        if rec.get("problem") == problem:
+            raise RunFailed(rec["message"])
+        os.remove(ff)
     load0 = os.getloadavg()[0]
     p = subprocess.run([BIN, "fe2", f, "--out", out, "--resume", "--threads", "1"], capture_output=True, text=True)
+    if p.returncode == 1:
+        message = p.stderr.strip().splitlines()[-1] if p.stderr.strip() else "exit code 1"
+        with open(ff, "w") as fh:
+            json.dump({"problem": problem, "message": message}, fh, indent=1)
+        raise RunFailed(message)
     if p.returncode != 0:
         raise SystemExit("adaptive_study: femxdem fe2 %s failed (%d): %s" % (f, p.returncode, p.stderr[-1200:]))
     load = [load0, os.getloadavg()[0]]
@@ -155,20 +232,50 @@ def main():
         if a.only and name not in a.only.split(","):
             continue
         log("adaptive_study: %s" % name)
-        runs = {}
+        runs, failed = {}, {}
         for v, p in variants(prob, equilibrium).items():
-            out, load = run_fe2(p, os.path.join(base, name, v), log)
+            try:
+                out, load = run_fe2(p, os.path.join(base, name, v), log)
+            except RunFailed as e:
+                # Only `tight` may fail: that Newton cannot converge there is its finding.
+                if v != "tight":
+                    raise SystemExit("adaptive_study: %s/%s failed: %s" % (name, v, e))
+                failed[v] = failure_of(str(e))
+                log("  %s/%s: failed at load step %s" % (name, v, failed[v]["step"]))
+                continue
             runs[v] = measure(out, p, load)
         cmp = {v: compare(r, runs["full"]) for v, r in runs.items() if v != "full"}
-        results.append(dict(name=name, what=what, runs=runs, cmp=cmp))
+        results.append(dict(name=name, what=what, runs=runs, cmp=cmp, equilibrium=equilibrium, failed=failed))
 
-    summary = {"problems": [], "not_run": []}
+    # Where the equilibrium protocol's particle-steps go: this study's full runs and the band study's 8 x 16.
+    costs = []
+    band = os.path.join(ROOT, "validation", "out", "localization", "mesh_8x16")
+    for r in results:
+        if r["equilibrium"]:
+            costs.append(("%s full" % r["name"], os.path.join(base, r["name"], "full", "out")))
+    if not a.quick and os.path.isfile(os.path.join(band, "summary.json")):
+        costs.append(("localization_study 8x16", band))
+    splits = []
+    for label, d in costs:
+        log("adaptive_study: cost split of %s" % label)
+        c = cost_replay.measure(d, log=lambda s: None)
+        splits.append(dict(name=label, **{k: v for k, v in c.items() if k not in ("key", "run", "format")}))
+
+    summary = {"problems": [], "not_run": [], "cost_split": [
+        {k: v for k, v in c.items() if k != "per_step"} for c in splits]}
     for r in results:
         full, ad, c = r["runs"]["full"], r["runs"]["adaptive"], r["cmp"]["adaptive"]
         e = dict(name=r["name"], points=full["points"], particle_steps_ratio=c["particle_steps_ratio"],
                  max_reaction_error=c["max_reaction_error"], angle_diff_deg=c["angle_diff_deg"],
                  wall_s_full=full["wall_s"], wall_s_adaptive=ad["wall_s"],
                  reference_spread=r["cmp"]["spread"]["max_reaction_error"])
+        if "tight" in r["failed"]:
+            e["tight"] = dict(failed=r["failed"]["tight"])
+        if "tight" in r["cmp"]:
+            t = r["cmp"]["tight"]
+            e["tight"] = dict(max_reaction_error=t["max_reaction_error"], angle_diff_deg=t["angle_diff_deg"],
+                              onset_step=r["runs"]["tight"]["onset_step"], wall_s=r["runs"]["tight"]["wall_s"],
+                              particle_steps_ratio=t["particle_steps_ratio"])
         if "continued" in r["cmp"]:
             cc = r["cmp"]["continued"]
             e["continued"] = dict(particle_steps_ratio=cc["particle_steps_ratio"],
@@ -176,14 +283,19 @@ def main():
                                   wall_s=r["runs"]["continued"]["wall_s"])
         summary["problems"].append(e)
     if not a.quick:
+        band_split = next((c for c in splits if c["name"] == "localization_study 8x16"), None)
         summary["not_run"] = [
             {"name": "localization_8x16_16x32", "why": "the full runs are validation/localization_study.py's "
              "(3503 s for 8 x 16); on 4 x 8 above neither variant reaches the goals, and the finer meshes' "
-             "band is no more concentrated (its top 20 % carries at most 0.47 of the strain increment)"},
+             "band is no more concentrated (its top 20 % carries at most 0.47 of the strain increment)" + (
+                 "; on 8 x 16 an oracle answering every elastic candidate for free would give %.2f× (the cost "
+                 "split above)" % band_split["classes"]["elastic"]["oracle_ratio"] if band_split else "")},
             {"name": "bands_32x64", "why": "the full run is about 17 h here; no adaptive variant reaches the "
              "45 min goal, so it is not run"},
-            {"name": "paper_finer", "why": "8 x 16 Q8, 400-disc REVs, the equilibrium protocol, 60 steps: about "
-             "10 h full; no adaptive variant reaches the 1 h goal, so it is not run"}]
+            {"name": "paper_finer", "why": "8 x 16 Q8, 400-disc REVs, the equilibrium protocol, 60 steps: " + (
+                paper_finer_cost(os.path.join(ROOT, "validation", "out", "localization", "mesh_8x16_n400"),
+                                 [e for e in summary["problems"] if e["name"].startswith("localization")])
+                or "about 10 h full; no adaptive variant reaches the 1 h goal") + "; not run yet"}]
     with open(os.path.join(dest, "adaptive_summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
 
@@ -207,13 +319,31 @@ def main():
         fig.text(0.01, 0.005, "%s, %s: .venv/bin/python validation/adaptive_study.py%s (one thread per run)" % (
             time.strftime("%Y-%m-%d"), common.cpu_model(), " --quick" if a.quick else ""), fontsize=7)
         common.save_figure(plt, fig, os.path.join(dest, "adaptive_reactions.png"), figs)
+    if plt and splits:
+        fig, axes = plt.subplots(1, len(splits), figsize=(5.5 * len(splits), 3.8), squeeze=False)
+        for ax, c in zip(axes[0], splits):
+            ps = c["per_step"]
+            k = range(1, len(ps["particle_steps"]) + 1)
+            ax.plot(k, ps["particle_steps"], color="k", marker=".", label="all evaluations")
+            ax.plot(k, ps["unsettled"], color="C3", marker=".", label="unsettled (ran to max_steps)")
+            ax.plot(k, ps["elastic"], color="C0", marker=".", label="elastic candidates (q/p falls, settled)")
+            ax.set_title("%s (%d points)" % (c["name"], c["points"]), fontsize=9)
+            ax.set_xlabel("load step")
+            ax.set_ylabel("particle-steps of the converged evaluations")
+            ax.legend(fontsize=7)
+        fig.text(0.01, 0.005, "%s, %s: .venv/bin/python validation/adaptive_study.py%s (validation/cost_replay.py)" % (
+            time.strftime("%Y-%m-%d"), common.cpu_model(), " --quick" if a.quick else ""), fontsize=7)
+        common.save_figure(plt, fig, os.path.join(dest, "adaptive_cost_split.png"), figs)
 
     lines = ["# Adaptive fidelity against the full run", "",
              "Written by `.venv/bin/python validation/adaptive_study.py%s` on %s (%s; every run `--threads 1`)." % (
                  " --quick" if a.quick else "", time.strftime("%Y-%m-%d"), common.cpu_model()), "",
-             "Each problem runs four ways: `full` (the reference), `spread` (the full run with Newton's residual "
+             "Each problem runs these ways: `full` (the reference), `spread` (the full run with Newton's residual "
              "tolerance 10 % tighter: what the reference itself can tell apart), `adaptive` (`\"adaptive\": {}`) and, "
-             "for the equilibrium protocol, `continued` (`{\"continued\": true, \"tolerance\": 1e3}`: the Newton "
+             "for the equilibrium protocol, `tight` (Newton's relative residual tolerance at 0.3 of the problem's, its "
+             "increment test a hundred times tighter, an absolute floor of 3e-2 above the residuals near 1e-2 where "
+             "the REVs' equilibrium noise stalls Newton, up to 40 iterations: how far the problem's own tolerance is "
+             "from a better converged solution) and `continued` (`{\"continued\": true, \"tolerance\": 1e3}`: the Newton "
              "iterates continue the step's previous DEM trial, audited but never sent back, so that its own error "
              "shows). Errors are the top reaction's largest difference from `full` over the steps, relative to "
              "`full`'s peak; the ratio is full's REV particle-steps over the run's.", ""]
@@ -231,7 +361,9 @@ def main():
                 run["load"][1], run["predicted"], run["continued"], run["fallbacks"], fmt(run["audit_max"], "%.3g")))
         lines += ["", "Reaction error per step (%%, against `full`): %s" % "; ".join(
             "%s: %s" % (v, " ".join("%.1f" % (100 * x) for x in c["errors"][1:])) for v, c in r["cmp"].items()), ""]
-    lines += ["## What it shows", ""] + findings(results) + [""]
+    if splits:
+        lines += cost_section(splits)
+    lines += ["## What it shows", ""] + findings(results) + cost_findings(splits) + [""]
     if summary["not_run"]:
         lines += ["## Not run", ""] + ["- `%s`: %s." % (n["name"], n["why"]) for n in summary["not_run"]] + [""]
     lines += ["Figures: " + ", ".join("`%s`" % os.path.basename(f) for f in figs) if figs else "No figures.", "",
@@ -243,6 +375,57 @@ def main():
     for e in summary["problems"]:
         log("  %s: %.2fx, error %.2f %% (spread %.2f %%)" % (
             e["name"], e["particle_steps_ratio"], 100 * e["max_reaction_error"], 100 * e["reference_spread"]))
+
+
+CLASSES = [("settled", "settled within `max_steps`"), ("unsettled", "unsettled (ran to `max_steps`)"),
+           ("gas", "gas (p = 0: no contact network)"), ("unloading", "unloading (q/p falls over the step)"),
+           ("elastic", "elastic candidates (unloading and settled)"), ("loading", "loading (q/p does not fall)")]
+
+
+def cost_section(splits):
+    """The table of where the particle-steps go (validation/cost_replay.py)."""
+    out = ["## Where the particle-steps go", "",
+           "`validation/cost_replay.py` replays every Gauss point of a finished full run along its committed "
+           "path (one evaluation per step at the converged F, from the committed state, each answer the run's P "
+           "bit for bit) and records each evaluation's DEM steps. The oracle ratio is the particle-steps ratio of "
+           "an oracle that answered every evaluation of the class for free: the most a predictor of that class "
+           "could give. Newton's other iterates of a step evaluate the same committed states at nearby F.", ""]
+    for c in splits:
+        out += ["**%s**: %d points × %d steps, %d discs; %.0f DEM steps per evaluation on average, %.1f %% of them "
+                "driving F at the inertial number, the rest relaxing (replay %.0f s)." % (
+                    c["name"], c["points"], c["steps"], c["discs"], c["mean_steps"], 100 * c["drive_share"],
+                    c["replay_s"]), "",
+                "| evaluations | share of evaluations | share of particle-steps | DEM steps each | oracle ratio |",
+                "|---|---|---|---|---|"]
+        for k, what in CLASSES:
+            e = c["classes"][k]
+            out.append("| %s | %.1f %% | %.1f %% | %s | %s |" % (
+                what, 100 * e["evaluations"], 100 * e["particle_steps"], fmt(e["mean_steps"], "%.0f"),
+                fmt(e["oracle_ratio"], "%.2f×")))
+        out.append("")
+    return out
+
+
+def cost_findings(splits):
+    """What the cost split says, computed from it."""
+    out = []
+    for c in splits:
+        cl = c["classes"]
+        el = cl["elastic"]["oracle_ratio"] or float("inf")
+        out.append("- **Where %s's particle-steps go.** %.1f %% of its evaluations ran to `max_steps` unsettled and "
+                   "took %.1f %% of the particle-steps (%s steps each against %s for a settled one; the gas "
+                   "evaluations, p = 0, %.1f %%). The elastic candidates (q/p falls and the REV settles: the band's "
+                   "softening points among them) are %.1f %% of the evaluations and take %.1f %% of the "
+                   "particle-steps: an oracle answering all of them for free gives %.2f×, one answering every "
+                   "unloading evaluation %.2f× and one answering every unsettled one %.2f×; %s" % (
+                       c["name"], 100 * cl["unsettled"]["evaluations"], 100 * cl["unsettled"]["particle_steps"],
+                       fmt(cl["unsettled"]["mean_steps"], "%.0f"), fmt(cl["settled"]["mean_steps"], "%.0f"),
+                       100 * cl["gas"]["particle_steps"], 100 * cl["elastic"]["evaluations"],
+                       100 * cl["elastic"]["particle_steps"], el, cl["unloading"]["oracle_ratio"] or float("inf"),
+                       cl["unsettled"]["oracle_ratio"] or float("inf"),
+                       "no elastic predictor can reach the 5× goal on this run." if el < 5 else
+                       "an elastic predictor could reach the 5× goal."))
+    return out
 
 
 def full_reaction(r):
@@ -268,6 +451,24 @@ def findings(results):
                        "%.2f %%, %s the spread." % (ad["predicted"], 100 * c["max_reaction_error"],
                                                    "within" if c["max_reaction_error"] <= s["max_reaction_error"]
                                                    else "beyond"))
+        if "tight" in r["failed"]:
+            x = r["failed"]["tight"]
+            out.append("  `tight` (Newton to 0.3 of the problem's relative residual tolerance, an absolute floor of "
+                       "%s) fails at load step %s of %s: cut back to %s of the nominal increment, its last Newton "
+                       "solve's residuals stay between %s and %s. The REVs' answers are noisy at that level there, "
+                       "so the problem's tolerance (1e-2 of the first residual, or up to 10 times that through the "
+                       "increment test) is near what these REVs allow." % (
+                           fmt(x["asked"], "%.0e"), fmt(x["step"], "%d"), fmt(x["steps"], "%d"),
+                           fmt(x["cut"], "%.2g"), fmt(x["residual_min"], "%.2e"), fmt(x["residual_max"], "%.2e")))
+        if "tight" in r["cmp"]:
+            t, tr, fr = r["cmp"]["tight"], r["runs"]["tight"], r["runs"]["full"]
+            out.append("  `tight` (Newton to 0.3 of the problem's residual tolerance): the problem's own tolerance "
+                       "leaves the reaction up to %.2f %% (%.2f %% on average) from it; its onset is step %s against "
+                       "%s and its band %s; it costs %.2f× the particle-steps." % (
+                           100 * t["max_reaction_error"], 100 * sum(t["errors"]) / len(t["errors"]),
+                           fmt(tr["onset_step"], "%d"), fmt(fr["onset_step"], "%d"),
+                           "—" if t["angle_diff_deg"] is None else "%.1f° from full's" % t["angle_diff_deg"],
+                           1 / t["particle_steps_ratio"]))
         if "continued" in r["cmp"]:
             cc = r["cmp"]["continued"]
             onset = r["runs"]["full"]["onset_step"]

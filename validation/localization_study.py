@@ -169,6 +169,26 @@ def _gauss_steps(path, _mtime):
     return {k: sorted(v, key=lambda r: int(r["point"])) for k, v in by.items()}
 
 
+def adaptive_summary():
+    """validation/adaptive_summary.json (the adaptive study's), or {}."""
+    f = os.path.join(ROOT, "validation", "adaptive_summary.json")
+    return json.load(open(f)) if os.path.isfile(f) else {}
+
+
+def band_words(m):
+    """A run's band in words: onset, angle, width and life."""
+    if m["onset_strain"] is None:
+        return "no band (onset none)"
+    if m["angle_deg"] is None:
+        return "the onset (top 20 %% share above the threshold) at %.2f %% axial strain but no straight band" % (
+            100 * m["onset_strain"])
+    return "the onset at %.2f %% axial strain, %s%s, %s wide%s" % (
+        100 * m["onset_strain"], "no angle" if m["angle_deg"] is None else "a band at %.1f°" % m["angle_deg"],
+        "" if not m["orientation"] else " " + m["orientation"],
+        "—" if m["width"] is None else "%.3f" % m["width"],
+        " over steps %d–%d" % tuple(m["life"]) if m["life"] else "")
+
+
 def measure_mesh(d, mesh, height, top):
     """The run's curve, onset and band at its last step."""
     p = run([BIN, "bands", d, "--json"])
@@ -197,6 +217,12 @@ def measure_mesh(d, mesh, height, top):
                     center=[float(np.median([x["center"][c] for x in same])) for c in (0, 1)])
     onset = b["onset_load"]
     extra = {k: mesh[k] for k in ("discs", "weak_radius") if k in mesh}
+    # The reaction's step-to-step zigzag, |R_k − (R_k−1 + R_k+1)/2| / |R_k|, and the steps Newton accepted
+    # after one iteration (from step 2 on): the marks of a tolerance looser than the response's increments.
+    r_ = [c[1] for c in curve]
+    zig = [abs(r_[k] - 0.5 * (r_[k - 1] + r_[k + 1])) / abs(r_[k]) for k in range(1, len(r_) - 1) if r_[k]]
+    sf = os.path.join(d, "summary.json")
+    iters = json.load(open(sf))["newton_iterations"] if os.path.isfile(sf) else None
     return dict(cells=mesh["cells"], name=mesh["name"], label=mesh["label"], points=mesh["points"], h=mesh["h"],
                 curve=curve, bands=b,
                 **extra,
@@ -205,7 +231,9 @@ def measure_mesh(d, mesh, height, top):
                 width=band["width"] if band else None, width_elements=band["width"] / mesh["h"] if band else None,
                 center=band["center"] if band else None, band_steps=band["steps"] if band else 0,
                 life=band["life"] if band else None,
-                share_top20=[s["share_top20"] for s in steps])
+                share_top20=[s["share_top20"] for s in steps],
+                zigzag_median=float(np.median(zig)) if zig else None, zigzag_max=max(zig) if zig else None,
+                newton_single=None if iters is None else sum(1 for i in iters[1:] if i == 1))
 
 
 def rice(d, m):
@@ -602,7 +630,7 @@ def main():
         lines += ["", "REVs without a contact network (p = 0: no contact force left, the point carries no stress; "
                   "J = det F their median against the other points' at the last step): " + "; ".join(
                       "%s: %s" % (n, "none" if x["first_step"] is None else
-                                  "from step %d on, %d of %d points at the last step%s" % (
+                                  "first at step %d, %d of %d points at the last step%s" % (
                                       x["first_step"], x["last"], x["points"],
                                       "" if x["in_band"] is None else ", %d of them within half a width of the band's line"
                                       % x["in_band"]) + ("" if x["j_loose"] is None or x["j_others"] is None else
@@ -629,6 +657,42 @@ def main():
                           "%.3g: a zone of concentrated strain at the specimen's scale, which neither the mesh nor the "
                           "imperfection sets in proportion on these meshes." % (
                               min(widths), max(widths), 100 * min(widths) / lx, 100 * max(widths) / lx, lx))
+    # The band against the REV's size on the same mesh: an angle set by the material does not depend on it.
+    n0 = base["material"]["rev"]["sample"]["n"]
+    for m in results:
+        ref = next((x for x in results if x and m and variant(m) == "discs" and variant(x) is None
+                    and x["cells"] == m["cells"]), None)
+        if ref:
+            lines += ["", "Band against the REV's size: on %s, %d-disc REVs%s give %s, against %s with the problem's "
+                      "%d discs%s." % (
+                          ref["name"], m["discs"], "" if m["finished"] else " (a run in progress)",
+                          band_words(m), band_words(ref), n0,
+                          "" if m["angle_deg"] is None or ref["angle_deg"] is None else
+                          ": the angle differs by %.1f°" % (m["angle_deg"] - ref["angle_deg"]))]
+    zz = [m for m in results if m and m["zigzag_median"] is not None]
+    if zz:
+        lines += ["", "Newton's tolerance (the problem's: 1e-2 of the first residual, which the prescribed increment "
+                  "dominates, or an increment test that accepts up to 10 times that residual): the top reaction's "
+                  "step-to-step zigzag |R_k − (R_k−1 + R_k+1)/2| / |R_k| is, median and largest: " + "; ".join(
+                      "%s %.1f %% and %.1f %%%s" % (
+                          m["name"], 100 * m["zigzag_median"], 100 * m["zigzag_max"],
+                          "" if m["newton_single"] is None else
+                          " (%d steps from step 2 on accepted after a single iteration)" % m["newton_single"])
+                      for m in zz) + "."]
+        tight = next((e.get("tight") for e in adaptive_summary().get("problems", []) if e.get("tight")), None)
+        if tight and tight.get("failed"):
+            x = tight["failed"]
+            lines[-1] += (" On 4 × 8 ([ADAPTIVE.md](ADAPTIVE.md), `tight`), a Newton to 0.3 of that relative "
+                          "tolerance with an absolute floor of %s fails at load step %s of %s: cut back to %s of its "
+                          "increment, its residuals stay at %s–%s. The REVs' equilibrium noise sets that floor, and "
+                          "the zigzag is the trace of a tolerance these REVs do not let Newton tighten much." % (
+                              fmt(x["asked"], "%.0e"), fmt(x["step"], "%d"), fmt(x["steps"], "%d"),
+                              fmt(x["cut"], "%.2g"), fmt(x["residual_min"], "%.2e"), fmt(x["residual_max"], "%.2e")))
+        elif tight:
+            lines[-1] += (" On 4 × 8 ([ADAPTIVE.md](ADAPTIVE.md), `tight`), a Newton to 0.3 of that relative "
+                          "tolerance moves the reaction by up to %.1f %%, the onset to step %s and the band's angle "
+                          "by %s." % (100 * tight["max_reaction_error"], fmt(tight["onset_step"], "%d"),
+                                      fmt(tight["angle_diff_deg"], "%.1f°")))
     pending = [m for m in ("8x16", "16x32", "32x64", "gmsh", "8x16@400")
                if not a.quick and parse_mesh(m, base)["label"] not in [x["label"] for x in meshes]]
     if pending:
