@@ -105,6 +105,17 @@ def variants(base, equilibrium):
     return out
 
 
+def bands_32x64_cost(d):
+    """The 32 x 64 mesh's full cost, from the band study's 16 x 32 run (a quarter of its points), and what the
+    45 min goal asks of an adaptive run, in words."""
+    f = os.path.join(d, "reaction.csv")
+    if not os.path.isfile(os.path.join(d, "summary.json")):
+        return "the full run is about 17 h here (an estimate), so the 45 min goal asks about 23× of an adaptive run"
+    wall = 4 * sum(common.num(r, "wall_s") for r in common.read_csv(f) if r["tag"] == "top")
+    return ("the full run is about %.0f h here (four times the band study's 16 x 32 run, at 2 threads), so the 45 min "
+            "goal asks about %.0f× of an adaptive run" % (wall / 3600, wall / 2700))
+
+
 def paper_finer_cost(d, measured):
     """What the band study's 8 x 16 run with 400-disc REVs (the paper's finer setting with a weak zone, 80
     steps) cost and what the 1 h goal asks of an adaptive run against the ratios `measured` on the
@@ -290,8 +301,10 @@ def main():
              "band is no more concentrated (its top 20 % carries at most 0.47 of the strain increment)" + (
                  "; on 8 x 16 an oracle answering every elastic candidate for free would give %.2f× (the cost "
                  "split above)" % band_split["classes"]["elastic"]["oracle_ratio"] if band_split else "")},
-            {"name": "bands_32x64", "why": "the full run is about 17 h here; no adaptive variant reaches the "
-             "45 min goal, so it is not run"},
+            {"name": "bands_32x64", "why": bands_32x64_cost(os.path.join(ROOT, "validation", "out", "localization",
+                                                                     "mesh_16x32")) + (
+                ", where an oracle answering every elastic candidate of the 8 x 16 run for free gives %.2f×"
+                % band_split["classes"]["elastic"]["oracle_ratio"] if band_split else "") + "; not run"},
             {"name": "paper_finer", "why": "8 x 16 Q8, 400-disc REVs, the equilibrium protocol, 60 steps: " + (
                 paper_finer_cost(os.path.join(ROOT, "validation", "out", "localization", "mesh_8x16_n400"),
                                  [e for e in summary["problems"] if e["name"].startswith("localization")])
