@@ -684,8 +684,8 @@ def main():
             x = tight["failed"]
             lines[-1] += (" On 4 × 8 ([ADAPTIVE.md](ADAPTIVE.md), `tight`), a Newton to 0.3 of that relative "
                           "tolerance with an absolute floor of %s fails at load step %s of %s: cut back to %s of its "
-                          "increment, its residuals stay at %s–%s. The REVs' equilibrium noise sets that floor, and "
-                          "the zigzag is the trace of a tolerance these REVs do not let Newton tighten much." % (
+                          "increment, its residuals stay at %s–%s. The REVs' equilibrium noise sets that floor: the "
+                          "problem's tolerance cannot be tightened much, and the reaction carries its zigzag." % (
                               fmt(x["asked"], "%.0e"), fmt(x["step"], "%d"), fmt(x["steps"], "%d"),
                               fmt(x["cut"], "%.2g"), fmt(x["residual_min"], "%.2e"), fmt(x["residual_max"], "%.2e")))
         elif tight:
