@@ -308,7 +308,8 @@ def main():
             {"name": "paper_finer", "why": "8 x 16 Q8, 400-disc REVs, the equilibrium protocol, 60 steps: " + (
                 paper_finer_cost(os.path.join(ROOT, "validation", "out", "localization", "mesh_8x16_n400"),
                                  [e for e in summary["problems"] if e["name"].startswith("localization")])
-                or "about 10 h full; no adaptive variant reaches the 1 h goal") + "; not run yet"}]
+                or "not measured for this problem (examples/fe2_biaxial.json at that size takes about 10 h: "
+                   "PERFORMANCE.md)") + "; not run yet"}]
     with open(os.path.join(dest, "adaptive_summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
 
