@@ -19,8 +19,8 @@ Each evaluation is put in classes, from RUN/gauss.csv alone:
   never elastic), so that its oracle ratio bounds any elastic predictor's from above;
 - `loading`: q/p does not fall (p > 0);
 - `drive`: the steps spent driving F to the step's value at the inertial number (ceil of
-  max(max|eig sym ΔF|, |ΔF|/√2)·t_ref/(I·dt), t_ref = sqrt(⟨m⟩/σ0): the protocol's own count), the
-  rest relaxing to equilibrium.
+  max(max|eig sym ΔF|, |ΔF|/√2)·t_ref/(I·dt), t_ref = sqrt(⟨m⟩/σ0): `rev::drive::drive_steps`'s count,
+  which the Python module does not expose), the rest relaxing to equilibrium.
 
 `oracle_ratio` is the particle-steps ratio of an oracle that answered every evaluation of a class for
 free and ran the others as they ran: the most any predictor of that class can give on this run.
@@ -90,11 +90,10 @@ def drive_steps(F, packing, rev):
     return np.where(rate > 0, np.maximum(n, 1), 0)
 
 
-def replay(run, log):
-    """Replays RUN; returns {"steps": (steps-1, points) particle-steps, "unsettled": same, bool}."""
+def replay(run, rev, F, P, X, log):
+    """Replays RUN (its REV section `rev`, its path F, P and X from `paths`); returns the particle-steps
+    of each evaluation and whether it ran unsettled, each (steps-1, points)."""
     import femxdem
-    rev = json.load(open(os.path.join(run, "run.json")))["input"]["material"]["rev"]
-    F, P, _, _, X = paths(run)
     ns, npnt = F.shape[:2]
     b = femxdem.RevBatch(rev, npnt, x=X, cache=os.path.join(run, "packings"))
     cost = np.zeros((ns - 1, npnt), dtype=np.int64)
@@ -165,9 +164,9 @@ def measure(run, log=lambda s: print(s, file=sys.stderr, flush=True)):
         raise SystemExit("cost_replay: %s/packings holds %d packings; the drive count needs the one of an "
                          "\"assign\": \"same\" run" % (run, len(packs)))
     packing = json.load(open(os.path.join(run, "packings", packs[0])))
-    F, _, p, q, _ = paths(run)
+    F, P, p, q, X = paths(run)
     t0 = time.perf_counter()
-    cost, unsettled = replay(run, log)
+    cost, unsettled = replay(run, rev, F, P, X, log)
     res = dict(format=FORMAT, key=k, run=os.path.abspath(run), points=int(F.shape[1]), steps=int(F.shape[0] - 1),
                discs=int(packing["summary"]["n"]), replay_s=time.perf_counter() - t0)
     res.update(split(cost, unsettled, drive_steps(F, packing, rev), p, q, res["discs"]))

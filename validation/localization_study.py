@@ -182,9 +182,8 @@ def band_words(m):
     if m["angle_deg"] is None:
         return "the onset (top 20 %% share above the threshold) at %.2f %% axial strain but no straight band" % (
             100 * m["onset_strain"])
-    return "the onset at %.2f %% axial strain, %s%s, %s wide%s" % (
-        100 * m["onset_strain"], "no angle" if m["angle_deg"] is None else "a band at %.1f°" % m["angle_deg"],
-        "" if not m["orientation"] else " " + m["orientation"],
+    return "the onset at %.2f %% axial strain, a band at %.1f°%s, %s wide%s" % (
+        100 * m["onset_strain"], m["angle_deg"], "" if not m["orientation"] else " " + m["orientation"],
         "—" if m["width"] is None else "%.3f" % m["width"],
         " over steps %d–%d" % tuple(m["life"]) if m["life"] else "")
 
