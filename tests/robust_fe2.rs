@@ -2,7 +2,9 @@
 //! after an edit of a file the problem reads is refused naming the file, a resume of a changed
 //! problem names the field with its old and new value (an edit of the description is no change),
 //! a finished run resumes as finished, a folder of another command is refused, SIGTERM says where
-//! the run stopped, a weak zone without Gauss points warns; the bounds on what a run may ask for.
+//! the run stopped, a weak zone without Gauss points warns; the bounds on what a run may ask for;
+//! a run records the builds that computed it and says when more than one did, or when another
+//! build's finished run is reused.
 
 mod common;
 use common::{bin, stderr, tmp_dir};
@@ -164,6 +166,71 @@ fn a_finished_run_resumes_as_finished_and_another_commands_folder_is_refused() {
     let o = fe2(&p, &rev, &["--resume"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("`femxdem rev` run"), "{}", stderr(&o));
+}
+
+fn builds(out: &Path) -> Vec<String> {
+    let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    serde_json::from_value(run["builds"].clone()).unwrap()
+}
+
+fn set_builds(out: &Path, builds: Option<&[&str]>) {
+    let f = out.join("run.json");
+    let mut run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+    match builds {
+        Some(b) => run["builds"] = serde_json::json!(b),
+        None => drop(run.as_object_mut().unwrap().remove("builds")),
+    }
+    std::fs::write(&f, run.to_string()).unwrap();
+}
+
+/// `run.json`'s `builds`: this build for a fresh run and for its resumes by the same build (no
+/// warning); a resume by another build (here: a manifest saying an older build computed the first
+/// steps, or one written before builds were recorded) adds this build, on disk before any step,
+/// warns, and still gives the uninterrupted run's files; another build's finished run, reused as
+/// it is, is said to be; `femxdem --version` names this build.
+#[test]
+fn a_run_records_its_builds_and_says_when_more_than_one_computed_it() {
+    let d = tmp_dir("robust", "builds");
+    let p = neo(&d, "p.json", [2, 2], 4, "");
+    let this = femxdem::BUILD.to_string();
+    let full = d.join("full");
+    assert!(fe2(&p, &full, &[]).status.success());
+    assert_eq!(builds(&full), vec![this.clone()]);
+    for (old, first) in [(Some(["0.0.1 (0123456789ab)"].as_slice()), "0.0.1 (0123456789ab)"), (None, "(not recorded)")]
+    {
+        let out = d.join(format!("o_{first}").replace([' ', '(', ')'], "_"));
+        assert_eq!(fe2(&p, &out, &["--max-steps", "1"]).status.code(), Some(1));
+        let o = fe2(&p, &out, &["--resume", "--max-steps", "2"]);
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        assert!(!stderr(&o).contains("more than one build"), "{}", stderr(&o));
+        assert_eq!(builds(&out), vec![this.clone()]);
+        set_builds(&out, old);
+        let o = fe2(&p, &out, &["--resume"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let want = [first.to_string(), this.clone()];
+        assert!(
+            stderr(&o).contains(&format!("more than one build of femxdem ({}, then {this})", want[0])),
+            "{}",
+            stderr(&o)
+        );
+        assert_eq!(builds(&out), want);
+        assert_eq!(reactions(&out), reactions(&full));
+        // Reused as it is: the finished run's builds stay.
+        let o = fe2(&p, &out, &["--resume"]);
+        assert!(o.status.success() && !stderr(&o).contains("reused as it is"), "{}", stderr(&o));
+        set_builds(&out, Some(&[first]));
+        let o = fe2(&p, &out, &["--resume"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains(&format!("reused as it is, was computed by femxdem {first}, not by this build")),
+            "{}",
+            stderr(&o)
+        );
+        assert_eq!(builds(&out), [first.to_string()], "a reuse does not rewrite the run's manifest");
+    }
+    let o = bin().arg("--version").output().unwrap();
+    assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), format!("femxdem {this}"));
+    assert!(this.starts_with(env!("CARGO_PKG_VERSION")) && this.contains(" ("), "{this}");
 }
 
 #[test]

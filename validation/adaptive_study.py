@@ -206,7 +206,8 @@ def measure(out, problem, load):
                 angle_deg=m["angle_deg"] if m else None, points=s["points"],
                 predicted=s.get("predicted_evaluations", 0), continued=s.get("continued_evaluations", 0),
                 fallbacks=sum(a["fallbacks"] for a in s.get("adaptive", [])),
-                audit_max=max((a["error_max"] for a in s.get("adaptive", []) if a["audited"] > 0), default=None))
+                audit_max=max((a["error_max"] for a in s.get("adaptive", []) if a["audited"] > 0), default=None),
+                dir=out)
 
 
 def compare(run, full):
@@ -375,6 +376,8 @@ def main():
                 run["load"][1], run["predicted"], run["continued"], run["fallbacks"], fmt(run["audit_max"], "%.3g")))
         lines += ["", "Reaction error per step (%%, against `full`): %s" % "; ".join(
             "%s: %s" % (v, " ".join("%.1f" % (100 * x) for x in c["errors"][1:])) for v, c in r["cmp"].items()), ""]
+        built = common.builds_text({v: run["dir"] for v, run in r["runs"].items()})
+        lines += [built, ""] if built else []
     if splits:
         lines += cost_section(splits)
     lines += ["## What it shows", ""] + findings(results) + cost_findings(splits) + [""]

@@ -17,9 +17,9 @@ The study scripts (rev_study.sh, stability_study.sh) call two of them from the s
 """
 import csv
 import glob
-import os
 import json
 import math
+import os
 import subprocess
 import sys
 import time
@@ -150,6 +150,32 @@ def cpu_model():
         pass
     import platform
     return platform.machine()
+
+
+def builds_of(d):
+    """The femxdem builds that computed the run in folder d, in order (its run.json's `builds`;
+    `(not recorded)` for a run whose manifest predates the record), or None without a run.json."""
+    try:
+        with open(os.path.join(d, "run.json")) as fh:
+            return json.load(fh).get("builds") or ["(not recorded)"]
+    except (OSError, ValueError):
+        return None
+
+
+def builds_text(named):
+    """One sentence saying which femxdem builds computed the runs of {name: folder}, grouped by
+    build, a run that more than one build computed named as such: a report made of runs reused
+    from earlier builds says so."""
+    groups = {}
+    for name, d in named.items():
+        b = builds_of(d)
+        if b is not None:
+            groups.setdefault(", then ".join(b), []).append(name)
+    if not groups:
+        return ""
+    said = lambda b: b.replace("(not recorded)", "a build older than the record of builds")  # noqa: E731
+    return "Builds that computed these runs (run.json `builds`, `femxdem --version`): " + "; ".join(
+        "%s for %s" % (said(b), ", ".join(names)) for b, names in groups.items()) + "."
 
 
 def run_timed(cmd, **kwargs):

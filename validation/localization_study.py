@@ -605,6 +605,8 @@ def main():
                 fmt(m["onset_strain"], "%.4f"), fmt(m["angle_deg"], "%.1f°"), m["orientation"] or "—",
                 fmt(m["width"], "%.3f"), fmt(m["width_elements"], "%.2f"), m["band_steps"],
                 len(m["share_top20"]), " (%d–%d)" % tuple(m["life"]) if m["life"] else "", fmt(m["wall_s"], "%.0f s") + ("" if m["finished"] else " so far")))
+    built = common.builds_text({m["name"]: os.path.join(out, "mesh_%s" % m["label"]) for m, r in zip(meshes, results) if r})
+    lines += ["", built] if built else []
     # The width against the element size, over the structured meshes of the problem's REV with a band,
     # coarsest first: a width set by the mesh shrinks with h, one set by the material stays.
     graded = sorted((m for m in results if m and m["width"] is not None and len(m["cells"]) == 2 and variant(m) is None),

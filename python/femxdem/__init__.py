@@ -38,6 +38,7 @@ from ._femxdem import (  # noqa: F401
     LinearElasticBatch,
     NeoHookeanBatch,
     RevBatch,
+    __build__,
     __version__,
     gauss_points,
 )
@@ -137,4 +138,5 @@ __all__ = [
     "InadmissibleError",
     "InternalError",
     "__version__",
+    "__build__",
 ]

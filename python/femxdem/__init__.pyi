@@ -19,6 +19,7 @@ from ._errors import (
 )
 
 __version__: str
+__build__: str
 
 PathLike = Union[str, "os.PathLike[str]"]
 Document = Union[PathLike, dict]

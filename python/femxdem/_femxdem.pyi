@@ -5,6 +5,7 @@ from . import Batch as Batch, LinearElasticBatch as LinearElasticBatch, NeoHooke
 from . import RevBatch as RevBatch, gauss_points as gauss_points
 
 __version__: str
+__build__: str
 
 def _run_rev(scene: object, out: str) -> str: ...
 def _run_fe2(problem: object, out: str, threads: Optional[int] = None) -> str: ...

@@ -654,6 +654,9 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let mut manifest = Manifest::new("fe2", problem, &problem.input_files(), &problem.file)?;
     let mut key = manifest.key();
     let found = if opts.resume { manifest.resume_as(out, &normalized)? } else { Resume::Fresh };
+    if let Some(w) = manifest.builds_warning(&found) {
+        progress.warn(&w);
+    }
     if let Resume::Finished(v) = found {
         return finished_summary(out, v);
     }

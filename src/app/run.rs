@@ -458,6 +458,9 @@ pub fn run_scene_from(
         scene.packing.iter().map(|p| ("packing".to_string(), p.clone())).collect();
     let mut manifest = Manifest::new("rev", scene, &files, "(scene)")?;
     let found = if opts.resume { manifest.resume(out)? } else { Resume::Fresh };
+    if let Some(w) = manifest.builds_warning(&found) {
+        progress.warn(&w);
+    }
     let resumed = match found {
         Resume::Finished(v) => {
             let mut s: RunSummary = serde_json::from_value(v).map_err(|e| {

@@ -5,6 +5,11 @@
 //! old and its new value (or the file whose content changed); a finished run is reported as
 //! finished and nothing is rerun. The key of a run's checkpoints is the hash of its manifest's
 //! command, input and file hashes, so a checkpoint never resumes another input.
+//!
+//! `builds` lists the builds ([`crate::BUILD`]) that computed the run, in order: a resume by
+//! another build than the last adds it (and the caller warns), so that a run continued after
+//! its code changed says so rather than passing for one build's result. A run written before
+//! manifests recorded builds starts the list with [`UNRECORDED`].
 
 use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -14,6 +19,8 @@ use std::path::{Path, PathBuf};
 
 pub const FILE: &str = "run.json";
 const FORMAT: &str = "femxdem-run-1";
+/// The first of `builds` for a run whose manifest predates the record.
+pub const UNRECORDED: &str = "(not recorded)";
 
 /// The manifest of a run (see the module doc).
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -30,6 +37,9 @@ pub struct Manifest {
     /// The run's summary, once finished.
     #[serde(default)]
     pub summary: Option<Value>,
+    /// The builds that computed the run, in order (see the module doc).
+    #[serde(default)]
+    pub builds: Vec<String>,
 }
 
 /// What a `--resume` finds in a folder.
@@ -70,6 +80,7 @@ impl Manifest {
             files: digests,
             finished: false,
             summary: None,
+            builds: vec![crate::BUILD.to_string()],
         })
     }
 
@@ -93,16 +104,37 @@ impl Manifest {
         self.write(out)
     }
 
+    /// What a resumed run's builds call for saying (see the module doc): a finished run that
+    /// another build computed, reused as it is, or an unfinished one that more than one build
+    /// computed.
+    pub fn builds_warning(&self, found: &Resume) -> Option<String> {
+        let list = self.builds.join(", then ");
+        match found {
+            Resume::Finished(_) if self.builds.last().map(String::as_str) != Some(crate::BUILD) => Some(format!(
+                "this finished run, reused as it is, was computed by femxdem {list}, not by this build ({}): run \
+                 without --resume to compute it again",
+                crate::BUILD
+            )),
+            Resume::Continue(_) if self.builds.len() > 1 => Some(format!(
+                "this run is computed by more than one build of femxdem ({list}): its steps are not one build's \
+                 result; run without --resume to compute it with one"
+            )),
+            _ => None,
+        }
+    }
+
     /// What a `--resume` of this run into `out` finds (see the module doc).
-    pub fn resume(&self, out: &Path) -> Result<Resume> {
+    pub fn resume(&mut self, out: &Path) -> Result<Resume> {
         self.resume_as(out, &|v: &Value| v.clone())
     }
 
     /// [`Manifest::resume`], the input on disk first passed through `normalize`: read back and
     /// written again by this version, so that an input an earlier version wrote (a field it did
     /// not have, or one it wrote at its off value where this one leaves it out) compares as the
-    /// same problem.
-    pub fn resume_as(&self, out: &Path, normalize: &dyn Fn(&Value) -> Value) -> Result<Resume> {
+    /// same problem. `self.builds` becomes the run's; an unfinished run continued by another
+    /// build than its last gets this build added, on disk at once (its checkpoints keep the
+    /// manifest's key) and in `self`, whose [`Manifest::finish`] writes the list.
+    pub fn resume_as(&mut self, out: &Path, normalize: &dyn Fn(&Value) -> Value) -> Result<Resume> {
         let f = out.join(FILE);
         let name = f.display().to_string();
         if !f.is_file() {
@@ -150,10 +182,21 @@ impl Manifest {
                 None => return Err(Error::input(&name, "files", p, "this run did not read that file when it started")),
             }
         }
+        let mut old = old;
+        if old.builds.is_empty() {
+            old.builds.push(UNRECORDED.to_string());
+        }
         if old.finished {
+            self.builds = old.builds;
             return Ok(Resume::Finished(old.summary.unwrap_or(Value::Null)));
         }
-        Ok(Resume::Continue(Some(old.key())))
+        let key = old.key();
+        if old.builds.last().map(String::as_str) != Some(crate::BUILD) {
+            old.builds.push(crate::BUILD.to_string());
+            old.write(out)?;
+        }
+        self.builds = old.builds;
+        Ok(Resume::Continue(Some(key)))
     }
 }
 

@@ -18,3 +18,21 @@ def test_failure_of_reads_femxdem_message():
     assert f == dict(step=7, steps=24, cut=0.0009765625, residual_min=0.03223, residual_max=0.2542, asked=0.03)
     assert adaptive_study.failure_of("femxdem: runtime failure: a full disk") == dict(
         step=None, steps=None, cut=None, residual_min=None, residual_max=None, asked=None)
+
+
+def test_builds_text_groups_runs_by_the_builds_that_computed_them(tmp_path):
+    """The reports' line on provenance: runs grouped by their run.json `builds`, a run continued by a
+    second build named with both, one whose manifest predates the record said to be, a folder without
+    a run left out."""
+    import json
+    import common
+    for name, builds in (("a", ["0.1.0 (aaa)"]), ("b", ["0.1.0 (aaa)"]), ("c", ["0.1.0 (aaa)", "0.1.0 (bbb)"]),
+                         ("d", None)):
+        os.makedirs(tmp_path / name)
+        run = {"format": "femxdem-run-1"} | ({"builds": builds} if builds else {})
+        (tmp_path / name / "run.json").write_text(json.dumps(run))
+    os.makedirs(tmp_path / "e")
+    text = common.builds_text({n: str(tmp_path / n) for n in "abcde"})
+    assert text == ("Builds that computed these runs (run.json `builds`, `femxdem --version`): 0.1.0 (aaa) for a, b; "
+                    "0.1.0 (aaa), then 0.1.0 (bbb) for c; a build older than the record of builds for d.")
+    assert common.builds_text({"e": str(tmp_path / "e")}) == ""

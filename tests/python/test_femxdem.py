@@ -30,8 +30,10 @@ def cache(tmp_path_factory):
 
 def test_api_names():
     for name in ["RevBatch", "NeoHookeanBatch", "LinearElasticBatch", "Batch", "run_rev", "run_fe2", "prepare", "gauss_points",
-                 "Error", "InputError", "MaterialError", "InternalError", "__version__"]:
+                 "Error", "InputError", "MaterialError", "InternalError", "__version__", "__build__"]:
         assert hasattr(femxdem, name), name
+    # The build that run.json's `builds` records: the version, then the commit.
+    assert femxdem.__build__.startswith(femxdem.__version__ + " (") and femxdem.__build__.endswith(")")
     assert issubclass(femxdem.InputError, ValueError) and issubclass(femxdem.InputError, femxdem.Error)
     assert issubclass(femxdem.NotSettledError, femxdem.MaterialError)
 
