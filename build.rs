@@ -1,5 +1,5 @@
 //! Records which source this build was made from, for `femxdem --version` and the `builds` of
-//! a run's `run.json` (`io::manifest`): the git commit of the checkout, with `-dirty` when a
+//! a run's `run.json` (`io::manifest::BUILD`): the git commit of the checkout, with `-dirty` when a
 //! tracked file the build reads ([`SOURCES`]) differs from it, or `unknown` outside a git checkout.
 
 use std::path::Path;

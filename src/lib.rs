@@ -28,11 +28,6 @@ pub mod rev;
 
 pub use error::{Error, Result};
 
-/// This build: the package version and the git commit it was built from (`-dirty` when tracked
-/// files differed from it, `unknown` outside a checkout), as `femxdem --version` prints it and a
-/// run's `run.json` records it (`builds`).
-pub const BUILD: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("FEMXDEM_COMMIT"), ")");
-
 /// The types of the entry points: `use femxdem::prelude::*;`.
 pub mod prelude {
     pub use crate::app::fe2::{run_problem, Fe2Options, Fe2Summary};

@@ -14,7 +14,7 @@ use std::path::PathBuf;
 const DEMO_SCENE: &str = include_str!("../examples/biaxial_isochoric_400.json");
 
 #[derive(Parser)]
-#[command(name = "femxdem", version = femxdem::BUILD, about = "FEM×DEM (FE²) solver for granular solids: 2D DEM REV (Nitka et al.)")]
+#[command(name = "femxdem", version = femxdem::io::manifest::BUILD, about = "FEM×DEM (FE²) solver for granular solids: 2D DEM REV (Nitka et al.)")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,

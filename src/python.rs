@@ -490,6 +490,6 @@ fn _femxdem(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(_panic, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     // The build, as `femxdem --version` and run.json's `builds` name it.
-    m.add("__build__", crate::BUILD)?;
+    m.add("__build__", crate::io::manifest::BUILD)?;
     Ok(())
 }

@@ -284,9 +284,20 @@ fn stopped_and_resumed_run_equals_uninterrupted_run() {
     let o =
         bin().arg("rev").arg(&scene).arg("--out").arg(&part).args(["--resume", "--max-rows", "5"]).output().unwrap();
     assert_eq!(o.status.code(), Some(1), "second chunk: {}", String::from_utf8_lossy(&o.stderr));
+    // The manifest says an older build computed the first chunks: the resume adds this build
+    // and says so (tests/robust_fe2.rs has the same for fe2).
+    let m = part.join("run.json");
+    let mut run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
+    assert_eq!(run["builds"], serde_json::json!([femxdem::io::manifest::BUILD]));
+    run["builds"] = serde_json::json!(["0.0.1 (0123456789ab)"]);
+    std::fs::write(&m, run.to_string()).unwrap();
     let o = bin().arg("rev").arg(&scene).arg("--out").arg(&part).arg("--resume").output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("resumed from the checkpoint"));
+    let said = format!("more than one build of femxdem (0.0.1 (0123456789ab), then {})", femxdem::io::manifest::BUILD);
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&said), "{}", String::from_utf8_lossy(&o.stderr));
+    let run: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&m).unwrap()).unwrap();
+    assert_eq!(run["builds"], serde_json::json!(["0.0.1 (0123456789ab)", femxdem::io::manifest::BUILD]));
     assert_eq!(std::fs::read(full.join("path.csv")).unwrap(), std::fs::read(part.join("path.csv")).unwrap());
     assert!(!part.join("checkpoint.json").exists(), "a finished run removes its checkpoint");
     // A checkpoint of another scene is refused.

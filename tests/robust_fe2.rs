@@ -187,12 +187,13 @@ fn set_builds(out: &Path, builds: Option<&[&str]>) {
 /// warning); a resume by another build (here: a manifest saying an older build computed the first
 /// steps, or one written before builds were recorded) adds this build, on disk before any step,
 /// warns, and still gives the uninterrupted run's files; another build's finished run, reused as
-/// it is, is said to be; `femxdem --version` names this build.
+/// it is, is said to be; an unfinished one without a checkpoint is computed afresh by this build
+/// alone; `femxdem --version` names this build.
 #[test]
 fn a_run_records_its_builds_and_says_when_more_than_one_computed_it() {
     let d = tmp_dir("robust", "builds");
     let p = neo(&d, "p.json", [2, 2], 4, "");
-    let this = femxdem::BUILD.to_string();
+    let this = femxdem::io::manifest::BUILD.to_string();
     let full = d.join("full");
     assert!(fe2(&p, &full, &[]).status.success());
     assert_eq!(builds(&full), vec![this.clone()]);
@@ -228,6 +229,16 @@ fn a_run_records_its_builds_and_says_when_more_than_one_computed_it() {
         );
         assert_eq!(builds(&out), [first.to_string()], "a reuse does not rewrite the run's manifest");
     }
+    // An unfinished run of another build without a checkpoint is computed afresh, by this build
+    // alone, and says nothing of builds.
+    let out = d.join("no_checkpoint");
+    assert_eq!(fe2(&p, &out, &["--max-steps", "1"]).status.code(), Some(1));
+    std::fs::remove_file(out.join("checkpoint.bin")).unwrap();
+    set_builds(&out, Some(&["0.0.1 (0123456789ab)"]));
+    let o = fe2(&p, &out, &["--resume"]);
+    assert!(o.status.success() && !stderr(&o).contains("build"), "{}", stderr(&o));
+    assert_eq!(builds(&out), vec![this.clone()]);
+    assert_eq!(reactions(&out), reactions(&full));
     let o = bin().arg("--version").output().unwrap();
     assert_eq!(String::from_utf8_lossy(&o.stdout).trim(), format!("femxdem {this}"));
     assert!(this.starts_with(env!("CARGO_PKG_VERSION")) && this.contains(" ("), "{this}");

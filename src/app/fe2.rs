@@ -654,10 +654,10 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let mut manifest = Manifest::new("fe2", problem, &problem.input_files(), &problem.file)?;
     let mut key = manifest.key();
     let found = if opts.resume { manifest.resume_as(out, &normalized)? } else { Resume::Fresh };
-    if let Some(w) = manifest.builds_warning(&found) {
-        progress.warn(&w);
-    }
     if let Resume::Finished(v) = found {
+        if let Some(w) = manifest.builds_warning(true) {
+            progress.warn(&w);
+        }
         return finished_summary(out, v);
     }
     // The checkpoints of a run carry the key of the manifest it started with (an earlier
@@ -671,6 +671,9 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let mut history = History::default();
     let (mut outputs, resumed_at) = match resumed {
         Some(ck) => {
+            if let Some(w) = manifest.builds_warning(false) {
+                progress.warn(&w);
+            }
             solver.restore(&ck.state, batch.as_mut())?;
             history.newton_iterations.clone_from(&ck.newton_iterations);
             history.cutbacks.clone_from(&ck.cutbacks);
@@ -681,6 +684,8 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             (Outputs::resume(out, &key, every, progress, (&ck, &solver))?, Some(ck.state.step))
         }
         None => {
+            // Computed afresh: by this build alone, whichever builds the folder's run had.
+            manifest.builds = vec![crate::io::manifest::BUILD.to_string()];
             clear_outputs(out)?;
             manifest.write(out)?;
             if !warnings.is_empty() {

@@ -458,11 +458,11 @@ pub fn run_scene_from(
         scene.packing.iter().map(|p| ("packing".to_string(), p.clone())).collect();
     let mut manifest = Manifest::new("rev", scene, &files, "(scene)")?;
     let found = if opts.resume { manifest.resume(out)? } else { Resume::Fresh };
-    if let Some(w) = manifest.builds_warning(&found) {
-        progress.warn(&w);
-    }
     let resumed = match found {
         Resume::Finished(v) => {
+            if let Some(w) = manifest.builds_warning(true) {
+                progress.warn(&w);
+            }
             let mut s: RunSummary = serde_json::from_value(v).map_err(|e| {
                 Error::input(&out.join(manifest::FILE).display().to_string(), "summary", "", &e.to_string())
             })?;
@@ -473,9 +473,16 @@ pub fn run_scene_from(
         Resume::Fresh => None,
     };
     let mut run = match resumed {
-        Some(ck) => Run::resumed(ck, out, &spec)?,
+        Some(ck) => {
+            if let Some(w) = manifest.builds_warning(false) {
+                progress.warn(&w);
+            }
+            Run::resumed(ck, out, &spec)?
+        }
         None => {
             let run = Run::start(scene, given, out, &spec, progress)?;
+            // Computed afresh: by this build alone, whichever builds the folder's run had.
+            manifest.builds = vec![crate::io::manifest::BUILD.to_string()];
             manifest.write(out)?;
             run
         }

@@ -6,7 +6,7 @@
 //! finished and nothing is rerun. The key of a run's checkpoints is the hash of its manifest's
 //! command, input and file hashes, so a checkpoint never resumes another input.
 //!
-//! `builds` lists the builds ([`crate::BUILD`]) that computed the run, in order: a resume by
+//! `builds` lists the builds ([`BUILD`]) that computed the run, in order: a resume by
 //! another build than the last adds it (and the caller warns), so that a run continued after
 //! its code changed says so rather than passing for one build's result. A run written before
 //! manifests recorded builds starts the list with [`UNRECORDED`].
@@ -19,6 +19,10 @@ use std::path::{Path, PathBuf};
 
 pub const FILE: &str = "run.json";
 const FORMAT: &str = "femxdem-run-1";
+/// This build: the package version and the git commit it was built from (`-dirty` when the
+/// sources differed from it, `unknown` outside a checkout; `build.rs`), as `femxdem --version`
+/// prints it and a run's `builds` records it.
+pub const BUILD: &str = concat!(env!("CARGO_PKG_VERSION"), " (", env!("FEMXDEM_COMMIT"), ")");
 /// The first of `builds` for a run whose manifest predates the record.
 pub const UNRECORDED: &str = "(not recorded)";
 
@@ -80,7 +84,7 @@ impl Manifest {
             files: digests,
             finished: false,
             summary: None,
-            builds: vec![crate::BUILD.to_string()],
+            builds: vec![BUILD.to_string()],
         })
     }
 
@@ -104,22 +108,26 @@ impl Manifest {
         self.write(out)
     }
 
-    /// What a resumed run's builds call for saying (see the module doc): a finished run that
-    /// another build computed, reused as it is, or an unfinished one that more than one build
-    /// computed.
-    pub fn builds_warning(&self, found: &Resume) -> Option<String> {
+    /// What a resumed run's builds call for saying (see the module doc): a `finished` run that
+    /// another build computed, reused as it is, or an unfinished one, continued from its
+    /// checkpoint, that more than one build computed.
+    pub fn builds_warning(&self, finished: bool) -> Option<String> {
         let list = self.builds.join(", then ");
-        match found {
-            Resume::Finished(_) if self.builds.last().map(String::as_str) != Some(crate::BUILD) => Some(format!(
-                "this finished run, reused as it is, was computed by femxdem {list}, not by this build ({}): run \
-                 without --resume to compute it again",
-                crate::BUILD
-            )),
-            Resume::Continue(_) if self.builds.len() > 1 => Some(format!(
-                "this run is computed by more than one build of femxdem ({list}): its steps are not one build's \
-                 result; run without --resume to compute it with one"
-            )),
-            _ => None,
+        if finished {
+            (self.builds.last().map(String::as_str) != Some(BUILD)).then(|| {
+                format!(
+                    "this finished run, reused as it is, was computed by femxdem {list}, not by this build ({}): \
+                     run without --resume to compute it again",
+                    BUILD
+                )
+            })
+        } else {
+            (self.builds.len() > 1).then(|| {
+                format!(
+                    "this run is computed by more than one build of femxdem ({list}): its steps are not one \
+                     build's result; run without --resume to compute it with one"
+                )
+            })
         }
     }
 
@@ -191,8 +199,8 @@ impl Manifest {
             return Ok(Resume::Finished(old.summary.unwrap_or(Value::Null)));
         }
         let key = old.key();
-        if old.builds.last().map(String::as_str) != Some(crate::BUILD) {
-            old.builds.push(crate::BUILD.to_string());
+        if old.builds.last().map(String::as_str) != Some(BUILD) {
+            old.builds.push(BUILD.to_string());
             old.write(out)?;
         }
         self.builds = old.builds;
