@@ -3,7 +3,7 @@
 the classical angles of the same REV's drained biaxial test and Rice's prediction from det Q.
 
     .venv/bin/python validation/localization_study.py [--quick] [--meshes 8x16,16x32,32x64]
-                                                      [--max-steps K] [--seeds 10] [--report-only]
+                                                      [--max-steps K] [--seeds 10] [--report-only] [--bin FEMXDEM]
 
 Writes validation/LOCALIZATION.md, its figures (validation/localization_*.png) and
 validation/localization_summary.json; with --quick (a 2 x 4 Q8 mesh to 3 % axial strain and three
@@ -20,7 +20,10 @@ REV seeds, a check of the pipeline) everything goes to validation/out/localizati
   in elements) and centre, over the band's life (the steps where that band carries at least half the
   largest share it reaches: the weak fits of a field that has spread out again are not the band).
   `--report-only` runs nothing and reports each mesh as its folder holds it
-  (a run still going is reported as in progress, with the seconds of its steps so far).
+  (a run still going is reported as in progress, with the seconds of its steps so far). `--bin` runs
+  another femxdem than target/release/femxdem: a copy of the build that began a run of many hours, so that
+  its chunks stay one build's while the code changes (run.json's `builds` records which built them, and
+  the report says so).
 - Classical angles: the same REV (size, law, preparation) in the drained biaxial test at sigma0
   (examples/biaxial_drained_400.json with its sample size), one run per seed: the peak mobilised
   friction angle phi = max asin((s1 - s3)/(s1 + s3)) and the peak dilatancy angle
@@ -522,9 +525,15 @@ def main():
     ap.add_argument("--rice-tangents", default=None,
                     help="det Q tangents besides the run's for Rice, e.g. contact_stiffness,perturbation "
                          "(each reruns the first mesh to its onset; quick: contact_stiffness)")
+    ap.add_argument("--bin", default=None, help="the femxdem executable (default target/release/femxdem)")
     ap.add_argument("--report-only", action="store_true",
                     help="run nothing: report the meshes as their folders hold them (a run in progress elsewhere included)")
     a = ap.parse_args()
+    if a.bin:
+        global BIN
+        BIN = os.path.abspath(a.bin)
+        if not os.access(BIN, os.X_OK):
+            raise SystemExit("localization_study: --bin %s is not an executable" % a.bin)
     meshes = a.meshes or ("2x4" if a.quick else "8x16,16x32,32x64")
     with open(PROBLEM) as fh:
         base = json.load(fh)
