@@ -684,8 +684,9 @@ def main():
         lines += ["", "Newton's tolerance (the problem's: 1e-2 of the first residual, which the prescribed increment "
                   "dominates, or an increment test that accepts up to 10 times that residual): the top reaction's "
                   "step-to-step zigzag |R_k − (R_k−1 + R_k+1)/2| / |R_k| is, median and largest: " + "; ".join(
-                      "%s %.1f %% and %.1f %%%s" % (
-                          m["name"], 100 * m["zigzag_median"], 100 * m["zigzag_max"],
+                      "%s%s %.1f %% and %.1f %%%s" % (
+                          m["name"], "" if m["finished"] else " (in progress, its first %d steps)" % len(m["share_top20"]),
+                          100 * m["zigzag_median"], 100 * m["zigzag_max"],
                           "" if m["newton_single"] is None else
                           " (%d steps from step 2 on accepted after a single iteration)" % m["newton_single"])
                       for m in zz) + "."]
@@ -730,7 +731,9 @@ def main():
               "with its geometric terms best; the paper's perturbation tangent with the finite differences' noise; "
               "the contact-stiffness operator, the network before its discs follow, stiffest).", ""]
     for m in results:
-        if m:
+        if m and m["onset_strain"] is None and not m["finished"]:
+            lines.append("- %s: in progress, no onset in its first %d steps" % (m["name"], len(m["share_top20"])))
+        elif m:
             r = m["rice"]
             lines.append("- %s, det Q from the run's `detq_tangent` (`%s`): %s (%d points within half a width of the "
                          "band; smallest det Q %s; det Q counts as lost below −%g of the points' median |det Q|)" % (
