@@ -684,8 +684,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             (Outputs::resume(out, &key, every, progress, (&ck, &solver))?, Some(ck.state.step))
         }
         None => {
-            // Computed afresh: by this build alone, whichever builds the folder's run had.
-            manifest.builds = vec![crate::io::manifest::BUILD.to_string()];
+            manifest.start_afresh();
             clear_outputs(out)?;
             manifest.write(out)?;
             if !warnings.is_empty() {

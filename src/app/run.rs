@@ -481,8 +481,7 @@ pub fn run_scene_from(
         }
         None => {
             let run = Run::start(scene, given, out, &spec, progress)?;
-            // Computed afresh: by this build alone, whichever builds the folder's run had.
-            manifest.builds = vec![crate::io::manifest::BUILD.to_string()];
+            manifest.start_afresh();
             manifest.write(out)?;
             run
         }

@@ -131,6 +131,12 @@ impl Manifest {
         }
     }
 
+    /// The run is computed afresh in its folder: by this build alone, whichever builds the
+    /// folder's earlier run had.
+    pub fn start_afresh(&mut self) {
+        self.builds = vec![BUILD.to_string()];
+    }
+
     /// What a `--resume` of this run into `out` finds (see the module doc).
     pub fn resume(&mut self, out: &Path) -> Result<Resume> {
         self.resume_as(out, &|v: &Value| v.clone())
@@ -154,7 +160,7 @@ impl Manifest {
                 None => Ok(Resume::Fresh),
             };
         }
-        let old: Manifest = crate::io::json::read(&f, "run")?;
+        let mut old: Manifest = crate::io::json::read(&f, "run")?;
         if old.format != FORMAT {
             return Err(Error::input(&name, "format", &old.format, &format!("expected \"{FORMAT}\"")));
         }
@@ -190,7 +196,6 @@ impl Manifest {
                 None => return Err(Error::input(&name, "files", p, "this run did not read that file when it started")),
             }
         }
-        let mut old = old;
         if old.builds.is_empty() {
             old.builds.push(UNRECORDED.to_string());
         }
@@ -198,11 +203,11 @@ impl Manifest {
             self.builds = old.builds;
             return Ok(Resume::Finished(old.summary.unwrap_or(Value::Null)));
         }
-        let key = old.key();
         if old.builds.last().map(String::as_str) != Some(BUILD) {
             old.builds.push(BUILD.to_string());
             old.write(out)?;
         }
+        let key = old.key();
         self.builds = old.builds;
         Ok(Resume::Continue(Some(key)))
     }
