@@ -222,6 +222,10 @@ struct Fe2Args {
     /// chunks; continue with --resume.
     #[arg(long = "max-steps")]
     max_steps: Option<usize>,
+    /// Also write a checkpoint inside a load step, after the first Newton iteration that ends
+    /// this many seconds after the last checkpoint (0: after every iteration) [default: 600].
+    #[arg(long = "checkpoint-seconds")]
+    checkpoint_seconds: Option<f64>,
 }
 
 /// The arguments of `femxdem bands`.
@@ -405,14 +409,14 @@ fn ensemble(a: EnsembleArgs) -> Result<()> {
 /// `femxdem fe2`: the problem's run on the threads asked for, which a signal stops with the
 /// command that resumes it.
 fn fe2(a: Fe2Args) -> Result<()> {
-    let Fe2Args { problem, out, resume, threads, max_steps } = a;
+    let Fe2Args { problem, out, resume, threads, max_steps, checkpoint_seconds } = a;
     let p = femxdem::io::problem::Problem::read(&problem)?;
     femxdem::app::signals::watch(
         format!("femxdem fe2 {} --out {} --resume", problem.display(), out.display()),
         "load step",
     );
     let b = Bar::new();
-    let opts = femxdem::app::fe2::Fe2Options { resume, max_steps };
+    let opts = femxdem::app::fe2::Fe2Options { resume, max_steps, checkpoint_seconds };
     let s = femxdem::app::on_threads(threads, ("(command line)", "--threads"), || {
         femxdem::app::fe2::run_problem(&p, &out, opts, &b)
     })?;

@@ -122,6 +122,79 @@ fn fe2_rev_points_killed_in_a_checkpoint_write_resume_to_the_same_files() {
     }
 }
 
+/// The write (1-based) of `checkpoint.bin` that follows the `k`-th checkpoint written inside a
+/// load step, from a run's progress lines (the first write is step 0's; then, per step, the
+/// checkpoints inside it and the one after it).
+fn write_after_inside(err: &str, k: usize) -> Option<usize> {
+    let writes = err.lines().filter(|l| l.contains("fe2:   checkpoint inside") || l.starts_with("fe2: step "));
+    let inside: Vec<usize> = writes.enumerate().filter(|(_, l)| l.contains("inside")).map(|(i, _)| i + 2).collect();
+    inside.get(k - 1).map(|w| w + 1)
+}
+
+/// FE² with REV material points, a checkpoint inside a step after every Newton iteration:
+/// killed in the write after one, the run resumes inside the step, at its saved Newton
+/// iterate, evaluates the REVs there again to the saved residual bit for bit, and ends with the
+/// uninterrupted run's files; a resume inside a later step and after a full disk too.
+#[test]
+fn fe2_rev_points_killed_inside_a_step_resume_at_its_newton_iterate() {
+    let dir = tmp_dir("faults", "fe2inside");
+    // Full Newton (a modified Newton's iterate needs its step's first tangent) on a 2 × 2 mesh
+    // whose weak corner makes the field inhomogeneous, so that steps need several iterations.
+    let problem = common::rev_problem(&dir, "rev.json", |v| {
+        v["output_every"] = 0.into();
+        v["mesh"]["rectangle"]["cells"] = serde_json::json!([2, 2]);
+        v["newton"]["modified"] = false.into();
+        v["newton"]["residual_rtol"] = 1e-4.into();
+        v["newton"]["aitken"] = true.into();
+        v["dirichlet"][1]["uy"] = (-0.01).into();
+        v["material"]["rev"]["weak_zones"] =
+            serde_json::json!([{ "region": { "disc": { "center": [0.25, 0.25], "radius": 0.3 } }, "mu": 0.2 }]);
+    });
+    let p = problem.to_str().unwrap();
+    let args = ["fe2", p, "--checkpoint-seconds", "0"];
+    let full = dir.join("full");
+    let o = run(&args, &full, None);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let want = fe2_results(&full);
+    let (first, later) = (write_after_inside(&err, 1), write_after_inside(&err, 3));
+    let (Some(first), Some(later)) = (first, later) else {
+        panic!("the problem must need 2 or more Newton iterations in some steps: {err}")
+    };
+    let faults = [
+        format!("kill:checkpoint.bin:{first}"),
+        format!("kill:checkpoint.bin:{later}"),
+        format!("enospc:checkpoint.bin:{later}"),
+    ];
+    for fault in &faults {
+        fault_then_resume(&args, &dir, fault, Some("checkpoint.bin"), fe2_results, &want);
+        let again = run(&[&args[..], &["--resume"]].concat(), &dir.join(fault.replace(':', "_")), None);
+        // A finished run resumes as finished: the resume that continued the step is the one above.
+        assert!(again.status.success());
+    }
+    // The resume itself, its progress lines: where it resumed and that the residual was the saved one.
+    let out = dir.join("again");
+    let o = run(&args, &out, Some(&faults[0]));
+    assert_eq!(o.status.code(), None);
+    let o = run(&[&args[..], &["--resume"]].concat(), &out, None);
+    let e = stderr(&o);
+    assert!(o.status.success(), "{e}");
+    let line = e.lines().find(|l| l.contains("resumed inside the increment")).unwrap_or_else(|| panic!("{e}"));
+    assert!(line.contains("(as saved, bit for bit)"), "{line}");
+    assert_eq!(fe2_results(&out), want);
+    // The summary counts the step's iterations before the checkpoint with the resumed ones,
+    // and says where the run resumed.
+    let summary = |d: &Path| -> serde_json::Value { serde_json::from_str(&read(&d.join("summary.json"))).unwrap() };
+    let (a, b) = (summary(&out), summary(&full));
+    assert_eq!((&a["newton_iterations"], &a["cutbacks"]), (&b["newton_iterations"], &b["cutbacks"]));
+    assert!(a["resumed_inside_after_iterations"].as_u64().is_some_and(|i| i >= 1), "{a}");
+    assert!(stdout_of(&o).contains("resumed from the checkpoint inside step"), "{}", stdout_of(&o));
+}
+
+fn stdout_of(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
 /// A 100-disc isochoric biaxial scene, a checkpoint after every row.
 fn scene(dir: &Path) -> PathBuf {
     let mut v: serde_json::Value =

@@ -256,3 +256,88 @@ fn cut_backs_are_bounded_per_step() {
     let st = Stepping { steps: 2, min_fraction: 1e-7, ..Default::default() };
     assert_eq!(s.run(&mut batch as &mut dyn MaterialBatch, &st, |_, _, _| Ok(())).unwrap_err().exit_code(), 2);
 }
+
+/// Every state a run passes inside its steps: after each Newton iteration that did not end its
+/// solve, the state of the last accepted (sub)step and where the step stood, serialised; and
+/// every accepted step.
+#[derive(Default)]
+struct Record {
+    inside: Vec<Vec<u8>>,
+    accepted: Vec<femxdem::fem::AcceptedStep>,
+}
+
+impl femxdem::fem::StepHooks for Record {
+    fn accepted(&mut self, _: &Solver, _: &dyn MaterialBatch, a: &femxdem::fem::AcceptedStep) -> Result<()> {
+        self.accepted.push(a.clone());
+        Ok(())
+    }
+    fn iteration(&mut self, s: &Solver, b: &dyn MaterialBatch, it: &femxdem::fem::Iterate) -> Result<()> {
+        self.inside.push(bincode::serialize(&(s.state(b)?, s.in_step(it))).unwrap());
+        Ok(())
+    }
+}
+
+/// An accepted step without its count in the run that accepted it.
+fn without_count(a: &femxdem::fem::AcceptedStep) -> femxdem::fem::AcceptedStep {
+    femxdem::fem::AcceptedStep { count: 0, ..a.clone() }
+}
+
+#[test]
+fn a_run_resumes_inside_a_step_at_its_newton_iterate_bit_for_bit() {
+    let st = Stepping {
+        steps: 2,
+        newton: femxdem::fem::NewtonSettings { residual_rtol: 1e-12, aitken: true, ..Default::default() },
+        ..Default::default()
+    };
+    let mut s = problem();
+    let mut batch = Batch::new(vec![Fragile::new(0.06); s.n_points()]);
+    let mut full = Record::default();
+    s.run_with(&mut batch, &st, &mut full).unwrap();
+    let cut = full.accepted.iter().filter(|a| a.cutbacks > 0).count();
+    let sub = full.accepted.iter().filter(|a| a.nominal.is_none()).count();
+    assert!(cut > 0 && sub > 0 && full.inside.len() > 6, "the test must cut back and iterate");
+    for (k, bytes) in full.inside.iter().enumerate() {
+        let (state, at): (State, femxdem::fem::InStep) = bincode::deserialize(bytes).unwrap();
+        let it = at.iterate.as_ref().unwrap();
+        let mut s2 = problem();
+        let mut batch2 = Batch::new(vec![Fragile::new(0.06); s2.n_points()]);
+        s2.restore(&state, &mut batch2).unwrap();
+        s2.restore_in_step(&at, &mut batch2).unwrap();
+        let mut resumed = Record::default();
+        s2.run_with(&mut batch2, &st, &mut resumed).unwrap();
+        // The resumed run accepts the steps the full run accepted after the checkpoint, the
+        // same in every bit: λ, cut-backs, the Newton report (residuals from R_0), reactions.
+        let tail = &full.accepted[full.accepted.len() - resumed.accepted.len()..];
+        assert!(tail[0].lambda > state.lambda && tail[0].newton.iterations >= it.report.iterations, "checkpoint {k}");
+        let (a, b): (Vec<_>, Vec<_>) =
+            (resumed.accepted.iter().map(without_count).collect(), tail.iter().map(without_count).collect());
+        assert_eq!(a, b, "checkpoint {k}");
+        assert!(s2.displacement().iter().zip(s.displacement()).all(|(x, y)| x.to_bits() == y.to_bits()));
+        // And passes through the same states inside its steps, after the one it resumed at.
+        assert_eq!(resumed.inside, full.inside[k + 1..], "checkpoint {k}");
+    }
+}
+
+#[test]
+fn an_inconsistent_newton_iterate_is_refused() {
+    let st = Stepping { steps: 2, ..Default::default() };
+    let mut s = problem();
+    let mut batch = Batch::new(vec![Fragile::new(0.06); s.n_points()]);
+    let mut full = Record::default();
+    s.run_with(&mut batch, &st, &mut full).unwrap();
+    let (state, at): (State, femxdem::fem::InStep) = bincode::deserialize(&full.inside[0]).unwrap();
+    let edit = |f: &dyn Fn(&mut femxdem::fem::SavedIterate)| {
+        let mut at = at.clone();
+        f(at.iterate.as_mut().unwrap());
+        let mut s2 = problem();
+        let mut batch2 = Batch::new(vec![Fragile::new(0.06); s2.n_points()]);
+        s2.restore(&state, &mut batch2).unwrap();
+        s2.restore_in_step(&at, &mut batch2).and_then(|_| s2.run_with(&mut batch2, &st, &mut Record::default()))
+    };
+    let short = edit(&|i| i.u.pop().map_or((), |_| ())).unwrap_err();
+    assert!(short.exit_code() == 2 && short.to_string().contains("in_step.iterate.u"), "{short}");
+    let report = edit(&|i| i.report.residuals.clear()).unwrap_err();
+    assert!(report.exit_code() == 2 && report.to_string().contains("inconsistent Newton iterate"), "{report}");
+    let other = edit(&|i| i.lambda *= 0.75).unwrap_err();
+    assert!(other.to_string().contains("towards λ"), "{other}");
+}

@@ -1338,7 +1338,7 @@ fn fe2_fixture() -> &'static Fe2Fixture {
             "steps": 3, "output_every": 0}"#;
         let dir = work_dir("fe2-fixture");
         let problem = femxdem::io::problem::Problem::parse(text, "fuzz-fe2.json", &dir).unwrap();
-        let opts = femxdem::app::fe2::Fe2Options { resume: false, max_steps: Some(1) };
+        let opts = femxdem::app::fe2::Fe2Options { resume: false, max_steps: Some(1), ..Default::default() };
         let r = femxdem::app::fe2::run_problem(&problem, &dir, opts, &femxdem::progress::Silent);
         assert!(matches!(r, Err(Error::Stopped(_))), "{:?}", r.err());
         let sealed = std::fs::read(dir.join("checkpoint.bin")).unwrap();
@@ -1477,7 +1477,7 @@ fn check_fe2_checkpoint(bytes: &[u8], fx: &Fe2Fixture, dir: &Path) -> Result<(),
     std::fs::write(dir.join("reaction.csv.part"), &fx.reaction).unwrap();
     std::fs::write(dir.join("gauss.csv.part"), &fx.gauss).unwrap();
     std::fs::write(dir.join("checkpoint.bin"), bytes).unwrap();
-    let opts = femxdem::app::fe2::Fe2Options { resume: true, max_steps: Some(2) };
+    let opts = femxdem::app::fe2::Fe2Options { resume: true, max_steps: Some(2), ..Default::default() };
     match femxdem::app::fe2::run_problem(&fx.problem, dir, opts, &femxdem::progress::Silent) {
         Ok(_) | Err(Error::Stopped(_)) => {
             accept("fe2_checkpoint");
@@ -1653,7 +1653,7 @@ fn regression_checkpoint_huge_rows() {
     std::fs::write(dir.join("reaction.csv.part"), &fx.reaction).unwrap();
     std::fs::write(dir.join("gauss.csv.part"), &fx.gauss).unwrap();
     std::fs::copy(bad_fuzz("fe2_checkpoint_huge_rows.bin"), dir.join("checkpoint.bin")).unwrap();
-    let opts = femxdem::app::fe2::Fe2Options { resume: true, max_steps: None };
+    let opts = femxdem::app::fe2::Fe2Options { resume: true, max_steps: None, ..Default::default() };
     let e = femxdem::app::fe2::run_problem(&fx.problem, &dir, opts, &femxdem::progress::Silent).unwrap_err();
     assert!(e.to_string().contains("complete rows"), "{e}");
 }

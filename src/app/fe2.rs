@@ -31,13 +31,20 @@ pub const REACTION_HEADER: &str = "step,load,tag,reaction_x,reaction_y,newton_it
 pub const GAUSS_HEADER: &str = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit";
 
 const CHECKPOINT: &str = "checkpoint.bin";
-const FORMAT: &str = "femxdem-fe2-checkpoint-6";
-/// Earlier formats a `--resume` still reads: 5 (without `particle_steps_from`) and 4 (without
-/// the per-step adaptive record), so a long run continues across an upgrade.
+const FORMAT: &str = "femxdem-fe2-checkpoint-7";
+/// Earlier formats a `--resume` still reads: 6 (without checkpoints inside a step), 5 (without
+/// `particle_steps_from`) and 4 (without the per-step adaptive record), so a long run
+/// continues across an upgrade.
+const FORMAT_6: &str = "femxdem-fe2-checkpoint-6";
 const FORMAT_5: &str = "femxdem-fe2-checkpoint-5";
 const FORMAT_4: &str = "femxdem-fe2-checkpoint-4";
 /// The format name of `checkpoint.bin`, sealed with its content hash (`io::seal`).
 pub const CHECKPOINT_FORMAT: &str = FORMAT;
+
+/// Wall seconds after which a run also writes a checkpoint inside a load step, by default
+/// ([`Fe2Options::checkpoint_seconds`]): a step of a large mesh at its band's onset can outlast
+/// a working session, and a checkpoint per step alone would start it again at every resume.
+pub const DEFAULT_CHECKPOINT_SECONDS: f64 = 600.0;
 
 /// Options of a run.
 #[derive(Clone, Copy, Debug, Default)]
@@ -47,8 +54,15 @@ pub struct Fe2Options {
     /// Stop with a checkpoint (`Error::Stopped`) once this many nominal steps are done: runs
     /// in chunks.
     pub max_steps: Option<usize>,
+    /// A checkpoint is also written inside a load step, after the first Newton iteration that
+    /// ends this many wall seconds after the last checkpoint (0: after every iteration; None:
+    /// [`DEFAULT_CHECKPOINT_SECONDS`]). Full Newton with trials from the committed states only
+    /// (`MaterialBatch::trials_from_committed`); a resume continues the step's Newton iterates
+    /// bit for bit.
+    pub checkpoint_seconds: Option<f64>,
 }
 
+use crate::fe2::run::PartialStep;
 pub use crate::fe2::run::{FirstLoss, StepAdaptive, TimeSplit};
 
 /// What a run reports (and writes to `DIR/summary.json`).
@@ -86,6 +100,10 @@ pub struct Fe2Summary {
     #[serde(default)]
     pub time_split: TimeSplit,
     pub resumed_at_step: Option<usize>,
+    /// With `resumed_at_step`, when the checkpoint resumed from was inside the next step: its
+    /// Newton iterations done then.
+    #[serde(default)]
+    pub resumed_inside_after_iterations: Option<usize>,
     /// The last step's reactions, per Dirichlet tag.
     pub reactions: Vec<(String, [f64; 2])>,
     /// Set when a `--resume` found the run finished (nothing was rerun; not written).
@@ -108,6 +126,53 @@ struct Checkpoint {
     adaptive: Vec<StepAdaptive>,
     /// `History::particle_steps_from`.
     particle_steps_from: usize,
+    /// `History::in_step`: set when the checkpoint is inside a load step.
+    in_step: Option<PartialStep>,
+}
+
+/// A checkpoint of format 6: format 7 without `in_step` (after a nominal step always).
+#[derive(Deserialize)]
+struct Checkpoint6 {
+    format: String,
+    problem: String,
+    state: State,
+    reaction_rows: usize,
+    gauss_rows: usize,
+    newton_iterations: Vec<usize>,
+    cutbacks: Vec<usize>,
+    first_loss: Option<FirstLoss>,
+    adaptive: Vec<StepAdaptive>,
+    particle_steps_from: usize,
+}
+
+impl From<Checkpoint6> for Checkpoint {
+    fn from(c: Checkpoint6) -> Self {
+        let Checkpoint6 {
+            format,
+            problem,
+            state,
+            reaction_rows,
+            gauss_rows,
+            newton_iterations,
+            cutbacks,
+            first_loss,
+            adaptive,
+            particle_steps_from,
+        } = c;
+        Checkpoint {
+            format,
+            problem,
+            state,
+            reaction_rows,
+            gauss_rows,
+            newton_iterations,
+            cutbacks,
+            first_loss,
+            adaptive,
+            particle_steps_from,
+            in_step: None,
+        }
+    }
 }
 
 /// A step's adaptive record in format 5: without `refused_evaluations`.
@@ -187,6 +252,7 @@ impl From<Checkpoint5> for Checkpoint {
                 })
                 .collect(),
             particle_steps_from: 0,
+            in_step: None,
         }
     }
 }
@@ -210,6 +276,7 @@ impl Checkpoint4 {
             first_loss,
             adaptive,
             particle_steps_from: done,
+            in_step: None,
         }
     }
 }
@@ -226,9 +293,38 @@ struct Outputs<'a> {
     gauss: Table,
     reaction_rows: usize,
     gauss_rows: usize,
-    /// The load step of the last checkpoint written (for the failure message).
-    checkpointed: usize,
+    /// Where the last checkpoint written is (for the failure message).
+    checkpointed: Where,
+    /// [`Fe2Options::checkpoint_seconds`].
+    every: f64,
     progress: &'a dyn Progress,
+}
+
+/// Where a checkpoint is: after load step `step`, and `iterations` Newton iterations into the
+/// next when it is inside it.
+#[derive(Clone, Copy, Debug, Default)]
+struct Where {
+    step: usize,
+    iterations: Option<usize>,
+}
+
+impl Where {
+    fn of(ck: &Checkpoint) -> Where {
+        Where { step: ck.state.step, iterations: ck.in_step.as_ref().map(PartialStep::iterations) }
+    }
+    fn signal(self) {
+        crate::app::signals::checkpointed(self.step as u64, self.iterations.map(|i| i as u64));
+    }
+}
+
+impl std::fmt::Display for Where {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "after load step {}", self.step)?;
+        match self.iterations {
+            Some(i) => write!(f, " and {i} Newton iteration(s) into the next"),
+            None => Ok(()),
+        }
+    }
 }
 
 /// Checks that `out` can be written before any work is done.
@@ -459,9 +555,12 @@ fn read_checkpoint(out: &Path, key: &str, points: usize) -> Result<Option<Checkp
         Some(FORMAT_5) => {
             bincode::deserialize::<Checkpoint5>(crate::io::seal::open(&bytes, FORMAT_5, &name)?).map_err(bad)?.into()
         }
+        Some(FORMAT_6) => {
+            bincode::deserialize::<Checkpoint6>(crate::io::seal::open(&bytes, FORMAT_6, &name)?).map_err(bad)?.into()
+        }
         _ => bincode::deserialize(crate::io::seal::open(&bytes, FORMAT, &name)?).map_err(bad)?,
     };
-    let expected = [FORMAT, FORMAT_5, FORMAT_4];
+    let expected = [FORMAT, FORMAT_6, FORMAT_5, FORMAT_4];
     if !expected.contains(&ck.format.as_str()) {
         return Err(Error::input(&name, "format", &ck.format, &format!("expected {FORMAT}")));
     }
@@ -500,8 +599,14 @@ fn clear_outputs(out: &Path) -> Result<()> {
 }
 
 impl<'a> Outputs<'a> {
-    fn create(out: &'a Path, key: &'a str, output_every: usize, progress: &'a dyn Progress) -> Result<Self> {
+    fn create(
+        out: &'a Path,
+        key: &'a str,
+        (output_every, every): (usize, f64),
+        progress: &'a dyn Progress,
+    ) -> Result<Self> {
         Ok(Outputs {
+            every,
             out,
             key,
             fields: crate::app::fields::Fields::new(output_every),
@@ -509,7 +614,7 @@ impl<'a> Outputs<'a> {
             gauss: Table::create(&out.join("gauss.csv"), GAUSS_HEADER)?,
             reaction_rows: 0,
             gauss_rows: 0,
-            checkpointed: 0,
+            checkpointed: Where::default(),
             progress,
         })
     }
@@ -518,15 +623,16 @@ impl<'a> Outputs<'a> {
     fn resume(
         out: &'a Path,
         key: &'a str,
-        (output_every, steps): (usize, usize),
+        (output_every, steps, every): (usize, usize, f64),
         progress: &'a dyn Progress,
         (ck, s): (&Checkpoint, &Solver),
     ) -> Result<Self> {
         let (reaction, kept) = Table::resume(&out.join("reaction.csv"), REACTION_HEADER, ck.reaction_rows)?;
         let (gauss, _) = Table::resume(&out.join("gauss.csv"), GAUSS_HEADER, ck.gauss_rows)?;
         // A signal before the next checkpoint: the one resumed from is still there.
-        crate::app::signals::checkpointed(ck.state.step as u64);
+        Where::of(ck).signal();
         Ok(Outputs {
+            every,
             out,
             key,
             fields: crate::app::fields::Fields::resume(output_every, s, steps, &kept),
@@ -534,7 +640,7 @@ impl<'a> Outputs<'a> {
             gauss,
             reaction_rows: ck.reaction_rows,
             gauss_rows: ck.gauss_rows,
-            checkpointed: ck.state.step,
+            checkpointed: Where::of(ck),
             progress,
         })
     }
@@ -569,7 +675,8 @@ impl<'a> Outputs<'a> {
 impl Fe2Events for Outputs<'_> {
     fn solver_events(&mut self) -> Option<Observer> {
         let print = self.progress.printer();
-        Some(Box::new(move |ev| match ev {
+        Some(Box::new(move |ev| {
+            match ev {
             Event::Iteration(it) => print(&format!(
                 "fe2:   load {:.4} iteration {}: residual {:.3e} ({:.2e} of the first), correction {:.3e}, {:.1} s \
              (material {:.3e} s, F and assembly {:.3e} s, LU factor {:.3e} s + solve {:.3e} s)",
@@ -587,6 +694,15 @@ impl Fe2Events for Outputs<'_> {
             Event::CutBack { from, to, reason } => {
                 print(&format!("fe2:   cut back: the increment {from:.6} -> {to:.6} failed: {reason}"))
             }
+            Event::Resumed { lambda, iteration, residual, saved } => print(&format!(
+                "fe2:   resumed inside the increment to load {lambda:.4} at iteration {iteration}: residual {residual:.6e} {}",
+                if residual.to_bits() == saved.to_bits() {
+                    "(as saved, bit for bit)".to_string()
+                } else {
+                    format!("(saved {saved:.6e}: the material's answers changed since the checkpoint)")
+                }
+            )),
+        }
         }))
     }
 
@@ -631,12 +747,23 @@ impl Checkpointer for Outputs<'_> {
             first_loss: h.first_loss.clone(),
             adaptive: h.adaptive.clone(),
             particle_steps_from: h.particle_steps_from,
+            in_step: h.in_step.clone(),
         };
         let bytes = bincode::serialize(&ck).map_err(|e| Error::Runtime(format!("serialising the checkpoint: {e}")))?;
         crate::io::atomic::write(&self.out.join(CHECKPOINT), &seal_checkpoint(&bytes))?;
-        self.checkpointed = s.step();
-        crate::app::signals::checkpointed(s.step() as u64);
+        self.checkpointed = Where::of(&ck);
+        self.checkpointed.signal();
+        if let Some(i) = self.checkpointed.iterations {
+            self.progress.printer()(&format!(
+                "fe2:   checkpoint inside load step {} ({i} Newton iteration(s))",
+                s.step() + 1
+            ));
+        }
         Ok(())
+    }
+
+    fn checkpoint_every(&self) -> Option<f64> {
+        Some(self.every)
     }
 }
 
@@ -648,6 +775,9 @@ impl Checkpointer for Outputs<'_> {
 pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &dyn Progress) -> Result<Fe2Summary> {
     if opts.max_steps == Some(0) {
         return Err(Error::input("(command line)", "--max-steps", 0, "must be >= 1"));
+    }
+    if let Some(c) = opts.checkpoint_seconds.filter(|c| !(c.is_finite() && *c >= 0.0)) {
+        return Err(Error::input_num("(command line)", "--checkpoint-seconds", c, "must be a number of seconds >= 0"));
     }
     check_writable(out)?;
     let t0 = Instant::now();
@@ -665,6 +795,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     if let Resume::Continue(Some(k)) = &found {
         key.clone_from(k);
     }
+    let every = opts.checkpoint_seconds.unwrap_or(DEFAULT_CHECKPOINT_SECONDS);
     let (mut solver, mut batch, warnings) = set_up(problem, out, progress)?;
     let resumed =
         if matches!(found, Resume::Continue(_)) { read_checkpoint(out, &key, solver.n_points())? } else { None };
@@ -680,8 +811,9 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
             history.first_loss.clone_from(&ck.first_loss);
             history.adaptive.clone_from(&ck.adaptive);
             history.particle_steps_from = ck.particle_steps_from;
-            let every = (problem.output_every, problem.stepping().steps);
-            (Outputs::resume(out, &key, every, progress, (&ck, &solver))?, Some(ck.state.step))
+            history.in_step.clone_from(&ck.in_step);
+            let every = (problem.output_every, problem.stepping().steps, every);
+            (Outputs::resume(out, &key, every, progress, (&ck, &solver))?, Some(Where::of(&ck)))
         }
         None => {
             manifest.start_afresh();
@@ -691,7 +823,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
                 let text = crate::app::run::warnings_text(&warnings);
                 crate::io::atomic::write(&out.join("warnings.txt"), text.as_bytes())?;
             }
-            let mut o = Outputs::create(out, &key, problem.output_every, progress)?;
+            let mut o = Outputs::create(out, &key, (problem.output_every, every), progress)?;
             crate::fe2::run::initial(&mut solver, batch.as_mut(), &mut history, &mut o, t0.elapsed().as_secs_f64())?;
             (o, None)
         }
@@ -704,7 +836,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let Outputs { reaction, gauss, .. } = outputs;
     reaction.finish()?;
     gauss.finish()?;
-    let History { newton_iterations, cutbacks, first_loss, adaptive, particle_steps_from } = history;
+    let History { newton_iterations, cutbacks, first_loss, adaptive, particle_steps_from, in_step: _ } = history;
     // The particle-steps of the whole run (a resumed one's earlier part included).
     let counters = crate::material::Counters {
         rev_particle_steps: adaptive.iter().map(|a| a.particle_steps).sum(),
@@ -724,7 +856,8 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         adaptive,
         rev_particle_steps_from_step: particle_steps_from,
         time_split: stats.time_split,
-        resumed_at_step: resumed_at,
+        resumed_at_step: resumed_at.map(|w| w.step),
+        resumed_inside_after_iterations: resumed_at.and_then(|w| w.iterations),
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
         already_finished: false,
     };
@@ -782,9 +915,9 @@ fn set_up(
 }
 
 /// A failed or stopped loop's error, with where its last good checkpoint is and how to go on.
-fn failure(e: Error, checkpointed: usize, out: &Path) -> Error {
+fn failure(e: Error, checkpointed: Where, out: &Path) -> Error {
     let note = format!(
-        "the last good checkpoint, after load step {checkpointed}, is kept in {}; `femxdem fe2 PROBLEM --out {} --resume` \
+        "the last good checkpoint, {checkpointed}, is kept in {}; `femxdem fe2 PROBLEM --out {} --resume` \
          with the same problem retries from it",
         out.join(CHECKPOINT).display(),
         out.display()

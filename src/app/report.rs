@@ -60,8 +60,12 @@ pub fn fe2(s: &crate::app::fe2::Fe2Summary, out: &Path) {
     if s.already_finished {
         println!("the run in {} is finished: nothing to resume (its summary follows)", out.display());
     }
-    if let Some(k) = s.resumed_at_step {
-        println!("resumed from the checkpoint after step {k}");
+    match (s.resumed_at_step, s.resumed_inside_after_iterations) {
+        (Some(k), Some(i)) => {
+            println!("resumed from the checkpoint inside step {}, after {i} of its Newton iterations", k + 1)
+        }
+        (Some(k), None) => println!("resumed from the checkpoint after step {k}"),
+        _ => {}
     }
     let iters: Vec<String> = s.newton_iterations.iter().map(|k| k.to_string()).collect();
     println!(

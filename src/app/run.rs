@@ -210,7 +210,7 @@ impl Run {
         let onset = OnsetTracker::resumed(ck.onset);
         let resumed_at = Some(ck.state.step);
         // A signal before the next checkpoint: the one resumed from is still there.
-        crate::app::signals::checkpointed(ck.rows as u64);
+        crate::app::signals::checkpointed(ck.rows as u64, None);
         Ok(Run {
             sim: ck.state,
             prep: ck.prep,
@@ -323,7 +323,7 @@ impl Run {
             content_hash: String::new(),
         };
         checkpoint::write(out, &mut ck)?;
-        crate::app::signals::checkpointed(self.rows as u64);
+        crate::app::signals::checkpointed(self.rows as u64, None);
         Ok(())
     }
 

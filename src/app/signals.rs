@@ -12,8 +12,10 @@ use std::sync::atomic::{AtomicI64, AtomicPtr, Ordering};
 static RESUME: AtomicPtr<String> = AtomicPtr::new(std::ptr::null_mut());
 /// What a checkpoint counts ("load step", "row"), leaked likewise.
 static UNIT: AtomicPtr<String> = AtomicPtr::new(std::ptr::null_mut());
-/// The count at the last checkpoint (−1: none yet).
+/// The count at the last checkpoint (−1: none yet), and the Newton iterations into the next
+/// unit when the checkpoint is inside it (−1: not inside).
 static LAST: AtomicI64 = AtomicI64::new(-1);
+static INSIDE: AtomicI64 = AtomicI64::new(-1);
 
 /// Installs the handlers for a run whose checkpoints count `unit`s and which `resume` continues.
 pub fn watch(resume: String, unit: &str) {
@@ -27,9 +29,24 @@ pub fn watch(resume: String, unit: &str) {
     }
 }
 
-/// Records that a checkpoint after `k` units was written.
-pub fn checkpointed(k: u64) {
+/// Records that a checkpoint after `k` units was written (and `inside` Newton iterations into
+/// the next, for a checkpoint inside it).
+pub fn checkpointed(k: u64, inside: Option<u64>) {
+    INSIDE.store(inside.map_or(-1, |i| i as i64), Ordering::SeqCst);
     LAST.store(k as i64, Ordering::SeqCst);
+}
+
+/// The decimal digits of `v` into the end of `d`; returns where they start.
+fn digits(mut v: u64, d: &mut [u8; 20]) -> usize {
+    let mut i = d.len();
+    loop {
+        i -= 1;
+        d[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            return i;
+        }
+    }
 }
 
 extern "C" fn on_signal(sig: libc::c_int) {
@@ -49,16 +66,15 @@ extern "C" fn on_signal(sig: libc::c_int) {
         put(unit.map_or(b"step".as_slice(), |u| u.as_bytes()));
         put(b" ");
         let mut d = [0u8; 20];
-        let (mut v, mut i) = (last as u64, d.len());
-        loop {
-            i -= 1;
-            d[i] = b'0' + (v % 10) as u8;
-            v /= 10;
-            if v == 0 {
-                break;
-            }
-        }
+        let i = digits(last as u64, &mut d);
         put(&d[i..]);
+        let inside = INSIDE.load(Ordering::SeqCst);
+        if inside >= 0 {
+            put(b" and ");
+            let i = digits(inside as u64, &mut d);
+            put(&d[i..]);
+            put(b" Newton iteration(s) into the next");
+        }
         put(b"; continue with `");
     } else {
         put(b"no checkpoint was written yet; start again with `");

@@ -6,7 +6,7 @@
 //! Files, printing and the packing cache belong to the caller (`app::fe2` writes the CLI's).
 
 use crate::error::{Error, Result};
-use crate::fem::{AcceptedStep, Event, Iteration, Observer, Solver, Stepping};
+use crate::fem::{AcceptedStep, Event, InStep, Iterate, Iteration, Observer, Solver, StepHooks, Stepping};
 use crate::material::{Counters, MaterialBatch};
 use serde::{Deserialize, Serialize};
 use std::sync::{Arc, Mutex};
@@ -60,6 +60,24 @@ pub struct History {
     /// The first step whose particle-steps `adaptive` counts (0, or the step a run resumed at
     /// from a record that did not count them).
     pub particle_steps_from: usize,
+    /// Set while a checkpoint inside a nominal step is written (and when a run resumes from
+    /// one): where the step stood.
+    #[serde(default)]
+    pub in_step: Option<PartialStep>,
+}
+
+/// A nominal step interrupted by a checkpoint inside it: where the solver stood
+/// ([`Solver::in_step`]), and what the step's accepted sub-steps and its evaluations so far
+/// counted (their Newton iterations and cut-backs, their audits, the batch's counters, the wall
+/// seconds), which the resumed step adds to its own.
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+pub struct PartialStep {
+    pub solver: InStep,
+    pub newton_iterations: usize,
+    pub cutbacks: usize,
+    pub adaptive: StepAdaptive,
+    pub counters: Counters,
+    pub wall: f64,
 }
 
 /// What a nominal step's sub-steps did with adaptive fidelity (`MaterialBatch::audit`): points
@@ -78,6 +96,16 @@ pub struct StepAdaptive {
     pub particle_steps: u64,
     #[serde(default)]
     pub refused_evaluations: crate::material::Refused,
+}
+
+impl PartialStep {
+    /// The step's Newton iterations so far: its accepted sub-steps', a first solve redone in
+    /// full after an audit, and the current solve's.
+    pub fn iterations(&self) -> usize {
+        self.newton_iterations
+            + self.solver.fallback_iterations
+            + self.solver.iterate.as_ref().map_or(0, |i| i.report.iterations)
+    }
 }
 
 impl StepAdaptive {
@@ -171,9 +199,16 @@ pub trait Fe2Events {
     fn step(&mut self, s: &Solver, batch: &dyn MaterialBatch, done: &StepDone, history: &History) -> Result<()>;
 }
 
-/// Keeps the state of a run after each converged nominal step (`Solver::state` and the history).
+/// Keeps the state of a run after each converged nominal step (`Solver::state` and the history),
+/// and inside a step when [`Checkpointer::checkpoint_every`] asks for it (the history's
+/// `in_step` is then set: keep it with the state, and resume both).
 pub trait Checkpointer {
     fn checkpoint(&mut self, s: &Solver, batch: &dyn MaterialBatch, history: &History) -> Result<()>;
+    /// Wall seconds after which a checkpoint is also written inside a nominal step, after the
+    /// first Newton iteration past them that can be resumed; None: after each nominal step only.
+    fn checkpoint_every(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// What a finished (or stopped) loop measured.
@@ -215,9 +250,12 @@ pub fn initial<O: Fe2Events + Checkpointer + ?Sized>(
 }
 
 /// Runs (or resumes: the solver restored from a checkpoint, the history with it) the load
-/// stepping to λ = 1 (`Solver::run`), reporting each nominal step to `sink` and
-/// checkpointing it there. With `max_steps`, stops with [`Error::Stopped`] after that many nominal
-/// steps (the checkpoint written): a run in chunks.
+/// stepping to λ = 1 (`Solver::run_with`), reporting each nominal step to `sink` and
+/// checkpointing it there, and inside a step as [`Checkpointer::checkpoint_every`] asks. A
+/// history whose `in_step` is set (a checkpoint inside a step) continues that step where it
+/// stood: the same Newton iterates, bit for bit, as the uninterrupted run. With `max_steps`,
+/// stops with [`Error::Stopped`] after that many nominal steps (the checkpoint written): a run
+/// in chunks.
 ///
 /// An FE² (here FE) run with its own outputs: the reaction of the top platen at each step,
 /// checkpoints kept in memory.
@@ -264,11 +302,12 @@ pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
     sink: &mut O,
 ) -> Result<RunStats> {
     let split = Arc::new(Mutex::new(TimeSplit::default()));
-    let n = stepping.steps;
     let (evals0, counters0) = (batch.evaluations(), batch.counters());
-    let t_run = Instant::now();
-    let (mut since, mut iters, mut cuts) = (Instant::now(), 0usize, 0usize);
-    let (mut adaptive, mut seen) = (StepAdaptive::default(), counters0);
+    let partial = history.in_step.take();
+    if let Some(p) = &partial {
+        s.restore_in_step(&p.solver, batch)?;
+    }
+    let p = partial.unwrap_or_default();
     let (sp, mut forward) = (split.clone(), sink.solver_events());
     s.observe(Box::new(move |ev| {
         if let (Event::Iteration(it), Ok(mut t)) = (ev, sp.lock()) {
@@ -278,46 +317,122 @@ pub fn run<O: Fe2Events + Checkpointer + ?Sized>(
             f(ev);
         }
     }));
-    let ran = s.run(batch, stepping, |s, b, a: &AcceptedStep| {
-        iters += a.newton.iterations;
-        cuts += a.cutbacks;
-        adaptive.add(&a.audit);
+    let mut looper = Looper {
+        every: sink.checkpoint_every(),
+        sink,
+        history,
+        steps: stepping.steps,
+        max_steps,
+        evals0,
+        counters0,
+        t_run: Instant::now(),
+        since: Instant::now(),
+        last_checkpoint: Instant::now(),
+        step: StepSoFar {
+            iterations: p.newton_iterations,
+            cutbacks: p.cutbacks,
+            adaptive: p.adaptive,
+            counters: p.counters,
+            wall: p.wall,
+        },
+        seen: counters0,
+    };
+    s.run_with(batch, stepping, &mut looper)?;
+    let evaluations = batch.evaluations() - evals0;
+    Ok(RunStats {
+        evaluations,
+        evaluations_per_second: evaluations as f64 / looper.t_run.elapsed().as_secs_f64().max(1e-9),
+        counters: batch.counters() - counters0,
+        time_split: split.lock().map(|t| *t).unwrap_or_default(),
+    })
+}
+
+/// What the nominal step being solved has counted before its current sub-step (and before the
+/// checkpoint a run resumed from inside it): Newton iterations, cut-backs, audits, the batch's
+/// counters, wall seconds.
+#[derive(Default)]
+struct StepSoFar {
+    iterations: usize,
+    cutbacks: usize,
+    adaptive: StepAdaptive,
+    counters: Counters,
+    wall: f64,
+}
+
+/// The loop's side of [`Solver::run_with`]: the history, the outputs and the checkpoints.
+struct Looper<'a, O: ?Sized> {
+    sink: &'a mut O,
+    history: &'a mut History,
+    steps: usize,
+    max_steps: Option<usize>,
+    every: Option<f64>,
+    evals0: u64,
+    counters0: Counters,
+    t_run: Instant,
+    /// When the nominal step began (or was resumed), and the last checkpoint was written.
+    since: Instant,
+    last_checkpoint: Instant,
+    step: StepSoFar,
+    /// The batch's counters when the step began (or was resumed).
+    seen: Counters,
+}
+
+impl<O: Fe2Events + Checkpointer + ?Sized> StepHooks for Looper<'_, O> {
+    fn accepted(&mut self, s: &Solver, b: &dyn MaterialBatch, a: &AcceptedStep) -> Result<()> {
+        self.step.iterations += a.newton.iterations;
+        self.step.cutbacks += a.cutbacks;
+        self.step.adaptive.add(&a.audit);
         let Some(k) = a.nominal else { return Ok(()) };
-        history.newton_iterations.push(iters);
-        history.cutbacks.push(cuts);
+        let (n, history) = (self.steps, &mut *self.history);
+        let step = std::mem::take(&mut self.step);
+        history.newton_iterations.push(step.iterations);
+        history.cutbacks.push(step.cutbacks);
         let now = b.counters();
-        let step = now - seen;
-        adaptive.particle_steps = step.rev_particle_steps;
-        adaptive.refused_evaluations = step.refused;
-        history.adaptive.push(std::mem::take(&mut adaptive));
-        seen = now;
+        let counted = now - self.seen + step.counters;
+        let mut adaptive = step.adaptive;
+        adaptive.particle_steps = counted.rev_particle_steps;
+        adaptive.refused_evaluations = counted.refused;
+        history.adaptive.push(adaptive);
+        self.seen = now;
         let detq = b.det_q();
         history.observe_loss(k, s, &detq);
         let done = StepDone {
             step: k,
             steps: n,
-            newton_iterations: iters,
-            cutbacks: cuts,
-            wall: since.elapsed().as_secs_f64(),
+            newton_iterations: step.iterations,
+            cutbacks: step.cutbacks,
+            wall: step.wall + self.since.elapsed().as_secs_f64(),
             accepted: Some(a),
-            evaluations_per_second: (b.evaluations() - evals0) as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
-            counters: b.counters() - counters0,
+            evaluations_per_second: (b.evaluations() - self.evals0) as f64
+                / self.t_run.elapsed().as_secs_f64().max(1e-9),
+            counters: b.counters() - self.counters0,
             detq: &detq,
         };
-        sink.step(s, b, &done, history)?;
-        sink.checkpoint(s, b, history)?;
-        if max_steps.is_some_and(|m| k >= m) && k < n {
+        self.sink.step(s, b, &done, history)?;
+        self.sink.checkpoint(s, b, history)?;
+        self.last_checkpoint = Instant::now();
+        if self.max_steps.is_some_and(|m| k >= m) && k < n {
             return Err(Error::Stopped(format!("stopped after step {k} of {n}; continue with --resume")));
         }
-        (since, iters, cuts) = (Instant::now(), 0, 0);
+        self.since = Instant::now();
         Ok(())
-    });
-    ran?;
-    let evaluations = batch.evaluations() - evals0;
-    Ok(RunStats {
-        evaluations,
-        evaluations_per_second: evaluations as f64 / t_run.elapsed().as_secs_f64().max(1e-9),
-        counters: batch.counters() - counters0,
-        time_split: split.lock().map(|t| *t).unwrap_or_default(),
-    })
+    }
+
+    fn iteration(&mut self, s: &Solver, b: &dyn MaterialBatch, it: &Iterate) -> Result<()> {
+        if !self.every.is_some_and(|e| self.last_checkpoint.elapsed().as_secs_f64() >= e) {
+            return Ok(());
+        }
+        self.history.in_step = Some(PartialStep {
+            solver: s.in_step(it),
+            newton_iterations: self.step.iterations,
+            cutbacks: self.step.cutbacks,
+            adaptive: self.step.adaptive,
+            counters: b.counters() - self.seen + self.step.counters,
+            wall: self.step.wall + self.since.elapsed().as_secs_f64(),
+        });
+        let written = self.sink.checkpoint(s, b, self.history);
+        self.history.in_step = None;
+        self.last_checkpoint = Instant::now();
+        written
+    }
 }

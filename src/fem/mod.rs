@@ -45,7 +45,7 @@ pub use element::ElementKind;
 pub use mesh::{BoundaryTag, Diagonal, Mesh, Rectangle};
 pub use norms::error_norms;
 pub use solver::{
-    AcceptedStep, Criterion, Event, Iteration, NewtonReport, NewtonSettings, Observer, Reaction, Solver, State,
-    Stepping,
+    AcceptedStep, Criterion, Event, InStep, Iterate, Iteration, NewtonReport, NewtonSettings, Observer, Reaction,
+    SavedIterate, Solver, State, StepHooks, Stepping,
 };
 pub use space::Space;

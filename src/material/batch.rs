@@ -114,6 +114,12 @@ pub trait MaterialBatch: Send {
     }
     /// Allows (or forbids) answers from predictions in the evaluations that follow.
     fn allow_predictions(&mut self, _on: bool) {}
+    /// Whether every evaluation starts from the committed states (not from an earlier trial),
+    /// so that an evaluation at the same F after a restore gives the same answer: what a
+    /// checkpoint inside a load step needs to resume its Newton iterate bit for bit.
+    fn trials_from_committed(&self) -> bool {
+        true
+    }
     /// The committed states (and tangents) of every point, serialised.
     fn save(&self) -> Result<Vec<u8>>;
     /// Restores what [`MaterialBatch::save`] wrote; trials are discarded.
@@ -393,6 +399,10 @@ impl<M: Material> MaterialBatch for Batch<M> {
 
     fn allow_predictions(&mut self, on: bool) {
         self.points.iter_mut().for_each(|m| m.allow_predictions(on));
+    }
+
+    fn trials_from_committed(&self) -> bool {
+        self.points.iter().all(|m| m.trials_from_committed())
     }
 
     fn save(&self) -> Result<Vec<u8>> {

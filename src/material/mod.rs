@@ -82,6 +82,11 @@ pub trait Material: Send {
     }
     /// Allows (or forbids) answers from predictions in the evaluations that follow.
     fn allow_predictions(&mut self, _on: bool) {}
+    /// Whether every evaluation starts from the committed state (see
+    /// [`MaterialBatch::trials_from_committed`]).
+    fn trials_from_committed(&self) -> bool {
+        true
+    }
     /// Audits a predicted trial: runs the full model at the trial F from the committed state
     /// and returns the prediction's error against it (the trial stays the prediction); `None`
     /// when the trial was not predicted.

@@ -426,6 +426,10 @@ impl Material for RevMaterial {
     fn allow_predictions(&mut self, on: bool) {
         self.predictions = on;
     }
+    /// Not with `continued`: a trial then continues the step's previous one.
+    fn trials_from_committed(&self) -> bool {
+        !self.settings.adaptive.is_some_and(|a| a.continued)
+    }
     fn audit(&mut self, ws: &mut Workspace, par: Par) -> Result<Option<f64>> {
         self.audit_trial(ws, par)
     }

@@ -193,6 +193,66 @@ pub struct State {
     pub batch: Vec<u8>,
 }
 
+/// Where a run stands inside the nominal step being solved: what a checkpoint inside a step
+/// keeps besides the [`State`] of the last accepted (sub)step ([`Solver::in_step`],
+/// [`Solver::restore_in_step`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct InStep {
+    /// Failed attempts since the last accepted (sub)step.
+    pub cutbacks: usize,
+    /// Failed attempts in this nominal step.
+    pub attempts: usize,
+    /// The audit that sent the increment being solved again in full (predictions are then
+    /// off), and the first solve's iterations.
+    pub fallback: Option<crate::material::Audit>,
+    pub fallback_iterations: usize,
+    /// The Newton iterate of the increment being solved, when the checkpoint is inside one.
+    pub iterate: Option<SavedIterate>,
+}
+
+/// A Newton iterate k of the increment towards `lambda`, as a checkpoint keeps it: the
+/// displacement u_k, the Aitken factor ω_k and the unrelaxed correction δu_k it remembers, and
+/// the report so far (residuals R_0..R_k, corrections, tangents). Resuming evaluates the
+/// material at u_k again: every evaluation starts from the committed states
+/// ([`MaterialBatch::trials_from_committed`]), so it gives R_k again bit for bit and the
+/// iterations that follow are the uninterrupted run's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SavedIterate {
+    pub lambda: f64,
+    pub u: Vec<f64>,
+    pub omega: f64,
+    pub prev_du: Vec<f64>,
+    pub report: NewtonReport,
+}
+
+/// The Newton iterate a [`StepHooks::iteration`] hook sees (borrowed from the solve; owned by
+/// [`Solver::in_step`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Iterate<'a> {
+    pub lambda: f64,
+    pub omega: f64,
+    pub report: &'a NewtonReport,
+}
+
+/// What [`Solver::run_with`] calls: every accepted (sub)step, and every Newton iteration that
+/// did not end its solve (full Newton on a batch whose trials start from the committed states
+/// only: the iterations a checkpoint inside a step can resume).
+pub trait StepHooks {
+    fn accepted(&mut self, s: &Solver, batch: &dyn MaterialBatch, step: &AcceptedStep) -> Result<()>;
+    fn iteration(&mut self, _s: &Solver, _batch: &dyn MaterialBatch, _it: &Iterate) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// A closure called on every accepted step ([`Solver::run`]).
+struct OnStep<F>(F);
+
+impl<F: FnMut(&Solver, &dyn MaterialBatch, &AcceptedStep) -> Result<()>> StepHooks for OnStep<F> {
+    fn accepted(&mut self, s: &Solver, batch: &dyn MaterialBatch, step: &AcceptedStep) -> Result<()> {
+        (self.0)(s, batch, step)
+    }
+}
+
 /// One Newton iteration, as an observer sees it (for progress reports).
 #[derive(Clone, Copy, Debug)]
 pub struct Iteration {
@@ -222,6 +282,10 @@ pub enum Event {
     Iteration(Iteration),
     /// An increment from `from` towards `to` failed and is cut back: why.
     CutBack { from: f64, to: f64, reason: String },
+    /// A run resumed inside the increment towards `lambda`, at Newton iterate `iteration`: its
+    /// residual evaluated again, and the one the checkpoint saved (equal bit for bit unless
+    /// the material's answers changed, e.g. with another build).
+    Resumed { lambda: f64, iteration: usize, residual: f64, saved: f64 },
 }
 
 /// A function told of every Newton iteration and cut-back.
@@ -250,6 +314,12 @@ pub struct Solver {
     ubar: Vec<f64>,
     /// The last unrelaxed correction (Aitken).
     prev_du: Vec<f64>,
+    /// Where the run stands inside the nominal step (its `iterate` stays None here).
+    at: InStep,
+    /// Set by [`Solver::restore_in_step`]: the next [`Solver::run_with`] continues `at`, and
+    /// its first solve `resume_iterate`, instead of starting the step afresh.
+    at_restored: bool,
+    resume_iterate: Option<SavedIterate>,
     // State.
     u: Vec<f64>,
     u_conv: Vec<f64>,

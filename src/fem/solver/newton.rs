@@ -3,8 +3,8 @@
 //! residual and increment tests.
 
 use super::{
-    norm, Criterion, Event, Iteration, NewtonReport, NewtonSettings, Solver, INCREMENT_RESIDUAL_FACTOR, MAX_CORRECTION,
-    ROUNDOFF,
+    norm, Criterion, Event, Iterate, Iteration, NewtonReport, NewtonSettings, SavedIterate, Solver, StepHooks,
+    INCREMENT_RESIDUAL_FACTOR, MAX_CORRECTION, ROUNDOFF,
 };
 use crate::error::{Error, Result};
 use crate::material::MaterialBatch;
@@ -16,6 +16,12 @@ struct Step {
     increment: f64,
     t_it: std::time::Instant,
     solve_s: f64,
+}
+
+/// Where a resumed solve stands after evaluating its saved iterate again.
+enum Resumed {
+    Converged(NewtonReport),
+    Continue(NewtonReport, f64),
 }
 
 impl Solver {
@@ -30,20 +36,42 @@ impl Solver {
         lambda: f64,
         s: &NewtonSettings,
     ) -> Result<NewtonReport> {
-        let (mut rep, moved) = self.start_increment(batch, lambda)?;
+        self.solve_increment_with(batch, lambda, s, None)
+    }
+
+    /// [`Solver::solve_increment`], continuing the iterate [`Solver::restore_in_step`] left
+    /// (if any), and telling `hooks` of every iteration that does not end the solve and can be
+    /// resumed: full Newton on a batch whose trials start from the committed states.
+    pub(super) fn solve_increment_with(
+        &mut self,
+        batch: &mut dyn MaterialBatch,
+        lambda: f64,
+        s: &NewtonSettings,
+        mut hooks: Option<&mut dyn StepHooks>,
+    ) -> Result<NewtonReport> {
+        let (mut rep, mut omega) = match self.resume_iterate.take() {
+            Some(saved) => match self.resume_newton(batch, lambda, saved, s)? {
+                Resumed::Converged(rep) => return Ok(rep),
+                Resumed::Continue(rep, omega) => (rep, omega),
+            },
+            None => {
+                let (rep, moved) = self.start_increment(batch, lambda)?;
+                if rep.residuals[0] <= s.residual_atol && !moved {
+                    return Ok(rep);
+                }
+                for (k, &d) in self.cons.dofs.iter().enumerate() {
+                    self.rhs[d] = self.ubar[k] - self.u[d];
+                }
+                (rep, 1.0)
+            }
+        };
         let r0 = rep.residuals[0];
-        if r0 <= s.residual_atol && !moved {
-            return Ok(rep);
-        }
-        for (k, &d) in self.cons.dofs.iter().enumerate() {
-            self.rhs[d] = self.ubar[k] - self.u[d];
-        }
+        let resumable = !s.modified && batch.trials_from_committed();
         self.asm.apply_bc();
         let t_fac = std::time::Instant::now();
         self.asm.factor()?;
         let mut factor_s = t_fac.elapsed().as_secs_f64();
-        let mut omega = 1.0;
-        for it in 1..=s.max_iterations {
+        for it in rep.iterations + 1..=s.max_iterations {
             let t_it = std::time::Instant::now();
             self.asm.lu.solve_in_place(&mut self.rhs)?;
             let solve_s = t_it.elapsed().as_secs_f64();
@@ -66,7 +94,13 @@ impl Solver {
                 rep.criterion = c;
                 return Ok(rep);
             }
-            if tangent && it < s.max_iterations {
+            if it == s.max_iterations {
+                break;
+            }
+            if let Some(h) = hooks.as_mut().filter(|_| resumable) {
+                h.iteration(self, &*batch, &Iterate { lambda, omega, report: &rep })?;
+            }
+            if tangent {
                 self.asm.apply_bc();
                 let t_fac = std::time::Instant::now();
                 self.asm.factor()?;
@@ -79,6 +113,59 @@ impl Solver {
             rep.residuals.iter().map(|r| format!("{r:.3e}")).collect::<Vec<_>>().join(", "),
             (s.residual_rtol * r0).max(s.residual_atol)
         )))
+    }
+
+    /// A solve resumed at the iterate a checkpoint saved: u_k and the loads at λ, the material
+    /// evaluated at u_k again (with the tangent, as iteration k did), the residual R_k; the
+    /// observer told how it compares with the saved one; the convergence test of iteration k.
+    fn resume_newton(
+        &mut self,
+        batch: &mut dyn MaterialBatch,
+        lambda: f64,
+        saved: SavedIterate,
+        s: &NewtonSettings,
+    ) -> Result<Resumed> {
+        self.check_batch(batch)?;
+        if saved.lambda.to_bits() != lambda.to_bits() {
+            return Err(Error::Runtime(format!(
+                "the checkpoint's Newton iterate is towards λ = {}, the increment resumed towards λ = {lambda}",
+                saved.lambda
+            )));
+        }
+        if s.modified || saved.report.iterations >= s.max_iterations {
+            return Err(Error::input(
+                "(state)",
+                "in_step.iterate",
+                saved.report.iterations,
+                &format!(
+                    "a Newton iterate resumes under full Newton with more than {} iteration(s) allowed",
+                    saved.report.iterations
+                ),
+            ));
+        }
+        let t_it = std::time::Instant::now();
+        self.u.copy_from_slice(&saved.u);
+        self.constant_loads(lambda);
+        let mut ubar = std::mem::take(&mut self.ubar);
+        self.cons.eval(&self.mesh, lambda, &mut ubar);
+        self.ubar = ubar;
+        self.prev_du = saved.prev_du;
+        let mut rep = saved.report;
+        self.material_seconds = 0.0;
+        self.assemble(batch, lambda, true)?;
+        let r = self.residual();
+        let it = rep.iterations;
+        let was = rep.residuals[it];
+        if let Some(obs) = self.observer.as_mut() {
+            obs(&Event::Resumed { lambda, iteration: it, residual: r, saved: was });
+        }
+        rep.residuals[it] = r;
+        let step = Step { it, residual: r, increment: rep.increments[it - 1], t_it, solve_s: 0.0 };
+        if let Some(c) = self.converged(lambda, rep.residuals[0], &step, s)? {
+            rep.criterion = c;
+            return Ok(Resumed::Converged(rep));
+        }
+        Ok(Resumed::Continue(rep, saved.omega))
     }
 
     /// The start of an increment to `lambda`: u from the converged state, the loads and the

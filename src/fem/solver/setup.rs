@@ -6,7 +6,7 @@ use super::super::checks;
 use super::super::mesh::Mesh;
 use super::super::space::Space;
 use super::assembly::Assembler;
-use super::{norm, Reaction, Solver};
+use super::{norm, InStep, Reaction, Solver};
 use crate::error::Result;
 use crate::math::Mat2;
 
@@ -53,6 +53,9 @@ impl Solver {
             rhs: vec![0.0; ndof],
             ubar: vec![0.0; nbc],
             prev_du: Vec::new(),
+            at: InStep::default(),
+            at_restored: false,
+            resume_iterate: None,
             u: vec![0.0; ndof],
             u_conv: vec![0.0; ndof],
             f_conv: vec![id; ng],

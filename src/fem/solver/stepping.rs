@@ -1,22 +1,11 @@
 //! Load stepping: nominal increments of λ, each failed one rolled back and cut back; accept and
 //! reject (commit and rollback of the batch); the serialisable state of a run.
 
-use super::{AcceptedStep, Event, Solver, State, Stepping, MIN_FRACTION_FLOOR};
+use super::{
+    AcceptedStep, Event, InStep, OnStep, SavedIterate, Solver, State, StepHooks, Stepping, MIN_FRACTION_FLOOR,
+};
 use crate::error::{Error, Result};
 use crate::material::{Audit, MaterialBatch};
-
-/// Where a run stands inside the nominal step being solved.
-#[derive(Default)]
-struct InStep {
-    /// Failed attempts since the last accepted (sub)step.
-    cutbacks: usize,
-    /// Failed attempts in this nominal step.
-    attempts: usize,
-    /// The audit that sent the increment being solved again in full, and the first solve's
-    /// iterations.
-    fallback: Option<Audit>,
-    fallback_iterations: usize,
-}
 
 /// The audit's seed of an increment: the nominal steps done and the target λ (the same on a
 /// resumed run, and for any thread count).
@@ -80,9 +69,26 @@ impl Solver {
         &mut self,
         batch: &mut dyn MaterialBatch,
         st: &Stepping,
-        mut on_step: impl FnMut(&Solver, &dyn MaterialBatch, &AcceptedStep) -> Result<()>,
+        on_step: impl FnMut(&Solver, &dyn MaterialBatch, &AcceptedStep) -> Result<()>,
+    ) -> Result<Vec<AcceptedStep>> {
+        self.run_with(batch, st, &mut OnStep(on_step))
+    }
+
+    /// [`Solver::run`] with `hooks` told of every accepted step and of every Newton iteration
+    /// that can be resumed ([`StepHooks`]; a checkpoint inside a step keeps [`Solver::state`]
+    /// and [`Solver::in_step`]). A hook's error stops the run where it is (the trial rolled
+    /// back).
+    pub fn run_with(
+        &mut self,
+        batch: &mut dyn MaterialBatch,
+        st: &Stepping,
+        hooks: &mut dyn StepHooks,
     ) -> Result<Vec<AcceptedStep>> {
         self.check_stepping(batch, st)?;
+        if !std::mem::take(&mut self.at_restored) {
+            self.at = InStep::default();
+            self.resume_iterate = None;
+        }
         let n = st.steps;
         let h = 1.0 / n as f64;
         if self.steps == 0 {
@@ -90,39 +96,38 @@ impl Solver {
             self.dlambda = h;
         }
         let mut accepted = Vec::new();
-        let mut at = InStep::default();
         while self.step < n {
             let boundary = (self.step + 1) as f64 / n as f64;
             let mut target = self.lambda + self.dlambda;
             if target >= boundary - 1e-9 * self.dlambda {
                 target = boundary;
             }
-            match self.solve_increment(batch, target, &st.newton) {
+            match self.solve_increment_with(batch, target, &st.newton, Some(&mut *hooks)) {
                 Ok(newton) => {
-                    let audit = match at.fallback {
+                    let audit = match self.at.fallback {
                         Some(first) => Audit { fallback: true, ..first },
                         None => batch.audit(audit_seed(self.step, target)).inspect_err(|_| self.reject(batch))?,
                     };
-                    if audit.exceeded && at.fallback.is_none() {
+                    if audit.exceeded && self.at.fallback.is_none() {
                         // The prediction failed its audit: the increment again, every point in full.
                         self.reject(batch);
                         batch.allow_predictions(false);
-                        at.fallback = Some(audit);
-                        at.fallback_iterations = newton.iterations;
+                        self.at.fallback = Some(audit);
+                        self.at.fallback_iterations = newton.iterations;
                         continue;
                     }
-                    let mut a = self.accept_increment(batch, target, boundary, h, newton, &mut at, accepted.len())?;
+                    let mut a = self.accept_increment(batch, target, boundary, h, newton, accepted.len())?;
                     a.audit = audit;
-                    self.end_fallback(batch, &mut at, &mut a);
-                    on_step(self, batch, &a)?;
+                    self.end_fallback(batch, &mut a);
+                    hooks.accepted(self, batch, &a)?;
                     accepted.push(a);
                 }
                 Err(e) if e.is_recoverable() => {
                     self.reject(batch);
-                    if at.fallback.take().is_some() {
+                    if self.at.fallback.take().is_some() {
                         batch.allow_predictions(true);
                     }
-                    self.cut_back(st, &mut at, target, boundary, e)?;
+                    self.cut_back(st, target, boundary, e)?;
                 }
                 Err(e) => {
                     self.reject(batch);
@@ -133,12 +138,64 @@ impl Solver {
         Ok(accepted)
     }
 
+    /// Where the run stands inside the nominal step, with the Newton iterate `it` (what a hook
+    /// of [`Solver::run_with`] saves with [`Solver::state`] to resume inside the step).
+    pub fn in_step(&self, it: &super::Iterate) -> InStep {
+        InStep {
+            iterate: Some(SavedIterate {
+                lambda: it.lambda,
+                u: self.u.clone(),
+                omega: it.omega,
+                prev_du: self.prev_du.clone(),
+                report: it.report.clone(),
+            }),
+            ..self.at.clone()
+        }
+    }
+
+    /// After [`Solver::restore`] of the same checkpoint: restores where the run stood inside
+    /// its nominal step ([`Solver::in_step`]), so that the next [`Solver::run_with`] continues
+    /// its Newton solve at the saved iterate (predictions off again when the increment was
+    /// being solved in full after an audit).
+    pub fn restore_in_step(&mut self, saved: &InStep, batch: &mut dyn MaterialBatch) -> Result<()> {
+        if let Some(it) = &saved.iterate {
+            let nd = self.u.len();
+            let bad_du = !(it.prev_du.is_empty() || it.prev_du.len() == nd);
+            let bad_report = it.report.iterations == 0
+                || it.report.residuals.len() != it.report.iterations + 1
+                || it.report.increments.len() != it.report.iterations;
+            if it.u.len() != nd || bad_du {
+                return Err(Error::input(
+                    "(state)",
+                    "in_step.iterate.u",
+                    it.u.len(),
+                    &format!("this problem has {nd} dofs"),
+                ));
+            }
+            if bad_report || !(it.lambda > self.lambda && it.lambda <= 1.0) || !it.omega.is_finite() {
+                return Err(Error::input(
+                    "(state)",
+                    "in_step.iterate",
+                    it.report.iterations,
+                    &format!("inconsistent Newton iterate (towards λ = {} from λ = {})", it.lambda, self.lambda),
+                ));
+            }
+        }
+        if saved.fallback.is_some() {
+            batch.allow_predictions(false);
+        }
+        self.at = InStep { iterate: None, ..saved.clone() };
+        self.resume_iterate = saved.iterate.clone();
+        self.at_restored = true;
+        Ok(())
+    }
+
     /// After an accepted increment that was solved again in full: predictions allowed again, the
     /// first solve's iterations counted in the step's.
-    fn end_fallback(&mut self, batch: &mut dyn MaterialBatch, at: &mut InStep, a: &mut AcceptedStep) {
-        if at.fallback.take().is_some() {
+    fn end_fallback(&mut self, batch: &mut dyn MaterialBatch, a: &mut AcceptedStep) {
+        if self.at.fallback.take().is_some() {
             batch.allow_predictions(true);
-            a.newton.iterations += at.fallback_iterations;
+            a.newton.iterations += self.at.fallback_iterations;
             a.audit.predicted = 0;
             a.audit.run = batch.len();
         }
@@ -169,7 +226,6 @@ impl Solver {
 
     /// A converged increment to `target`: the material's analysis (det Q maps) at the nominal
     /// steps only, accepted (a failed analysis rejects it), the increment regrown ×2 up to `h`.
-    #[allow(clippy::too_many_arguments)]
     fn accept_increment(
         &mut self,
         batch: &mut dyn MaterialBatch,
@@ -177,7 +233,6 @@ impl Solver {
         boundary: f64,
         h: f64,
         newton: super::NewtonReport,
-        at: &mut InStep,
         done: usize,
     ) -> Result<AcceptedStep> {
         if target == boundary {
@@ -190,7 +245,7 @@ impl Solver {
         self.accept(batch, target)?;
         let nominal = if target == boundary {
             self.step += 1;
-            at.attempts = 0;
+            self.at.attempts = 0;
             Some(self.step)
         } else {
             None
@@ -201,23 +256,24 @@ impl Solver {
             nominal,
             lambda: target,
             dlambda: dl,
-            cutbacks: at.cutbacks,
+            cutbacks: self.at.cutbacks,
             newton,
             reactions: self.reactions.clone(),
             audit: Audit::default(),
         };
-        at.cutbacks = 0;
+        self.at.cutbacks = 0;
         Ok(a)
     }
 
     /// After a failed increment towards `target` (already rejected): halves it, or fails the
     /// run when the nominal step has had `max_cutbacks` cut-backs or the increment falls below
     /// `min_fraction` of the nominal one; tells the observer.
-    fn cut_back(&mut self, st: &Stepping, at: &mut InStep, target: f64, boundary: f64, e: Error) -> Result<()> {
+    fn cut_back(&mut self, st: &Stepping, target: f64, boundary: f64, e: Error) -> Result<()> {
         let n = st.steps;
         let h = 1.0 / n as f64;
-        at.cutbacks += 1;
-        at.attempts += 1;
+        self.at.cutbacks += 1;
+        self.at.attempts += 1;
+        let at = &self.at;
         if at.attempts > st.max_cutbacks {
             return Err(Error::Runtime(format!(
                 "load step {} of {n} failed: {} cut-backs (max_cutbacks = {}) without reaching \
