@@ -7,8 +7,8 @@ Writes validation/ADAPTIVE.md, validation/adaptive_summary.json and validation/a
 with --quick (each problem on 2 x 4 elements, a few steps: a check of the pipeline) everything goes to
 validation/out/adaptive_quick/ instead, always run afresh.
 
-For each problem, every run one `femxdem fe2 ... --threads 1` into validation/out/adaptive/<problem>/<run>/
-(resumed where it stopped; --fresh deletes the folders first):
+For each problem, every run one `femxdem fe2 ... --threads 1` (`paper_finer`: 2 threads) into
+validation/out/adaptive/<problem>/<run>/ (resumed where it stopped; --fresh deletes the folders first):
 - `full`: every REV point runs the DEM at every Newton iterate (the reference);
 - `spread`: the full run again with Newton's residual_rtol 10 % tighter (0.9 x). Both stop inside the
   same tolerance, so their difference is what the reference itself can say: an adaptive run that
@@ -25,8 +25,9 @@ For each problem, every run one `femxdem fe2 ... --threads 1` into validation/ou
 
 Measured for each run against `full`: the REV particle-steps ratio (full / run), the largest reaction
 error over the steps relative to the full run's peak |reaction|, the band's onset step and angle
-(`femxdem bands`, as validation/localization_study.py measures them), the wall time (one thread, with
-the load average of the machine at the start and end).
+(`femxdem bands`, as validation/localization_study.py measures them), the wall time (one thread, or two for
+`paper_finer`, the paper's finer setting — 8 x 16 Q8, 400-disc REVs, 60 steps —, which runs only `full` and
+`adaptive`; with the load average of the machine at the start and end).
 
 Where the particle-steps go: validation/cost_replay.py replays the equilibrium-protocol full runs (this
 study's, and validation/localization_study.py's 8 x 16 run when it has finished) point by point and
@@ -63,6 +64,25 @@ def shortened(example, nx, ny, steps):
     return p, top["uy"]
 
 
+# The paper's finer setting: its runs are the goal's (wall time on both cores), and its full run alone
+# takes about an hour, so it runs `full` and `adaptive` only, each on 2 threads.
+PAPER_FINER = dict(variants=("full", "adaptive"), threads=2)
+OPTIONS = {"paper_finer": PAPER_FINER}
+
+
+def paper_finer():
+    """The paper's finer setting on the band study's problem: examples/fe2_localization.json on 8 x 16 Q8
+    elements with 400-disc REVs (all copies of one packing, as the mesh study's 100-disc ones), its first 60
+    load steps (6 % axial strain), the equilibrium protocol."""
+    p, uy = shortened("fe2_localization.json", 8, 16, 60)
+    p["material"]["rev"]["sample"]["n"] = 400
+    what = ("examples/fe2_localization.json on 8 x 16 Q8 elements (512 Gauss points) with 400-disc REVs, 60 steps "
+            "to %.1f %% axial strain, the equilibrium protocol: the paper's finer setting on the band study's "
+            "problem; `full` and `adaptive` only, each on 2 threads (the goal is its wall time on both cores)"
+            % (100 * -uy / 2))
+    return p, what
+
+
 def problems(quick):
     """name -> (problem dict, whether its protocol is the equilibrium one, what it is)."""
     nx, ny, steps = (2, 4, 8) if quick else (4, 8, 40)
@@ -70,7 +90,7 @@ def problems(quick):
     yade["material"]["rev"]["weak_zones"] = [{"region": {"disc": {"center": [0.6, 1.2], "radius": 0.2}}, "mu": 0.3}]
     nx2, ny2, steps2 = (2, 4, 6) if quick else (4, 8, 24)
     locp, uy2 = shortened("fe2_localization.json", nx2, ny2, steps2)
-    return {
+    out = {
         "fe2_biaxial_yade": (yade, False, "examples/fe2_biaxial_yade.json on %d x %d Q8 elements, %d steps to %.1f %% "
                              "axial strain, a weak zone (mu = 0.3, radius 0.2) at (0.6, 1.2): 400-disc REVs, fixed "
                              "steps, the contact-stiffness tangent" % (nx, ny, steps, 100 * -uy / 2)),
@@ -78,9 +98,19 @@ def problems(quick):
                                             "steps to %.1f %% axial strain: 100-disc REVs, the equilibrium protocol, "
                                             "the band study's problem" % (nx2, ny2, steps2, 100 * -uy2 / 2)),
     }
+    if not quick:
+        pf, what = paper_finer()
+        out["paper_finer"] = (pf, True, what)
+    return out
 
 
-def variants(base, equilibrium):
+def variants(base, equilibrium, only=None):
+    """The runs of a problem (`only`: those named, in this order)."""
+    out = all_variants(base, equilibrium)
+    return out if only is None else {v: out[v] for v in only}
+
+
+def all_variants(base, equilibrium):
     out = {"full": base}
     spread = json.loads(json.dumps(base))
     spread["newton"]["residual_rtol"] = 0.9 * base["newton"]["residual_rtol"]
@@ -158,7 +188,7 @@ def failure_of(message):
                 asked=float(r.group(2)) if r else None)
 
 
-def run_fe2(problem, d, log):
+def run_fe2(problem, d, log, threads=1):
     os.makedirs(d, exist_ok=True)
     f = os.path.join(d, "problem.json")
     with open(f, "w") as fh:
@@ -176,7 +206,8 @@ def run_fe2(problem, d, log):
             raise RunFailed(rec["message"])
         os.remove(ff)
     load0 = os.getloadavg()[0]
-    p = subprocess.run([BIN, "fe2", f, "--out", out, "--resume", "--threads", "1"], capture_output=True, text=True)
+    p = subprocess.run([BIN, "fe2", f, "--out", out, "--resume", "--threads", str(threads)], capture_output=True,
+                       text=True)
     if p.returncode == 1:
         message = p.stderr.strip().splitlines()[-1] if p.stderr.strip() else "exit code 1"
         with open(ff, "w") as fh:
@@ -201,8 +232,10 @@ def measure(out, problem, load):
     height = problem["mesh"]["rectangle"]["size"][1]
     top = [d for d in problem["dirichlet"] if d.get("on") == "top"][0]["uy"]
     m = loc.measure_mesh(out, loc.parse_mesh("%dx%d" % (nx, ny), problem), height, top)
+    # A run resumed in chunks: its steps' seconds over every chunk (reaction.csv's wall_s, one per step).
+    wall = s["wall_seconds"] if s.get("resumed_at_step") is None else sum(common.num(r, "wall_s") for r in react)
     return dict(reaction=[-common.num(r, "reaction_y") for r in react], particle_steps=s["rev_particle_steps"],
-                wall_s=s["wall_seconds"], load=load, onset_step=m["bands"]["onset_step"] if m else None,
+                wall_s=wall, load=load, onset_step=m["bands"]["onset_step"] if m else None,
                 angle_deg=m["angle_deg"] if m else None, points=s["points"],
                 predicted=s.get("predicted_evaluations", 0), continued=s.get("continued_evaluations", 0),
                 fallbacks=sum(a["fallbacks"] for a in s.get("adaptive", [])),
@@ -245,9 +278,10 @@ def main():
             continue
         log("adaptive_study: %s" % name)
         runs, failed = {}, {}
-        for v, p in variants(prob, equilibrium).items():
+        opt = OPTIONS.get(name, {})
+        for v, p in variants(prob, equilibrium, opt.get("variants")).items():
             try:
-                out, load = run_fe2(p, os.path.join(base, name, v), log)
+                out, load = run_fe2(p, os.path.join(base, name, v), log, opt.get("threads", 1))
             except RunFailed as e:
                 # Only `tight` may fail: that Newton cannot converge there is its finding.
                 if v != "tight":
@@ -280,7 +314,8 @@ def main():
         e = dict(name=r["name"], points=full["points"], particle_steps_ratio=c["particle_steps_ratio"],
                  max_reaction_error=c["max_reaction_error"], angle_diff_deg=c["angle_diff_deg"],
                  wall_s_full=full["wall_s"], wall_s_adaptive=ad["wall_s"],
-                 reference_spread=r["cmp"]["spread"]["max_reaction_error"])
+                 reference_spread=r["cmp"]["spread"]["max_reaction_error"] if "spread" in r["cmp"] else None,
+                 threads=OPTIONS.get(r["name"], {}).get("threads", 1))
         if "tight" in r["failed"]:
             e["tight"] = dict(failed=r["failed"]["tight"])
         if "tight" in r["cmp"]:
@@ -306,11 +341,11 @@ def main():
                                                                      "mesh_16x32")) + (
                 ", where an oracle answering every elastic candidate of the 8 x 16 run for free gives %.2f×"
                 % band_split["classes"]["elastic"]["oracle_ratio"] if band_split else "") + "; not run"},
+            ] + ([] if any(r["name"] == "paper_finer" for r in results) else [
             {"name": "paper_finer", "why": "8 x 16 Q8, 400-disc REVs, the equilibrium protocol, 60 steps: " + (
                 paper_finer_cost(os.path.join(ROOT, "validation", "out", "localization", "mesh_8x16_n400"),
                                  [e for e in summary["problems"] if e["name"].startswith("localization")])
-                or "not measured for this problem (examples/fe2_biaxial.json at that size takes about 10 h: "
-                   "PERFORMANCE.md)") + "; not run yet"}]
+                or "not measured for this problem") + "; not run (`--only paper_finer` runs it)"}])
     with open(os.path.join(dest, "adaptive_summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
 
@@ -331,7 +366,7 @@ def main():
             for ax in axes[:, k]:
                 ax.set_xlabel("load step")
                 ax.legend(fontsize=8)
-        fig.text(0.01, 0.005, "%s, %s: .venv/bin/python validation/adaptive_study.py%s (one thread per run)" % (
+        fig.text(0.01, 0.005, "%s, %s: .venv/bin/python validation/adaptive_study.py%s (one thread per run, paper_finer two)" % (
             time.strftime("%Y-%m-%d"), common.cpu_model(), " --quick" if a.quick else ""), fontsize=7)
         common.save_figure(plt, fig, os.path.join(dest, "adaptive_reactions.png"), figs)
     if plt and splits:
@@ -351,7 +386,7 @@ def main():
         common.save_figure(plt, fig, os.path.join(dest, "adaptive_cost_split.png"), figs)
 
     lines = ["# Adaptive fidelity against the full run", "",
-             "Written by `.venv/bin/python validation/adaptive_study.py%s` on %s (%s; every run `--threads 1`)." % (
+             "Written by `.venv/bin/python validation/adaptive_study.py%s` on %s (%s; every run `--threads 1`, `paper_finer`'s `--threads 2`)." % (
                  " --quick" if a.quick else "", time.strftime("%Y-%m-%d"), common.cpu_model()), "",
              "Each problem runs these ways: `full` (the reference), `spread` (the full run with Newton's residual "
              "tolerance 10 % tighter: what the reference itself can tell apart), `adaptive` (`\"adaptive\": {}`) and, "
@@ -390,8 +425,9 @@ def main():
         fh.write("\n".join(lines) + "\n")
     log("adaptive_study: %s" % os.path.join(dest, "ADAPTIVE.md"))
     for e in summary["problems"]:
-        log("  %s: %.2fx, error %.2f %% (spread %.2f %%)" % (
-            e["name"], e["particle_steps_ratio"], 100 * e["max_reaction_error"], 100 * e["reference_spread"]))
+        log("  %s: %.2fx, error %.2f %% (spread %s)" % (
+            e["name"], e["particle_steps_ratio"], 100 * e["max_reaction_error"],
+            fmt(None if e["reference_spread"] is None else 100 * e["reference_spread"], "%.2f %%")))
 
 
 CLASSES = [("settled", "settled within `max_steps`"), ("unsettled", "unsettled (ran to `max_steps`)"),
@@ -453,12 +489,16 @@ def findings(results):
     """What the numbers say, computed from them (nothing here is typed in by hand)."""
     out = []
     for r in results:
-        c, s = r["cmp"]["adaptive"], r["cmp"]["spread"]
+        c = r["cmp"]["adaptive"]
+        s = r["cmp"].get("spread", {"max_reaction_error": float("nan")})
+        wall = r["runs"]["full"]["wall_s"], r["runs"]["adaptive"]["wall_s"]
         out.append("- **%s.** `adaptive`: particle-steps ratio %.2f (%d predicted evaluations, %d fallbacks), "
-                   "%.2f %% reaction error; the reference's own spread is %.2f %%, %s the 2 %% goal." % (
+                   "%.2f %% reaction error, %.0f s against full's %.0f s; %s" % (
                        r["name"], c["particle_steps_ratio"], r["runs"]["adaptive"]["predicted"],
-                       r["runs"]["adaptive"]["fallbacks"], 100 * c["max_reaction_error"],
-                       100 * s["max_reaction_error"], "above" if s["max_reaction_error"] > 0.02 else "within"))
+                       r["runs"]["adaptive"]["fallbacks"], 100 * c["max_reaction_error"], wall[1], wall[0],
+                       "the reference's own spread is %.2f %%, %s the 2 %% goal." % (
+                           100 * s["max_reaction_error"], "above" if s["max_reaction_error"] > 0.02 else "within")
+                       if "spread" in r["cmp"] else "its spread was not run."))
         ad = r["runs"]["adaptive"]
         if ad["predicted"] + ad["continued"] < 0.01 * len(full_reaction(r)) * r["runs"]["full"]["points"]:
             out.append("  No evaluation was answered otherwise than by the DEM: it is the full run bit for bit."

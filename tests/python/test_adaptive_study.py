@@ -36,3 +36,22 @@ def test_builds_text_groups_runs_by_the_builds_that_computed_them(tmp_path):
     assert text == ("Builds that computed these runs (run.json `builds`, `femxdem --version`): 0.1.0 (aaa) for a, b; "
                     "0.1.0 (aaa), then 0.1.0 (bbb) for c; a build older than the record of builds for d.")
     assert common.builds_text({"e": str(tmp_path / "e")}) == ""
+
+
+def test_paper_finer_is_the_band_problem_at_8x16_with_400_disc_revs_and_60_steps():
+    """The full study runs the paper's finer setting: the band study's problem on 8 x 16 Q8 elements with
+    400-disc REVs and 60 of its load steps (the same increment), `full` and `adaptive` only, on 2 threads;
+    the quick study does not."""
+    import json
+    full = adaptive_study.problems(False)
+    assert "paper_finer" not in adaptive_study.problems(True)
+    p, equilibrium, what = full["paper_finer"]
+    band = json.load(open(os.path.join(ROOT, "examples", "fe2_localization.json")))
+    assert equilibrium and "400-disc" in what
+    assert p["mesh"]["rectangle"]["cells"] == [8, 16] and p["material"]["rev"]["sample"]["n"] == 400
+    top = lambda q: [d for d in q["dirichlet"] if d.get("on") == "top"][0]["uy"]  # noqa: E731
+    assert p["steps"] == 60 and abs(top(p) / 60 - top(band) / band["steps"]) < 1e-15
+    assert p["material"]["rev"]["protocol"] == "equilibrium" and "adaptive" not in p["material"]["rev"]
+    runs = adaptive_study.variants(p, True, adaptive_study.OPTIONS["paper_finer"]["variants"])
+    assert list(runs) == ["full", "adaptive"] and runs["adaptive"]["material"]["rev"]["adaptive"] == {}
+    assert adaptive_study.OPTIONS["paper_finer"]["threads"] == 2
