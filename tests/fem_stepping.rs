@@ -339,5 +339,5 @@ fn an_inconsistent_newton_iterate_is_refused() {
     let report = edit(&|i| i.report.residuals.clear()).unwrap_err();
     assert!(report.exit_code() == 2 && report.to_string().contains("inconsistent Newton iterate"), "{report}");
     let other = edit(&|i| i.lambda *= 0.75).unwrap_err();
-    assert!(other.to_string().contains("towards λ"), "{other}");
+    assert!(other.exit_code() == 2 && other.to_string().contains("towards λ"), "{other}");
 }

@@ -1318,6 +1318,7 @@ struct Fe2Checkpoint {
     first_loss: Option<femxdem::app::fe2::FirstLoss>,
     adaptive: Vec<femxdem::app::fe2::StepAdaptive>,
     particle_steps_from: usize,
+    in_step: Option<femxdem::fe2::run::PartialStep>,
 }
 
 struct Fe2Fixture {
@@ -1372,6 +1373,9 @@ enum CkOp {
     Problem(TextOp),
     Batch(Vec<u8>),
     FirstLoss(f64, u64),
+    /// A checkpoint inside the next step: which parts of its Newton iterate are off (bits of the
+    /// first), a value and a count to put there.
+    InStep(u8, f64, u64),
 }
 
 fn any_f64() -> impl Strategy<Value = f64> {
@@ -1404,7 +1408,48 @@ fn ck_op() -> impl Strategy<Value = CkOp> {
         1 => text_op().prop_map(CkOp::Problem),
         1 => proptest::collection::vec(any::<u8>(), 0..16).prop_map(CkOp::Batch),
         1 => (any_f64(), any_count()).prop_map(|(v, p)| CkOp::FirstLoss(v, p)),
+        2 => (any::<u8>(), any_f64(), any_count()).prop_map(|(w, v, n)| CkOp::InStep(w, v, n)),
     ]
+}
+
+/// A checkpoint inside the step after `st`'s: its Newton iterate at `st`'s u after `n` iterations
+/// (`n` mod 40, at least 1), with the parts `which` names set to `v` or `n` instead.
+fn in_step(st: &femxdem::fem::State, which: u8, v: f64, n: u64) -> femxdem::fe2::run::PartialStep {
+    use femxdem::fem::{Criterion, InStep, NewtonReport, SavedIterate};
+    let bit = |b: u8| which & (1 << b) != 0;
+    let k = (n % 40).max(1) as usize;
+    let lambda = if bit(0) { v } else { st.lambda + st.dlambda };
+    let mut u = st.u.clone();
+    if bit(1) {
+        u.pop();
+    }
+    if bit(2) && !u.is_empty() {
+        u[n as usize % st.u.len()] = v;
+    }
+    let report = NewtonReport {
+        lambda,
+        iterations: if bit(3) { n as usize } else { k },
+        residuals: vec![if bit(4) { v } else { 1.0 }; k + 1],
+        increments: vec![1e-3; k],
+        criterion: Criterion::Residual,
+        tangents: k,
+    };
+    let iterate = SavedIterate {
+        lambda,
+        u,
+        omega: if bit(5) { v } else { 1.0 },
+        prev_du: if bit(6) { vec![v; 3] } else { Vec::new() },
+        report,
+    };
+    let n = n as usize;
+    let solver = InStep {
+        cutbacks: if bit(7) { n } else { 0 },
+        attempts: if bit(7) { n } else { 0 },
+        fallback: None,
+        fallback_iterations: if bit(7) { n } else { 0 },
+        iterate: Some(iterate),
+    };
+    femxdem::fe2::run::PartialStep { solver, newton_iterations: n, ..Default::default() }
 }
 
 fn apply_ck(ck: &Fe2Checkpoint, ops: &[CkOp]) -> Fe2Checkpoint {
@@ -1467,6 +1512,7 @@ fn apply_ck(ck: &Fe2Checkpoint, ops: &[CkOp]) -> Fe2Checkpoint {
                     theta_crit: 0.0,
                 })
             }
+            CkOp::InStep(w, v, n) => c.in_step = Some(in_step(st, *w, *v, *n)),
         }
     }
     c

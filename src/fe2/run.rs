@@ -102,9 +102,8 @@ impl PartialStep {
     /// The step's Newton iterations so far: its accepted sub-steps', a first solve redone in
     /// full after an audit, and the current solve's.
     pub fn iterations(&self) -> usize {
-        self.newton_iterations
-            + self.solver.fallback_iterations
-            + self.solver.iterate.as_ref().map_or(0, |i| i.report.iterations)
+        let current = self.solver.iterate.as_ref().map_or(0, |i| i.report.iterations);
+        self.newton_iterations.saturating_add(self.solver.fallback_iterations).saturating_add(current)
     }
 }
 

@@ -127,10 +127,12 @@ impl Solver {
     ) -> Result<Resumed> {
         self.check_batch(batch)?;
         if saved.lambda.to_bits() != lambda.to_bits() {
-            return Err(Error::Runtime(format!(
-                "the checkpoint's Newton iterate is towards λ = {}, the increment resumed towards λ = {lambda}",
-                saved.lambda
-            )));
+            return Err(Error::input_num(
+                "(state)",
+                "in_step.iterate.lambda",
+                saved.lambda,
+                &format!("the increment resumed goes towards λ = {lambda}"),
+            ));
         }
         if s.modified || saved.report.iterations >= s.max_iterations {
             return Err(Error::input(

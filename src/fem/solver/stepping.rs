@@ -195,7 +195,7 @@ impl Solver {
     fn end_fallback(&mut self, batch: &mut dyn MaterialBatch, a: &mut AcceptedStep) {
         if self.at.fallback.take().is_some() {
             batch.allow_predictions(true);
-            a.newton.iterations += self.at.fallback_iterations;
+            a.newton.iterations = a.newton.iterations.saturating_add(self.at.fallback_iterations);
             a.audit.predicted = 0;
             a.audit.run = batch.len();
         }
