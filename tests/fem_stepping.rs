@@ -338,6 +338,14 @@ fn an_inconsistent_newton_iterate_is_refused() {
     assert!(short.exit_code() == 2 && short.to_string().contains("in_step.iterate.u"), "{short}");
     let report = edit(&|i| i.report.residuals.clear()).unwrap_err();
     assert!(report.exit_code() == 2 && report.to_string().contains("inconsistent Newton iterate"), "{report}");
+    let mut many = at.clone();
+    many.attempts = st.max_cutbacks + 1;
+    let mut s2 = problem();
+    let mut batch2 = Batch::new(vec![Fragile::new(0.06); s2.n_points()]);
+    s2.restore(&state, &mut batch2).unwrap();
+    s2.restore_in_step(&many, &mut batch2).unwrap();
+    let e = s2.run_with(&mut batch2, &st, &mut Record::default()).unwrap_err();
+    assert!(e.exit_code() == 2 && e.to_string().contains("in_step.attempts"), "{e}");
     let other = edit(&|i| i.lambda *= 0.75).unwrap_err();
     assert!(other.exit_code() == 2 && other.to_string().contains("towards λ"), "{other}");
 }

@@ -88,6 +88,16 @@ impl Solver {
         if !std::mem::take(&mut self.at_restored) {
             self.at = InStep::default();
             self.resume_iterate = None;
+        } else if self.at.attempts > st.max_cutbacks || self.at.cutbacks > self.at.attempts {
+            let at = (self.at.cutbacks, self.at.attempts);
+            self.at = InStep::default();
+            self.resume_iterate = None;
+            return Err(Error::input(
+                "(state)",
+                "in_step.attempts",
+                at.1,
+                &format!("{} cut-back(s) of {} attempt(s) in a step allowing {}", at.0, at.1, st.max_cutbacks),
+            ));
         }
         let n = st.steps;
         let h = 1.0 / n as f64;
