@@ -131,16 +131,11 @@ fn write_after_inside(err: &str, k: usize) -> Option<usize> {
     inside.get(k - 1).map(|w| w + 1)
 }
 
-/// FE² with REV material points, a checkpoint inside a step after every Newton iteration:
-/// killed in the write after one, the run resumes inside the step, at its saved Newton
-/// iterate, evaluates the REVs there again to the saved residual bit for bit, and ends with the
-/// uninterrupted run's files; a resume inside a later step and after a full disk too.
-#[test]
-fn fe2_rev_points_killed_inside_a_step_resume_at_its_newton_iterate() {
-    let dir = tmp_dir("faults", "fe2inside");
-    // Full Newton (a modified Newton's iterate needs its step's first tangent) on a 2 × 2 mesh
-    // whose weak corner makes the field inhomogeneous, so that steps need several iterations.
-    let problem = common::rev_problem(&dir, "rev.json", |v| {
+/// An REV problem whose steps take several Newton iterations: full Newton (a modified Newton's
+/// iterate needs its step's first tangent) on a 2 × 2 mesh whose weak corner makes the field
+/// inhomogeneous.
+fn inside_problem(dir: &Path) -> PathBuf {
+    common::rev_problem(dir, "rev.json", |v| {
         v["output_every"] = 0.into();
         v["mesh"]["rectangle"]["cells"] = serde_json::json!([2, 2]);
         v["newton"]["modified"] = false.into();
@@ -149,7 +144,54 @@ fn fe2_rev_points_killed_inside_a_step_resume_at_its_newton_iterate() {
         v["dirichlet"][1]["uy"] = (-0.01).into();
         v["material"]["rev"]["weak_zones"] =
             serde_json::json!([{ "region": { "disc": { "center": [0.25, 0.25], "radius": 0.3 } }, "mu": 0.2 }]);
-    });
+    })
+}
+
+/// SIGTERM just after a checkpoint inside a step: the message says the checkpoint is inside the
+/// next step (and after how many of its Newton iterations), and the resume ends with the
+/// uninterrupted run's files.
+#[test]
+fn fe2_terminated_inside_a_step_says_so_and_resumes() {
+    use std::io::{BufRead, Read};
+    let dir = tmp_dir("faults", "fe2term");
+    let problem = inside_problem(&dir);
+    let p = problem.to_str().unwrap();
+    let args = ["fe2", p, "--checkpoint-seconds", "0"];
+    let (_, want) = reference(&args, &dir, fe2_results);
+    let out = dir.join("term");
+    let mut child = bin()
+        .args(args)
+        .arg("--out")
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut seen = String::new();
+    // The next checkpoint comes at least one REV evaluation (a tenth of a second) later.
+    while !seen.lines().any(|l| l.contains("fe2:   checkpoint inside load step 2")) {
+        assert!(err.read_line(&mut seen).unwrap() > 0, "the run ended without a checkpoint inside step 2: {seen}");
+    }
+    let o = std::process::Command::new("kill").arg("-15").arg(child.id().to_string()).status().unwrap();
+    assert!(o.success());
+    err.read_to_string(&mut seen).unwrap();
+    assert_eq!(child.wait().unwrap().code(), Some(143), "{seen}");
+    let line = seen.lines().find(|l| l.contains("terminated (SIGTERM)")).unwrap_or_else(|| panic!("{seen}"));
+    assert!(line.contains("after load step 1 and ") && line.contains("Newton iteration(s) into the next"), "{line}");
+    let o = run(&[&args[..], &["--resume"]].concat(), &out, None);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(fe2_results(&out), want);
+}
+
+/// FE² with REV material points, a checkpoint inside a step after every Newton iteration:
+/// killed in the write after one, the run resumes inside the step, at its saved Newton
+/// iterate, evaluates the REVs there again to the saved residual bit for bit, and ends with the
+/// uninterrupted run's files; a resume inside a later step and after a full disk too.
+#[test]
+fn fe2_rev_points_killed_inside_a_step_resume_at_its_newton_iterate() {
+    let dir = tmp_dir("faults", "fe2inside");
+    let problem = inside_problem(&dir);
     let p = problem.to_str().unwrap();
     let args = ["fe2", p, "--checkpoint-seconds", "0"];
     let full = dir.join("full");
