@@ -123,7 +123,7 @@ impl StepAdaptive {
 }
 
 /// The first point whose `(min det Q, θ*)` in `dq` has lost ellipticity beyond round-off
-/// ([`crate::fe2::maps::detq_class`] −1).
+/// (`fe2::maps::detq_class` −1).
 pub fn first_lost(dq: &[(f64, f64)]) -> Option<usize> {
     let floor = crate::fe2::maps::detq_floor(dq);
     dq.iter().position(|d| crate::fe2::maps::detq_class(d.0, floor) == -1.0)

@@ -8,8 +8,8 @@ use crate::dem::Simulation;
 use crate::error::{Error, Result};
 use crate::fe2::maps::{cauchy, p_q};
 use crate::fe2::plan::{plan, Source};
-use crate::fe2::run::{Checkpointer, Fe2Events, History, StepDone};
-use crate::fem::{Event, Observer, Solver, State};
+use crate::fe2::run::{Checkpointer, Fe2Events, History, RunStats, StepDone};
+use crate::fem::{Event, Observer, Solver};
 use crate::io::csv::{fmt, remove_if_present, Table};
 use crate::io::manifest::{Manifest, Resume};
 use crate::io::packing;
@@ -24,22 +24,15 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
+mod checkpoint;
+use checkpoint::{read_checkpoint, Checkpoint, Where, CHECKPOINT, FORMAT};
+pub use checkpoint::{seal_checkpoint, CHECKPOINT_FORMAT};
+
 /// Header of `reaction.csv`: one row per converged step and Dirichlet tag (step 0 = λ = 0).
 pub const REACTION_HEADER: &str = "step,load,tag,reaction_x,reaction_y,newton_iters,wall_s";
 /// Header of `gauss.csv`: one row per Gauss point and converged step; x, y are reference
 /// coordinates; p, q of the Cauchy stress σ = P Fᵀ/J.
 pub const GAUSS_HEADER: &str = "step,point,x,y,F11,F12,F21,F22,P11,P12,P21,P22,p,q,detq_min,theta_crit";
-
-const CHECKPOINT: &str = "checkpoint.bin";
-const FORMAT: &str = "femxdem-fe2-checkpoint-7";
-/// Earlier formats a `--resume` still reads: 6 (without checkpoints inside a step), 5 (without
-/// `particle_steps_from`) and 4 (without the per-step adaptive record), so a long run
-/// continues across an upgrade.
-const FORMAT_6: &str = "femxdem-fe2-checkpoint-6";
-const FORMAT_5: &str = "femxdem-fe2-checkpoint-5";
-const FORMAT_4: &str = "femxdem-fe2-checkpoint-4";
-/// The format name of `checkpoint.bin`, sealed with its content hash (`io::seal`).
-pub const CHECKPOINT_FORMAT: &str = FORMAT;
 
 /// Wall seconds after which a run also writes a checkpoint inside a load step, by default
 /// ([`Fe2Options::checkpoint_seconds`]): a step of a large mesh at its band's onset can outlast
@@ -62,7 +55,6 @@ pub struct Fe2Options {
     pub checkpoint_seconds: Option<f64>,
 }
 
-use crate::fe2::run::PartialStep;
 pub use crate::fe2::run::{FirstLoss, StepAdaptive, TimeSplit};
 
 /// What a run reports (and writes to `DIR/summary.json`).
@@ -111,176 +103,6 @@ pub struct Fe2Summary {
     pub already_finished: bool,
 }
 
-#[derive(Serialize, Deserialize)]
-struct Checkpoint {
-    format: String,
-    /// The run's key (`io::manifest::Manifest::key`: the problem without its description, and
-    /// the content of every file it reads): a checkpoint of another problem is refused.
-    problem: String,
-    state: State,
-    reaction_rows: usize,
-    gauss_rows: usize,
-    newton_iterations: Vec<usize>,
-    cutbacks: Vec<usize>,
-    first_loss: Option<FirstLoss>,
-    adaptive: Vec<StepAdaptive>,
-    /// `History::particle_steps_from`.
-    particle_steps_from: usize,
-    /// `History::in_step`: set when the checkpoint is inside a load step.
-    in_step: Option<PartialStep>,
-}
-
-/// A checkpoint of format 6: format 7 without `in_step` (after a nominal step always).
-#[derive(Deserialize)]
-struct Checkpoint6 {
-    format: String,
-    problem: String,
-    state: State,
-    reaction_rows: usize,
-    gauss_rows: usize,
-    newton_iterations: Vec<usize>,
-    cutbacks: Vec<usize>,
-    first_loss: Option<FirstLoss>,
-    adaptive: Vec<StepAdaptive>,
-    particle_steps_from: usize,
-}
-
-impl From<Checkpoint6> for Checkpoint {
-    fn from(c: Checkpoint6) -> Self {
-        let Checkpoint6 {
-            format,
-            problem,
-            state,
-            reaction_rows,
-            gauss_rows,
-            newton_iterations,
-            cutbacks,
-            first_loss,
-            adaptive,
-            particle_steps_from,
-        } = c;
-        Checkpoint {
-            format,
-            problem,
-            state,
-            reaction_rows,
-            gauss_rows,
-            newton_iterations,
-            cutbacks,
-            first_loss,
-            adaptive,
-            particle_steps_from,
-            in_step: None,
-        }
-    }
-}
-
-/// A step's adaptive record in format 5: without `refused_evaluations`.
-#[derive(Deserialize)]
-struct StepAdaptive5 {
-    predicted: usize,
-    run: usize,
-    audited: usize,
-    error_mean: f64,
-    error_max: f64,
-    fallbacks: usize,
-    particle_steps: u64,
-}
-
-/// A checkpoint of format 5: format 6 without `particle_steps_from`, its steps' records
-/// without the refusals.
-#[derive(Deserialize)]
-struct Checkpoint5 {
-    format: String,
-    problem: String,
-    state: State,
-    reaction_rows: usize,
-    gauss_rows: usize,
-    newton_iterations: Vec<usize>,
-    cutbacks: Vec<usize>,
-    first_loss: Option<FirstLoss>,
-    adaptive: Vec<StepAdaptive5>,
-}
-
-/// A checkpoint of format 4: format 5 without the per-step adaptive record (every point ran
-/// in full then; its particle-steps were not counted).
-#[derive(Deserialize)]
-struct Checkpoint4 {
-    format: String,
-    problem: String,
-    state: State,
-    reaction_rows: usize,
-    gauss_rows: usize,
-    newton_iterations: Vec<usize>,
-    cutbacks: Vec<usize>,
-    first_loss: Option<FirstLoss>,
-}
-
-impl From<Checkpoint5> for Checkpoint {
-    fn from(c: Checkpoint5) -> Self {
-        let Checkpoint5 {
-            format,
-            problem,
-            state,
-            reaction_rows,
-            gauss_rows,
-            newton_iterations,
-            cutbacks,
-            first_loss,
-            adaptive,
-        } = c;
-        Checkpoint {
-            format,
-            problem,
-            state,
-            reaction_rows,
-            gauss_rows,
-            newton_iterations,
-            cutbacks,
-            first_loss,
-            adaptive: adaptive
-                .into_iter()
-                .map(|a| StepAdaptive {
-                    predicted: a.predicted,
-                    run: a.run,
-                    audited: a.audited,
-                    error_mean: a.error_mean,
-                    error_max: a.error_max,
-                    fallbacks: a.fallbacks,
-                    particle_steps: a.particle_steps,
-                    refused_evaluations: Default::default(),
-                })
-                .collect(),
-            particle_steps_from: 0,
-            in_step: None,
-        }
-    }
-}
-
-impl Checkpoint4 {
-    /// As format 6, for a batch of `points` points: each step done ran every point in full,
-    /// its particle-steps unknown (counted from the step it resumes at).
-    fn upgrade(self, points: usize) -> Checkpoint {
-        let Checkpoint4 { format, problem, state, reaction_rows, gauss_rows, newton_iterations, cutbacks, first_loss } =
-            self;
-        let done = newton_iterations.len();
-        let adaptive = vec![StepAdaptive { run: points, ..StepAdaptive::default() }; done];
-        Checkpoint {
-            format,
-            problem,
-            state,
-            reaction_rows,
-            gauss_rows,
-            newton_iterations,
-            cutbacks,
-            first_loss,
-            adaptive,
-            particle_steps_from: done,
-            in_step: None,
-        }
-    }
-}
-
 /// A run's files — its tables with their row counts, the VTU fields, the checkpoint — and its
 /// progress reports: what the FE² loop (`fe2::run`) reports to.
 struct Outputs<'a> {
@@ -298,33 +120,6 @@ struct Outputs<'a> {
     /// [`Fe2Options::checkpoint_seconds`].
     every: f64,
     progress: &'a dyn Progress,
-}
-
-/// Where a checkpoint is: after load step `step`, and `iterations` Newton iterations into the
-/// next when it is inside it.
-#[derive(Clone, Copy, Debug, Default)]
-struct Where {
-    step: usize,
-    iterations: Option<usize>,
-}
-
-impl Where {
-    fn of(ck: &Checkpoint) -> Where {
-        Where { step: ck.state.step, iterations: ck.in_step.as_ref().map(PartialStep::iterations) }
-    }
-    fn signal(self) {
-        crate::app::signals::checkpointed(self.step as u64, self.iterations.map(|i| i as u64));
-    }
-}
-
-impl std::fmt::Display for Where {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "after load step {}", self.step)?;
-        match self.iterations {
-            Some(i) => write!(f, " and {i} Newton iteration(s) into the next"),
-            None => Ok(()),
-        }
-    }
 }
 
 /// Checks that `out` can be written before any work is done.
@@ -536,53 +331,6 @@ fn prepared(scene: &crate::io::scene::Scene, seed: u64, cache: Option<&Path>) ->
     Ok(sim)
 }
 
-fn read_checkpoint(out: &Path, key: &str, points: usize) -> Result<Option<Checkpoint>> {
-    let f = out.join(CHECKPOINT);
-    if !f.is_file() {
-        return Ok(None);
-    }
-    let name = f.display().to_string();
-    let bytes = std::fs::read(&f).map_err(|e| Error::io(&f, e))?;
-    let bad = |e: bincode::Error| {
-        Error::input(&name, "checkpoint", "", &format!("not an FE² checkpoint of this version: {e}"))
-    };
-    // The format its header names decides the layout; any other name, a changed byte or a
-    // short file is refused by `seal::open` naming what is wrong.
-    let ck: Checkpoint = match crate::io::seal::format_of(&bytes) {
-        Some(FORMAT_4) => bincode::deserialize::<Checkpoint4>(crate::io::seal::open(&bytes, FORMAT_4, &name)?)
-            .map_err(bad)?
-            .upgrade(points),
-        Some(FORMAT_5) => {
-            bincode::deserialize::<Checkpoint5>(crate::io::seal::open(&bytes, FORMAT_5, &name)?).map_err(bad)?.into()
-        }
-        Some(FORMAT_6) => {
-            bincode::deserialize::<Checkpoint6>(crate::io::seal::open(&bytes, FORMAT_6, &name)?).map_err(bad)?.into()
-        }
-        _ => bincode::deserialize(crate::io::seal::open(&bytes, FORMAT, &name)?).map_err(bad)?,
-    };
-    let expected = [FORMAT, FORMAT_6, FORMAT_5, FORMAT_4];
-    if !expected.contains(&ck.format.as_str()) {
-        return Err(Error::input(&name, "format", &ck.format, &format!("expected {FORMAT}")));
-    }
-    if ck.problem != key {
-        return Err(Error::input(&name, "problem", "", "the checkpoint was written for a different problem"));
-    }
-    if ck.adaptive.len() != ck.newton_iterations.len() {
-        return Err(Error::input(
-            &name,
-            "adaptive",
-            ck.adaptive.len(),
-            &format!("one record per step done expected ({})", ck.newton_iterations.len()),
-        ));
-    }
-    Ok(Some(ck))
-}
-
-/// Seals checkpoint bytes as [`run_problem`] writes them (for tools that make checkpoints).
-pub fn seal_checkpoint(bincode_bytes: &[u8]) -> Vec<u8> {
-    crate::io::seal::seal(FORMAT, bincode_bytes)
-}
-
 /// Files a run writes; a fresh run removes those an earlier run left.
 fn clear_outputs(out: &Path) -> Result<()> {
     let files = ["reaction.csv", "gauss.csv", "summary.json", "warnings.txt", crate::app::fields::PVD, CHECKPOINT];
@@ -773,12 +521,7 @@ impl Checkpointer for Outputs<'_> {
 /// outputs of another command, is refused naming what differs. The loop is `fe2::run`; this
 /// layer keeps the files, the progress reports and the packing cache.
 pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &dyn Progress) -> Result<Fe2Summary> {
-    if opts.max_steps == Some(0) {
-        return Err(Error::input("(command line)", "--max-steps", 0, "must be >= 1"));
-    }
-    if let Some(c) = opts.checkpoint_seconds.filter(|c| !(c.is_finite() && *c >= 0.0)) {
-        return Err(Error::input_num("(command line)", "--checkpoint-seconds", c, "must be a number of seconds >= 0"));
-    }
+    opts.check()?;
     check_writable(out)?;
     let t0 = Instant::now();
     let mut manifest = Manifest::new("fe2", problem, &problem.input_files(), &problem.file)?;
@@ -806,12 +549,7 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
                 progress.warn(&w);
             }
             solver.restore(&ck.state, batch.as_mut())?;
-            history.newton_iterations.clone_from(&ck.newton_iterations);
-            history.cutbacks.clone_from(&ck.cutbacks);
-            history.first_loss.clone_from(&ck.first_loss);
-            history.adaptive.clone_from(&ck.adaptive);
-            history.particle_steps_from = ck.particle_steps_from;
-            history.in_step.clone_from(&ck.in_step);
+            history = ck.history();
             let every = (problem.output_every, problem.stepping().steps, every);
             (Outputs::resume(out, &key, every, progress, (&ck, &solver))?, Some(Where::of(&ck)))
         }
@@ -836,19 +574,36 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
     let Outputs { reaction, gauss, .. } = outputs;
     reaction.finish()?;
     gauss.finish()?;
+    let summary = summary_of((&solver, stepping.steps), history, &stats, t0.elapsed().as_secs_f64(), resumed_at);
+    let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
+    crate::io::atomic::write(&out.join("summary.json"), text.as_bytes())?;
+    manifest.finish(out, &summary)?;
+    remove_if_present(&out.join(CHECKPOINT))?;
+    Ok(summary)
+}
+
+/// The summary of a run that reached λ = 1 in `wall` seconds (this process's), from its solver,
+/// its history (over every chunk) and this process's loop statistics.
+fn summary_of(
+    (solver, steps): (&Solver, usize),
+    history: History,
+    stats: &RunStats,
+    wall: f64,
+    resumed_at: Option<Where>,
+) -> Fe2Summary {
     let History { newton_iterations, cutbacks, first_loss, adaptive, particle_steps_from, in_step: _ } = history;
     // The particle-steps of the whole run (a resumed one's earlier part included).
     let counters = crate::material::Counters {
         rev_particle_steps: adaptive.iter().map(|a| a.particle_steps).sum(),
         ..stats.counters
     };
-    let summary = Fe2Summary {
+    Fe2Summary {
         points: solver.n_points(),
         cells: solver.mesh().n_cells(),
-        steps: stepping.steps,
+        steps,
         newton_iterations,
         cutbacks,
-        wall_seconds: t0.elapsed().as_secs_f64(),
+        wall_seconds: wall,
         evaluations: stats.evaluations,
         evaluations_per_second: stats.evaluations_per_second,
         first_loss,
@@ -860,12 +615,25 @@ pub fn run_problem(problem: &Problem, out: &Path, opts: Fe2Options, progress: &d
         resumed_inside_after_iterations: resumed_at.and_then(|w| w.iterations),
         reactions: solver.reactions().iter().map(|r| (r.tag.clone(), r.force)).collect(),
         already_finished: false,
-    };
-    let text = serde_json::to_string_pretty(&summary).unwrap_or_default();
-    crate::io::atomic::write(&out.join("summary.json"), text.as_bytes())?;
-    manifest.finish(out, &summary)?;
-    remove_if_present(&out.join(CHECKPOINT))?;
-    Ok(summary)
+    }
+}
+
+impl Fe2Options {
+    /// The options' bounds, checked before any work.
+    fn check(&self) -> Result<()> {
+        if self.max_steps == Some(0) {
+            return Err(Error::input("(command line)", "--max-steps", 0, "must be >= 1"));
+        }
+        if let Some(c) = self.checkpoint_seconds.filter(|c| !(c.is_finite() && *c >= 0.0)) {
+            return Err(Error::input_num(
+                "(command line)",
+                "--checkpoint-seconds",
+                c,
+                "must be a number of seconds >= 0",
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// A problem as `run.json` holds it, read back and written again by this version (defaults
