@@ -380,3 +380,22 @@ fn a_failed_allocation_ends_with_a_message_not_an_abort() {
     assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
     assert!(stderr(&o).contains("out of memory: an allocation of"), "{}", stderr(&o));
 }
+
+/// A checkpoint of the format before checkpoints inside a step (format 6: format 7 without its
+/// last field, `in_step`, which is None after a step) is resumed to the uninterrupted run.
+#[test]
+fn a_checkpoint_of_the_previous_format_resumes() {
+    let d = tmp_dir("robust", "format6");
+    let p = neo(&d, "p.json", [2, 4], 4, "");
+    let (out, full) = (d.join("o"), d.join("full"));
+    assert!(fe2(&p, &full, &[]).status.success());
+    assert_eq!(fe2(&p, &out, &["--max-steps", "2"]).status.code(), Some(1));
+    let sealed = std::fs::read(out.join("checkpoint.bin")).unwrap();
+    let seven = femxdem::io::seal::open(&sealed, femxdem::app::fe2::CHECKPOINT_FORMAT, "checkpoint.bin").unwrap();
+    assert_eq!(seven.last(), Some(&0), "in_step is None after a step");
+    let six = femxdem::io::seal::seal("femxdem-fe2-checkpoint-6", &seven[..seven.len() - 1]);
+    std::fs::write(out.join("checkpoint.bin"), six).unwrap();
+    let o = fe2(&p, &out, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(reactions(&out), reactions(&full));
+}

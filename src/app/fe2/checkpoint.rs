@@ -37,51 +37,6 @@ pub(super) struct Checkpoint {
     pub(super) in_step: Option<PartialStep>,
 }
 
-/// A checkpoint of format 6: format 7 without `in_step` (after a nominal step always).
-#[derive(Deserialize)]
-struct Checkpoint6 {
-    format: String,
-    problem: String,
-    state: State,
-    reaction_rows: usize,
-    gauss_rows: usize,
-    newton_iterations: Vec<usize>,
-    cutbacks: Vec<usize>,
-    first_loss: Option<FirstLoss>,
-    adaptive: Vec<StepAdaptive>,
-    particle_steps_from: usize,
-}
-
-impl From<Checkpoint6> for Checkpoint {
-    fn from(c: Checkpoint6) -> Self {
-        let Checkpoint6 {
-            format,
-            problem,
-            state,
-            reaction_rows,
-            gauss_rows,
-            newton_iterations,
-            cutbacks,
-            first_loss,
-            adaptive,
-            particle_steps_from,
-        } = c;
-        Checkpoint {
-            format,
-            problem,
-            state,
-            reaction_rows,
-            gauss_rows,
-            newton_iterations,
-            cutbacks,
-            first_loss,
-            adaptive,
-            particle_steps_from,
-            in_step: None,
-        }
-    }
-}
-
 /// A step's adaptive record in format 5: without `refused_evaluations`.
 #[derive(Deserialize)]
 struct StepAdaptive5 {
@@ -234,8 +189,12 @@ pub(super) fn read_checkpoint(out: &Path, key: &str, points: usize) -> Result<Op
         Some(FORMAT_5) => {
             bincode::deserialize::<Checkpoint5>(crate::io::seal::open(&bytes, FORMAT_5, &name)?).map_err(bad)?.into()
         }
+        // Format 7 is format 6 and `in_step` last: bincode writes a None as the one byte 0, so a
+        // format-6 payload with that byte appended reads as a checkpoint after a step.
         Some(FORMAT_6) => {
-            bincode::deserialize::<Checkpoint6>(crate::io::seal::open(&bytes, FORMAT_6, &name)?).map_err(bad)?.into()
+            let mut six = crate::io::seal::open(&bytes, FORMAT_6, &name)?.to_vec();
+            six.push(0);
+            bincode::deserialize(&six).map_err(bad)?
         }
         _ => bincode::deserialize(crate::io::seal::open(&bytes, FORMAT, &name)?).map_err(bad)?,
     };
