@@ -65,7 +65,7 @@ def shortened(example, nx, ny, steps):
 
 
 # The paper's finer setting: its runs are the goal's (wall time on both cores), and its full run alone
-# takes about an hour, so it runs `full` and `adaptive` only, each on 2 threads.
+# takes most of an hour, so it runs `full` and `adaptive` only, each on 2 threads.
 PAPER_FINER = dict(variants=("full", "adaptive"), threads=2)
 OPTIONS = {"paper_finer": PAPER_FINER}
 
@@ -78,7 +78,10 @@ def paper_finer():
     p["material"]["rev"]["sample"]["n"] = 400
     what = ("examples/fe2_localization.json on 8 x 16 Q8 elements (512 Gauss points) with 400-disc REVs, 60 steps "
             "to %.1f %% axial strain, the equilibrium protocol: the paper's finer setting on the band study's "
-            "problem; `full` and `adaptive` only, each on 2 threads (the goal is its wall time on both cores)"
+            "problem, Newton on the contact-stiffness tangent and det Q from the condensed one (det Q from the "
+            "paper's perturbation tangent, four more runs per point and step relaxed to 1e-4, is part of why "
+            "examples/fe2_biaxial.json at this size took about ten hours: validation/PERFORMANCE.md); `full` and "
+            "`adaptive` only, each on 2 threads (the goal is its wall time on both cores)"
             % (100 * -uy / 2))
     return p, what
 
@@ -240,6 +243,7 @@ def measure(out, problem, load):
                 predicted=s.get("predicted_evaluations", 0), continued=s.get("continued_evaluations", 0),
                 fallbacks=sum(a["fallbacks"] for a in s.get("adaptive", [])),
                 audit_max=max((a["error_max"] for a in s.get("adaptive", []) if a["audited"] > 0), default=None),
+                refused=s.get("refused"),
                 dir=out)
 
 
@@ -485,6 +489,12 @@ def full_reaction(r):
     return r["runs"]["full"]["reaction"]
 
 
+# summary.json's `refused` counts: why an adaptive point ran the DEM instead of its prediction.
+REFUSALS = [("sliding", "had a contact reach its Coulomb limit"), ("contact_change", "had a contact open or form"),
+            ("skin", "moved beyond the neighbour list's skin"),
+            ("unrelaxed", "started from a state too far from equilibrium to condense")]
+
+
 def findings(results):
     """What the numbers say, computed from them (nothing here is typed in by hand)."""
     out = []
@@ -505,9 +515,17 @@ def findings(results):
                        if ad["predicted"] + ad["continued"] == 0 else
                        "  Fewer than 1 %% of its evaluations were answered otherwise than by the DEM, so its ratio and "
                        "error are those of a changed Newton path: %d predicted evaluations moved the reaction by "
-                       "%.2f %%, %s the spread." % (ad["predicted"], 100 * c["max_reaction_error"],
-                                                   "within" if c["max_reaction_error"] <= s["max_reaction_error"]
-                                                   else "beyond"))
+                       "%.2f %%%s." % (ad["predicted"], 100 * c["max_reaction_error"],
+                                       "" if "spread" not in r["cmp"] else ", within the spread"
+                                       if c["max_reaction_error"] <= s["max_reaction_error"] else ", beyond the spread"))
+        ref = ad.get("refused")
+        if ref and sum(ref.values()):
+            out.append("  Of its %d refused predictions, %s." % (sum(ref.values()), ", ".join(
+                "%d (%.0f %%) %s" % (ref[k], 100 * ref[k] / sum(ref.values()), what) for k, what in REFUSALS if ref.get(k))))
+        if r["name"] == "paper_finer":
+            out.append("  The goal of this setting in at most 1 h (3600 s) on both cores: %.0f s full, %.0f s adaptive "
+                       "(%s)." % (wall[0], wall[1], "both meet it" if max(wall) <= 3600 else
+                                  "adaptive meets it" if wall[1] <= 3600 else "not met"))
         if "tight" in r["failed"]:
             x = r["failed"]["tight"]
             out.append("  `tight` (Newton to 0.3 of the problem's relative residual tolerance, an absolute floor of "
