@@ -503,9 +503,10 @@ def findings(results):
         s = r["cmp"].get("spread", {"max_reaction_error": float("nan")})
         wall = r["runs"]["full"]["wall_s"], r["runs"]["adaptive"]["wall_s"]
         out.append("- **%s.** `adaptive`: particle-steps ratio %.2f (%d predicted evaluations, %d fallbacks), "
-                   "%.2f %% reaction error, %.0f s against full's %.0f s; %s" % (
+                   "%.2f %% reaction error, %.0f s against full's %.0f s (load averages %.1f–%.1f and %.1f–%.1f); %s" % (
                        r["name"], c["particle_steps_ratio"], r["runs"]["adaptive"]["predicted"],
                        r["runs"]["adaptive"]["fallbacks"], 100 * c["max_reaction_error"], wall[1], wall[0],
+                       *r["runs"]["adaptive"]["load"], *r["runs"]["full"]["load"],
                        "the reference's own spread is %.2f %%, %s the 2 %% goal." % (
                            100 * s["max_reaction_error"], "above" if s["max_reaction_error"] > 0.02 else "within")
                        if "spread" in r["cmp"] else "its spread was not run."))
