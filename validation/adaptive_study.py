@@ -243,7 +243,7 @@ def measure(out, problem, load):
                 predicted=s.get("predicted_evaluations", 0), continued=s.get("continued_evaluations", 0),
                 fallbacks=sum(a["fallbacks"] for a in s.get("adaptive", [])),
                 audit_max=max((a["error_max"] for a in s.get("adaptive", []) if a["audited"] > 0), default=None),
-                refused=s.get("refused"),
+                refused=s.get("refused"), iterations=s.get("newton_iterations", []),
                 dir=out)
 
 
@@ -523,6 +523,16 @@ def findings(results):
         if ref and sum(ref.values()):
             out.append("  Of its %d refused predictions, %s." % (sum(ref.values()), ", ".join(
                 "%d (%.0f %%) %s" % (ref[k], 100 * ref[k] / sum(ref.values()), what) for k, what in REFUSALS if ref.get(k))))
+        fr = r["runs"]["full"]["reaction"]
+        zig = [abs(fr[k] - (fr[k - 1] + fr[k + 1]) / 2) / abs(fr[k]) for k in range(1, len(fr) - 1) if fr[k]]
+        its = r["runs"]["full"]["iterations"]
+        ones = sum(1 for n in its if n == 1)
+        if zig and its:
+            out.append("  The full run's top reaction zigzags from step to step by %.1f %% (median) and up to %.1f %% "
+                       "(|R_k − (R_k−1 + R_k+1)/2| / |R_k|); its Newton accepted %d of its %d steps after one "
+                       "iteration%s." % (100 * sorted(zig)[len(zig) // 2], 100 * max(zig), ones, len(its),
+                                         " (the problem's tolerance is relative to a first residual that the "
+                                         "prescribed increment dominates)" if ones else ""))
         if r["name"] == "paper_finer":
             out.append("  The goal of this setting in at most 1 h (3600 s) on both cores: %.0f s full, %.0f s adaptive "
                        "(%s)." % (wall[0], wall[1], "both meet it" if max(wall) <= 3600 else
