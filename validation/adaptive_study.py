@@ -39,6 +39,7 @@ import json
 import os
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 import time
@@ -530,7 +531,7 @@ def findings(results):
         if zig and its:
             out.append("  The full run's top reaction zigzags from step to step by %.1f %% (median) and up to %.1f %% "
                        "(|R_k − (R_k−1 + R_k+1)/2| / |R_k|); its Newton accepted %d of its %d steps after one "
-                       "iteration%s." % (100 * sorted(zig)[len(zig) // 2], 100 * max(zig), ones, len(its),
+                       "iteration%s." % (100 * statistics.median(zig), 100 * max(zig), ones, len(its),
                                          " (the problem's tolerance is relative to a first residual that the "
                                          "prescribed increment dominates)" if ones else ""))
         if r["name"] == "paper_finer":
