@@ -39,7 +39,6 @@ import json
 import os
 import re
 import shutil
-import statistics
 import subprocess
 import sys
 import time
@@ -244,7 +243,9 @@ def measure(out, problem, load):
                 predicted=s.get("predicted_evaluations", 0), continued=s.get("continued_evaluations", 0),
                 fallbacks=sum(a["fallbacks"] for a in s.get("adaptive", [])),
                 audit_max=max((a["error_max"] for a in s.get("adaptive", []) if a["audited"] > 0), default=None),
-                refused=s.get("refused"), iterations=s.get("newton_iterations", []),
+                refused=s.get("refused"), zigzag_median=m["zigzag_median"] if m else None,
+                zigzag_max=m["zigzag_max"] if m else None, newton_single=m["newton_single"] if m else None,
+                steps=len(s["newton_iterations"]),
                 dir=out)
 
 
@@ -524,16 +525,14 @@ def findings(results):
         if ref and sum(ref.values()):
             out.append("  Of its %d refused predictions, %s." % (sum(ref.values()), ", ".join(
                 "%d (%.0f %%) %s" % (ref[k], 100 * ref[k] / sum(ref.values()), what) for k, what in REFUSALS if ref.get(k))))
-        fr = r["runs"]["full"]["reaction"]
-        zig = [abs(fr[k] - (fr[k - 1] + fr[k + 1]) / 2) / abs(fr[k]) for k in range(1, len(fr) - 1) if fr[k]]
-        its = r["runs"]["full"]["iterations"]
-        ones = sum(1 for n in its if n == 1)
-        if zig and its:
+        fu = r["runs"]["full"]
+        if fu["zigzag_median"] is not None and fu["newton_single"] is not None:
+            # localization_study.measure_mesh's measures of the full run.
             out.append("  The full run's top reaction zigzags from step to step by %.1f %% (median) and up to %.1f %% "
-                       "(|R_k − (R_k−1 + R_k+1)/2| / |R_k|); its Newton accepted %d of its %d steps after one "
-                       "iteration%s." % (100 * statistics.median(zig), 100 * max(zig), ones, len(its),
-                                         " (the problem's tolerance is relative to a first residual that the "
-                                         "prescribed increment dominates)" if ones else ""))
+                       "(|R_k − (R_k−1 + R_k+1)/2| / |R_k|); its Newton accepted %d of its steps 2–%d after one "
+                       "iteration%s." % (100 * fu["zigzag_median"], 100 * fu["zigzag_max"], fu["newton_single"],
+                                         fu["steps"], " (the problem's tolerance is relative to a first residual that "
+                                         "the prescribed increment dominates)" if fu["newton_single"] else ""))
         if r["name"] == "paper_finer":
             out.append("  The goal of this setting in at most 1 h (3600 s) on both cores: %.0f s full, %.0f s adaptive "
                        "(%s)." % (wall[0], wall[1], "both meet it" if max(wall) <= 3600 else
